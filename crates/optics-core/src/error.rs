@@ -1,0 +1,68 @@
+//! The one error type of optics-core.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong in optics-core. Each variant names what was wrong and what was
+/// expected, in one line, so the command-line program can print it as it is.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A quantity string could not be read (unknown unit, wrong dimension, not a number).
+    #[error("invalid {expected} `{input}`: {reason}")]
+    Quantity {
+        /// What kind of quantity was expected ("length", "angle", ...).
+        expected: &'static str,
+        /// The text as given.
+        input: String,
+        /// Why it was refused.
+        reason: String,
+    },
+    /// A value is out of its allowed range (non-positive pitch, NaN, ...).
+    #[error("{field}: expected {expected}, got {got}")]
+    Invalid {
+        /// The parameter's name.
+        field: String,
+        /// What was expected.
+        expected: String,
+        /// What was given.
+        got: String,
+    },
+    /// Two arrays or a grid and an array disagree in shape.
+    #[error("shape mismatch: {0}")]
+    Shape(String),
+    /// Reading or writing a file failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// A file was read but its content is not what was expected.
+    #[error("{}: {reason}", path.display())]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What was wrong with it.
+        reason: String,
+    },
+    /// Drawing a figure failed.
+    #[error("plot {}: {reason}", path.display())]
+    Plot {
+        /// The figure's file.
+        path: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+}
+
+/// Result with optics-core's [`Error`].
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl Error {
+    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io { path: path.into(), source }
+    }
+    pub(crate) fn format(path: impl Into<PathBuf>, reason: impl ToString) -> Self {
+        Error::Format { path: path.into(), reason: reason.to_string() }
+    }
+}

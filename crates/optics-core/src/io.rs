@@ -1,0 +1,278 @@
+//! Image and array files: PNG (8- and 16-bit), OpenEXR (f32), NPY and NPZ (for numpy users).
+//!
+//! Every writer goes through [`atomic_write`]: the bytes go to a temporary file beside the target, which is
+//! renamed over the target only when everything has been written, so a failure never leaves a partial file.
+//!
+//! Images are `[row, col]` (grey) or `[row, col, channel]` (RGB) arrays of `f64` in `[0, 1]`, row 0 at the
+//! top, as in every image format. Values are clamped to `[0, 1]` and rounded to the nearest code on writing.
+
+use crate::error::{Error, Result};
+use image::{DynamicImage, ImageBuffer, Luma, Rgb, codecs::png::PngEncoder};
+use ndarray::{Array2, Array3, ArrayBase, ArrayView2, Data, Dimension, IxDyn};
+use ndarray_npy::{NpzWriter, ReadNpyExt, WritableElement, WriteNpyExt};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// Bits per channel of a PNG.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BitDepth {
+    /// 8 bits per channel.
+    Eight,
+    /// 16 bits per channel.
+    Sixteen,
+}
+
+fn temp_path(path: &Path) -> PathBuf {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
+}
+
+/// Write a file through `write`, atomically: into a temporary file in the same directory, then renamed.
+/// On any error the temporary file is removed and the target is left as it was.
+pub fn atomic_write(path: &Path, write: impl FnOnce(&mut BufWriter<File>) -> Result<()>) -> Result<()> {
+    let tmp = temp_path(path);
+    let result = (|| {
+        let file = File::create(&tmp).map_err(|e| Error::io(path, e))?;
+        let mut w = BufWriter::new(file);
+        write(&mut w)?;
+        let file = w.into_inner().map_err(|e| Error::io(path, e.into_error()))?;
+        file.sync_all().map_err(|e| Error::io(path, e))?;
+        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// Write bytes atomically.
+pub fn write_bytes(path: &Path, bytes: &[u8]) -> Result<()> {
+    atomic_write(path, |w| w.write_all(bytes).map_err(|e| Error::io(path, e)))
+}
+
+fn to_code(v: f64, max: f64) -> f64 {
+    if v.is_nan() { 0.0 } else { (v.clamp(0.0, 1.0) * max).round() }
+}
+
+fn save_dynamic(path: &Path, img: DynamicImage) -> Result<()> {
+    atomic_write(path, |w| img.write_with_encoder(PngEncoder::new(w)).map_err(|e| Error::format(path, e)))
+}
+
+/// Write a grey image (values in `[0, 1]`) as PNG.
+pub fn write_png_gray(path: &Path, img: ArrayView2<f64>, depth: BitDepth) -> Result<()> {
+    let (h, w) = img.dim();
+    let (h32, w32) = (dim_u32(path, h)?, dim_u32(path, w)?);
+    let dynimg = match depth {
+        BitDepth::Eight => DynamicImage::ImageLuma8(ImageBuffer::from_fn(w32, h32, |x, y| Luma([to_code(img[[y as usize, x as usize]], 255.0) as u8]))),
+        BitDepth::Sixteen => {
+            DynamicImage::ImageLuma16(ImageBuffer::from_fn(w32, h32, |x, y| Luma([to_code(img[[y as usize, x as usize]], 65535.0) as u16])))
+        }
+    };
+    save_dynamic(path, dynimg)
+}
+
+/// Write an RGB image, shape `[rows, cols, 3]`, values in `[0, 1]`, as PNG.
+pub fn write_png_rgb(path: &Path, img: &Array3<f64>, depth: BitDepth) -> Result<()> {
+    let (h, w, c) = img.dim();
+    if c != 3 {
+        return Err(Error::Shape(format!("RGB image needs 3 channels, got {c}")));
+    }
+    let (h32, w32) = (dim_u32(path, h)?, dim_u32(path, w)?);
+    let px = |x: u32, y: u32, ch: usize| img[[y as usize, x as usize, ch]];
+    let dynimg = match depth {
+        BitDepth::Eight => DynamicImage::ImageRgb8(ImageBuffer::from_fn(w32, h32, |x, y| {
+            Rgb([0, 1, 2].map(|ch| to_code(px(x, y, ch), 255.0) as u8))
+        })),
+        BitDepth::Sixteen => DynamicImage::ImageRgb16(ImageBuffer::from_fn(w32, h32, |x, y| {
+            Rgb([0, 1, 2].map(|ch| to_code(px(x, y, ch), 65535.0) as u16))
+        })),
+    };
+    save_dynamic(path, dynimg)
+}
+
+/// Write packed 8-bit RGB bytes (`w * h * 3`, row 0 at the top) as PNG. Used by the plot helpers.
+pub fn write_png_rgb8_bytes(path: &Path, width: u32, height: u32, bytes: Vec<u8>) -> Result<()> {
+    let buf = ImageBuffer::<Rgb<u8>, _>::from_raw(width, height, bytes)
+        .ok_or_else(|| Error::Shape(format!("{width} x {height} RGB image needs {} bytes", width as usize * height as usize * 3)))?;
+    save_dynamic(path, DynamicImage::ImageRgb8(buf))
+}
+
+fn dim_u32(path: &Path, n: usize) -> Result<u32> {
+    u32::try_from(n).ok().filter(|&n| n > 0).ok_or_else(|| Error::format(path, format!("image dimension {n} is not in 1..=u32::MAX")))
+}
+
+/// A decoded image: `[rows, cols, channels]` in `[0, 1]` (1 channel for grey, 3 for colour; alpha is
+/// dropped), with the bit depth of the file.
+#[derive(Clone, Debug)]
+pub struct Image {
+    /// The samples.
+    pub data: Array3<f64>,
+    /// Bits per channel in the file (8 or 16; 32 for float formats).
+    pub bits: u8,
+}
+
+/// Read a PNG (8 or 16 bits, grey or colour, with or without alpha).
+pub fn read_png(path: &Path) -> Result<Image> {
+    let reader = image::ImageReader::open(path).map_err(|e| Error::io(path, e))?;
+    let img = reader.with_guessed_format().map_err(|e| Error::io(path, e))?.decode().map_err(|e| Error::format(path, e))?;
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let grey = !img.color().has_color();
+    let sixteen = img.color().bytes_per_pixel() / img.color().channel_count() >= 2;
+    let data = match (grey, sixteen) {
+        (true, false) => {
+            let b = img.to_luma8();
+            Array3::from_shape_fn((h, w, 1), |(r, c, _)| b.get_pixel(c as u32, r as u32)[0] as f64 / 255.0)
+        }
+        (true, true) => {
+            let b = img.to_luma16();
+            Array3::from_shape_fn((h, w, 1), |(r, c, _)| b.get_pixel(c as u32, r as u32)[0] as f64 / 65535.0)
+        }
+        (false, false) => {
+            let b = img.to_rgb8();
+            Array3::from_shape_fn((h, w, 3), |(r, c, ch)| b.get_pixel(c as u32, r as u32)[ch] as f64 / 255.0)
+        }
+        (false, true) => {
+            let b = img.to_rgb16();
+            Array3::from_shape_fn((h, w, 3), |(r, c, ch)| b.get_pixel(c as u32, r as u32)[ch] as f64 / 65535.0)
+        }
+    };
+    Ok(Image { data, bits: if sixteen { 16 } else { 8 } })
+}
+
+/// Write named f32 channels of one size as a single-layer OpenEXR file (uncompressed, 32-bit float).
+/// Use `"Y"` for a single luminance channel and `"R"`, `"G"`, `"B"` for colour.
+pub fn write_exr(path: &Path, channels: &[(&str, ArrayView2<f32>)]) -> Result<()> {
+    use exr::prelude::*;
+    let Some((_, first)) = channels.first() else {
+        return Err(crate::Error::Shape("an EXR file needs at least one channel".into()));
+    };
+    let (h, w) = first.dim();
+    if channels.iter().any(|(_, c)| c.dim() != (h, w)) {
+        return Err(crate::Error::Shape("all EXR channels must have one size".into()));
+    }
+    let list: Vec<AnyChannel<FlatSamples>> =
+        channels.iter().map(|(name, c)| AnyChannel::new(*name, FlatSamples::F32(c.iter().copied().collect()))).collect();
+    let layer = Layer::new((w, h), LayerAttributes::default(), Encoding::UNCOMPRESSED, AnyChannels::sort(list.into()));
+    let image = exr::image::Image::from_layer(layer);
+    atomic_write(path, |wr| image.write().to_buffered(wr).map_err(|e| crate::Error::format(path, e)))
+}
+
+/// Read every channel of the first layer of an OpenEXR file as f32 arrays, by name (sorted by name).
+pub fn read_exr(path: &Path) -> Result<Vec<(String, Array2<f32>)>> {
+    use exr::prelude::*;
+    let img = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|e| crate::Error::format(path, e))?;
+    let size = img.layer_data.size;
+    img.layer_data
+        .channel_data
+        .list
+        .iter()
+        .map(|ch| {
+            let v: Vec<f32> = ch.sample_data.values_as_f32().collect();
+            Array2::from_shape_vec((size.height(), size.width()), v)
+                .map(|a| (ch.name.to_string(), a))
+                .map_err(|e| crate::Error::format(path, e))
+        })
+        .collect()
+}
+
+/// Write an array as `.npy` (numpy can `np.load` it). Complex arrays are stored as numpy complex.
+pub fn write_npy<A, S, D>(path: &Path, array: &ArrayBase<S, D>) -> Result<()>
+where
+    A: WritableElement,
+    S: Data<Elem = A>,
+    D: Dimension,
+{
+    atomic_write(path, |w| array.write_npy(w).map_err(|e| Error::format(path, e)))
+}
+
+/// Read a `.npy` file of f64 values of any dimensionality.
+pub fn read_npy_f64(path: &Path) -> Result<ndarray::ArrayD<f64>> {
+    let f = File::open(path).map_err(|e| Error::io(path, e))?;
+    ndarray::ArrayD::<f64>::read_npy(std::io::BufReader::new(f)).map_err(|e| Error::format(path, e))
+}
+
+/// Write several named f64 arrays into one uncompressed `.npz` archive (`np.load(path)["name"]`).
+pub fn write_npz(path: &Path, arrays: &[(&str, ndarray::ArrayView<f64, IxDyn>)]) -> Result<()> {
+    atomic_write(path, |w| {
+        let mut npz = NpzWriter::new(w);
+        for (name, a) in arrays {
+            npz.add_array(*name, a).map_err(|e| Error::format(path, e))?;
+        }
+        npz.finish().map_err(|e| Error::format(path, e))?;
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ndarray::Array2;
+
+    fn ramp(h: usize, w: usize) -> Array2<f64> {
+        Array2::from_shape_fn((h, w), |(r, c)| ((r * w + c) % 97) as f64 / 96.0)
+    }
+
+    #[test]
+    fn png_round_trips_at_8_and_16_bits() {
+        let dir = tempfile::tempdir().unwrap();
+        let img = ramp(13, 21);
+        for (depth, q) in [(BitDepth::Eight, 255.0), (BitDepth::Sixteen, 65535.0)] {
+            let p = dir.path().join(format!("g{q}.png"));
+            write_png_gray(&p, img.view(), depth).unwrap();
+            let back = read_png(&p).unwrap();
+            assert_eq!(back.data.dim(), (13, 21, 1));
+            let err = back.data.iter().zip(img.iter()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            assert!(err <= 0.5 / q + 1e-12, "{depth:?}: {err}");
+        }
+        let rgb = Array3::from_shape_fn((5, 7, 3), |(r, c, ch)| ((r + c + ch) % 4) as f64 / 3.0);
+        let p = dir.path().join("c.png");
+        write_png_rgb(&p, &rgb, BitDepth::Sixteen).unwrap();
+        let back = read_png(&p).unwrap();
+        assert_eq!(back.bits, 16);
+        assert!(back.data.iter().zip(rgb.iter()).all(|(a, b)| (a - b).abs() < 1e-4));
+    }
+
+    #[test]
+    fn exr_and_npy_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let a = ramp(9, 4).mapv(|v| v as f32 * 1e3);
+        let p = dir.path().join("a.exr");
+        write_exr(&p, &[("Y", a.view())]).unwrap();
+        let back = read_exr(&p).unwrap();
+        assert_eq!(back.len(), 1);
+        assert_eq!(back[0].0, "Y");
+        assert_eq!(back[0].1, a);
+        let p = dir.path().join("a.npy");
+        let b = ramp(6, 5);
+        write_npy(&p, &b).unwrap();
+        assert_eq!(read_npy_f64(&p).unwrap().into_dimensionality::<ndarray::Ix2>().unwrap(), b);
+        let p = dir.path().join("a.npz");
+        write_npz(&p, &[("x", b.view().into_dyn()), ("y", b.t().into_dyn())]).unwrap();
+        assert!(std::fs::metadata(&p).unwrap().len() > 0);
+    }
+
+    #[test]
+    fn failed_writes_leave_no_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("never.png");
+        let r = atomic_write(&p, |w| {
+            w.write_all(b"half a file").unwrap();
+            Err(Error::Shape("simulated failure".into()))
+        });
+        assert!(r.is_err());
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "target or temporary file left behind");
+        // A missing directory is an error naming the file, not a panic.
+        let e = write_png_gray(&dir.path().join("no/such/dir.png"), ramp(2, 2).view(), BitDepth::Eight).unwrap_err();
+        assert!(e.to_string().contains("dir.png"), "{e}");
+        let e = read_png(&dir.path().join("missing.png")).unwrap_err();
+        assert!(e.to_string().contains("missing.png"), "{e}");
+    }
+}

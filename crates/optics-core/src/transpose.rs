@@ -1,0 +1,125 @@
+//! Cache-blocked transposes.
+//!
+//! A naive transpose of a large array walks one side with a stride of a whole row, touching a new cache
+//! line (and often a new page) per element. Working in `BLOCK x BLOCK` tiles keeps both the rows read and the
+//! rows written resident in L1, so every cache line brought in is used whole. [`transpose`] is the general
+//! out-of-place form; [`gather_columns`] and [`scatter_columns`] are the strip forms the column pass of the
+//! 2-D FFT uses (a strip of a few columns to and from a contiguous column-major tile).
+
+use crate::error::{Error, Result};
+use ndarray::{ArrayView2, ArrayViewMut2};
+
+/// Tile edge, in elements. 32 x 32 complex f64 is 16 KiB, half of a 32 KiB L1 with room for the destination.
+pub const BLOCK: usize = 32;
+
+/// `dst = src^T`, tile by tile. `dst` must have the transposed shape; any strides are accepted, contiguous
+/// rows are fastest.
+pub fn transpose<T: Copy>(src: ArrayView2<T>, mut dst: ArrayViewMut2<T>) -> Result<()> {
+    let (m, n) = src.dim();
+    if dst.dim() != (n, m) {
+        return Err(Error::Shape(format!("transpose of {:?} needs a {:?} destination, got {:?}", (m, n), (n, m), dst.dim())));
+    }
+    for rb in (0..m).step_by(BLOCK) {
+        for cb in (0..n).step_by(BLOCK) {
+            for r in rb..(rb + BLOCK).min(m) {
+                for c in cb..(cb + BLOCK).min(n) {
+                    dst[[c, r]] = src[[r, c]];
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Copy the columns of `strip` (shape `rows x w`, each row contiguous) into `tile` so that column `b`
+/// occupies `tile[b * rows .. (b + 1) * rows]`: a transpose of the strip, `BLOCK` rows at a time.
+///
+/// # Panics
+/// If `tile` is shorter than `rows * w` (callers size it; this is an internal kernel).
+pub fn gather_columns<T: Copy>(strip: &ArrayView2<T>, tile: &mut [T]) {
+    let (rows, w) = strip.dim();
+    for rb in (0..rows).step_by(BLOCK) {
+        let re = (rb + BLOCK).min(rows);
+        for r in rb..re {
+            let row = strip.row(r);
+            match row.as_slice() {
+                Some(s) => {
+                    for (b, v) in s.iter().enumerate() {
+                        tile[b * rows + r] = *v;
+                    }
+                }
+                None => {
+                    for b in 0..w {
+                        tile[b * rows + r] = row[b];
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The inverse of [`gather_columns`]: write the column-major `tile` back into `strip`.
+pub fn scatter_columns<T: Copy>(tile: &[T], strip: &mut ArrayViewMut2<T>) {
+    let (rows, w) = strip.dim();
+    for rb in (0..rows).step_by(BLOCK) {
+        let re = (rb + BLOCK).min(rows);
+        for r in rb..re {
+            let mut row = strip.row_mut(r);
+            match row.as_slice_mut() {
+                Some(s) => {
+                    for (b, v) in s.iter_mut().enumerate() {
+                        *v = tile[b * rows + r];
+                    }
+                }
+                None => {
+                    for b in 0..w {
+                        row[b] = tile[b * rows + r];
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ndarray::{Array2, Axis, s};
+
+    #[test]
+    fn blocked_transpose_equals_naive() {
+        for (m, n) in [(1, 1), (3, 70), (33, 31), (64, 64), (100, 37)] {
+            let a = Array2::from_shape_fn((m, n), |(r, c)| r * 1000 + c);
+            let mut t = Array2::zeros((n, m));
+            transpose(a.view(), t.view_mut()).unwrap();
+            assert_eq!(t, a.t());
+        }
+        let a = Array2::<u8>::zeros((3, 4));
+        let mut t = Array2::<u8>::zeros((3, 4));
+        assert!(transpose(a.view(), t.view_mut()).is_err());
+    }
+
+    #[test]
+    fn gather_and_scatter_round_trip_on_strips() {
+        let mut a = Array2::from_shape_fn((45, 37), |(r, c)| (r * 100 + c) as u32);
+        let orig = a.clone();
+        for mut strip in a.axis_chunks_iter_mut(Axis(1), 16) {
+            let (rows, w) = strip.dim();
+            let mut tile = vec![0; rows * w];
+            gather_columns(&strip.view(), &mut tile);
+            for b in 0..w {
+                for r in 0..rows {
+                    assert_eq!(tile[b * rows + r], strip[[r, b]]);
+                }
+            }
+            tile.iter_mut().for_each(|v| *v += 1);
+            scatter_columns(&tile, &mut strip);
+        }
+        assert_eq!(a, orig.mapv(|v| v + 1));
+        // Non-contiguous rows take the strided path and agree.
+        let v = orig.slice(s![.., ..;2]);
+        let mut tile = vec![0; v.len()];
+        gather_columns(&v, &mut tile);
+        assert_eq!(tile[45], orig[[0, 2]]);
+    }
+}
