@@ -1,1 +1,104 @@
-fn main() {}
+//! `metaii`: design, simulate, render and view metalens-array integral-imaging near-eye displays.
+//!
+//! The command-line contract is in DESIGN.md: every command takes `--json` (one JSON object on stdout),
+//! writes files only under `--out DIR`, and exits with code 2 and a one-line message naming the bad field
+//! or file on bad input.
+
+mod bench;
+mod demo;
+mod inputs;
+mod system;
+
+use clap::{Parser, Subcommand};
+use std::io::Write;
+use std::process::ExitCode;
+
+/// metaii: metalens-array integral-imaging near-eye display toolkit.
+#[derive(Parser, Debug)]
+#[command(name = "metaii", version, about, long_about = None)]
+struct Cli {
+    /// More log output on stderr (-v info, -vv debug, -vvv trace).
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Derived first-order properties of a display system (CDP, FOV, resolution, eyebox, depth of field).
+    System(system::Args),
+    /// Benchmarks (`metaii bench fft`).
+    Bench {
+        #[command(subcommand)]
+        what: bench::What,
+    },
+    /// Everything on the built-in paper systems, with figures and a summary report.
+    Demo(demo::Args),
+}
+
+/// An error caused by what the user gave (exit code 2), as opposed to a failure while working (exit code 1).
+#[derive(Debug)]
+pub struct BadInput(pub String);
+
+impl std::fmt::Display for BadInput {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+impl std::error::Error for BadInput {}
+
+/// Wrap any error as bad input.
+pub fn bad_input(e: impl std::fmt::Display) -> anyhow::Error {
+    anyhow::Error::new(BadInput(e.to_string()))
+}
+
+fn main() -> ExitCode {
+    std::panic::set_hook(Box::new(|info| {
+        let msg = info.payload().downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| info.payload().downcast_ref::<String>().cloned());
+        let at = info.location().map(|l| format!(" at {}:{}", l.file(), l.line())).unwrap_or_default();
+        eprintln!("metaii: internal error{at}: {} (please report this)", msg.unwrap_or_default().replace('\n', " "));
+    }));
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand)
+            {
+                let _ = e.print();
+                return if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand { ExitCode::from(2) } else { ExitCode::SUCCESS };
+            }
+            let text = e.render().to_string();
+            let first = text.lines().next().unwrap_or("invalid arguments").trim_start_matches("error: ");
+            eprintln!("metaii: {first}");
+            return ExitCode::from(2);
+        }
+    };
+    init_tracing(cli.verbose);
+    let result = match cli.command {
+        Command::System(a) => system::run(a),
+        Command::Bench { what } => bench::run(what),
+        Command::Demo(a) => demo::run(a),
+    };
+    match result {
+        Ok(()) => {
+            let _ = std::io::stdout().flush();
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            let code = if e.chain().any(|c| c.is::<BadInput>()) { 2 } else { 1 };
+            eprintln!("metaii: {}", format!("{e:#}").replace('\n', " "));
+            ExitCode::from(code)
+        }
+    }
+}
+
+fn init_tracing(verbose: u8) {
+    let level = match verbose {
+        0 => tracing::Level::WARN,
+        1 => tracing::Level::INFO,
+        2 => tracing::Level::DEBUG,
+        _ => tracing::Level::TRACE,
+    };
+    tracing_subscriber::fmt().with_max_level(level).with_writer(std::io::stderr).with_target(false).init();
+}

@@ -55,7 +55,10 @@ impl FftConvolver {
         let (kh, kw) = kernel.dim();
         let (ih, iw) = image_shape;
         if kh == 0 || kw == 0 || ih == 0 || iw == 0 {
-            return Err(Error::Shape(format!("convolution needs non-empty arrays, got image {image_shape:?} and kernel {:?}", kernel.dim())));
+            return Err(Error::Shape(format!(
+                "convolution needs non-empty arrays, got image {image_shape:?} and kernel {:?}",
+                kernel.dim()
+            )));
         }
         if kernel.iter().any(|v| !v.is_finite()) {
             return Err(Error::Invalid { field: "kernel".into(), expected: "finite values".into(), got: "NaN or infinity".into() });

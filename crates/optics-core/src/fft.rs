@@ -97,9 +97,7 @@ impl<T: Float> Fft2<T> {
             Direction::Inverse => (&self.row_inv, &self.col_inv),
         };
         let cols = self.cols;
-        let slice = data
-            .as_slice_mut()
-            .ok_or_else(|| Error::Shape("FFT input must be a contiguous row-major array".into()))?;
+        let slice = data.as_slice_mut().ok_or_else(|| Error::Shape("FFT input must be a contiguous row-major array".into()))?;
         // Row pass.
         let row_scratch = row_fft.get_inplace_scratch_len();
         let row_job = |chunk: &mut [Complex<T>], scratch: &mut Vec<Complex<T>>| {
@@ -255,10 +253,7 @@ mod tests {
     }
 
     fn max_err<T: Float>(a: &Array2<Complex<T>>, b: &Array2<Complex<f64>>) -> f64 {
-        a.iter()
-            .zip(b.iter())
-            .map(|(x, y)| (Complex::new(x.re.to_f64().unwrap(), x.im.to_f64().unwrap()) - y).norm())
-            .fold(0.0, f64::max)
+        a.iter().zip(b.iter()).map(|(x, y)| (Complex::new(x.re.to_f64().unwrap(), x.im.to_f64().unwrap()) - y).norm()).fold(0.0, f64::max)
     }
 
     /// Odd, even, prime and mixed shapes, wider and narrower than one column strip.

@@ -42,7 +42,11 @@ impl Grid {
     /// A rectangular grid; refuses zero sizes and non-positive or non-finite pitches.
     pub fn new(nx: usize, ny: usize, dx: f64, dy: f64) -> Result<Self> {
         if nx == 0 || ny == 0 {
-            return Err(Error::Invalid { field: "grid size".into(), expected: "at least 1 x 1 samples".into(), got: format!("{nx} x {ny}") });
+            return Err(Error::Invalid {
+                field: "grid size".into(),
+                expected: "at least 1 x 1 samples".into(),
+                got: format!("{nx} x {ny}"),
+            });
         }
         check_pitch("grid pitch x", dx)?;
         check_pitch("grid pitch y", dy)?;

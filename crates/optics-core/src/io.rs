@@ -64,7 +64,9 @@ pub fn write_png_gray(path: &Path, img: ArrayView2<f64>, depth: BitDepth) -> Res
     let (h, w) = img.dim();
     let (h32, w32) = (dim_u32(path, h)?, dim_u32(path, w)?);
     let dynimg = match depth {
-        BitDepth::Eight => DynamicImage::ImageLuma8(ImageBuffer::from_fn(w32, h32, |x, y| Luma([to_code(img[[y as usize, x as usize]], 255.0) as u8]))),
+        BitDepth::Eight => {
+            DynamicImage::ImageLuma8(ImageBuffer::from_fn(w32, h32, |x, y| Luma([to_code(img[[y as usize, x as usize]], 255.0) as u8])))
+        }
         BitDepth::Sixteen => {
             DynamicImage::ImageLuma16(ImageBuffer::from_fn(w32, h32, |x, y| Luma([to_code(img[[y as usize, x as usize]], 65535.0) as u16])))
         }
@@ -81,12 +83,12 @@ pub fn write_png_rgb(path: &Path, img: &Array3<f64>, depth: BitDepth) -> Result<
     let (h32, w32) = (dim_u32(path, h)?, dim_u32(path, w)?);
     let px = |x: u32, y: u32, ch: usize| img[[y as usize, x as usize, ch]];
     let dynimg = match depth {
-        BitDepth::Eight => DynamicImage::ImageRgb8(ImageBuffer::from_fn(w32, h32, |x, y| {
-            Rgb([0, 1, 2].map(|ch| to_code(px(x, y, ch), 255.0) as u8))
-        })),
-        BitDepth::Sixteen => DynamicImage::ImageRgb16(ImageBuffer::from_fn(w32, h32, |x, y| {
-            Rgb([0, 1, 2].map(|ch| to_code(px(x, y, ch), 65535.0) as u16))
-        })),
+        BitDepth::Eight => {
+            DynamicImage::ImageRgb8(ImageBuffer::from_fn(w32, h32, |x, y| Rgb([0, 1, 2].map(|ch| to_code(px(x, y, ch), 255.0) as u8))))
+        }
+        BitDepth::Sixteen => {
+            DynamicImage::ImageRgb16(ImageBuffer::from_fn(w32, h32, |x, y| Rgb([0, 1, 2].map(|ch| to_code(px(x, y, ch), 65535.0) as u16))))
+        }
     };
     save_dynamic(path, dynimg)
 }

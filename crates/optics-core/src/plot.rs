@@ -285,7 +285,11 @@ impl Colormap {
             for (ch, out) in v.iter_mut().enumerate() {
                 *out = c.iter().rev().fold(0.0, |acc, k| acc * t + k[ch]);
             }
-            RGBColor((v[0].clamp(0.0, 1.0) * 255.0).round() as u8, (v[1].clamp(0.0, 1.0) * 255.0).round() as u8, (v[2].clamp(0.0, 1.0) * 255.0).round() as u8)
+            RGBColor(
+                (v[0].clamp(0.0, 1.0) * 255.0).round() as u8,
+                (v[1].clamp(0.0, 1.0) * 255.0).round() as u8,
+                (v[2].clamp(0.0, 1.0) * 255.0).round() as u8,
+            )
         };
         match self {
             Colormap::Viridis => poly(&VIRIDIS),
@@ -384,10 +388,22 @@ impl Heatmap {
             let f = self.data.iter().copied().filter(|v| v.is_finite());
             f.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)))
         });
-        if !lo.is_finite() { (0.0, 1.0) } else if hi > lo { (lo, hi) } else { (lo - 0.5, lo + 0.5) }
+        if !lo.is_finite() {
+            (0.0, 1.0)
+        } else if hi > lo {
+            (lo, hi)
+        } else {
+            (lo - 0.5, lo + 0.5)
+        }
     }
 
-    fn draw_on<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, data: &Array2<f64>, lo: f64, hi: f64) -> std::result::Result<(), String> {
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        data: &Array2<f64>,
+        lo: f64,
+        hi: f64,
+    ) -> std::result::Result<(), String> {
         let e = |e: &dyn std::fmt::Debug| format!("{e:?}");
         root.fill(&WHITE).map_err(|x| e(&x))?;
         let (w, _) = root.dim_in_pixel();
@@ -548,7 +564,9 @@ mod tests {
     #[test]
     fn colormaps_hit_their_end_points() {
         // matplotlib's viridis(0) = (68, 1, 84), viridis(1) = (253, 231, 37); inferno(1) = (252, 255, 164).
-        let close = |c: RGBColor, w: (u8, u8, u8)| (c.0 as i32 - w.0 as i32).abs() <= 4 && (c.1 as i32 - w.1 as i32).abs() <= 4 && (c.2 as i32 - w.2 as i32).abs() <= 6;
+        let close = |c: RGBColor, w: (u8, u8, u8)| {
+            (c.0 as i32 - w.0 as i32).abs() <= 4 && (c.1 as i32 - w.1 as i32).abs() <= 4 && (c.2 as i32 - w.2 as i32).abs() <= 6
+        };
         assert!(close(Colormap::Viridis.color(0.0), (68, 1, 84)), "{:?}", Colormap::Viridis.color(0.0));
         assert!(close(Colormap::Viridis.color(1.0), (253, 231, 37)), "{:?}", Colormap::Viridis.color(1.0));
         assert!(close(Colormap::Inferno.color(1.0), (252, 255, 164)), "{:?}", Colormap::Inferno.color(1.0));
@@ -571,7 +589,8 @@ mod tests {
         assert!(png.data.iter().filter(|v| **v < 0.5).count() > 1000);
         let svg = std::fs::read_to_string(&files[1]).unwrap();
         assert!(svg.contains("z (mm)") && svg.contains("<svg"));
-        let h = Heatmap::new("h", Array2::from_shape_fn((300, 200), |(r, c)| (r * c) as f64), (-1.0, 1.0), (0.0, 3.0)).labels("x (um)", "y (um)", "I (a.u.)");
+        let h = Heatmap::new("h", Array2::from_shape_fn((300, 200), |(r, c)| (r * c) as f64), (-1.0, 1.0), (0.0, 3.0))
+            .labels("x (um)", "y (um)", "I (a.u.)");
         let files = h.save(&dir.path().join("h")).unwrap();
         assert!(std::fs::read_to_string(&files[1]).unwrap().contains("I (a.u.)"));
         assert!(LineChart::new("bad", "x", "y").log(true, false).ranges(Some((-1.0, 1.0)), None).save(&dir.path().join("bad")).is_err());

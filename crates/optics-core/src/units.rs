@@ -95,9 +95,8 @@ pub fn parse(text: &str, dim: Dimension) -> Result<f64> {
     let mut end = 0;
     while end < bytes.len() {
         let c = bytes[end] as char;
-        let is_exp = (c == 'e' || c == 'E')
-            && end > 0
-            && bytes.get(end + 1).is_some_and(|n| n.is_ascii_digit() || *n == b'-' || *n == b'+');
+        let is_exp =
+            (c == 'e' || c == 'E') && end > 0 && bytes.get(end + 1).is_some_and(|n| n.is_ascii_digit() || *n == b'-' || *n == b'+');
         if c.is_ascii_digit() || c == '.' || ((c == '-' || c == '+') && (end == 0 || matches!(bytes[end - 1], b'e' | b'E'))) || is_exp {
             end += 1;
         } else {
@@ -141,9 +140,7 @@ pub fn format(value: f64, dim: Dimension) -> String {
     let (v, u) = match dim {
         Dimension::Length => {
             let a = value.abs();
-            if a == 0.0 || !a.is_finite() {
-                (value, "m")
-            } else if a >= 1.0 {
+            if a == 0.0 || !a.is_finite() || a >= 1.0 {
                 (value, "m")
             } else if a >= 1e-3 {
                 (value * 1e3, "mm")
@@ -252,7 +249,16 @@ mod tests {
 
     #[test]
     fn parses_lengths_with_and_without_space() {
-        let cases = [("4.6um", 4.6e-6), ("5.8 mm", 5.8e-3), ("547nm", 547e-9), ("0.005", 0.005), ("1e-3m", 1e-3), ("460 µm", 460e-6), ("-36.25mm", -36.25e-3), ("2.5e2um", 250e-6)];
+        let cases = [
+            ("4.6um", 4.6e-6),
+            ("5.8 mm", 5.8e-3),
+            ("547nm", 547e-9),
+            ("0.005", 0.005),
+            ("1e-3m", 1e-3),
+            ("460 µm", 460e-6),
+            ("-36.25mm", -36.25e-3),
+            ("2.5e2um", 250e-6),
+        ];
         for (s, v) in cases {
             let got = parse(s, Dimension::Length).unwrap();
             assert_eq!(got, v, "{s}");

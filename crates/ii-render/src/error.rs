@@ -1,0 +1,44 @@
+//! The one error type of ii-render.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong in ii-render, each as one line naming the file or field.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A file could not be read.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// A configuration file is not valid TOML or does not match the schema.
+    #[error("{}:{line}:{column}: {message}", path.display())]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line of the offending text.
+        line: usize,
+        /// 1-based column of the offending text.
+        column: usize,
+        /// What was wrong, naming the key where known.
+        message: String,
+    },
+    /// A value is outside its valid range.
+    #[error("{field}: expected {expected}, got {got}")]
+    Invalid {
+        /// The key, as written in the file (`layout.gap`).
+        field: String,
+        /// What was expected.
+        expected: String,
+        /// What was given.
+        got: String,
+    },
+    /// An error from optics-core.
+    #[error(transparent)]
+    Core(#[from] optics_core::Error),
+}
+
+/// Result with ii-render's [`Error`].
+pub type Result<T, E = Error> = std::result::Result<T, E>;

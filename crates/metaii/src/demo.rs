@@ -1,0 +1,88 @@
+//! `metaii demo`: the toolkit's main job on the built-in paper systems.
+
+use crate::inputs::{BUILTIN, load_system, out_dir, write_json};
+use crate::system::{summary, text};
+use anyhow::Result;
+use ii_render::system::DepthPlane;
+use optics_core::plot::{LineChart, Series};
+use serde_json::json;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Arguments of `metaii demo`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Output directory.
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Run the demo.
+pub fn run(a: Args) -> Result<()> {
+    let t0 = Instant::now();
+    let dir = out_dir(&a.out)?;
+    let mut files = Vec::new();
+    let mut systems = Vec::new();
+    let mut report = String::from(
+        "# metaii demo: the paper's systems\n\nWritten by `metaii demo`.\n\n## First-order system model (`metaii system`)\n\n```\n",
+    );
+    for (name, _) in BUILTIN {
+        let (sys, source) = load_system(Some(name), name)?;
+        let s = summary(&sys, &source, 8);
+        let path = dir.join(format!("system-{name}.json"));
+        write_json(&path, &s)?;
+        files.push(path);
+        report += &text(&s);
+        systems.push(s);
+    }
+    report += "```\n";
+    // The central depth plane and depth of field against the gap: how sharply the paper's AR set-up
+    // depends on g - f.
+    let (base, _) = load_system(Some("paper-ar"), "paper-ar")?;
+    let f = base.focal_length;
+    let (mut cdp, mut near, mut far) = (Vec::new(), Vec::new(), Vec::new());
+    for i in 0..=400 {
+        let g = f * (0.80 + 0.195 * i as f64 / 400.0);
+        let s = base.clone().with_gap(g)?;
+        if let DepthPlane::Finite { z } = s.central_depth_plane() {
+            let (gmm, d) = (g * 1e3, 1.0 / -z);
+            cdp.push((gmm, d));
+            if let Some(dof) = s.depth_of_field() {
+                near.push((gmm, 1.0 / -dof.z_near));
+                far.push((gmm, if dof.z_far.is_finite() { 1.0 / -dof.z_far } else { 0.0 }));
+            }
+        }
+    }
+    let mut marks = Vec::new();
+    for (name, _) in BUILTIN {
+        let (s, _) = load_system(Some(name), name)?;
+        if let DepthPlane::Finite { z } = s.central_depth_plane() {
+            marks.push((s.gap * 1e3, 1.0 / -z));
+        }
+    }
+    let chart = LineChart::new(
+        "Central depth plane and depth of field against gap (f = 5.8 mm, eye at 20 mm)",
+        "display-to-array gap g (mm)",
+        "image vergence from the array (diopters, 1/m)",
+    )
+    .with(Series::line("central depth plane", cdp))
+    .with(Series::dashed("depth of field, near edge", near))
+    .with(Series::dashed("depth of field, far edge", far))
+    .with(Series::points("paper's gaps (5 mm, 5.74 mm)", marks));
+    files.extend(chart.save(&dir.join("cdp-vs-gap"))?);
+    report += "\n## Figures\n\n- `cdp-vs-gap.png`: central depth plane and depth of field against the gap.\n";
+    let rpath = dir.join("summary.md");
+    optics_core::io::write_bytes(&rpath, report.as_bytes())?;
+    files.push(rpath);
+    let secs = t0.elapsed().as_secs_f64();
+    if a.json {
+        crate::inputs::print_json(&json!({ "systems": systems, "files": files, "seconds": secs }))
+    } else {
+        print!("{report}");
+        println!("\nwrote {} files to {} in {:.2} s", files.len(), dir.display(), secs);
+        Ok(())
+    }
+}

@@ -1,0 +1,58 @@
+//! Reading what the user gives: systems (files or built-in names), quantities, output directories, and
+//! writing JSON.
+
+use crate::bad_input;
+use anyhow::{Context, Result};
+use ii_render::system::System;
+use optics_core::units::{Dimension, parse};
+use std::path::{Path, PathBuf};
+
+/// The systems compiled into the program, by name (also in `data/systems/`).
+pub const BUILTIN: &[(&str, &str)] = &[
+    ("paper-real", include_str!("../../../data/systems/paper-real.toml")),
+    ("paper-ar", include_str!("../../../data/systems/paper-ar.toml")),
+];
+
+/// A system from `--system`: an existing file, else a built-in name; `None` gives `default`.
+pub fn load_system(arg: Option<&str>, default: &str) -> Result<(System, String)> {
+    let name = arg.unwrap_or(default);
+    let path = Path::new(name);
+    if path.exists() || arg.is_some_and(|a| a.contains('/') || a.ends_with(".toml")) {
+        let sys = System::from_file(path).map_err(bad_input)?;
+        return Ok((sys, path.display().to_string()));
+    }
+    match BUILTIN.iter().find(|(n, _)| *n == name) {
+        Some((n, text)) => {
+            let sys = System::from_toml(text, Path::new(&format!("data/systems/{n}.toml"))).map_err(bad_input)?;
+            Ok((sys, format!("built-in:{n}")))
+        }
+        None => Err(bad_input(format!(
+            "--system: `{name}` is neither a file nor a built-in system (built-in: {})",
+            BUILTIN.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+        ))),
+    }
+}
+
+/// Parse a flag's quantity, naming the flag in the error.
+pub fn quantity(flag: &str, text: &str, dim: Dimension) -> Result<f64> {
+    parse(text, dim).map_err(|e| bad_input(format!("{flag}: {e}")))
+}
+
+/// Create the output directory (and parents).
+pub fn out_dir(dir: &Path) -> Result<PathBuf> {
+    std::fs::create_dir_all(dir).with_context(|| format!("--out {}: cannot create the directory", dir.display()))?;
+    Ok(dir.to_path_buf())
+}
+
+/// Write a JSON value to a file atomically.
+pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
+    let text = serde_json::to_string_pretty(value)? + "\n";
+    optics_core::io::write_bytes(path, text.as_bytes())?;
+    Ok(())
+}
+
+/// Print one JSON object on stdout.
+pub fn print_json(value: &serde_json::Value) -> Result<()> {
+    println!("{}", serde_json::to_string_pretty(value)?);
+    Ok(())
+}

@@ -1,0 +1,20 @@
+# Recipes for common jobs (https://github.com/casey/just). Each is one command you can also run by hand.
+
+# What CI runs: formatting, lints, tests.
+ci:
+    bash .ci/run
+
+# The main job: everything on the built-in paper systems, into out/demo.
+demo:
+    cargo run --release -p metaii -- demo --out out/demo
+
+# Benchmarks: the program's own timings (docs/benchmarks.md) and the criterion benches.
+bench:
+    cargo build --release -p metaii
+    for p in f64 f32; do for n in 2048 4096; do ./target/release/metaii bench fft --size $n --precision $p --json; done; done
+    cargo bench -p optics-core
+
+# Write golden values for the regression tests. Golden values are never written automatically; run this
+# only after checking that a change of result is intended, and commit the diff with the reason.
+bless:
+    @echo "no golden values yet: the regressions of this release compare against closed-form answers"
