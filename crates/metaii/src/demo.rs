@@ -4,7 +4,8 @@ use crate::inputs::{BUILTIN, load_system, out_dir, write_json};
 use crate::system::{summary, text};
 use anyhow::Result;
 use ii_render::system::DepthPlane;
-use optics_core::plot::{LineChart, Series};
+use ndarray::Array2;
+use optics_core::plot::{Colormap, Heatmap, LineChart, Series};
 use serde_json::json;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -18,6 +19,30 @@ pub struct Args {
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+}
+
+/// Pixels per degree at the limiting resolution over a grid of lens and pixel pitches (gap, eye and focal
+/// length of `base`): where the diagonal ridge of the map lies, pixel and diffraction limits are equal.
+fn resolution_map(base: &ii_render::system::System) -> Result<Heatmap> {
+    let (nx, ny) = (160, 120);
+    let (p0, p1) = (100e-6f64, 1000e-6f64); // lens pitch
+    let (d0, d1) = (1e-6f64, 12e-6f64); // pixel pitch
+    let mut map = Array2::zeros((ny, nx));
+    for r in 0..ny {
+        let d = d0 + (d1 - d0) * (r as f64 + 0.5) / ny as f64;
+        for c in 0..nx {
+            let p = p0 + (p1 - p0) * (c as f64 + 0.5) / nx as f64;
+            let mut s = base.clone();
+            s.lens_pitch = p;
+            s.pixel_pitch = d;
+            map[[r, c]] = s.angular_resolution().pixels_per_degree;
+        }
+    }
+    let mut h =
+        Heatmap::new("Limiting angular resolution (gap 5.74 mm, f 5.8 mm, 547 nm)", map, (p0 * 1e6, p1 * 1e6), (d0 * 1e6, d1 * 1e6))
+            .labels("lens pitch (um)", "pixel pitch (um)", "pixels per degree");
+    h.colormap = Colormap::Viridis;
+    Ok(h)
 }
 
 /// Run the demo.
@@ -73,7 +98,10 @@ pub fn run(a: Args) -> Result<()> {
     .with(Series::dashed("depth of field, far edge", far))
     .with(Series::points("paper's gaps (5 mm, 5.74 mm)", marks));
     files.extend(chart.save(&dir.join("cdp-vs-gap"))?);
+    files.extend(resolution_map(&base)?.save(&dir.join("resolution-map"))?);
     report += "\n## Figures\n\n- `cdp-vs-gap.png`: central depth plane and depth of field against the gap.\n";
+    report += "- `resolution-map.png`: limiting angular resolution (PPD) against lens pitch and pixel pitch, AR gap; \
+               the paper's design (460 um, 4.6 um) sits where diffraction, not the pixel, limits.\n";
     let rpath = dir.join("summary.md");
     optics_core::io::write_bytes(&rpath, report.as_bytes())?;
     files.push(rpath);

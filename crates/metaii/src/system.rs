@@ -32,14 +32,21 @@ pub struct Args {
 /// Load the system with the overrides applied.
 pub fn resolve(a: &Args) -> Result<(System, String)> {
     let (mut sys, source) = load_system(a.system.as_deref(), "paper-real")?;
+    let mut changed = Vec::new();
     if let Some(g) = &a.gap {
         sys = sys.with_gap(quantity("--gap", g, Dimension::Length)?).map_err(crate::bad_input)?;
+        changed.push(format!("gap {g}"));
     }
     if let Some(r) = &a.relief {
         sys = sys.with_eye_relief(quantity("--relief", r, Dimension::Length)?).map_err(crate::bad_input)?;
+        changed.push(format!("relief {r}"));
     }
     if let Some(p) = &a.pupil {
         sys = sys.with_pupil(quantity("--pupil", p, Dimension::Length)?).map_err(crate::bad_input)?;
+        changed.push(format!("pupil {p}"));
+    }
+    if !changed.is_empty() {
+        sys.name = format!("{}, with {}", sys.name, changed.join(", "));
     }
     Ok((sys, source))
 }

@@ -31,7 +31,7 @@
 //! ```
 
 use crate::error::{Error, Result};
-use crate::transpose::{gather_columns, scatter_columns};
+use crate::transpose::{gather_columns, scatter_columns, tile_stride};
 use ndarray::{Array2, ArrayViewMut2, Axis};
 use num_complex::Complex;
 use rayon::prelude::*;
@@ -39,9 +39,10 @@ use rustfft::{Fft, FftNum, FftPlanner};
 use std::collections::HashMap;
 use std::sync::Arc;
 
-/// Columns gathered per strip in the column pass: 16 complex values span at least two 64-byte cache
-/// lines per row in f32 and four in f64, so each strided read uses whole lines.
-pub const STRIP: usize = 16;
+/// Columns gathered per strip in the column pass. Each row of a strip is a separate, strided read (a new
+/// page for large arrays), so wider strips amortise the miss over more useful bytes: 32 complex f64 values
+/// are 512 bytes (8 cache lines), and the strip's tile (32 x rows) stays within L2 up to 4096 rows.
+pub const STRIP: usize = 32;
 
 /// Rows handed to rustfft per call in the row pass (amortises the call and lets tasks balance).
 const ROW_BATCH: usize = 32;
@@ -120,17 +121,21 @@ impl<T: Float> Fft2<T> {
             Direction::Forward => None,
             Direction::Inverse => Some(T::one() / T::from_usize(rows * cols).expect("size fits in a float")),
         };
+        let stride = tile_stride(rows);
         let col_job = |mut strip: ArrayViewMut2<Complex<T>>, buf: &mut (Vec<Complex<T>>, Vec<Complex<T>>)| {
             let width = strip.ncols();
             let (tile, scratch) = buf;
-            tile.resize(width * rows, Complex::new(T::zero(), T::zero()));
+            tile.resize(width * stride, Complex::new(T::zero(), T::zero()));
             scratch.resize(col_scratch, Complex::new(T::zero(), T::zero()));
             gather_columns(&strip.view(), tile);
-            col_fft.process_with_scratch(&mut tile[..width * rows], scratch);
-            if let Some(s) = scale {
-                tile[..width * rows].iter_mut().for_each(|v| *v = *v * s);
+            for col in tile.chunks_exact_mut(stride).take(width) {
+                let col = &mut col[..rows];
+                col_fft.process_with_scratch(col, scratch);
+                if let Some(s) = scale {
+                    col.iter_mut().for_each(|v| *v = *v * s);
+                }
             }
-            scatter_columns(&tile[..width * rows], &mut strip);
+            scatter_columns(tile, &mut strip);
         };
         let strips = data.axis_chunks_iter_mut(Axis(1), STRIP);
         match par {

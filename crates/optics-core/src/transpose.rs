@@ -31,13 +31,22 @@ pub fn transpose<T: Copy>(src: ArrayView2<T>, mut dst: ArrayViewMut2<T>) -> Resu
     Ok(())
 }
 
+/// The column stride [`gather_columns`] uses for a strip of `rows` rows: `rows` rounded up to a multiple of
+/// 8, plus 8 more. A stride of exactly `rows` is a power of two for the usual sizes, which would put all of a
+/// strip's columns in one L1 cache set and make the transposing writes evict each other.
+pub fn tile_stride(rows: usize) -> usize {
+    rows.div_ceil(8) * 8 + 8
+}
+
 /// Copy the columns of `strip` (shape `rows x w`, each row contiguous) into `tile` so that column `b`
-/// occupies `tile[b * rows .. (b + 1) * rows]`: a transpose of the strip, `BLOCK` rows at a time.
+/// occupies `tile[b * stride .. b * stride + rows]`, with `stride = tile_stride(rows)`: a transpose of the
+/// strip, `BLOCK` rows at a time.
 ///
 /// # Panics
-/// If `tile` is shorter than `rows * w` (callers size it; this is an internal kernel).
+/// If `tile` is shorter than `w * tile_stride(rows)` (callers size it; this is an internal kernel).
 pub fn gather_columns<T: Copy>(strip: &ArrayView2<T>, tile: &mut [T]) {
     let (rows, w) = strip.dim();
+    let stride = tile_stride(rows);
     for rb in (0..rows).step_by(BLOCK) {
         let re = (rb + BLOCK).min(rows);
         for r in rb..re {
@@ -45,12 +54,12 @@ pub fn gather_columns<T: Copy>(strip: &ArrayView2<T>, tile: &mut [T]) {
             match row.as_slice() {
                 Some(s) => {
                     for (b, v) in s.iter().enumerate() {
-                        tile[b * rows + r] = *v;
+                        tile[b * stride + r] = *v;
                     }
                 }
                 None => {
                     for b in 0..w {
-                        tile[b * rows + r] = row[b];
+                        tile[b * stride + r] = row[b];
                     }
                 }
             }
@@ -58,9 +67,10 @@ pub fn gather_columns<T: Copy>(strip: &ArrayView2<T>, tile: &mut [T]) {
     }
 }
 
-/// The inverse of [`gather_columns`]: write the column-major `tile` back into `strip`.
+/// The inverse of [`gather_columns`]: write the column-major `tile` (same stride) back into `strip`.
 pub fn scatter_columns<T: Copy>(tile: &[T], strip: &mut ArrayViewMut2<T>) {
     let (rows, w) = strip.dim();
+    let stride = tile_stride(rows);
     for rb in (0..rows).step_by(BLOCK) {
         let re = (rb + BLOCK).min(rows);
         for r in rb..re {
@@ -68,12 +78,12 @@ pub fn scatter_columns<T: Copy>(tile: &[T], strip: &mut ArrayViewMut2<T>) {
             match row.as_slice_mut() {
                 Some(s) => {
                     for (b, v) in s.iter_mut().enumerate() {
-                        *v = tile[b * rows + r];
+                        *v = tile[b * stride + r];
                     }
                 }
                 None => {
                     for b in 0..w {
-                        row[b] = tile[b * rows + r];
+                        row[b] = tile[b * stride + r];
                     }
                 }
             }
@@ -105,11 +115,13 @@ mod tests {
         let orig = a.clone();
         for mut strip in a.axis_chunks_iter_mut(Axis(1), 16) {
             let (rows, w) = strip.dim();
-            let mut tile = vec![0; rows * w];
+            let stride = tile_stride(rows);
+            assert!(stride >= rows && (stride * 16) % 4096 != 0);
+            let mut tile = vec![0; stride * w];
             gather_columns(&strip.view(), &mut tile);
             for b in 0..w {
                 for r in 0..rows {
-                    assert_eq!(tile[b * rows + r], strip[[r, b]]);
+                    assert_eq!(tile[b * stride + r], strip[[r, b]]);
                 }
             }
             tile.iter_mut().for_each(|v| *v += 1);
@@ -118,8 +130,8 @@ mod tests {
         assert_eq!(a, orig.mapv(|v| v + 1));
         // Non-contiguous rows take the strided path and agree.
         let v = orig.slice(s![.., ..;2]);
-        let mut tile = vec![0; v.len()];
+        let mut tile = vec![0; v.ncols() * tile_stride(45)];
         gather_columns(&v, &mut tile);
-        assert_eq!(tile[45], orig[[0, 2]]);
+        assert_eq!(tile[tile_stride(45)], orig[[0, 2]]);
     }
 }
