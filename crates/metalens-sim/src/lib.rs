@@ -1,15 +1,21 @@
 //! # metalens-sim
 //!
-//! Metalens simulation for the metaii toolkit. This crate will hold the RCWA nanopillar solver and phase
-//! library (`rcwa/`), lens and array design (`design`), scalar wave propagation with a validity-aware planner
-//! (`propagation/`) and the PSF, MTF and depth-of-focus analyses (`analysis/`), each tracked by its own issue.
-//! In this release it provides only the crate's place in the workspace and its error type.
+//! Metalens simulation for the metaii toolkit.
+//!
+//! - [`propagation`]: scalar free-space propagation: the exact and band-limited angular spectrum, the
+//!   Fresnel transfer function, and the direct Rayleigh-Sommerfeld sum they are tested against, each with
+//!   its validity criterion. (The planner, the impulse-response and zoomed methods and the study follow.)
+//!
+//! Still to come, each tracked by its own issue: the RCWA nanopillar solver and phase library (`rcwa/`),
+//! lens and array design (`design`), and the PSF, MTF and depth-of-focus analyses (`analysis/`).
 //!
 //! ```
 //! let e = metalens_sim::Error::Invalid { field: "harmonics".into(), expected: "an odd count >= 1".into() };
 //! assert_eq!(e.to_string(), "harmonics: expected an odd count >= 1");
 //! ```
 #![deny(missing_docs)]
+
+pub mod propagation;
 
 /// Errors of metalens-sim.
 #[derive(Debug, thiserror::Error)]

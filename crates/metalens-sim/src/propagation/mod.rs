@@ -1,0 +1,99 @@
+//! Scalar free-space propagation of a monochromatic [`Field`] from the plane z = 0 to a plane z > 0.
+//!
+//! One method per file, one trait ([`Propagator`]), and the slow, obviously-correct reference beside them
+//! ([`RayleighSommerfeld`], the direct first-kind Rayleigh-Sommerfeld sum), the RustFFT pattern. The names
+//! are exact: [`AngularSpectrum`] is the exact transfer function `exp(i kz z)`, [`BandLimitedAngularSpectrum`]
+//! is Matsushima & Shimobaba's band-limited form of it, [`FresnelTransfer`] is the paraxial transfer function.
+//!
+//! Every method says where it is valid ([`Propagator::validity`]), with the criterion cited, so callers and
+//! the planner (to come) can warn or refuse.
+//!
+//! ```
+//! use metalens_sim::propagation::{AngularSpectrum, Propagator};
+//! use optics_core::{Field, Grid};
+//! use num_complex::Complex64;
+//!
+//! let lambda = 0.5e-6;
+//! let grid = Grid::square(64, lambda / 2.0).unwrap();
+//! let w0 = 3e-6;
+//! let field = Field::from_fn(grid, lambda, |x, y| Complex64::new((-(x * x + y * y) / (w0 * w0)).exp(), 0.0)).unwrap();
+//! let out = AngularSpectrum::new(2).propagate(&field, 5e-6).unwrap();
+//! // Lossless propagation of a beam well inside the window conserves power.
+//! assert!((out.power() / field.power() - 1.0).abs() < 1e-6);
+//! ```
+
+mod asm;
+mod fresnel;
+mod rayleigh_sommerfeld;
+
+pub use asm::{AngularSpectrum, BandLimitedAngularSpectrum};
+pub use fresnel::FresnelTransfer;
+pub use rayleigh_sommerfeld::RayleighSommerfeld;
+
+use crate::Error;
+use ndarray::{Array2, s};
+use num_complex::Complex64;
+use optics_core::fft::{Direction, Fft2Planner, Parallelism, fftshift, ifftshift};
+use optics_core::{Field, Grid};
+
+/// Whether a method is trustworthy for a request, and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Validity {
+    /// True when the method's stated criterion holds.
+    pub valid: bool,
+    /// The criterion and the numbers behind the verdict, one line.
+    pub reason: String,
+}
+
+/// A method that propagates a field by a distance `z` (metres, > 0) onto a grid of the same size and pitch.
+pub trait Propagator: Send + Sync {
+    /// Short name (`angular-spectrum`, `band-limited-asm`, ...).
+    fn name(&self) -> &'static str;
+    /// The field at distance `z`, on the input's grid.
+    fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error>;
+    /// Whether the method is valid for this field and distance, with the criterion.
+    fn validity(&self, field: &Field, z: f64) -> Validity;
+}
+
+pub(crate) fn check_z(z: f64) -> Result<(), Error> {
+    if z.is_finite() && z > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::Invalid { field: "z".into(), expected: format!("a finite distance > 0, got {z}") })
+    }
+}
+
+/// Frequency (cycles per metre) of FFT-order index `k` of `n` samples of pitch `d` (numpy's `fftfreq`).
+pub(crate) fn fft_freq(k: usize, n: usize, d: f64) -> f64 {
+    let k = if k < n.div_ceil(2) { k as f64 } else { k as f64 - n as f64 };
+    k / (n as f64 * d)
+}
+
+/// Propagate by multiplying the spectrum of the zero-padded field by a transfer function `h(fx, fy)`,
+/// then crop back to the input grid. Padding `pad` >= 1 multiplies each dimension; 2 makes the circular
+/// convolution linear for outputs that stay within the input window.
+pub(crate) fn transfer_propagate(field: &Field, pad: usize, h: impl Fn(f64, f64) -> Complex64 + Sync) -> Result<Field, Error> {
+    let g = field.grid;
+    let (ny, nx) = g.shape();
+    let (py, px) = (ny * pad, nx * pad);
+    let (oy, ox) = (py / 2 - ny / 2, px / 2 - nx / 2);
+    let mut a = Array2::zeros((py, px));
+    a.slice_mut(s![oy..oy + ny, ox..ox + nx]).assign(&field.data);
+    let mut spec = ifftshift(&a);
+    let plan = Fft2Planner::new().plan(py, px);
+    plan.process(&mut spec, Direction::Forward, Parallelism::Rayon)?;
+    let fxs: Vec<f64> = (0..px).map(|k| fft_freq(k, px, g.dx)).collect();
+    let fys: Vec<f64> = (0..py).map(|k| fft_freq(k, py, g.dy)).collect();
+    spec.indexed_iter_mut().for_each(|((r, c), v)| *v *= h(fxs[c], fys[r]));
+    plan.process(&mut spec, Direction::Inverse, Parallelism::Rayon)?;
+    let out = fftshift(&spec).slice(s![oy..oy + ny, ox..ox + nx]).to_owned();
+    Ok(Field::new(out, g, field.wavelength)?)
+}
+
+/// The grid a field of this grid is padded to by `pad`.
+pub(crate) fn padded(g: &Grid, pad: usize) -> Grid {
+    Grid { nx: g.nx * pad, ny: g.ny * pad, dx: g.dx, dy: g.dy }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,84 @@
+//! The reference: the direct Rayleigh-Sommerfeld sum.
+
+use super::{Propagator, Validity, check_z};
+use crate::Error;
+use ndarray::Array2;
+use num_complex::Complex64;
+use optics_core::Field;
+use rayon::prelude::*;
+
+/// The first Rayleigh-Sommerfeld diffraction integral evaluated by direct summation over the samples:
+/// `U(x, y, z) = sum U(x', y') h(x - x', y - y', z) dx dy`, with the exact impulse response (for
+/// `exp(-i omega t)`)
+/// `h(r) = z / (2 pi r^2) (1 / r - i k) exp(i k r)`, `r = sqrt(dx^2 + dy^2 + z^2)`
+/// (Goodman, *Introduction to Fourier Optics*, 3rd ed., eq. 3-74 with the exact derivative of the Green's
+/// function). No approximation but the quadrature; O(N_in N_out), parallel over output points. Use it for
+/// points, line cuts and small windows; it is what every fast method is tested against.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RayleighSommerfeld;
+
+impl RayleighSommerfeld {
+    /// The field at distance `z` at arbitrary points `(x, y)` (metres).
+    pub fn at_points(&self, field: &Field, z: f64, points: &[(f64, f64)]) -> Result<Vec<Complex64>, Error> {
+        check_z(z)?;
+        let g = field.grid;
+        let k = field.k();
+        let area = g.dx * g.dy;
+        let xs = g.xs();
+        let ys = g.ys();
+        let src: Vec<(f64, f64, Complex64)> =
+            field.data.indexed_iter().filter(|(_, v)| v.norm_sqr() > 0.0).map(|((r, c), v)| (xs[c], ys[r], *v)).collect();
+        let z2 = z * z;
+        Ok(points
+            .par_iter()
+            .map(|&(x, y)| {
+                let mut acc = Complex64::new(0.0, 0.0);
+                for &(sx, sy, u) in &src {
+                    let r2 = (x - sx).powi(2) + (y - sy).powi(2) + z2;
+                    let r = r2.sqrt();
+                    let h = Complex64::new(1.0 / r, -k) * Complex64::from_polar(z / (2.0 * std::f64::consts::PI * r2), k * r);
+                    acc += u * h;
+                }
+                acc * area
+            })
+            .collect())
+    }
+
+    /// The field at distance `z` along the x line at height `y`, at the given x positions.
+    pub fn line_x(&self, field: &Field, z: f64, y: f64, xs: &[f64]) -> Result<Vec<Complex64>, Error> {
+        let pts: Vec<(f64, f64)> = xs.iter().map(|&x| (x, y)).collect();
+        self.at_points(field, z, &pts)
+    }
+}
+
+impl Propagator for RayleighSommerfeld {
+    fn name(&self) -> &'static str {
+        "rayleigh-sommerfeld"
+    }
+
+    fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error> {
+        let g = field.grid;
+        let pts: Vec<(f64, f64)> = (0..g.ny).flat_map(|r| (0..g.nx).map(move |c| (g.x(c), g.y(r)))).collect();
+        let v = self.at_points(field, z, &pts)?;
+        let data = Array2::from_shape_vec(g.shape(), v).map_err(|e| Error::Invalid { field: "grid".into(), expected: e.to_string() })?;
+        Ok(Field::new(data, g, field.wavelength)?)
+    }
+
+    /// The sum is the exact field radiated by the samples taken as point sources. It is the field of the
+    /// continuous, band-limited field they sample when no replica of the sampled spectrum (period `1 / dx`)
+    /// reaches the propagating band `|f| < 1 / lambda`: `1 / dx - B >= 1 / lambda`, with B the field's
+    /// bandwidth (the sampling theorem applied to the angular spectrum; replicas in the evanescent band decay
+    /// within about a wavelength of the source plane).
+    fn validity(&self, field: &Field, _z: f64) -> Validity {
+        let b = super::asm::bandwidth(field);
+        let d = field.grid.dx.max(field.grid.dy);
+        let need = 1.0 / (1.0 / field.wavelength + b);
+        Validity {
+            valid: d <= need,
+            reason: format!(
+                "rayleigh-sommerfeld: pitch {d:.4e} m {} 1 / (1/lambda + B) = {need:.4e} m for bandwidth B = {b:.4e} /m",
+                if d <= need { "<=" } else { ">" }
+            ),
+        }
+    }
+}

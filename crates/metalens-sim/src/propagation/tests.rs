@@ -1,0 +1,138 @@
+//! Every method against the Rayleigh-Sommerfeld reference and analytic results, in and out of its
+//! region of validity (the hcipy habit).
+
+use super::*;
+
+const LAMBDA: f64 = 0.5e-6;
+
+fn gaussian(n: usize, dx: f64, w0: f64) -> Field {
+    Field::from_fn(Grid::square(n, dx).unwrap(), LAMBDA, |x, y| Complex64::new((-(x * x + y * y) / (w0 * w0)).exp(), 0.0)).unwrap()
+}
+
+fn square_aperture(n: usize, dx: f64, half: f64) -> Field {
+    Field::from_fn(Grid::square(n, dx).unwrap(), LAMBDA, |x, y| {
+        if x.abs() < half && y.abs() < half { Complex64::new(1.0, 0.0) } else { Complex64::new(0.0, 0.0) }
+    })
+    .unwrap()
+}
+
+/// Relative L2 error of the centre row of `f` (the x cut through y = 0) against the reference sum.
+fn row_error(f: &Field, reference: &[Complex64]) -> f64 {
+    let r = f.grid.ny / 2;
+    let row = f.data.row(r);
+    let num: f64 = row.iter().zip(reference).map(|(a, b)| (a - b).norm_sqr()).sum();
+    let den: f64 = reference.iter().map(|b| b.norm_sqr()).sum();
+    (num / den).sqrt()
+}
+
+fn reference_row(f: &Field, z: f64) -> Vec<Complex64> {
+    RayleighSommerfeld.line_x(f, z, 0.0, &f.grid.xs()).unwrap()
+}
+
+#[test]
+fn exact_asm_matches_rayleigh_sommerfeld_on_a_well_sampled_beam() {
+    // w0 = 4 lambda sampled at lambda/4: the spectrum is negligible (exp(-(4 pi)^2)) beyond 1/lambda, so the
+    // sampled point sources and the band-limited interpolant radiate the same field.
+    let f = gaussian(128, LAMBDA / 4.0, 4.0 * LAMBDA);
+    for z in [2.0 * LAMBDA, 10.0 * LAMBDA, 40.0 * LAMBDA] {
+        let asm = AngularSpectrum::new(2);
+        assert!(asm.validity(&f, z).valid, "{}", asm.validity(&f, z).reason);
+        let err = row_error(&asm.propagate(&f, z).unwrap(), &reference_row(&f, z));
+        assert!(err < 1e-6, "z = {z}: relative L2 error {err:e}");
+    }
+}
+
+#[test]
+fn exact_asm_conserves_power() {
+    let f = gaussian(128, LAMBDA / 4.0, 4.0 * LAMBDA);
+    let out = AngularSpectrum::new(2).propagate(&f, 20.0 * LAMBDA).unwrap();
+    let ratio = out.power() / f.power();
+    assert!((ratio - 1.0).abs() < 1e-10, "power ratio {ratio}");
+}
+
+#[test]
+fn band_limited_asm_equals_exact_asm_inside_the_band_limit() {
+    let f = gaussian(64, LAMBDA / 2.0, 3.0 * LAMBDA);
+    let z = 8.0 * LAMBDA;
+    let a = AngularSpectrum::new(2).propagate(&f, z).unwrap();
+    let b = BandLimitedAngularSpectrum::new(2).propagate(&f, z).unwrap();
+    let diff = a.data.iter().zip(b.data.iter()).map(|(x, y)| (x - y).norm()).fold(0.0, f64::max);
+    let peak = a.data.iter().map(|x| x.norm()).fold(0.0, f64::max);
+    assert!(diff < 1e-9 * peak, "{diff:e}");
+}
+
+#[test]
+fn plain_asm_fails_far_beyond_its_band_limit_and_is_flagged() {
+    // A w0 = 6 lambda beam at lambda/2 (bandwidth about 0.18 / lambda): the sampled transfer function of the
+    // 2x-padded 128-point grid stays alias-free up to about 350 lambda (Matsushima & Shimobaba eq. 13).
+    let f = gaussian(128, LAMBDA / 2.0, 6.0 * LAMBDA);
+    let (near, far) = (100.0 * LAMBDA, 3000.0 * LAMBDA);
+    let asm = AngularSpectrum::new(2);
+    assert!(RayleighSommerfeld.validity(&f, far).valid, "{}", RayleighSommerfeld.validity(&f, far).reason);
+    assert!(asm.validity(&f, near).valid, "{}", asm.validity(&f, near).reason);
+    assert!(!asm.validity(&f, far).valid, "{}", asm.validity(&f, far).reason);
+    let e_near = row_error(&asm.propagate(&f, near).unwrap(), &reference_row(&f, near));
+    let e_far = row_error(&asm.propagate(&f, far).unwrap(), &reference_row(&f, far));
+    assert!(e_near < 1e-6, "inside its limit ASM is exact: {e_near:e}");
+    assert!(e_far > 0.3, "far beyond its limit ASM is badly wrong: {e_far:e}");
+    // The band-limited form knows it is out of its depth too (the beam's own bandwidth exceeds the limit).
+    assert!(!BandLimitedAngularSpectrum::new(2).validity(&f, far).valid);
+}
+
+#[test]
+fn coarse_samples_are_not_a_valid_reference() {
+    // A sharp-edged square sampled at 2 lambda: the replicas of its spectrum fall in the propagating band,
+    // so point sources at the samples are not the continuous aperture.
+    let f = square_aperture(64, 2.0 * LAMBDA, 8.0 * LAMBDA);
+    assert!(!RayleighSommerfeld.validity(&f, 100.0 * LAMBDA).valid);
+    assert!(RayleighSommerfeld.validity(&gaussian(64, LAMBDA / 2.0, 4.0 * LAMBDA), 10.0 * LAMBDA).valid);
+}
+
+#[test]
+fn fresnel_transfer_is_accurate_for_paraxial_fields_and_fails_for_wide_angles() {
+    // Paraxial: w0 = 20 lambda (far-field half angle lambda / (pi w0) = 0.9 deg).
+    let wide = gaussian(128, LAMBDA, 20.0 * LAMBDA);
+    let z = 100.0 * LAMBDA;
+    let fr = FresnelTransfer::new(2);
+    assert!(fr.validity(&wide, z).valid, "{}", fr.validity(&wide, z).reason);
+    let e = row_error(&fr.propagate(&wide, z).unwrap(), &reference_row(&wide, z));
+    assert!(e < 1e-3, "{e:e}");
+    // Non-paraxial: w0 = lambda/2 spreads over +-40 deg; the dropped fourth-order term is large.
+    let narrow = gaussian(128, LAMBDA / 4.0, 0.5 * LAMBDA);
+    let z = 10.0 * LAMBDA;
+    assert!(!fr.validity(&narrow, z).valid, "{}", fr.validity(&narrow, z).reason);
+    let e = row_error(&fr.propagate(&narrow, z).unwrap(), &reference_row(&narrow, z));
+    // Light this wide leaves even a 2x-padded window within 10 lambda and wraps round: pad 4 for the check.
+    let e_asm = row_error(&AngularSpectrum::new(4).propagate(&narrow, z).unwrap(), &reference_row(&narrow, z));
+    // The exact method's residual (a few 1e-3) is light beyond ~80 deg leaving even the 4x window; the
+    // Fresnel error is two orders of magnitude larger and is the approximation itself.
+    assert!(e > 0.2 && e_asm < 1e-2 && e > 50.0 * e_asm, "fresnel {e:e}, asm {e_asm:e}");
+}
+
+#[test]
+fn reference_sum_reproduces_the_on_axis_field_of_a_circular_aperture() {
+    // On axis behind a uniformly lit circular aperture of radius a, the exact Rayleigh-Sommerfeld field is
+    // U(z) = exp(ikz) - z / sqrt(z^2 + a^2) exp(ik sqrt(z^2 + a^2)) (e.g. Osterberg & Smith, JOSA 51, 1050, 1961).
+    let (n, dx, a) = (200usize, LAMBDA / 5.0, 12.0 * LAMBDA);
+    let f = Field::from_fn(Grid::square(n, dx).unwrap(), LAMBDA, |x, y| {
+        if x * x + y * y <= a * a { Complex64::new(1.0, 0.0) } else { Complex64::new(0.0, 0.0) }
+    })
+    .unwrap();
+    let k = f.k();
+    for z in [20.0 * LAMBDA, 60.0 * LAMBDA] {
+        let got = RayleighSommerfeld.at_points(&f, z, &[(0.0, 0.0)]).unwrap()[0];
+        let r = (z * z + a * a).sqrt();
+        let want = Complex64::from_polar(1.0, k * z) - Complex64::from_polar(z / r, k * r);
+        // The pixelated circle's area and rim differ from the disc by O(dx / a) = 1.7 %.
+        assert!((got - want).norm() < 0.05 * want.norm().max(0.5), "z = {z}: {got} vs {want}");
+    }
+}
+
+#[test]
+fn bad_distances_are_refused() {
+    let f = gaussian(16, LAMBDA, 3.0 * LAMBDA);
+    for z in [0.0, -1e-6, f64::NAN, f64::INFINITY] {
+        assert!(AngularSpectrum::new(1).propagate(&f, z).is_err());
+        assert!(RayleighSommerfeld.at_points(&f, z, &[(0.0, 0.0)]).is_err());
+    }
+}
