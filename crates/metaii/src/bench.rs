@@ -41,11 +41,12 @@ pub fn run(w: What) -> Result<()> {
 }
 
 fn fft(a: FftArgs) -> Result<()> {
-    if a.size < 2 || a.size > 16384 {
-        return Err(crate::bad_input(format!("--size: expected 2 to 16384, got {}", a.size)));
+    // 8192^2 complex f64 is 1 GiB per array and the benchmark holds two.
+    if a.size < 2 || a.size > 8192 {
+        return Err(crate::bad_input(format!("--size: expected 2 to 8192, got {}", a.size)));
     }
-    if a.runs == Some(0) {
-        return Err(crate::bad_input("--runs: expected at least 1"));
+    if let Some(r) = a.runs.filter(|r| !(1..=10_000).contains(r)) {
+        return Err(crate::bad_input(format!("--runs: expected 1 to 10000, got {r}")));
     }
     let r = match a.precision.as_str() {
         "f32" => time_fft::<f32>(a.size, a.runs),

@@ -2,7 +2,7 @@
 //! writing JSON.
 
 use crate::bad_input;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use ii_render::system::System;
 use optics_core::units::{Dimension, parse};
 use std::path::{Path, PathBuf};
@@ -17,7 +17,8 @@ pub const BUILTIN: &[(&str, &str)] = &[
 pub fn load_system(arg: Option<&str>, default: &str) -> Result<(System, String)> {
     let name = arg.unwrap_or(default);
     let path = Path::new(name);
-    if path.exists() || arg.is_some_and(|a| a.contains('/') || a.ends_with(".toml")) {
+    // Only a name the user gave can be a file: the default is always the built-in system.
+    if arg.is_some_and(|a| path.exists() || a.contains('/') || a.ends_with(".toml")) {
         let sys = System::from_file(path).map_err(bad_input)?;
         return Ok((sys, path.display().to_string()));
     }
@@ -40,7 +41,7 @@ pub fn quantity(flag: &str, text: &str, dim: Dimension) -> Result<f64> {
 
 /// Create the output directory (and parents).
 pub fn out_dir(dir: &Path) -> Result<PathBuf> {
-    std::fs::create_dir_all(dir).with_context(|| format!("--out {}: cannot create the directory", dir.display()))?;
+    std::fs::create_dir_all(dir).map_err(|e| bad_input(format!("--out {}: cannot create the directory: {e}", dir.display())))?;
     Ok(dir.to_path_buf())
 }
 

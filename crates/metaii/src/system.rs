@@ -66,14 +66,20 @@ pub fn summary(sys: &System, source: &str, layers: usize) -> Value {
     let fov = sys.field_of_view();
     let res = sys.angular_resolution();
     let dof = sys.depth_of_field();
+    // `depth_of_field_m`: distances from the array of the in-focus range's nearest and farthest points (0 when
+    // the range contains the array plane; null for an unbounded side); `depth_of_field_z_m`: the signed range.
     let (dof_m, dof_z) = match dof {
         Some(d) => {
-            let (a, b) = (d.z_near.abs(), d.z_far.abs());
-            // Distances from the array, nearer first; an unbounded side is null.
-            let (near, far) = if d.z_near <= 0.0 { (a, b) } else { (b.min(a), b.max(a)) };
+            let (near, far) = if d.z_near <= 0.0 {
+                (-d.z_near, -d.z_far)
+            } else if d.z_far >= 0.0 {
+                (d.z_far, d.z_near)
+            } else {
+                (0.0, (-d.z_far).max(d.z_near))
+            };
             (json!([finite_or_null(near), finite_or_null(far)]), json!([finite_or_null(d.z_far), finite_or_null(d.z_near)]))
         }
-        None => (Value::Null, Value::Null),
+        None => (json!([null, null]), json!([null, null])),
     };
     json!({
         "system": sys.name,
@@ -100,8 +106,8 @@ pub fn summary(sys: &System, source: &str, layers: usize) -> Value {
             "geometric": res.geometric_rad,
             "diffraction": res.diffraction_rad,
             "limiting": res.limiting_rad,
-            "limited_by": res.limited_by,
         },
+        "resolution_limited_by": res.limited_by,
         "pixels_per_degree": res.pixels_per_degree,
         "eyebox_m": sys.eyebox(),
         "viewing_zone_m": sys.viewing_zone(),
@@ -123,7 +129,7 @@ pub fn text(s: &Value) -> String {
     let deg = |v: &Value| v.as_f64().map_or("-".into(), |x| format!("{:.3} deg", x.to_degrees()));
     let r = &s["angular_resolution_rad"];
     let mut out = format!(
-        "{}\n  central depth plane  {} ({} image), magnification {}\n  field of view        {} (viewing angle {}, array from pupil {})\n  angular resolution   {} limited by {} ({:.1} PPD; pixel {}, diffraction {})\n  eyebox               {} (one lens's viewing zone {})\n  depth of field       {} to {} from the array\n  LUT, {} layers       {:.2} MB\n",
+        "{}\n  central depth plane  {} ({} image), magnification {}\n  field of view        {} (viewing angle {}, array from pupil {})\n  angular resolution   {} limited by {} ({:.1} PPD; pixel {}, diffraction {})\n  eyebox               {} (one lens's viewing zone {})\n  depth of field       {}\n  LUT, {} layers       {:.2} MB\n",
         s["system"].as_str().unwrap_or(""),
         mm(&s["cdp_z_m"]),
         s["mode"].as_str().unwrap_or(""),
@@ -132,14 +138,17 @@ pub fn text(s: &Value) -> String {
         deg(&s["fov"]["viewing_angle_rad"]),
         deg(&s["fov"]["array_subtense_x_rad"]),
         deg(&r["limiting"]),
-        r["limited_by"].as_str().unwrap_or(""),
+        s["resolution_limited_by"].as_str().unwrap_or(""),
         s["pixels_per_degree"].as_f64().unwrap_or(f64::NAN),
         deg(&r["geometric"]),
         deg(&r["diffraction"]),
         mm(&s["eyebox_m"]),
         mm(&s["viewing_zone_m"]),
-        mm(&s["depth_of_field_m"][0]),
-        mm(&s["depth_of_field_m"][1]),
+        if s["depth_of_field_m"][0].is_null() {
+            "none (the central depth plane is at or behind the eye)".to_string()
+        } else {
+            format!("{} to {} from the array", mm(&s["depth_of_field_m"][0]), mm(&s["depth_of_field_m"][1]))
+        },
         s["lut_layers"],
         s["lut_bytes"].as_f64().unwrap_or(0.0) / 1e6,
     );

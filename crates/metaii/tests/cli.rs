@@ -5,7 +5,11 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 fn metaii(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_metaii")).args(args).current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")).output().unwrap()
+    metaii_in(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."), args)
+}
+
+fn metaii_in(cwd: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_metaii")).args(args).current_dir(cwd).output().unwrap()
 }
 
 fn json(args: &[&str]) -> Value {
@@ -33,7 +37,8 @@ fn system_json_has_the_contract_keys_and_the_paper_values() {
         assert!(!s[key].is_null(), "missing {key}");
     }
     let r = &s["angular_resolution_rad"];
-    assert!(r["geometric"].is_f64() && r["diffraction"].is_f64() && r["limited_by"] == "diffraction");
+    assert!(r["geometric"].is_f64() && r["diffraction"].is_f64() && r["limiting"] == r["diffraction"]);
+    assert_eq!(s["resolution_limited_by"], "diffraction");
     assert_eq!(s["depth_of_field_m"].as_array().unwrap().len(), 2);
     let ar = json(&["system", "--system", "data/systems/paper-ar.toml", "--json"]);
     assert!((ar["cdp_z_m"].as_f64().unwrap() + 0.555).abs() < 1e-3);
@@ -43,6 +48,10 @@ fn system_json_has_the_contract_keys_and_the_paper_values() {
     // g = f: the plane is at infinity, reported, not divided by zero.
     let inf = json(&["system", "--gap", "5.8mm", "--json"]);
     assert!(inf["cdp_z_m"].is_null() && inf["cdp_at_infinity"] == true && inf["magnification"].is_null());
+    // A real central depth plane behind the eye: no depth of field, still a two-element array, and a warning.
+    let behind = json(&["system", "--gap", "7mm", "--json"]);
+    assert_eq!(behind["depth_of_field_m"], serde_json::json!([null, null]));
+    assert!(behind["warnings"].as_array().unwrap().iter().any(|w| w.as_str().unwrap().contains("behind the eye")));
 }
 
 #[test]
@@ -73,6 +82,7 @@ fn bad_input_is_refused_in_one_line_with_exit_code_2() {
     refused(&["system", "--system", &unit], "lens_array.pitch");
     refused(&["bench", "fft", "--precision", "f16"], "--precision: expected f32 or f64");
     refused(&["bench", "fft", "--size", "1"], "--size");
+    refused(&["bench", "fft", "--runs", "18446744073709551615"], "--runs");
 }
 
 #[test]
@@ -89,20 +99,24 @@ fn bench_fft_reports_its_keys() {
 #[test]
 fn demo_writes_its_files_only_under_out() {
     let dir = tempfile::tempdir().unwrap();
+    let cwd = tempfile::tempdir().unwrap();
     let out = dir.path().join("demo");
-    let d = json(&["demo", "--out", out.to_str().unwrap(), "--json"]);
+    let o = metaii_in(cwd.path(), &["demo", "--out", out.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let d: Value = serde_json::from_slice(&o.stdout).unwrap();
     let files: Vec<&str> = d["files"].as_array().unwrap().iter().map(|f| f.as_str().unwrap()).collect();
     assert!(files.len() >= 4);
     for f in &files {
         assert!(Path::new(f).starts_with(&out) && Path::new(f).exists(), "{f}");
     }
+    // Nothing outside --out: the working directory stays empty, and --out holds exactly the listed files.
+    assert_eq!(std::fs::read_dir(cwd.path()).unwrap().count(), 0);
+    assert_eq!(std::fs::read_dir(&out).unwrap().count(), files.len());
     assert_eq!(d["systems"].as_array().unwrap().len(), 2);
     // No temporary files are left behind.
     assert!(std::fs::read_dir(&out).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".tmp")));
-    // An output path that is a file, not a directory, is an error (exit 1: not the user's numbers), one line.
+    // An output path that is a file, not a directory, is bad input: exit 2, one line naming --out.
     let blocker = dir.path().join("file");
     std::fs::write(&blocker, "x").unwrap();
-    let o = metaii(&["demo", "--out", blocker.to_str().unwrap()]);
-    assert!(!o.status.success());
-    assert_eq!(String::from_utf8_lossy(&o.stderr).trim_end().lines().count(), 1);
+    refused(&["demo", "--out", blocker.to_str().unwrap()], "--out");
 }

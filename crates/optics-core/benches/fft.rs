@@ -1,7 +1,7 @@
 //! Criterion benchmarks of the 2-D FFT (f32 and f64) and FFT convolution.
 #![allow(missing_docs)] // criterion_group! generates undocumented items
 
-use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
 use ndarray::Array2;
 use num_complex::Complex;
 use optics_core::conv::{ConvMode, FftConvolver};
@@ -12,14 +12,23 @@ fn fft2(c: &mut Criterion) {
     g.sample_size(10);
     for n in [256usize, 1024] {
         let plan64 = Fft2Planner::<f64>::new().plan(n, n);
-        let mut a64 = Array2::from_elem((n, n), Complex::new(1.0f64, 0.5));
+        // A fresh copy per run: repeated in-place forward transforms would grow the values by N each time.
+        let a64 = Array2::from_shape_fn((n, n), |(r, c)| Complex::new(((r * 7 + c) % 13) as f64, 0.5));
         g.bench_with_input(BenchmarkId::new("f64", n), &n, |b, _| {
-            b.iter(|| plan64.process(&mut a64, Direction::Forward, Parallelism::Rayon).unwrap())
+            b.iter_batched_ref(
+                || a64.clone(),
+                |a| plan64.process(a, Direction::Forward, Parallelism::Rayon).unwrap(),
+                BatchSize::LargeInput,
+            )
         });
         let plan32 = Fft2Planner::<f32>::new().plan(n, n);
-        let mut a32 = Array2::from_elem((n, n), Complex::new(1.0f32, 0.5));
+        let a32 = Array2::from_shape_fn((n, n), |(r, c)| Complex::new(((r * 7 + c) % 13) as f32, 0.5));
         g.bench_with_input(BenchmarkId::new("f32", n), &n, |b, _| {
-            b.iter(|| plan32.process(&mut a32, Direction::Forward, Parallelism::Rayon).unwrap())
+            b.iter_batched_ref(
+                || a32.clone(),
+                |a| plan32.process(a, Direction::Forward, Parallelism::Rayon).unwrap(),
+                BatchSize::LargeInput,
+            )
         });
     }
     g.finish();

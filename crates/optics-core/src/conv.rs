@@ -1,7 +1,9 @@
 //! Linear 2-D convolution of real images by zero-padded FFTs, with the direct sum as its reference.
 //!
 //! `full` output has shape `(ih + kh - 1, iw + kw - 1)`; `same` output has the image's shape and puts the
-//! kernel's sample `(kh / 2, kw / 2)` at the origin, as `scipy.signal.convolve(..., mode="same")` does. The
+//! kernel's sample `(kh / 2, kw / 2)` at the origin, the grid convention of [`crate::Grid`] (a PSF's peak at
+//! index n/2 does not shift the image). For odd kernel sizes this is `scipy.signal.convolve(..., mode="same")`;
+//! for even sizes scipy centres on `(k - 1) / 2`, one sample earlier. The
 //! FFT size is padded to the next 2^a 3^b 5^c 7^d length, so the circular convolution equals the linear one
 //! (no wrap-around) and rustfft's fast kernels apply.
 //!

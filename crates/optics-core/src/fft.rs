@@ -41,7 +41,8 @@ use std::sync::Arc;
 
 /// Columns gathered per strip in the column pass. Each row of a strip is a separate, strided read (a new
 /// page for large arrays), so wider strips amortise the miss over more useful bytes: 32 complex f64 values
-/// are 512 bytes (8 cache lines), and the strip's tile (32 x rows) stays within L2 up to 4096 rows.
+/// are 512 bytes (8 cache lines); the strip's tile (32 x rows, 1 MiB for 2048 rows of f64) stays in a
+/// 2 MiB L2 up to about 4000 rows in f32 and 2000 in f64.
 pub const STRIP: usize = 32;
 
 /// Rows handed to rustfft per call in the row pass (amortises the call and lets tasks balance).
@@ -92,6 +93,9 @@ impl<T: Float> Fft2<T> {
     pub fn process(&self, data: &mut Array2<Complex<T>>, dir: Direction, par: Parallelism) -> Result<()> {
         if data.dim() != (self.rows, self.cols) {
             return Err(Error::Shape(format!("FFT planned for {:?}, array is {:?}", (self.rows, self.cols), data.dim())));
+        }
+        if self.rows == 0 || self.cols == 0 {
+            return Err(Error::Shape(format!("cannot transform an empty {}x{} array", self.rows, self.cols)));
         }
         let (row_fft, col_fft) = match dir {
             Direction::Forward => (&self.row_fwd, &self.col_fwd),
@@ -274,11 +278,12 @@ mod tests {
                 for par in [Parallelism::Sequential, Parallelism::Rayon] {
                     let mut got = x.clone();
                     plan.process(&mut got, dir, par).unwrap();
-                    // An FFT's error grows like eps * log2(N); the DFT sum of N unit terms has magnitude
-                    // ~sqrt(N). Bound: eps * 8 * N * log2(N) on the unscaled sum (faer's habit).
+                    // The outputs are sums of N terms of magnitude <= sqrt(2), so |X| ~ sqrt(N); an FFT's
+                    // relative error grows like eps * log2(N). Bound: eps * 8 * sqrt(N) * (log2(N) + 1)
+                    // on the unscaled sum (faer's habit of a size-scaled tolerance).
                     let size = (m * n) as f64;
                     let scale = if dir == Direction::Forward { 1.0 } else { 1.0 / size };
-                    let tol = eps * 8.0 * size * (size.log2() + 1.0) * scale;
+                    let tol = eps * 8.0 * size.sqrt() * (size.log2() + 1.0) * scale;
                     let err = max_err(&got, &want);
                     assert!(err <= tol, "{m}x{n} {dir:?} {par:?}: error {err:e} > {tol:e}");
                 }
@@ -330,6 +335,8 @@ mod tests {
         assert!(plan.process(&mut a, Direction::Forward, Parallelism::Sequential).is_err());
         let mut t = Array2::<Complex<f64>>::zeros((4, 4)).reversed_axes();
         assert!(plan.process(&mut t, Direction::Forward, Parallelism::Sequential).is_err());
+        let mut e = Array2::<Complex<f64>>::zeros((3, 0));
+        assert!(fft2(&mut e, Direction::Forward, Parallelism::Rayon).is_err());
     }
 
     #[test]

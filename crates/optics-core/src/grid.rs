@@ -12,7 +12,8 @@ use num_complex::Complex64;
 ///
 /// Arrays on a grid have shape `[ny, nx]` (row-major, row index = y index). Row `r` sits at
 /// `y = (r - ny/2) * dy`, i.e. row 0 is the most negative y: this is the numerical-optics convention
-/// (numpy/prysm), not the image convention; image writers flip it (see `io`).
+/// (numpy/prysm), not the image convention: convert with [`crate::io::grid_to_image`] before writing a
+/// grid array as an image, whose row 0 is the top.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Grid {
     /// Number of samples along x (columns).

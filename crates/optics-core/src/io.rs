@@ -51,6 +51,12 @@ pub fn write_bytes(path: &Path, bytes: &[u8]) -> Result<()> {
     atomic_write(path, |w| w.write_all(bytes).map_err(|e| Error::io(path, e)))
 }
 
+/// Flip a grid-ordered array (row 0 at the most negative y, see [`crate::Grid`]) into image order (row 0
+/// at the top, largest y), for the image writers, which write arrays as they are.
+pub fn grid_to_image<A: Clone>(a: ndarray::ArrayView2<A>) -> Array2<A> {
+    a.slice(ndarray::s![..;-1, ..]).to_owned()
+}
+
 fn to_code(v: f64, max: f64) -> f64 {
     if v.is_nan() { 0.0 } else { (v.clamp(0.0, 1.0) * max).round() }
 }
@@ -258,7 +264,19 @@ mod tests {
         assert_eq!(read_npy_f64(&p).unwrap().into_dimensionality::<ndarray::Ix2>().unwrap(), b);
         let p = dir.path().join("a.npz");
         write_npz(&p, &[("x", b.view().into_dyn()), ("y", b.t().into_dyn())]).unwrap();
-        assert!(std::fs::metadata(&p).unwrap().len() > 0);
+        let mut npz = ndarray_npy::NpzReader::new(File::open(&p).unwrap()).unwrap();
+        let x: ndarray::Array2<f64> = npz.by_name("x").unwrap();
+        let y: ndarray::Array2<f64> = npz.by_name("y").unwrap();
+        assert_eq!(x, b);
+        assert_eq!(y, b.t());
+    }
+
+    #[test]
+    fn grid_arrays_flip_to_image_order() {
+        let g = Array2::from_shape_fn((3, 2), |(r, c)| r * 10 + c);
+        let img = grid_to_image(g.view());
+        assert_eq!(img[[0, 0]], 20); // the largest-y grid row is the image's top row
+        assert_eq!(img[[2, 1]], 1);
     }
 
     #[test]

@@ -330,8 +330,9 @@ pub struct Heatmap {
     /// The values; `data[[row, col]]`.
     pub data: Array2<f64>,
     /// x of the left edge of column 0 and the right edge of the last column, in axis units.
+    /// (Both extents are (low, high) edges; the data are not reordered by them.)
     pub x_extent: (f64, f64),
-    /// y of the edge of row 0 and of the last row, in axis units (see `origin`).
+    /// y of the bottom and the top edge of the plot, in axis units; `origin` says which row is at the bottom.
     pub y_extent: (f64, f64),
     /// Where row 0 goes.
     pub origin: Origin,
@@ -538,8 +539,11 @@ pub trait Figure {
 
 /// Write `stem.png` and `stem.svg` (each atomically) and return their paths.
 pub fn save<F: Figure>(fig: &F, stem: &Path) -> Result<Vec<PathBuf>> {
-    let png_path = stem.with_extension("png");
-    let svg_path = stem.with_extension("svg");
+    let with_ext = |ext: &str| {
+        let name = stem.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        stem.with_file_name(format!("{name}.{ext}"))
+    };
+    let (png_path, svg_path) = (with_ext("png"), with_ext("svg"));
     let size = fig.size();
     register_font();
     let mut buf = vec![0u8; size.0 as usize * size.1 as usize * 3];
@@ -581,7 +585,8 @@ mod tests {
             .with(Series::line("a", vec![(1.0, 1e-3), (10.0, 1e-6)]))
             .with(Series::dashed("b", vec![(1.0, 1e-4), (10.0, 1e-5)]))
             .with(Series::points("", vec![(3.0, 1e-5)]));
-        let files = chart.save(&dir.path().join("c")).unwrap();
+        let files = chart.save(&dir.path().join("c_0.5")).unwrap();
+        assert!(files[0].ends_with("c_0.5.png") && files[1].ends_with("c_0.5.svg"), "{files:?}");
         assert_eq!(files.len(), 2);
         let png = crate::io::read_png(&files[0]).unwrap();
         assert_eq!(png.data.dim(), (600, 900, 3));

@@ -116,7 +116,8 @@ mod tests {
         for mut strip in a.axis_chunks_iter_mut(Axis(1), 16) {
             let (rows, w) = strip.dim();
             let stride = tile_stride(rows);
-            assert!(stride >= rows && (stride * 16) % 4096 != 0);
+            // A power-of-two stride would alias in L1; the padded one must not be a multiple of 64 elements.
+            assert!(stride >= rows && stride % 64 != 0);
             let mut tile = vec![0; stride * w];
             gather_columns(&strip.view(), &mut tile);
             for b in 0..w {
@@ -130,8 +131,13 @@ mod tests {
         assert_eq!(a, orig.mapv(|v| v + 1));
         // Non-contiguous rows take the strided path and agree.
         let v = orig.slice(s![.., ..;2]);
-        let mut tile = vec![0; v.ncols() * tile_stride(45)];
+        let st = tile_stride(45);
+        let mut tile = vec![0; v.ncols() * st];
         gather_columns(&v, &mut tile);
-        assert_eq!(tile[tile_stride(45)], orig[[0, 2]]);
+        for b in 0..v.ncols() {
+            for r in 0..45 {
+                assert_eq!(tile[b * st + r], orig[[r, 2 * b]]);
+            }
+        }
     }
 }
