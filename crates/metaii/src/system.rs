@@ -129,7 +129,7 @@ pub fn text(s: &Value) -> String {
     let deg = |v: &Value| v.as_f64().map_or("-".into(), |x| format!("{:.3} deg", x.to_degrees()));
     let r = &s["angular_resolution_rad"];
     let mut out = format!(
-        "{}\n  central depth plane  {} ({} image), magnification {}\n  field of view        {} (viewing angle {}, array from pupil {})\n  angular resolution   {} limited by {} ({:.1} PPD; pixel {}, diffraction {})\n  eyebox               {} (one lens's viewing zone {})\n  depth of field       {}\n  LUT, {} layers       {:.2} MB\n",
+        "{}\n  central depth plane  {} ({} image), magnification {}\n  field of view        {} (viewing angle {}, array from pupil {})\n  angular resolution   {} limited by {} ({:.1} PPD; CDP voxel {}, diffraction {})\n  eyebox               {} (one lens's viewing zone {})\n  depth of field       {}\n  LUT, {} layers       {:.2} MB\n",
         s["system"].as_str().unwrap_or(""),
         mm(&s["cdp_z_m"]),
         s["mode"].as_str().unwrap_or(""),
