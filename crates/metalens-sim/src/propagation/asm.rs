@@ -23,7 +23,7 @@ impl AngularSpectrum {
     }
 }
 
-fn kz(k: f64, fx: f64, fy: f64) -> Complex64 {
+pub(crate) fn kz(k: f64, fx: f64, fy: f64) -> Complex64 {
     let two_pi = 2.0 * std::f64::consts::PI;
     let q = k * k - (two_pi * fx).powi(2) - (two_pi * fy).powi(2);
     if q >= 0.0 { Complex64::new(q.sqrt(), 0.0) } else { Complex64::new(0.0, (-q).sqrt()) }

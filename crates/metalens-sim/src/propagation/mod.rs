@@ -25,10 +25,12 @@
 mod asm;
 mod fresnel;
 mod rayleigh_sommerfeld;
+mod spectrum;
 
-pub use asm::{AngularSpectrum, BandLimitedAngularSpectrum};
+pub use asm::{AngularSpectrum, BandLimitedAngularSpectrum, band_limit, bandwidth};
 pub use fresnel::FresnelTransfer;
 pub use rayleigh_sommerfeld::RayleighSommerfeld;
+pub use spectrum::AngularSpectrumPlane;
 
 use crate::Error;
 use ndarray::{Array2, s};

@@ -136,3 +136,47 @@ fn bad_distances_are_refused() {
         assert!(RayleighSommerfeld.at_points(&f, z, &[(0.0, 0.0)]).is_err());
     }
 }
+
+#[test]
+fn spectrum_outputs_equal_the_fft_method_on_its_samples() {
+    let f = gaussian(64, LAMBDA / 2.0, 3.0 * LAMBDA);
+    let z = 12.0 * LAMBDA;
+    let full = AngularSpectrum::new(2).propagate(&f, z).unwrap();
+    let plane = AngularSpectrumPlane::new(&f, 2, false).unwrap();
+    let g = f.grid;
+    let peak = full.data.iter().map(|v| v.norm()).fold(0.0, f64::max);
+    // Same operations in another order: agreement to rounding, scaled by the number of terms summed.
+    let tol = f64::EPSILON * 64.0 * (128.0f64 * 128.0).sqrt() * peak;
+    let row = plane.line_x(z, g.y(40), &g.xs()).unwrap();
+    let err = row.iter().zip(full.data.row(40).iter()).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
+    assert!(err < tol, "line_x {err:e} > {tol:e}");
+    let col = plane.line_y(z, g.x(20), &g.ys()).unwrap();
+    let err = col.iter().zip(full.data.column(20).iter()).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
+    assert!(err < tol, "line_y {err:e} > {tol:e}");
+    let (xs, ys) = (&g.xs()[10..30], &g.ys()[25..35]);
+    let w = plane.window(z, xs, ys).unwrap();
+    let err = w.iter().zip(full.data.slice(ndarray::s![25..35, 10..30]).iter()).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
+    assert!(err < tol, "window {err:e} > {tol:e}");
+}
+
+#[test]
+fn zoomed_outputs_match_rayleigh_sommerfeld_between_samples() {
+    // A focal-spot-like task: sample a beam at lambda/4 but evaluate the output every lambda/20.
+    let f = gaussian(128, LAMBDA / 4.0, 4.0 * LAMBDA);
+    let plane = AngularSpectrumPlane::new(&f, 2, false).unwrap();
+    let xs: Vec<f64> = (0..41).map(|i| (i as f64 - 20.0) * LAMBDA / 20.0).collect();
+    for z in [5.0 * LAMBDA, 30.0 * LAMBDA] {
+        let got = plane.line_x(z, 0.3 * LAMBDA, &xs).unwrap();
+        let want = RayleighSommerfeld.line_x(&f, z, 0.3 * LAMBDA, &xs).unwrap();
+        let num: f64 = got.iter().zip(&want).map(|(a, b)| (a - b).norm_sqr()).sum();
+        let den: f64 = want.iter().map(|b| b.norm_sqr()).sum();
+        assert!((num / den).sqrt() < 1e-6, "z = {z}: {:e}", (num / den).sqrt());
+        let axis = plane.on_axis(&[z]).unwrap()[0];
+        let rs = RayleighSommerfeld.at_points(&f, z, &[(0.0, 0.0)]).unwrap()[0];
+        assert!((axis - rs).norm() < 1e-6 * rs.norm(), "on axis {axis} vs {rs}");
+    }
+    let m = plane.yz_intensity(&[5.0 * LAMBDA, 10.0 * LAMBDA], 0.0, &xs).unwrap();
+    assert_eq!(m.dim(), (2, 41));
+    // The beam is symmetric in y about the axis, up to the unpaired edge sample (amplitude exp(-16) ~ 1e-7).
+    assert!((m[[1, 10]] - m[[1, 30]]).abs() < 1e-6 * m[[1, 20]]);
+}
