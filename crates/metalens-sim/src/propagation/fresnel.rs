@@ -1,6 +1,5 @@
 //! The Fresnel (paraxial) transfer function.
 
-use super::asm::bandwidth;
 use super::{Propagator, Validity, check_z, transfer_propagate};
 use crate::Error;
 use num_complex::Complex64;
@@ -23,8 +22,39 @@ impl FresnelTransfer {
     }
 }
 
-/// Largest phase error the paraxial approximation may make at the field's band edge, radians.
-pub const MAX_PARAXIAL_PHASE_ERROR: f64 = 0.1;
+/// Largest relative L2 error the Fresnel approximation may make before a method using it is called invalid.
+pub const MAX_FRESNEL_ERROR: f64 = 0.01;
+
+/// The relative L2 error of the Fresnel transfer function against the exact one for this field at `z`:
+/// `sqrt(sum |A|^2 |H_exact - H_fresnel|^2 / sum |A|^2)` over the field's angular spectrum A. By Parseval
+/// this *is* the relative L2 difference between the Fresnel and the exact angular-spectrum results (before
+/// windowing), so it is a measured, not a rule-of-thumb, criterion.
+pub fn fresnel_error(field: &Field, z: f64) -> f64 {
+    let g = field.grid;
+    let (ny, nx) = g.shape();
+    let mut a = optics_core::fft::ifftshift(&field.data);
+    if optics_core::fft::Fft2Planner::new()
+        .plan(ny, nx)
+        .process(&mut a, optics_core::fft::Direction::Forward, optics_core::fft::Parallelism::Rayon)
+        .is_err()
+    {
+        return f64::INFINITY;
+    }
+    let (k, lambda) = (field.k(), field.wavelength);
+    let (mut num, mut den) = (0.0, 0.0);
+    for ((r, c), v) in a.indexed_iter() {
+        let p = v.norm_sqr();
+        if p == 0.0 {
+            continue;
+        }
+        let (fx, fy) = (super::fft_freq(c, nx, g.dx), super::fft_freq(r, ny, g.dy));
+        let exact = (Complex64::i() * super::asm::kz(k, fx, fy) * z).exp();
+        let fres = Complex64::from_polar(1.0, k * z - std::f64::consts::PI * lambda * z * (fx * fx + fy * fy));
+        num += p * (exact - fres).norm_sqr();
+        den += p;
+    }
+    if den == 0.0 { 0.0 } else { (num / den).sqrt() }
+}
 
 impl Propagator for FresnelTransfer {
     fn name(&self) -> &'static str {
@@ -41,24 +71,149 @@ impl Propagator for FresnelTransfer {
     }
 
     /// Two criteria, both must hold:
-    /// - paraxial: the dropped fourth-order term of kz, `k z (lambda B)^4 / 8`, at the field's bandwidth B,
-    ///   is at most [`MAX_PARAXIAL_PHASE_ERROR`];
+    /// - paraxial: [`fresnel_error`] (the Fresnel result's relative error against the exact transfer
+    ///   function) is at most [`MAX_FRESNEL_ERROR`];
     /// - sampling (Voelz & Roggemann 2009, eq. 20): the transfer-function chirp is sampled without aliasing
     ///   when `z <= L dx / lambda` on the padded window L; beyond it the impulse-response form is the right one.
     fn validity(&self, field: &Field, z: f64) -> Validity {
         let lambda = field.wavelength;
-        let b = bandwidth(field).min(1.0 / lambda);
-        let err = field.k() * z * (lambda * b).powi(4) / 8.0;
+        let err = fresnel_error(field, z);
         let g = field.grid;
         let l = (g.nx * self.pad) as f64 * g.dx;
         let z_tf = l * g.dx / lambda;
-        let (para, samp) = (err <= MAX_PARAXIAL_PHASE_ERROR, z <= z_tf);
+        let (para, samp) = (err <= MAX_FRESNEL_ERROR, z <= z_tf);
         Validity {
             valid: para && samp,
             reason: format!(
-                "fresnel-transfer: paraxial phase error {err:.3e} rad at bandwidth {b:.4e} /m ({} {MAX_PARAXIAL_PHASE_ERROR} rad); z = {z:.4e} m {} the chirp-sampling limit L dx / lambda = {z_tf:.4e} m (Voelz & Roggemann 2009)",
+                "fresnel-transfer: Fresnel-approximation error {err:.3e} ({} {MAX_FRESNEL_ERROR}); z = {z:.4e} m {} the chirp-sampling limit L dx / lambda = {z_tf:.4e} m (Voelz & Roggemann 2009)",
                 if para { "<=" } else { ">" },
                 if samp { "<=" } else { "exceeds" }
+            ),
+        }
+    }
+}
+
+/// Fresnel propagation by convolution with the sampled impulse response
+/// `h(x, y) = exp(i k z) / (i lambda z) exp(i pi (x^2 + y^2) / (lambda z))` (Goodman eq. 4-16; the "IR"
+/// propagator of Voelz & Roggemann 2009). Its chirp is sampled without aliasing when `z >= L dx / lambda`:
+/// the long-distance complement of [`FresnelTransfer`].
+#[derive(Clone, Copy, Debug)]
+pub struct FresnelImpulse {
+    /// Zero-padding factor per dimension (>= 1).
+    pub pad: usize,
+}
+
+impl FresnelImpulse {
+    /// With padding factor `pad` (values below 1 are taken as 1).
+    pub fn new(pad: usize) -> Self {
+        FresnelImpulse { pad: pad.max(1) }
+    }
+}
+
+impl Propagator for FresnelImpulse {
+    fn name(&self) -> &'static str {
+        "fresnel-impulse"
+    }
+
+    fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error> {
+        check_z(z)?;
+        let (k, lambda) = (field.k(), field.wavelength);
+        let g = super::padded(&field.grid, self.pad);
+        // The transfer function is the DFT of the sampled impulse response (times dx dy), on the padded grid.
+        let amp = Complex64::from_polar(1.0, k * z) / Complex64::new(0.0, lambda * z);
+        let h = ndarray::Array2::from_shape_fn(g.shape(), |(r, c)| {
+            let (x, y) = (g.x(c), g.y(r));
+            amp * Complex64::from_polar(g.dx * g.dy, std::f64::consts::PI * (x * x + y * y) / (lambda * z))
+        });
+        let mut hs = optics_core::fft::ifftshift(&h);
+        optics_core::fft::Fft2Planner::new().plan(g.ny, g.nx).process(
+            &mut hs,
+            optics_core::fft::Direction::Forward,
+            optics_core::fft::Parallelism::Rayon,
+        )?;
+        let (fx0, fy0) = (1.0 / (g.nx as f64 * g.dx), 1.0 / (g.ny as f64 * g.dy));
+        // transfer_propagate hands us frequencies; map each back to its FFT-order index.
+        let idx = |f: f64, d: f64, n: usize| ((f / d).round() as i64).rem_euclid(n as i64) as usize;
+        transfer_propagate(field, self.pad, |fx, fy| hs[[idx(fy, fy0, g.ny), idx(fx, fx0, g.nx)]])
+    }
+
+    /// Valid when the impulse-response chirp is sampled (`z >= L dx / lambda`, Voelz & Roggemann 2009) and
+    /// the Fresnel approximation holds (the same [`fresnel_error`] criterion as [`FresnelTransfer`]).
+    fn validity(&self, field: &Field, z: f64) -> Validity {
+        let lambda = field.wavelength;
+        let err = fresnel_error(field, z);
+        let g = field.grid;
+        let z_ir = (g.nx * self.pad) as f64 * g.dx * g.dx / lambda;
+        let (para, samp) = (err <= MAX_FRESNEL_ERROR, z >= z_ir);
+        Validity {
+            valid: para && samp,
+            reason: format!(
+                "fresnel-impulse: Fresnel-approximation error {err:.3e} ({} {MAX_FRESNEL_ERROR}); z = {z:.4e} m {} the chirp-sampling limit L dx / lambda = {z_ir:.4e} m (Voelz & Roggemann 2009)",
+                if para { "<=" } else { ">" },
+                if samp { ">=" } else { "below" }
+            ),
+        }
+    }
+}
+
+/// Single-FFT Fresnel transform: `U2(x2) = exp(i k z) / (i lambda z) exp(i pi x2^2 / (lambda z))
+/// FT[U1 exp(i pi x1^2 / (lambda z))](x2 / (lambda z))` (Goodman eq. 4-17; Voelz & Roggemann 2009). One FFT,
+/// but the output pitch is fixed by the physics, `lambda z / (N dx)`: the returned field is on that grid.
+/// Valid (unaliased input chirp) when `z >= N dx^2 / lambda`, i.e. for long distances.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FresnelSingleFft;
+
+impl FresnelSingleFft {
+    /// The output grid for `field` at distance `z`.
+    pub fn output_grid(field: &Field, z: f64) -> optics_core::Grid {
+        let g = field.grid;
+        let l = field.wavelength * z;
+        optics_core::Grid { nx: g.nx, ny: g.ny, dx: l / (g.nx as f64 * g.dx), dy: l / (g.ny as f64 * g.dy) }
+    }
+}
+
+impl Propagator for FresnelSingleFft {
+    fn name(&self) -> &'static str {
+        "fresnel-single-fft"
+    }
+
+    fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error> {
+        check_z(z)?;
+        let (k, lambda) = (field.k(), field.wavelength);
+        let g = field.grid;
+        let pi_lz = std::f64::consts::PI / (lambda * z);
+        let chirped = ndarray::Array2::from_shape_fn(g.shape(), |(r, c)| {
+            let (x, y) = (g.x(c), g.y(r));
+            field.data[[r, c]] * Complex64::from_polar(1.0, pi_lz * (x * x + y * y))
+        });
+        let mut a = optics_core::fft::ifftshift(&chirped);
+        optics_core::fft::Fft2Planner::new().plan(g.ny, g.nx).process(
+            &mut a,
+            optics_core::fft::Direction::Forward,
+            optics_core::fft::Parallelism::Rayon,
+        )?;
+        let a = optics_core::fft::fftshift(&a);
+        let og = Self::output_grid(field, z);
+        let amp = Complex64::from_polar(g.dx * g.dy, k * z) / Complex64::new(0.0, lambda * z);
+        let out = ndarray::Array2::from_shape_fn(g.shape(), |(r, c)| {
+            let (x, y) = (og.x(c), og.y(r));
+            amp * Complex64::from_polar(1.0, pi_lz * (x * x + y * y)) * a[[r, c]]
+        });
+        Ok(Field::new(out, og, lambda)?)
+    }
+
+    fn validity(&self, field: &Field, z: f64) -> Validity {
+        let lambda = field.wavelength;
+        let err = fresnel_error(field, z);
+        let g = field.grid;
+        let z_min = g.nx as f64 * g.dx * g.dx / lambda;
+        let (para, samp) = (err <= MAX_FRESNEL_ERROR, z >= z_min);
+        Validity {
+            valid: para && samp,
+            reason: format!(
+                "fresnel-single-fft: Fresnel-approximation error {err:.3e}; z = {z:.4e} m {} the input-chirp sampling limit N dx^2 / lambda = {z_min:.4e} m; output pitch {:.4e} m",
+                if samp { ">=" } else { "below" },
+                lambda * z / (g.nx as f64 * g.dx)
             ),
         }
     }

@@ -28,7 +28,7 @@ mod rayleigh_sommerfeld;
 mod spectrum;
 
 pub use asm::{AngularSpectrum, BandLimitedAngularSpectrum, band_limit, bandwidth};
-pub use fresnel::FresnelTransfer;
+pub use fresnel::{FresnelImpulse, FresnelSingleFft, FresnelTransfer, MAX_FRESNEL_ERROR, fresnel_error};
 pub use rayleigh_sommerfeld::RayleighSommerfeld;
 pub use spectrum::AngularSpectrumPlane;
 
@@ -47,11 +47,12 @@ pub struct Validity {
     pub reason: String,
 }
 
-/// A method that propagates a field by a distance `z` (metres, > 0) onto a grid of the same size and pitch.
+/// A method that propagates a field by a distance `z` (metres, > 0). The result carries its grid: the input's
+/// for every method but [`FresnelSingleFft`], whose output pitch is `lambda z / (N dx)`.
 pub trait Propagator: Send + Sync {
     /// Short name (`angular-spectrum`, `band-limited-asm`, ...).
     fn name(&self) -> &'static str;
-    /// The field at distance `z`, on the input's grid.
+    /// The field at distance `z`.
     fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error>;
     /// Whether the method is valid for this field and distance, with the criterion.
     fn validity(&self, field: &Field, z: f64) -> Validity;

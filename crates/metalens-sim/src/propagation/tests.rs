@@ -97,6 +97,9 @@ fn fresnel_transfer_is_accurate_for_paraxial_fields_and_fails_for_wide_angles() 
     assert!(fr.validity(&wide, z).valid, "{}", fr.validity(&wide, z).reason);
     let e = row_error(&fr.propagate(&wide, z).unwrap(), &reference_row(&wide, z));
     assert!(e < 1e-3, "{e:e}");
+    // The criterion is the Fresnel result's own error against the exact transfer function: it predicts it.
+    let predicted = fresnel_error(&wide, z);
+    assert!(predicted < MAX_FRESNEL_ERROR && (e - predicted).abs() < 0.5 * predicted.max(1e-6), "measured {e:e}, predicted {predicted:e}");
     // Non-paraxial: w0 = lambda/2 spreads over +-40 deg; the dropped fourth-order term is large.
     let narrow = gaussian(128, LAMBDA / 4.0, 0.5 * LAMBDA);
     let z = 10.0 * LAMBDA;
@@ -179,4 +182,27 @@ fn zoomed_outputs_match_rayleigh_sommerfeld_between_samples() {
     assert_eq!(m.dim(), (2, 41));
     // The beam is symmetric in y about the axis, up to the unpaired edge sample (amplitude exp(-16) ~ 1e-7).
     assert!((m[[1, 10]] - m[[1, 30]]).abs() < 1e-6 * m[[1, 20]]);
+}
+
+#[test]
+fn fresnel_impulse_and_single_fft_match_the_reference_at_long_distance() {
+    // Paraxial beam, z well beyond L dx / lambda for the impulse response and N dx^2 / lambda for one FFT.
+    let f = gaussian(64, LAMBDA, 5.0 * LAMBDA);
+    let z = 300.0 * LAMBDA;
+    let ir = FresnelImpulse::new(2);
+    assert!(ir.validity(&f, z).valid, "{}", ir.validity(&f, z).reason);
+    let e_ir = row_error(&ir.propagate(&f, z).unwrap(), &reference_row(&f, z));
+    assert!(e_ir < 5e-3, "impulse response {e_ir:e}");
+    let one = FresnelSingleFft;
+    assert!(one.validity(&f, z).valid, "{}", one.validity(&f, z).reason);
+    let out = one.propagate(&f, z).unwrap();
+    assert!((out.grid.dx - LAMBDA * z / (64.0 * LAMBDA)).abs() < 1e-18);
+    let want = RayleighSommerfeld.line_x(&f, z, 0.0, &out.grid.xs()).unwrap();
+    let e_one = row_error(&out, &want);
+    assert!(e_one < 5e-3, "single FFT {e_one:e}");
+    // Short distance: the impulse-response chirp aliases, flagged, and the result is wrong.
+    let near = 10.0 * LAMBDA;
+    assert!(!ir.validity(&f, near).valid);
+    let e_near = row_error(&ir.propagate(&f, near).unwrap(), &reference_row(&f, near));
+    assert!(e_near > 0.1, "impulse response at short z {e_near:e}");
 }
