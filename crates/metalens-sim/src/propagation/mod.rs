@@ -24,6 +24,7 @@
 
 mod asm;
 mod fresnel;
+pub mod planner;
 mod rayleigh_sommerfeld;
 mod spectrum;
 

@@ -1,0 +1,196 @@
+//! Choosing a propagation method and its sampling from what the answer needs.
+
+use super::asm::band_limit;
+
+/// What a caller wants propagated: the physics of the input and the output it needs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Request {
+    /// Vacuum wavelength, metres.
+    pub wavelength: f64,
+    /// Full width of the input's non-zero region (the aperture), metres.
+    pub aperture: f64,
+    /// Largest direction sine the input field contains (for a lens of focal length f and half-diagonal
+    /// rho: `rho / sqrt(rho^2 + f^2)`); sets the field's bandwidth `na / lambda`.
+    pub na: f64,
+    /// Propagation distance, metres.
+    pub z: f64,
+    /// Half width of the output window wanted, metres.
+    pub output_half_width: f64,
+    /// Input pitch forced by the caller (a metasurface's lattice, say); `None` lets the planner choose.
+    pub pitch: Option<f64>,
+}
+
+/// The methods the planner can choose.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// [`super::AngularSpectrum`] / [`super::AngularSpectrumPlane`], exact.
+    AngularSpectrum,
+    /// [`super::FresnelImpulse`], for distances where the transfer function would need a huge window.
+    FresnelImpulse,
+}
+
+/// The planner's choice, with its reasons.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan {
+    /// The method.
+    pub method: Method,
+    /// Input sampling pitch, metres.
+    pub pitch: f64,
+    /// Samples across the aperture (before padding).
+    pub n: usize,
+    /// Zero-padding factor.
+    pub pad: usize,
+    /// One line per decision, with the numbers and the criterion.
+    pub explanation: Vec<String>,
+    /// Conditions that make the result doubtful (empty when none).
+    pub warnings: Vec<String>,
+}
+
+/// Samples per period of the field's highest frequency the planner asks for: 2 is Nyquist; 2.5 leaves room
+/// for the lens's amplitude edge.
+pub const OVERSAMPLING: f64 = 2.5;
+
+/// The largest padded grid edge the planner will propose (a 16384^2 complex f64 array is 4 GiB).
+pub const MAX_N: usize = 16384;
+
+/// Why a request cannot be planned.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Refusal(pub String);
+
+/// Plan a propagation.
+///
+/// - Pitch: the field's bandwidth is `B = na / lambda`; sample at `1 / (OVERSAMPLING B)` (the sampling
+///   theorem), not at a metasurface lattice, unless the caller forces a pitch. A forced pitch coarser than
+///   `1 / (2 B)` under-samples the phase: warned, since the result aliases.
+/// - Padding: the exact transfer function sampled on a window L aliases beyond
+///   `u_limit = 1 / (lambda sqrt((2 z / L)^2 + 1))` (Matsushima & Shimobaba 2009, eq. 13); the window must
+///   also hold the aperture and the output window without wrap-around. The smallest power-of-two padding
+///   meeting both is chosen.
+/// - Method: the angular spectrum when that padding fits in [`MAX_N`]; otherwise, if the Fresnel
+///   approximation's fourth-order phase `k z na^4 / 8` is below 0.1 rad and the impulse-response chirp is
+///   sampled (`z >= L dx / lambda`, Voelz & Roggemann 2009), the Fresnel impulse response; otherwise a refusal.
+pub fn plan(req: &Request) -> Result<Plan, Refusal> {
+    let Request { wavelength: lambda, aperture, na, z, output_half_width, pitch } = *req;
+    for (name, v) in [("wavelength", lambda), ("aperture", aperture), ("z", z), ("output half width", output_half_width)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(Refusal(format!("{name}: expected a finite value > 0, got {v}")));
+        }
+    }
+    if !(na.is_finite() && na > 0.0 && na < 1.0) {
+        return Err(Refusal(format!("na: expected a direction sine in (0, 1), got {na}")));
+    }
+    let b = na / lambda;
+    let mut explanation = vec![format!("field bandwidth B = na / lambda = {b:.4e} /m (na = {na:.4})")];
+    let mut warnings = Vec::new();
+    let nyquist = 1.0 / (2.0 * b);
+    let dx = match pitch {
+        Some(p) => {
+            explanation.push(format!("pitch {p:.4e} m forced by the caller (Nyquist for the field: {nyquist:.4e} m)"));
+            if p > nyquist {
+                warnings.push(format!(
+                    "under-sampled phase: pitch {p:.4e} m > 1 / (2B) = {nyquist:.4e} m; the field's highest frequencies alias"
+                ));
+            }
+            p
+        }
+        None => {
+            let p = 1.0 / (OVERSAMPLING * b);
+            explanation.push(format!("pitch 1 / ({OVERSAMPLING} B) = {p:.4e} m: what the field needs, not a metasurface lattice"));
+            p
+        }
+    };
+    let n = (aperture / dx).ceil() as usize;
+    let n = n + n % 2;
+    // Window needed against wrap-around: the aperture plus the output window on either side.
+    let l_wrap = aperture + 2.0 * output_half_width;
+    // Window needed against transfer-function aliasing at the field's bandwidth.
+    let q = (1.0 / (lambda * b)).powi(2) - 1.0;
+    let l_alias = if q > 0.0 { 2.0 * z / q.sqrt() } else { f64::INFINITY };
+    let need = l_wrap.max(l_alias);
+    let mut pad = 1usize;
+    while (n * pad) as f64 * dx < need && n * pad <= MAX_N {
+        pad *= 2;
+    }
+    let l = (n * pad) as f64 * dx;
+    explanation.push(format!(
+        "window: wrap-around needs {l_wrap:.4e} m, alias-free transfer function at z = {z:.4e} m needs {l_alias:.4e} m (Matsushima & Shimobaba eq. 13)"
+    ));
+    if n * pad <= MAX_N && l >= need {
+        let ul = band_limit(lambda, 1.0 / l, z);
+        explanation
+            .push(format!("angular spectrum: {n} samples x pad {pad} = {} (window {l:.4e} m, band limit {ul:.4e} /m >= B)", n * pad));
+        return Ok(Plan { method: Method::AngularSpectrum, pitch: dx, n, pad, explanation, warnings });
+    }
+    // Too long for the transfer function: the Fresnel impulse response on a window holding the output.
+    let phase = 2.0 * std::f64::consts::PI / lambda * z * na.powi(4) / 8.0;
+    let mut pad = 1usize;
+    while ((n * pad) as f64 * dx) < l_wrap && n * pad <= MAX_N {
+        pad *= 2;
+    }
+    let l = (n * pad) as f64 * dx;
+    let z_ir = l * dx / lambda;
+    explanation.push(format!("the transfer function would need a {need:.4e} m window (> {MAX_N} samples)"));
+    if phase <= 0.1 && z >= z_ir && n * pad <= MAX_N {
+        explanation.push(format!(
+            "Fresnel impulse response: fourth-order phase {phase:.3e} rad <= 0.1, z >= L dx / lambda = {z_ir:.4e} m (Voelz & Roggemann 2009)"
+        ));
+        return Ok(Plan { method: Method::FresnelImpulse, pitch: dx, n, pad, explanation, warnings });
+    }
+    Err(Refusal(format!(
+        "no method fits: the angular spectrum needs a {need:.4e} m window (more than {MAX_N} samples at {dx:.4e} m) and the Fresnel impulse response has fourth-order phase {phase:.3e} rad (limit 0.1) or an aliased chirp (z {z:.4e} m < L dx / lambda = {z_ir:.4e} m)"
+    )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The paper's lens: 460 um square, f = 5.8 mm, 547 nm.
+    fn paper(z: f64, pitch: Option<f64>) -> Request {
+        let rho = 230e-6 * 2f64.sqrt();
+        Request { wavelength: 547e-9, aperture: 460e-6, na: rho / (rho * rho + 5.8e-3 * 5.8e-3).sqrt(), z, output_half_width: 30e-6, pitch }
+    }
+
+    #[test]
+    fn the_paper_lens_at_its_focus_is_sampled_for_its_bandwidth_not_its_lattice() {
+        let p = plan(&paper(5.8e-3, None)).unwrap();
+        assert_eq!(p.method, Method::AngularSpectrum);
+        // na = 0.056: B = 0.102 /um, pitch 1 / (2.5 B) = 3.9 um, about 10x the 416 nm lattice.
+        assert!(p.pitch > 3.5e-6 && p.pitch < 4.5e-6, "{}", p.pitch);
+        assert!(p.warnings.is_empty());
+        // Check the chosen window really satisfies both criteria it names.
+        let l = (p.n * p.pad) as f64 * p.pitch;
+        assert!(l >= 460e-6 + 60e-6);
+        assert!(band_limit(547e-9, 1.0 / l, 5.8e-3) >= paper(5.8e-3, None).na / 547e-9);
+        assert!(!p.explanation.is_empty());
+    }
+
+    #[test]
+    fn a_forced_coarse_pitch_is_flagged_as_under_sampled() {
+        let p = plan(&paper(5.8e-3, Some(10e-6))).unwrap();
+        assert!(p.warnings.iter().any(|w| w.contains("under-sampled phase")), "{:?}", p.warnings);
+        let lattice = plan(&paper(5.8e-3, Some(416e-9))).unwrap();
+        assert!(lattice.warnings.is_empty());
+    }
+
+    #[test]
+    fn long_distances_need_more_padding_then_the_impulse_response_then_a_refusal() {
+        let near = plan(&paper(1e-3, None)).unwrap();
+        let far = plan(&paper(20e-3, None)).unwrap();
+        assert!(far.pad > near.pad, "{} vs {}", far.pad, near.pad);
+        // The paper's lens 2 m away: the transfer function needs a 0.22 m window, and the Fresnel phase error
+        // of its 0.056-NA field is 28 rad there, so nothing is valid: refused, with the numbers.
+        let e = plan(&paper(2.0, None)).unwrap_err();
+        assert!(e.0.contains("no method fits"), "{}", e.0);
+        // A weak (na 0.005) field 80 m away: the transfer function would need > 16384 samples, while the
+        // Fresnel phase error is 0.07 rad and the impulse-response chirp is sampled: the impulse response.
+        let weak = Request { na: 0.005, ..paper(80.0, None) };
+        let p = plan(&weak).unwrap();
+        assert_eq!(p.method, Method::FresnelImpulse, "{:?}", p.explanation);
+        // A wide-angle field far away: neither fits.
+        let wide = Request { na: 0.9, ..paper(0.5, None) };
+        assert!(plan(&wide).is_err());
+        assert!(plan(&Request { z: -1.0, ..paper(1.0, None) }).is_err());
+        assert!(plan(&Request { na: 1.5, ..paper(1.0, None) }).is_err());
+    }
+}
