@@ -7,6 +7,7 @@
 mod bench;
 mod demo;
 mod inputs;
+mod study;
 mod system;
 
 use clap::{Parser, Subcommand};
@@ -35,6 +36,11 @@ enum Command {
     },
     /// Everything on the built-in paper systems, with figures and a summary report.
     Demo(demo::Args),
+    /// Accuracy-against-time studies (`metaii study propagation`).
+    Study {
+        #[command(subcommand)]
+        what: study::What,
+    },
 }
 
 /// An error caused by what the user gave (exit code 2), as opposed to a failure while working (exit code 1).
@@ -79,6 +85,7 @@ fn main() -> ExitCode {
         Command::System(a) => system::run(a),
         Command::Bench { what } => bench::run(what),
         Command::Demo(a) => demo::run(a),
+        Command::Study { what } => study::run(what),
     };
     match result {
         Ok(()) => {

@@ -59,9 +59,11 @@ pub struct Refusal(pub String);
 
 /// Plan a propagation.
 ///
-/// - Pitch: the field's bandwidth is `B = na / lambda`; sample at `1 / (OVERSAMPLING B)` (the sampling
+/// - Pitch: the bandwidth to resolve is `B = max(na, s_edge) / lambda`, where `s_edge` is the direction sine
+///   under which the output window sees the aperture edge (its diffracted waves reach the window at that
+///   angle; at short z this exceeds the field's own na). Sample at `1 / (OVERSAMPLING B)` (the sampling
 ///   theorem), not at a metasurface lattice, unless the caller forces a pitch. A forced pitch coarser than
-///   `1 / (2 B)` under-samples the phase: warned, since the result aliases.
+///   `1 / (2 B)` under-samples: warned, since the result aliases.
 /// - Padding: the exact transfer function sampled on a window L aliases beyond
 ///   `u_limit = 1 / (lambda sqrt((2 z / L)^2 + 1))` (Matsushima & Shimobaba 2009, eq. 13); the window must
 ///   also hold the aperture and the output window without wrap-around. The smallest power-of-two padding
@@ -79,8 +81,15 @@ pub fn plan(req: &Request) -> Result<Plan, Refusal> {
     if !(na.is_finite() && na > 0.0 && na < 1.0) {
         return Err(Refusal(format!("na: expected a direction sine in (0, 1), got {na}")));
     }
-    let b = na / lambda;
-    let mut explanation = vec![format!("field bandwidth B = na / lambda = {b:.4e} /m (na = {na:.4})")];
+    // The output window also sees the aperture's edge, whose diffraction reaches it at direction sine
+    // s_edge; at short distances that exceeds the field's own na and must be sampled too.
+    let reach = aperture / 2.0 + output_half_width;
+    let s_edge = reach / (reach * reach + z * z).sqrt();
+    let na_eff = na.max(s_edge);
+    let b = na_eff / lambda;
+    let mut explanation = vec![format!(
+        "bandwidth B = max(na, s_edge) / lambda = {b:.4e} /m (field na = {na:.4}; the aperture edge is seen from the output window at direction sine {s_edge:.4})"
+    )];
     let mut warnings = Vec::new();
     let nyquist = 1.0 / (2.0 * b);
     let dx = match pitch {
@@ -163,6 +172,9 @@ mod tests {
         assert!(l >= 460e-6 + 60e-6);
         assert!(band_limit(547e-9, 1.0 / l, 5.8e-3) >= paper(5.8e-3, None).na / 547e-9);
         assert!(!p.explanation.is_empty());
+        // 0.2 mm behind the lens the output window sees the edge at direction sine 0.79: sampled for that.
+        let near = plan(&paper(0.2e-3, None)).unwrap();
+        assert!(near.pitch < 0.35e-6, "{}", near.pitch);
     }
 
     #[test]
