@@ -93,7 +93,9 @@ fn propagation(a: PropArgs) -> Result<()> {
     let mut rows = Vec::new();
     let total = (zs.len() * samplings.len()) as u64;
     let bar = ProgressBar::new(total);
-    bar.set_style(ProgressStyle::with_template("study propagation {bar:30} {pos}/{len} {elapsed}").unwrap_or_else(|_| ProgressStyle::default_bar()));
+    bar.set_style(
+        ProgressStyle::with_template("study propagation {bar:30} {pos}/{len} {elapsed}").unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
     let fine: Vec<f64> = (0..=200).map(|i| -HALF + 2.0 * HALF * i as f64 / 200.0).collect();
     for &z in &zs {
         let plan = planner::plan(&Request { wavelength: LAMBDA, aperture: APERTURE, na, z, output_half_width: HALF, pitch: None })
@@ -116,9 +118,8 @@ fn propagation(a: PropArgs) -> Result<()> {
         let t_ref = Instant::now();
         let ref_vals = RayleighSommerfeld.line_x(&reference, z, 0.0, &all_x)?;
         let ref_per_point = t_ref.elapsed().as_secs_f64() / all_x.len() as f64;
-        let lookup = |xs: &[f64]| -> Vec<Complex64> {
-            xs.iter().map(|x| ref_vals[all_x.iter().position(|v| v == x).unwrap_or(0)]).collect()
-        };
+        let lookup =
+            |xs: &[f64]| -> Vec<Complex64> { xs.iter().map(|x| ref_vals[all_x.iter().position(|v| v == x).unwrap_or(0)]).collect() };
         // The reference's own error, from the hard aperture edge and the 0.5 um quadrature: the same sum with
         // 0.35 um samples, compared on the fine cut.
         let finer = RayleighSommerfeld.line_x(&reference_fine, z, 0.0, &fine)?;
@@ -167,7 +168,17 @@ fn propagation(a: PropArgs) -> Result<()> {
                 } else {
                     (v.valid, v.reason)
                 };
-                rows.push(Row { method: m.name(), sampling: samplings[*pi], z, pitch: dx, n: f.grid.nx, err: rel_l2(&cut, &want), secs, valid, reason });
+                rows.push(Row {
+                    method: m.name(),
+                    sampling: samplings[*pi],
+                    z,
+                    pitch: dx,
+                    n: f.grid.nx,
+                    err: rel_l2(&cut, &want),
+                    secs,
+                    valid,
+                    reason,
+                });
             }
             // The spectrum line cut: any output pitch (here 0.25 um), no inverse FFT.
             let t = Instant::now();
@@ -259,7 +270,10 @@ fn charts(rows: &[Row], dir: &std::path::Path, p0: f64) -> Result<Vec<PathBuf>> 
     }
     let (t_lo, t_hi) = at_f.iter().fold((f64::INFINITY, 0.0f64), |(a, b), r| (a.min(r.secs.max(1e-6)), b.max(r.secs)));
     chart = chart.with(Series::dashed("Pareto front", front).color(optics_core::plot::PALETTE[6]));
-    chart = chart.with(Series::dashed("reference floor", vec![(t_lo, floor_at_f.max(floor)), (t_hi, floor_at_f.max(floor))]).color(optics_core::plot::PALETTE[7]));
+    chart = chart.with(
+        Series::dashed("reference floor", vec![(t_lo, floor_at_f.max(floor)), (t_hi, floor_at_f.max(floor))])
+            .color(optics_core::plot::PALETTE[7]),
+    );
     let mut files = chart.save(&dir.join("error-vs-time"))?;
     // Error against z per method at the planner's pitch.
     let mut chart = LineChart::new(

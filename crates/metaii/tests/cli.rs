@@ -119,4 +119,5 @@ fn demo_writes_its_files_only_under_out() {
     let blocker = dir.path().join("file");
     std::fs::write(&blocker, "x").unwrap();
     refused(&["demo", "--out", blocker.to_str().unwrap()], "--out");
+    refused(&["study", "propagation", "--out", blocker.to_str().unwrap()], "--out");
 }
