@@ -14,6 +14,20 @@ use std::time::{Duration, Instant};
 pub enum What {
     /// Forward 2-D complex FFT of a size x size array (in place, plan cached, input restored between runs).
     Fft(FftArgs),
+    /// The paper's lens, focal-plane x cut: planner-sampled spectrum cut against lattice-sampled
+    /// band-limited ASM, with the FWHM of each against the Rayleigh-Sommerfeld reference.
+    Propagation(PropArgs),
+}
+
+/// Arguments of `metaii bench propagation`.
+#[derive(clap::Args, Debug)]
+pub struct PropArgs {
+    /// Timed runs of the fast method (the lattice baseline runs 3 times).
+    #[arg(long, default_value_t = 20)]
+    pub runs: usize,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Arguments of `metaii bench fft`.
@@ -37,6 +51,96 @@ pub struct FftArgs {
 pub fn run(w: What) -> Result<()> {
     match w {
         What::Fft(a) => fft(a),
+        What::Propagation(a) => propagation(a),
+    }
+}
+
+fn intensity_fwhm(xs: &[f64], u: &[Complex<f64>]) -> Option<f64> {
+    let i: Vec<f64> = u.iter().map(|c| c.norm_sqr()).collect();
+    metalens_sim::analysis::fwhm(xs, &i)
+}
+
+fn propagation(a: PropArgs) -> Result<()> {
+    use crate::study::{APERTURE, F, HALF, LAMBDA, lens};
+    use metalens_sim::propagation::planner::{Request, plan};
+    use metalens_sim::propagation::{AngularSpectrumPlane, BandLimitedAngularSpectrum, Propagator, RayleighSommerfeld};
+    if !(1..=10_000).contains(&a.runs) {
+        return Err(crate::bad_input(format!("--runs: expected 1 to 10000, got {}", a.runs)));
+    }
+    let fine: Vec<f64> = (0..=200).map(|i| -HALF + 2.0 * HALF * i as f64 / 200.0).collect();
+    let rho = APERTURE / 2.0 * 2f64.sqrt();
+    let na = rho / (rho * rho + F * F).sqrt();
+    let p = plan(&Request { wavelength: LAMBDA, aperture: APERTURE, na, z: F, output_half_width: HALF, pitch: None })
+        .map_err(|r| anyhow::anyhow!(r.0))?;
+    let t = Instant::now();
+    let reference = RayleighSommerfeld.line_x(&lens(0.5e-6)?, F, 0.0, &fine)?;
+    let ref_s = t.elapsed().as_secs_f64();
+    let ref_fwhm = intensity_fwhm(&fine, &reference).ok_or_else(|| anyhow::anyhow!("reference peak not inside the window"))?;
+    // The fast path, timed whole: sample the lens, one spectrum, one line cut.
+    let mut times = Vec::new();
+    let mut cut = Vec::new();
+    for _ in 0..a.runs {
+        let t = Instant::now();
+        let field = lens(p.pitch)?;
+        let plane = AngularSpectrumPlane::new(&field, p.pad, false)?;
+        cut = plane.line_x(F, 0.0, &fine)?;
+        times.push(t.elapsed());
+    }
+    times.sort();
+    let fast_s = median(&times);
+    let fast_fwhm = intensity_fwhm(&fine, &cut).ok_or_else(|| anyhow::anyhow!("fast peak not inside the window"))?;
+    // The baseline a numpy user would run: band-limited ASM at the 416 nm lattice, a whole plane.
+    let mut times = Vec::new();
+    let mut lattice_fwhm = f64::NAN;
+    for _ in 0..3 {
+        let t = Instant::now();
+        let field = lens(416e-9)?;
+        let out = BandLimitedAngularSpectrum::new(2).propagate(&field, F)?;
+        times.push(t.elapsed());
+        let g = out.grid;
+        let xs: Vec<f64> = g.xs();
+        let row: Vec<Complex<f64>> = out.data.row(g.ny / 2).to_vec();
+        let keep: Vec<usize> = (0..xs.len()).filter(|&i| xs[i].abs() <= HALF).collect();
+        let kx: Vec<f64> = keep.iter().map(|&i| xs[i]).collect();
+        let ku: Vec<Complex<f64>> = keep.iter().map(|&i| row[i]).collect();
+        lattice_fwhm = intensity_fwhm(&kx, &ku).unwrap_or(f64::NAN);
+    }
+    times.sort();
+    let lattice_s = median(&times);
+    let out = json!({
+        "case": "paper lens, square 460 um, f 5.8 mm, 547 nm; x cut at the focal plane",
+        "fast_method": "angular-spectrum line cut (AngularSpectrumPlane), planner pitch",
+        "fast_pitch_m": p.pitch,
+        "fast_n": p.n,
+        "fast_pad": p.pad,
+        "fast_median_s": fast_s,
+        "fast_runs": a.runs,
+        "fast_fwhm_m": fast_fwhm,
+        "reference_fwhm_m": ref_fwhm,
+        "reference_s": ref_s,
+        "fwhm_rel_error": (fast_fwhm / ref_fwhm - 1.0).abs(),
+        "lattice_method": "band-limited ASM, 416 nm lattice, pad 2, whole plane",
+        "lattice_median_s": lattice_s,
+        "lattice_fwhm_m": lattice_fwhm,
+        "lattice_fwhm_rel_error": (lattice_fwhm / ref_fwhm - 1.0).abs(),
+        "speedup": lattice_s / fast_s,
+        "threads": rayon::current_num_threads(),
+    });
+    if a.json {
+        print_json(&out)
+    } else {
+        println!(
+            "focal x cut: {:.2} ms (planner pitch {:.2} um), FWHM {:.4} um vs reference {:.4} um ({:.3} %); lattice BLASM {:.0} ms, FWHM {:.4} um; speed-up {:.0}x",
+            fast_s * 1e3,
+            p.pitch * 1e6,
+            fast_fwhm * 1e6,
+            ref_fwhm * 1e6,
+            (fast_fwhm / ref_fwhm - 1.0).abs() * 100.0,
+            lattice_s * 1e3,
+            lattice_fwhm * 1e6,
+            lattice_s / fast_s
+        );
+        Ok(())
     }
 }
 

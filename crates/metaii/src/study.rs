@@ -30,6 +30,9 @@ pub struct PropArgs {
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Print the planner's reasoning for each distance (always in the JSON as `plans`).
+    #[arg(long)]
+    pub explain: bool,
 }
 
 /// Run a study.
@@ -39,17 +42,17 @@ pub fn run(w: What) -> Result<()> {
     }
 }
 
-const LAMBDA: f64 = 547e-9;
-const F: f64 = 5.8e-3;
-const APERTURE: f64 = 460e-6;
+pub(crate) const LAMBDA: f64 = 547e-9;
+pub(crate) const F: f64 = 5.8e-3;
+pub(crate) const APERTURE: f64 = 460e-6;
 /// Half width of the x cut compared, metres (the focal spot is about 6.6 um wide).
-const HALF: f64 = 25e-6;
+pub(crate) const HALF: f64 = 25e-6;
 
 /// The paper's ideal lens: square 460 um aperture, hyperbolic phase for f = 5.8 mm at 547 nm, on a grid of
 /// pitch `dx` covering the aperture. Each sample is weighted by the fraction of its cell inside the aperture,
 /// so every sampling represents the same aperture (area and centroid exact), and differences between
 /// samplings are propagation errors, not a moved edge.
-fn lens(dx: f64) -> Result<Field> {
+pub(crate) fn lens(dx: f64) -> Result<Field> {
     let n = (APERTURE / dx).ceil() as usize + 2;
     let n = n + n % 2;
     let k = 2.0 * std::f64::consts::PI / LAMBDA;
@@ -91,6 +94,7 @@ fn propagation(a: PropArgs) -> Result<()> {
     let reference_fine = lens(0.35e-6)?;
     let ref_valid = RayleighSommerfeld.validity(&reference, F);
     let mut rows = Vec::new();
+    let mut plans = Vec::new();
     let total = (zs.len() * samplings.len()) as u64;
     let bar = ProgressBar::new(total);
     bar.set_style(
@@ -100,6 +104,16 @@ fn propagation(a: PropArgs) -> Result<()> {
     for &z in &zs {
         let plan = planner::plan(&Request { wavelength: LAMBDA, aperture: APERTURE, na, z, output_half_width: HALF, pitch: None })
             .map_err(|r| anyhow::anyhow!(r.0))?;
+        plans.push(json!({
+            "z_m": z, "method": format!("{:?}", plan.method), "pitch_m": plan.pitch, "n": plan.n, "pad": plan.pad,
+            "explanation": plan.explanation, "warnings": plan.warnings,
+        }));
+        if a.explain && !a.json {
+            println!("plan for z = {:.2} mm:", z * 1e3);
+            for line in &plan.explanation {
+                println!("  {line}");
+            }
+        }
         // The planner's pitch for this z, finer, coarser than Nyquist (the failure region), and the lattice.
         let pz = plan.pitch;
         let pitches = [pz, pz / 2.0, 1.6 * pz, 416e-9];
@@ -210,7 +224,7 @@ fn propagation(a: PropArgs) -> Result<()> {
         .collect();
     let mut files = Vec::new();
     let jpath = dir.join("propagation.json");
-    write_json(&jpath, &json!({ "rows": json_rows }))?;
+    write_json(&jpath, &json!({ "rows": json_rows, "plans": plans }))?;
     files.push(jpath);
     let mut csv = String::from("method,sampling,z_m,pitch_m,n,rel_error,seconds,valid\n");
     for r in &rows {
@@ -220,7 +234,7 @@ fn propagation(a: PropArgs) -> Result<()> {
     optics_core::io::write_bytes(&cpath, csv.as_bytes())?;
     files.push(cpath);
     files.extend(charts(&rows, &dir, p0)?);
-    let out = json!({ "rows": json_rows, "files": files, "seconds": t_all.elapsed().as_secs_f64(), "planner_pitch_m": p0 });
+    let out = json!({ "rows": json_rows, "plans": plans, "files": files, "seconds": t_all.elapsed().as_secs_f64(), "planner_pitch_m": p0 });
     if a.json {
         print_json(&out)
     } else {

@@ -83,6 +83,7 @@ fn bad_input_is_refused_in_one_line_with_exit_code_2() {
     refused(&["bench", "fft", "--precision", "f16"], "--precision: expected f32 or f64");
     refused(&["bench", "fft", "--size", "1"], "--size");
     refused(&["bench", "fft", "--runs", "18446744073709551615"], "--runs");
+    refused(&["bench", "propagation", "--runs", "0"], "--runs");
 }
 
 #[test]

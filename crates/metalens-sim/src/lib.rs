@@ -15,6 +15,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod analysis;
 pub mod propagation;
 
 /// Errors of metalens-sim.

@@ -1,6 +1,6 @@
 //! The angular-spectrum method, exact and band-limited.
 
-use super::{Propagator, Validity, check_z, padded, transfer_propagate};
+use super::{Propagator, Validity, padded, start, transfer_propagate};
 use crate::Error;
 use num_complex::Complex64;
 use optics_core::Field;
@@ -100,7 +100,9 @@ impl Propagator for AngularSpectrum {
     }
 
     fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error> {
-        check_z(z)?;
+        if let Some(same) = start(field, z)? {
+            return Ok(same);
+        }
         let k = field.k();
         transfer_propagate(field, self.pad, |fx, fy| (Complex64::i() * kz(k, fx, fy) * z).exp())
     }
@@ -132,7 +134,9 @@ impl Propagator for BandLimitedAngularSpectrum {
     }
 
     fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error> {
-        check_z(z)?;
+        if let Some(same) = start(field, z)? {
+            return Ok(same);
+        }
         let k = field.k();
         let g = padded(&field.grid, self.pad);
         let (ux, uy) =

@@ -1,6 +1,6 @@
 //! The Fresnel (paraxial) transfer function.
 
-use super::{Propagator, Validity, check_z, transfer_propagate};
+use super::{Propagator, Validity, start, transfer_propagate};
 use crate::Error;
 use num_complex::Complex64;
 use optics_core::Field;
@@ -62,7 +62,9 @@ impl Propagator for FresnelTransfer {
     }
 
     fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error> {
-        check_z(z)?;
+        if let Some(same) = start(field, z)? {
+            return Ok(same);
+        }
         let (k, lambda) = (field.k(), field.wavelength);
         let carrier = Complex64::from_polar(1.0, k * z);
         transfer_propagate(field, self.pad, |fx, fy| {
@@ -116,7 +118,9 @@ impl Propagator for FresnelImpulse {
     }
 
     fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error> {
-        check_z(z)?;
+        if let Some(same) = start(field, z)? {
+            return Ok(same);
+        }
         let (k, lambda) = (field.k(), field.wavelength);
         let g = super::padded(&field.grid, self.pad);
         // The transfer function is the DFT of the sampled impulse response (times dx dy), on the padded grid.
@@ -178,7 +182,9 @@ impl Propagator for FresnelSingleFft {
     }
 
     fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error> {
-        check_z(z)?;
+        if let Some(same) = start(field, z)? {
+            return Ok(same);
+        }
         let (k, lambda) = (field.k(), field.wavelength);
         let g = field.grid;
         let pi_lz = std::f64::consts::PI / (lambda * z);

@@ -53,18 +53,28 @@ pub struct Validity {
 pub trait Propagator: Send + Sync {
     /// Short name (`angular-spectrum`, `band-limited-asm`, ...).
     fn name(&self) -> &'static str;
-    /// The field at distance `z`.
+    /// The field at distance `z` (z = 0 returns the input unchanged).
     fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error>;
     /// Whether the method is valid for this field and distance, with the criterion.
     fn validity(&self, field: &Field, z: f64) -> Validity;
 }
 
 pub(crate) fn check_z(z: f64) -> Result<(), Error> {
-    if z.is_finite() && z > 0.0 {
+    if z.is_finite() && z >= 0.0 {
         Ok(())
     } else {
-        Err(Error::Invalid { field: "z".into(), expected: format!("a finite distance > 0, got {z}") })
+        Err(Error::Invalid { field: "z".into(), expected: format!("a finite distance >= 0, got {z}") })
     }
+}
+
+/// Checks shared by every method: a finite, non-negative z and a field without NaN or infinity. Returns the
+/// field itself for z = 0 (propagation by nothing is the identity, not a division by zero).
+pub(crate) fn start(field: &Field, z: f64) -> Result<Option<Field>, Error> {
+    check_z(z)?;
+    if let Some(((r, c), v)) = field.data.indexed_iter().find(|(_, v)| !(v.re.is_finite() && v.im.is_finite())) {
+        return Err(Error::Invalid { field: "field".into(), expected: format!("finite samples, got {v} at row {r}, column {c}") });
+    }
+    Ok((z == 0.0).then(|| field.clone()))
 }
 
 /// Frequency (cycles per metre) of FFT-order index `k` of `n` samples of pitch `d` (numpy's `fftfreq`).

@@ -145,8 +145,10 @@ pub fn plan(req: &Request) -> Result<Plan, Refusal> {
         ));
         return Ok(Plan { method: Method::FresnelImpulse, pitch: dx, n, pad, explanation, warnings });
     }
+    let side = (need / dx).ceil();
+    let gib = side * side * 16.0 / (1u64 << 30) as f64;
     Err(Refusal(format!(
-        "no method fits: the angular spectrum needs a {need:.4e} m window (more than {MAX_N} samples at {dx:.4e} m) and the Fresnel impulse response has fourth-order phase {phase:.3e} rad (limit 0.1) or an aliased chirp (z {z:.4e} m < L dx / lambda = {z_ir:.4e} m)"
+        "no method fits: the angular spectrum needs a {need:.4e} m window ({side:.0}^2 samples at {dx:.4e} m, {gib:.1} GiB per complex array; limit {MAX_N}^2) and the Fresnel impulse response has fourth-order phase {phase:.3e} rad (limit 0.1) or an aliased chirp (z {z:.4e} m < L dx / lambda = {z_ir:.4e} m)"
     )))
 }
 

@@ -1,6 +1,6 @@
 //! The reference: the direct Rayleigh-Sommerfeld sum.
 
-use super::{Propagator, Validity, check_z};
+use super::{Propagator, Validity, start};
 use crate::Error;
 use ndarray::Array2;
 use num_complex::Complex64;
@@ -19,8 +19,15 @@ pub struct RayleighSommerfeld;
 
 impl RayleighSommerfeld {
     /// The field at distance `z` at arbitrary points `(x, y)` (metres).
+    /// z = 0 is refused: the kernel is singular on the source plane (use the field itself there).
     pub fn at_points(&self, field: &Field, z: f64, points: &[(f64, f64)]) -> Result<Vec<Complex64>, Error> {
-        check_z(z)?;
+        start(field, z)?;
+        if z == 0.0 {
+            return Err(Error::Invalid {
+                field: "z".into(),
+                expected: "z > 0 for the Rayleigh-Sommerfeld sum (its kernel is singular at z = 0)".into(),
+            });
+        }
         let g = field.grid;
         let k = field.k();
         let area = g.dx * g.dy;
@@ -57,6 +64,9 @@ impl Propagator for RayleighSommerfeld {
     }
 
     fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error> {
+        if let Some(same) = start(field, z)? {
+            return Ok(same);
+        }
         let g = field.grid;
         let pts: Vec<(f64, f64)> = (0..g.ny).flat_map(|r| (0..g.nx).map(move |c| (g.x(c), g.y(r)))).collect();
         let v = self.at_points(field, z, &pts)?;

@@ -36,6 +36,7 @@ pub struct AngularSpectrumPlane {
 impl AngularSpectrumPlane {
     /// Transform `field`, zero-padded by `pad` (>= 1) in each dimension.
     pub fn new(field: &Field, pad: usize, band_limited: bool) -> Result<Self, Error> {
+        super::start(field, 0.0)?;
         let pad = pad.max(1);
         let g = field.grid;
         let (ny, nx) = g.shape();
@@ -92,9 +93,29 @@ impl AngularSpectrumPlane {
             .collect()
     }
 
+    /// Refuse output points outside the padded window: the spectral sums are periodic with the window's
+    /// period, so such a point would silently return the field of another place.
+    fn check_reach(&self, xs: &[f64], ys: &[f64]) -> Result<(), Error> {
+        let (hx, hy) = (0.5 / self.dfx, 0.5 / self.dfy);
+        if let Some(x) = xs.iter().find(|x| !(x.abs() <= hx)) {
+            return Err(Error::Invalid {
+                field: "output x".into(),
+                expected: format!("|x| <= {hx:.4e} m (half the padded window), got {x:.4e} m; pad more"),
+            });
+        }
+        if let Some(y) = ys.iter().find(|y| !(y.abs() <= hy)) {
+            return Err(Error::Invalid {
+                field: "output y".into(),
+                expected: format!("|y| <= {hy:.4e} m (half the padded window), got {y:.4e} m; pad more"),
+            });
+        }
+        Ok(())
+    }
+
     /// The field at `(x, y, z)` for every x in `xs`: a line cut along x at height y.
     pub fn line_x(&self, z: f64, y: f64, xs: &[f64]) -> Result<Vec<Complex64>, Error> {
         check_z(z)?;
+        self.check_reach(xs, &[y])?;
         let b = self.column_sums(z, y);
         let two_pi = 2.0 * std::f64::consts::PI;
         let scale = self.dfx * self.dfy;
@@ -107,6 +128,7 @@ impl AngularSpectrumPlane {
     /// The field at `(x, y, z)` for every y in `ys`: a line cut along y at abscissa x.
     pub fn line_y(&self, z: f64, x: f64, ys: &[f64]) -> Result<Vec<Complex64>, Error> {
         check_z(z)?;
+        self.check_reach(&[x], ys)?;
         let lim = self.limits(z);
         let two_pi = 2.0 * std::f64::consts::PI;
         let ex: Vec<Complex64> = self.fx.iter().map(|&fx| Complex64::from_polar(1.0, two_pi * fx * x)).collect();
@@ -143,6 +165,7 @@ impl AngularSpectrumPlane {
     /// `ys[i]`): `E_y (A H) E_x^T`, two matrix products over the spectrum, any output pitch.
     pub fn window(&self, z: f64, xs: &[f64], ys: &[f64]) -> Result<Array2<Complex64>, Error> {
         check_z(z)?;
+        self.check_reach(xs, ys)?;
         let lim = self.limits(z);
         let two_pi = 2.0 * std::f64::consts::PI;
         let (nfy, nfx) = self.spectrum.dim();

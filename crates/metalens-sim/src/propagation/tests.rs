@@ -132,12 +132,37 @@ fn reference_sum_reproduces_the_on_axis_field_of_a_circular_aperture() {
 }
 
 #[test]
-fn bad_distances_are_refused() {
+fn bad_distances_and_fields_are_refused_and_zero_distance_is_the_identity() {
     let f = gaussian(16, LAMBDA, 3.0 * LAMBDA);
-    for z in [0.0, -1e-6, f64::NAN, f64::INFINITY] {
-        assert!(AngularSpectrum::new(1).propagate(&f, z).is_err());
-        assert!(RayleighSommerfeld.at_points(&f, z, &[(0.0, 0.0)]).is_err());
+    let methods: Vec<Box<dyn Propagator>> = vec![
+        Box::new(AngularSpectrum::new(2)),
+        Box::new(BandLimitedAngularSpectrum::new(2)),
+        Box::new(FresnelTransfer::new(2)),
+        Box::new(FresnelImpulse::new(2)),
+        Box::new(FresnelSingleFft),
+        Box::new(RayleighSommerfeld),
+    ];
+    let mut bad = f.clone();
+    bad.data[[3, 4]] = Complex64::new(f64::NAN, 0.0);
+    for m in &methods {
+        for z in [-1e-6, f64::NAN, f64::INFINITY] {
+            assert!(m.propagate(&f, z).is_err(), "{} accepted z = {z}", m.name());
+        }
+        let same = m.propagate(&f, 0.0).unwrap();
+        assert_eq!(same.data, f.data, "{}: z = 0 is not the identity", m.name());
+        let e = m.propagate(&bad, 1e-6).unwrap_err().to_string();
+        assert!(e.contains("row 3, column 4"), "{}: {e}", m.name());
     }
+    assert!(RayleighSommerfeld.at_points(&f, 0.0, &[(0.0, 0.0)]).is_err());
+    let plane = AngularSpectrumPlane::new(&f, 2, false).unwrap();
+    let at0 = plane.line_x(0.0, 0.0, &f.grid.xs()).unwrap();
+    let err = at0.iter().zip(f.data.row(8).iter()).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
+    assert!(err < 1e-12, "spectrum at z = 0 reproduces the input: {err:e}");
+    assert!(AngularSpectrumPlane::new(&bad, 2, false).is_err());
+    // 16 samples x pad 2 at lambda: the padded window is 32 lambda; 20 lambda off axis is out of reach.
+    let e = plane.line_x(1e-6, 0.0, &[20.0 * LAMBDA]).unwrap_err().to_string();
+    assert!(e.contains("output x") && e.contains("pad more"), "{e}");
+    assert!(plane.window(1e-6, &[0.0], &[-20.0 * LAMBDA]).is_err());
 }
 
 #[test]
@@ -205,4 +230,79 @@ fn fresnel_impulse_and_single_fft_match_the_reference_at_long_distance() {
     assert!(!ir.validity(&f, near).valid);
     let e_near = row_error(&ir.propagate(&f, near).unwrap(), &reference_row(&f, near));
     assert!(e_near > 0.1, "impulse response at short z {e_near:e}");
+}
+
+#[test]
+fn ideal_circular_lens_focuses_to_the_airy_pattern() {
+    // a = 50 lambda, f = 250 lambda: NA = 0.196, Fresnel number a^2 / (lambda f) = 10, so the focal field is
+    // the Debye (Airy) pattern I(r) = [2 J1(v) / v]^2, v = k NA r, to O(1 / N_F) (Born & Wolf sec. 8.8).
+    let (a, f) = (50.0 * LAMBDA, 250.0 * LAMBDA);
+    let k = 2.0 * std::f64::consts::PI / LAMBDA;
+    let field = Field::from_fn(Grid::square(256, LAMBDA / 2.0).unwrap(), LAMBDA, |x, y| {
+        let r2 = x * x + y * y;
+        if r2 <= a * a { Complex64::from_polar(1.0, -k * ((r2 + f * f).sqrt() - f)) } else { Complex64::new(0.0, 0.0) }
+    })
+    .unwrap();
+    let plane = AngularSpectrumPlane::new(&field, 2, false).unwrap();
+    let na = a / (a * a + f * f).sqrt();
+    let zero = 3.831_705_970_207_512 / (k * na);
+    let rs: Vec<f64> = (0..=60).map(|i| i as f64 * 1.5 * zero / 60.0).collect();
+    let u = plane.line_x(f, 0.0, &rs).unwrap();
+    let i0 = u[0].norm_sqr();
+    let mut worst: f64 = 0.0;
+    for (r, v) in rs.iter().zip(&u) {
+        let x = k * na * r;
+        let airy = if x == 0.0 { 1.0 } else { (2.0 * libm::j1(x) / x).powi(2) };
+        worst = worst.max((v.norm_sqr() / i0 - airy).abs());
+    }
+    assert!(worst < 0.02, "largest deviation from the Airy pattern {worst:.4}");
+    // The first dark ring is where the Airy pattern puts it (to 2 %).
+    let (imin, _) = u.iter().enumerate().take(55).skip(30).min_by(|p, q| p.1.norm_sqr().total_cmp(&q.1.norm_sqr())).unwrap();
+    assert!((rs[imin] / zero - 1.0).abs() < 0.02, "first zero at {} vs {zero}", rs[imin]);
+}
+
+/// C(t) + i S(t) = integral_0^t exp(i pi s^2 / 2) ds, by composite Simpson (10^4 panels per unit of t).
+fn fresnel_cs(t: f64) -> Complex64 {
+    let n = ((t.abs() * 10_000.0).ceil() as usize).max(2) * 2;
+    let h = t / n as f64;
+    let g = |s: f64| Complex64::from_polar(1.0, std::f64::consts::PI * s * s / 2.0);
+    let mut acc = g(0.0) + g(t);
+    for i in 1..n {
+        acc += g(i as f64 * h) * if i % 2 == 1 { 4.0 } else { 2.0 };
+    }
+    acc * h / 3.0
+}
+
+#[test]
+fn square_aperture_matches_the_fresnel_integrals() {
+    // Plane wave through a square of half width a at Fresnel number a^2 / (lambda z) = 1: the Fresnel
+    // diffraction integral separates into Fresnel integrals (Goodman sec. 4.5.1):
+    // U(x, 0, z) = exp(ikz) / (2i) F(x) F(0), F(x) = [C + iS](sqrt(2/(lambda z)) (a - x)) - [C + iS](sqrt(2/(lambda z)) (-a - x)).
+    let (a, dx) = (20.0 * LAMBDA, LAMBDA / 2.0);
+    let z = a * a / LAMBDA;
+    // Edge samples weighted by the fraction of their cell inside the square (area and centroid exact).
+    let cover = |x: f64| ((a - x.abs()) / dx + 0.5).clamp(0.0, 1.0);
+    let field = Field::from_fn(Grid::square(160, dx).unwrap(), LAMBDA, |x, y| Complex64::new(cover(x) * cover(y), 0.0)).unwrap();
+    let k = field.k();
+    let s = (2.0 / (LAMBDA * z)).sqrt();
+    let big_f = |x: f64| fresnel_cs(s * (a - x)) - fresnel_cs(s * (-a - x));
+    // At z = 400 lambda > L dx / lambda = 80 lambda the impulse-response form is the sampled one.
+    let ir = FresnelImpulse::new(2);
+    // (Both report the Fresnel approximation itself as 16 % off the exact field for this sharp edge; here
+    // the comparison is with the Fresnel integrals, i.e. within the approximation.)
+    assert!(FresnelTransfer::new(2).validity(&field, z).reason.contains("exceeds the chirp-sampling limit"));
+    assert!(ir.validity(&field, z).reason.contains(">= the chirp-sampling limit"));
+    let out = ir.propagate(&field, z).unwrap();
+    let g = out.grid;
+    let idx: Vec<usize> = (0..g.nx).filter(|&i| g.x(i).abs() <= 1.5 * a).collect();
+    let xs: Vec<f64> = idx.iter().map(|&i| g.x(i)).collect();
+    let want: Vec<Complex64> =
+        xs.iter().map(|&x| Complex64::from_polar(1.0, k * z) / Complex64::new(0.0, 2.0) * big_f(x) * big_f(0.0)).collect();
+    // The impulse response computes the same approximation: it must agree closely.
+    let got: Vec<Complex64> = idx.iter().map(|&i| out.data[[g.ny / 2, i]]).collect();
+    let num: f64 = got.iter().zip(&want).map(|(p, q)| (p - q).norm_sqr()).sum();
+    let den: f64 = want.iter().map(|q| q.norm_sqr()).sum();
+    let err = (num / den).sqrt();
+    // Measured 1.0e-3: what is left is the sampling of the edge (coverage weights at lambda / 2).
+    assert!(err < 5e-3, "Fresnel impulse response against the Fresnel integrals: {err:e}");
 }
