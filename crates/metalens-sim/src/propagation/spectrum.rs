@@ -97,13 +97,13 @@ impl AngularSpectrumPlane {
     /// period, so such a point would silently return the field of another place.
     fn check_reach(&self, xs: &[f64], ys: &[f64]) -> Result<(), Error> {
         let (hx, hy) = (0.5 / self.dfx, 0.5 / self.dfy);
-        if let Some(x) = xs.iter().find(|x| !(x.abs() <= hx)) {
+        if let Some(x) = xs.iter().find(|x| x.is_nan() || x.abs() > hx) {
             return Err(Error::Invalid {
                 field: "output x".into(),
                 expected: format!("|x| <= {hx:.4e} m (half the padded window), got {x:.4e} m; pad more"),
             });
         }
-        if let Some(y) = ys.iter().find(|y| !(y.abs() <= hy)) {
+        if let Some(y) = ys.iter().find(|y| y.is_nan() || y.abs() > hy) {
             return Err(Error::Invalid {
                 field: "output y".into(),
                 expected: format!("|y| <= {hy:.4e} m (half the padded window), got {y:.4e} m; pad more"),
