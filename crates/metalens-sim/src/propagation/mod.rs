@@ -89,6 +89,25 @@ pub(crate) fn fft_freq(k: usize, n: usize, d: f64) -> f64 {
 pub(crate) fn transfer_propagate(field: &Field, pad: usize, h: impl Fn(f64, f64) -> Complex64 + Sync) -> Result<Field, Error> {
     let g = field.grid;
     let (ny, nx) = g.shape();
+    let (mut spec, (oy, ox), plan) = padded_spectrum(field, pad)?;
+    let (py, px) = spec.dim();
+    let fxs: Vec<f64> = (0..px).map(|k| fft_freq(k, px, g.dx)).collect();
+    let fys: Vec<f64> = (0..py).map(|k| fft_freq(k, py, g.dy)).collect();
+    spec.indexed_iter_mut().for_each(|((r, c), v)| *v *= h(fxs[c], fys[r]));
+    plan.process(&mut spec, Direction::Inverse, Parallelism::Rayon)?;
+    let out = fftshift(&spec).slice(s![oy..oy + ny, ox..ox + nx]).to_owned();
+    Ok(Field::new(out, g, field.wavelength)?)
+}
+
+/// A padded spectrum, the input's offset in the padded array, and the plan that made it.
+pub(crate) type PaddedSpectrum = (Array2<Complex64>, (usize, usize), std::sync::Arc<optics_core::fft::Fft2<f64>>);
+
+/// The field zero-padded by `pad` (>= 1) per dimension with its origin kept at the padded array's n/2,
+/// in FFT order and forward-transformed (unscaled). Returns the spectrum, the offset of the input in the
+/// padded array, and the plan (for the inverse).
+pub(crate) fn padded_spectrum(field: &Field, pad: usize) -> Result<PaddedSpectrum, Error> {
+    let pad = pad.max(1);
+    let (ny, nx) = field.grid.shape();
     let (py, px) = (ny * pad, nx * pad);
     let (oy, ox) = (py / 2 - ny / 2, px / 2 - nx / 2);
     let mut a = Array2::zeros((py, px));
@@ -96,12 +115,7 @@ pub(crate) fn transfer_propagate(field: &Field, pad: usize, h: impl Fn(f64, f64)
     let mut spec = ifftshift(&a);
     let plan = Fft2Planner::new().plan(py, px);
     plan.process(&mut spec, Direction::Forward, Parallelism::Rayon)?;
-    let fxs: Vec<f64> = (0..px).map(|k| fft_freq(k, px, g.dx)).collect();
-    let fys: Vec<f64> = (0..py).map(|k| fft_freq(k, py, g.dy)).collect();
-    spec.indexed_iter_mut().for_each(|((r, c), v)| *v *= h(fxs[c], fys[r]));
-    plan.process(&mut spec, Direction::Inverse, Parallelism::Rayon)?;
-    let out = fftshift(&spec).slice(s![oy..oy + ny, ox..ox + nx]).to_owned();
-    Ok(Field::new(out, g, field.wavelength)?)
+    Ok((spec, (oy, ox), plan))
 }
 
 /// The grid a field of this grid is padded to by `pad`.

@@ -4,10 +4,9 @@
 use super::asm::{band_limit, kz};
 use super::{check_z, fft_freq};
 use crate::Error;
-use ndarray::{Array2, s};
+use ndarray::Array2;
 use num_complex::Complex64;
 use optics_core::Field;
-use optics_core::fft::{Direction, Fft2Planner, Parallelism, ifftshift};
 use rayon::prelude::*;
 
 /// The angular spectrum of a (zero-padded) field, kept so that any number of distances and output points
@@ -37,15 +36,9 @@ impl AngularSpectrumPlane {
     /// Transform `field`, zero-padded by `pad` (>= 1) in each dimension.
     pub fn new(field: &Field, pad: usize, band_limited: bool) -> Result<Self, Error> {
         super::start(field, 0.0)?;
-        let pad = pad.max(1);
         let g = field.grid;
-        let (ny, nx) = g.shape();
-        let (py, px) = (ny * pad, nx * pad);
-        let (oy, ox) = (py / 2 - ny / 2, px / 2 - nx / 2);
-        let mut a = Array2::zeros((py, px));
-        a.slice_mut(s![oy..oy + ny, ox..ox + nx]).assign(&field.data);
-        let mut spec = ifftshift(&a);
-        Fft2Planner::new().plan(py, px).process(&mut spec, Direction::Forward, Parallelism::Rayon)?;
+        let (mut spec, _, _) = super::padded_spectrum(field, pad)?;
+        let (py, px) = spec.dim();
         let area = g.dx * g.dy;
         spec.mapv_inplace(|v| v * area);
         Ok(AngularSpectrumPlane {
