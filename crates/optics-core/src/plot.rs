@@ -603,6 +603,26 @@ mod tests {
     }
 
     #[test]
+    fn heatmap_origin_puts_row_zero_where_it_says() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut data = Array2::zeros((4, 4));
+        data.row_mut(0).fill(1.0);
+        let brightness = |origin: Origin| {
+            let mut h = Heatmap::new("o", data.clone(), (0.0, 1.0), (0.0, 1.0));
+            h.origin = origin;
+            let files = h.save(&dir.path().join(format!("{origin:?}"))).unwrap();
+            let img = crate::io::read_png(&files[0]).unwrap().data;
+            // Mean over the middle of the plot area, upper and lower halves.
+            let mean = |r0: usize, r1: usize| img.slice(ndarray::s![r0..r1, 150..550, ..]).mean().unwrap();
+            (mean(100, 330), mean(330, 600))
+        };
+        let (up, low) = brightness(Origin::Upper);
+        assert!(up > low + 0.1, "Upper: row 0 should be at the top ({up} vs {low})");
+        let (up, low) = brightness(Origin::Lower);
+        assert!(low > up + 0.1, "Lower: row 0 should be at the bottom ({up} vs {low})");
+    }
+
+    #[test]
     fn block_average_keeps_the_mean() {
         let a = Array2::from_shape_fn((10, 9), |(r, c)| (r + c) as f64);
         let b = block_average(&a, 5, 3);
