@@ -61,15 +61,14 @@ fn intensity_fwhm(xs: &[f64], u: &[Complex<f64>]) -> Option<f64> {
 }
 
 fn propagation(a: PropArgs) -> Result<()> {
-    use crate::study::{APERTURE, F, HALF, LAMBDA, lens};
+    use crate::study::{APERTURE, F, HALF, LAMBDA, lens, lens_na};
     use metalens_sim::propagation::planner::{Request, plan};
     use metalens_sim::propagation::{AngularSpectrumPlane, BandLimitedAngularSpectrum, Propagator, RayleighSommerfeld};
     if !(1..=10_000).contains(&a.runs) {
         return Err(crate::bad_input(format!("--runs: expected 1 to 10000, got {}", a.runs)));
     }
     let fine: Vec<f64> = (0..=200).map(|i| -HALF + 2.0 * HALF * i as f64 / 200.0).collect();
-    let rho = APERTURE / 2.0 * 2f64.sqrt();
-    let na = rho / (rho * rho + F * F).sqrt();
+    let na = lens_na();
     let p = plan(&Request { wavelength: LAMBDA, aperture: APERTURE, na, z: F, output_half_width: HALF, pitch: None })
         .map_err(|r| anyhow::anyhow!(r.0))?;
     let t = Instant::now();

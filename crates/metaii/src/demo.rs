@@ -51,6 +51,8 @@ pub fn run(a: Args) -> Result<()> {
     let dir = out_dir(&a.out)?;
     let mut files = Vec::new();
     let mut systems = Vec::new();
+    // The paper's gaps, marked on the chart below: the central depth plane of each built-in system.
+    let mut marks = Vec::new();
     let mut report = String::from(
         "# metaii demo: the paper's systems\n\nWritten by `metaii demo`.\n\n## First-order system model (`metaii system`)\n\n```\n",
     );
@@ -62,6 +64,9 @@ pub fn run(a: Args) -> Result<()> {
         files.push(path);
         report += &text(&s);
         systems.push(s);
+        if let DepthPlane::Finite { z } = sys.central_depth_plane() {
+            marks.push((sys.gap * 1e3, 1.0 / -z));
+        }
     }
     report += "```\n";
     // The central depth plane and depth of field against the gap: how sharply the paper's AR set-up
@@ -79,13 +84,6 @@ pub fn run(a: Args) -> Result<()> {
                 near.push((gmm, 1.0 / -dof.z_near));
                 far.push((gmm, if dof.z_far.is_finite() { 1.0 / -dof.z_far } else { 0.0 }));
             }
-        }
-    }
-    let mut marks = Vec::new();
-    for (name, _) in BUILTIN {
-        let (s, _) = load_system(Some(name), name)?;
-        if let DepthPlane::Finite { z } = s.central_depth_plane() {
-            marks.push((s.gap * 1e3, 1.0 / -z));
         }
     }
     let chart = LineChart::new(

@@ -48,6 +48,12 @@ pub(crate) const APERTURE: f64 = 460e-6;
 /// Half width of the x cut compared, metres (the focal spot is about 6.6 um wide).
 pub(crate) const HALF: f64 = 25e-6;
 
+/// The largest direction sine the paper's lens sends light in: its corner ray, `rho / sqrt(rho^2 + f^2)`.
+pub(crate) fn lens_na() -> f64 {
+    let rho = APERTURE / 2.0 * 2f64.sqrt();
+    rho / (rho * rho + F * F).sqrt()
+}
+
 /// The paper's ideal lens: square 460 um aperture, hyperbolic phase for f = 5.8 mm at 547 nm, on a grid of
 /// pitch `dx` covering the aperture. Each sample is weighted by the fraction of its cell inside the aperture,
 /// so every sampling represents the same aperture (area and centroid exact), and differences between
@@ -82,8 +88,7 @@ struct Row {
 fn propagation(a: PropArgs) -> Result<()> {
     let t_all = Instant::now();
     let dir = out_dir(&a.out)?;
-    let rho = APERTURE / 2.0 * 2f64.sqrt();
-    let na = rho / (rho * rho + F * F).sqrt();
+    let na = lens_na();
     let zs = [0.2e-3, 0.5e-3, 1e-3, 2e-3, F, 10e-3, 20e-3];
     let p0 = planner::plan(&Request { wavelength: LAMBDA, aperture: APERTURE, na, z: F, output_half_width: HALF, pitch: None })
         .map_err(|r| anyhow::anyhow!(r.0))?

@@ -66,31 +66,22 @@ fn asm_validity(name: &str, field: &Field, z: f64, pad: usize, band_limited: boo
     let du = 1.0 / (g.nx as f64 * g.dx).max(g.ny as f64 * g.dy);
     let limit = band_limit(field.wavelength, du, z);
     let b = bandwidth(field).min(1.0 / field.wavelength);
-    if band_limited {
-        // The band limit removes the aliased part; what is lost is the field's content beyond it.
-        let valid = b <= limit;
-        Validity {
-            valid,
-            reason: format!(
-                "{name}: field bandwidth {:.4e} /m {} the band limit {:.4e} /m at z = {z:.4e} m (Matsushima & Shimobaba 2009, eq. 13){}",
-                b,
-                if valid { "within" } else { "exceeds" },
-                limit,
-                if valid { "" } else { ": content beyond it is discarded; pad more or use a zoomed/Fresnel method" }
-            ),
-        }
+    let valid = b <= limit;
+    // Both forms have the same limit; they differ in what happens beyond it: the band-limited form
+    // discards that content, the exact form aliases it.
+    let (what, consequence) = if band_limited {
+        ("the band limit", ": content beyond it is discarded; pad more or use a zoomed/Fresnel method")
     } else {
-        let valid = b <= limit;
-        Validity {
-            valid,
-            reason: format!(
-                "{name}: field bandwidth {:.4e} /m {} the alias-free limit {:.4e} /m of the sampled transfer function at z = {z:.4e} m (Matsushima & Shimobaba 2009, eq. 13){}",
-                b,
-                if valid { "within" } else { "exceeds" },
-                limit,
-                if valid { "" } else { ": the transfer function aliases" }
-            ),
-        }
+        ("the alias-free limit", ": the transfer function aliases")
+    };
+    let of_tf = if band_limited { "" } else { " of the sampled transfer function" };
+    Validity {
+        valid,
+        reason: format!(
+            "{name}: field bandwidth {b:.4e} /m {} {what} {limit:.4e} /m{of_tf} at z = {z:.4e} m (Matsushima & Shimobaba 2009, eq. 13){}",
+            if valid { "within" } else { "exceeds" },
+            if valid { "" } else { consequence }
+        ),
     }
 }
 

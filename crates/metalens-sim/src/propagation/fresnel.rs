@@ -56,6 +56,27 @@ pub fn fresnel_error(field: &Field, z: f64) -> f64 {
     if den == 0.0 { 0.0 } else { (num / den).sqrt() }
 }
 
+/// The verdict shared by the Fresnel methods: the approximation's own error ([`fresnel_error`]) against
+/// [`MAX_FRESNEL_ERROR`], and a chirp-sampling limit on z, which holds below it (`z_is_max`) or above it.
+fn fresnel_validity(name: &str, field: &Field, z: f64, z_limit: f64, limit: &str, z_is_max: bool, extra: &str) -> Validity {
+    let err = fresnel_error(field, z);
+    let para = err <= MAX_FRESNEL_ERROR;
+    let samp = if z_is_max { z <= z_limit } else { z >= z_limit };
+    let cmp = match (z_is_max, samp) {
+        (true, true) => "<=",
+        (true, false) => "exceeds",
+        (false, true) => ">=",
+        (false, false) => "below",
+    };
+    Validity {
+        valid: para && samp,
+        reason: format!(
+            "{name}: Fresnel-approximation error {err:.3e} ({} {MAX_FRESNEL_ERROR}); z = {z:.4e} m {cmp} the {limit} = {z_limit:.4e} m (Voelz & Roggemann 2009){extra}",
+            if para { "<=" } else { ">" }
+        ),
+    }
+}
+
 impl Propagator for FresnelTransfer {
     fn name(&self) -> &'static str {
         "fresnel-transfer"
@@ -78,20 +99,9 @@ impl Propagator for FresnelTransfer {
     /// - sampling (Voelz & Roggemann 2009, eq. 20): the transfer-function chirp is sampled without aliasing
     ///   when `z <= L dx / lambda` on the padded window L; beyond it the impulse-response form is the right one.
     fn validity(&self, field: &Field, z: f64) -> Validity {
-        let lambda = field.wavelength;
-        let err = fresnel_error(field, z);
         let g = field.grid;
         let l = (g.nx * self.pad) as f64 * g.dx;
-        let z_tf = l * g.dx / lambda;
-        let (para, samp) = (err <= MAX_FRESNEL_ERROR, z <= z_tf);
-        Validity {
-            valid: para && samp,
-            reason: format!(
-                "fresnel-transfer: Fresnel-approximation error {err:.3e} ({} {MAX_FRESNEL_ERROR}); z = {z:.4e} m {} the chirp-sampling limit L dx / lambda = {z_tf:.4e} m (Voelz & Roggemann 2009)",
-                if para { "<=" } else { ">" },
-                if samp { "<=" } else { "exceeds" }
-            ),
-        }
+        fresnel_validity(self.name(), field, z, l * g.dx / field.wavelength, "chirp-sampling limit L dx / lambda", true, "")
     }
 }
 
@@ -144,19 +154,9 @@ impl Propagator for FresnelImpulse {
     /// Valid when the impulse-response chirp is sampled (`z >= L dx / lambda`, Voelz & Roggemann 2009) and
     /// the Fresnel approximation holds (the same [`fresnel_error`] criterion as [`FresnelTransfer`]).
     fn validity(&self, field: &Field, z: f64) -> Validity {
-        let lambda = field.wavelength;
-        let err = fresnel_error(field, z);
         let g = field.grid;
-        let z_ir = (g.nx * self.pad) as f64 * g.dx * g.dx / lambda;
-        let (para, samp) = (err <= MAX_FRESNEL_ERROR, z >= z_ir);
-        Validity {
-            valid: para && samp,
-            reason: format!(
-                "fresnel-impulse: Fresnel-approximation error {err:.3e} ({} {MAX_FRESNEL_ERROR}); z = {z:.4e} m {} the chirp-sampling limit L dx / lambda = {z_ir:.4e} m (Voelz & Roggemann 2009)",
-                if para { "<=" } else { ">" },
-                if samp { ">=" } else { "below" }
-            ),
-        }
+        let z_ir = (g.nx * self.pad) as f64 * g.dx * g.dx / field.wavelength;
+        fresnel_validity(self.name(), field, z, z_ir, "chirp-sampling limit L dx / lambda", false, "")
     }
 }
 
@@ -209,18 +209,9 @@ impl Propagator for FresnelSingleFft {
     }
 
     fn validity(&self, field: &Field, z: f64) -> Validity {
-        let lambda = field.wavelength;
-        let err = fresnel_error(field, z);
         let g = field.grid;
-        let z_min = g.nx as f64 * g.dx * g.dx / lambda;
-        let (para, samp) = (err <= MAX_FRESNEL_ERROR, z >= z_min);
-        Validity {
-            valid: para && samp,
-            reason: format!(
-                "fresnel-single-fft: Fresnel-approximation error {err:.3e}; z = {z:.4e} m {} the input-chirp sampling limit N dx^2 / lambda = {z_min:.4e} m; output pitch {:.4e} m",
-                if samp { ">=" } else { "below" },
-                lambda * z / (g.nx as f64 * g.dx)
-            ),
-        }
+        let z_min = g.nx as f64 * g.dx * g.dx / field.wavelength;
+        let pitch = format!("; output pitch {:.4e} m", field.wavelength * z / (g.nx as f64 * g.dx));
+        fresnel_validity(self.name(), field, z, z_min, "input-chirp sampling limit N dx^2 / lambda", false, &pitch)
     }
 }
