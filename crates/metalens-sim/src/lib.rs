@@ -2,12 +2,25 @@
 //!
 //! Metalens simulation for the metaii toolkit.
 //!
+//! - [`design`]: the metalens phase (ideal hyperbolic, or quantised per lattice cell), its dispersion, and
+//!   the lens array with a seeded fabrication-variation model.
 //! - [`propagation`]: scalar free-space propagation: the exact and band-limited angular spectrum, the
-//!   Fresnel transfer function, and the direct Rayleigh-Sommerfeld sum they are tested against, each with
-//!   its validity criterion. (The planner, the impulse-response and zoomed methods and the study follow.)
+//!   Fresnel transfer function, impulse response and single-FFT forms, outputs that need no whole plane
+//!   (line cuts, zoomed windows, y-z maps), the planner, and the direct Rayleigh-Sommerfeld sum they are
+//!   tested against, each with its validity criterion.
+//! - [`analysis`]: focal length, depth of focus, PSF, FWHM and Airy fit, MTF with its diffraction limits,
+//!   efficiency, Strehl ratio, encircled energy; [`analysis::lens::characterise`] does all of them for one lens.
 //!
-//! Still to come, each tracked by its own issue: the RCWA nanopillar solver and phase library (`rcwa/`),
-//! lens and array design (`design`), and the PSF, MTF and depth-of-focus analyses (`analysis/`).
+//! Still to come (its own issue): the RCWA nanopillar solver and phase library (`rcwa/`).
+//!
+//! ```no_run
+//! use metalens_sim::analysis::lens::{Settings, characterise};
+//! use metalens_sim::design::LensDesign;
+//!
+//! let lens = LensDesign::paper();
+//! let r = characterise(&lens, 547e-9, None, &Settings::default()).unwrap();
+//! println!("focus {:.4} mm, FWHM {:.3} um", r.focal_length * 1e3, r.fwhm_x * 1e6);
+//! ```
 //!
 //! ```
 //! let e = metalens_sim::Error::Invalid { field: "harmonics".into(), expected: "an odd count >= 1".into() };
@@ -16,6 +29,7 @@
 #![deny(missing_docs)]
 
 pub mod analysis;
+pub mod design;
 pub mod propagation;
 
 /// Errors of metalens-sim.

@@ -31,7 +31,7 @@ mod spectrum;
 pub use asm::{AngularSpectrum, BandLimitedAngularSpectrum, band_limit, bandwidth};
 pub use fresnel::{FresnelImpulse, FresnelSingleFft, FresnelTransfer, MAX_FRESNEL_ERROR, fresnel_error};
 pub use rayleigh_sommerfeld::RayleighSommerfeld;
-pub use spectrum::AngularSpectrumPlane;
+pub use spectrum::{AngularSpectrumPlane, SpectrumAt};
 
 use crate::Error;
 use ndarray::{Array2, s};

@@ -40,6 +40,9 @@ pub struct Plan {
     pub n: usize,
     /// Zero-padding factor.
     pub pad: usize,
+    /// The smallest window (metres) meeting the method's criteria; `n * pad * pitch` rounds it up to a power
+    /// of two, so a caller free to pick any fast FFT length can use this instead.
+    pub window_needed: f64,
     /// One line per decision, with the numbers and the criterion.
     pub explanation: Vec<String>,
     /// Conditions that make the result doubtful (empty when none).
@@ -128,7 +131,7 @@ pub fn plan(req: &Request) -> Result<Plan, Refusal> {
         let ul = band_limit(lambda, 1.0 / l, z);
         explanation
             .push(format!("angular spectrum: {n} samples x pad {pad} = {} (window {l:.4e} m, band limit {ul:.4e} /m >= B)", n * pad));
-        return Ok(Plan { method: Method::AngularSpectrum, pitch: dx, n, pad, explanation, warnings });
+        return Ok(Plan { method: Method::AngularSpectrum, pitch: dx, n, pad, window_needed: need, explanation, warnings });
     }
     // Too long for the transfer function: the Fresnel impulse response on a window holding the output.
     let phase = 2.0 * std::f64::consts::PI / lambda * z * na.powi(4) / 8.0;
@@ -143,7 +146,7 @@ pub fn plan(req: &Request) -> Result<Plan, Refusal> {
         explanation.push(format!(
             "Fresnel impulse response: fourth-order phase {phase:.3e} rad <= 0.1, z >= L dx / lambda = {z_ir:.4e} m (Voelz & Roggemann 2009)"
         ));
-        return Ok(Plan { method: Method::FresnelImpulse, pitch: dx, n, pad, explanation, warnings });
+        return Ok(Plan { method: Method::FresnelImpulse, pitch: dx, n, pad, window_needed: l_wrap, explanation, warnings });
     }
     let side = (need / dx).ceil();
     let gib = side * side * 16.0 / (1u64 << 30) as f64;

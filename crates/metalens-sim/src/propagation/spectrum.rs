@@ -155,37 +155,183 @@ impl AngularSpectrumPlane {
     }
 
     /// The field on a window `xs x ys` at distance z, shape `(ys.len(), xs.len())` (grid order: row i at
-    /// `ys[i]`): `E_y (A H) E_x^T`, two matrix products over the spectrum, any output pitch.
+    /// `ys[i]`): `E_y (A H) E_x^T`, two matrix products over the spectrum, any output pitch (the matrix
+    /// Fourier transform of Soummer et al. 2007, with the exact transfer function between its two factors).
     pub fn window(&self, z: f64, xs: &[f64], ys: &[f64]) -> Result<Array2<Complex64>, Error> {
         check_z(z)?;
         self.check_reach(xs, ys)?;
         let lim = self.limits(z);
         let two_pi = 2.0 * std::f64::consts::PI;
         let (nfy, nfx) = self.spectrum.dim();
-        // T[r, j] = sum_c A[r, c] H exp(2 pi i fx_c x_j): rows of the spectrum taken to the output xs.
+        let nx = xs.len();
+        // E_x[c][j] = exp(2 pi i fx_c x_j), computed once and shared by every spectrum row.
+        let ex: Vec<Complex64> =
+            self.fx.iter().flat_map(|&fx| xs.iter().map(move |&x| Complex64::from_polar(1.0, two_pi * fx * x))).collect();
+        // T[r][j] = sum_c A[r, c] H exp(2 pi i fx_c x_j): rows of the spectrum taken to the output xs.
         let t: Vec<Vec<Complex64>> = (0..nfy)
             .into_par_iter()
             .map(|r| {
                 let fy = self.fy[r];
-                let ah: Vec<(f64, Complex64)> = (0..nfx)
-                    .filter_map(|c| {
-                        let a = self.spectrum[[r, c]];
-                        (a.norm_sqr() > 0.0).then(|| (self.fx[c], a * self.h(self.fx[c], fy, z, lim)))
-                    })
-                    .collect();
-                xs.iter().map(|&x| ah.iter().map(|(fx, v)| v * Complex64::from_polar(1.0, two_pi * fx * x)).sum()).collect()
+                let mut row = vec![Complex64::new(0.0, 0.0); nx];
+                for c in 0..nfx {
+                    let a = self.spectrum[[r, c]];
+                    if a.norm_sqr() == 0.0 {
+                        continue;
+                    }
+                    let v = a * self.h(self.fx[c], fy, z, lim);
+                    for (o, e) in row.iter_mut().zip(&ex[c * nx..(c + 1) * nx]) {
+                        *o += v * e;
+                    }
+                }
+                row
             })
             .collect();
         let scale = self.dfx * self.dfy;
         let rows: Vec<Vec<Complex64>> = ys
             .par_iter()
             .map(|&y| {
-                let ey: Vec<Complex64> = self.fy.iter().map(|&fy| Complex64::from_polar(1.0, two_pi * fy * y)).collect();
-                (0..xs.len()).map(|j| (0..nfy).map(|r| t[r][j] * ey[r]).sum::<Complex64>() * scale).collect()
+                let mut out = vec![Complex64::new(0.0, 0.0); nx];
+                for (r, &fy) in self.fy.iter().enumerate() {
+                    let e = Complex64::from_polar(scale, two_pi * fy * y);
+                    for (o, tv) in out.iter_mut().zip(&t[r]) {
+                        *o += tv * e;
+                    }
+                }
+                out
             })
             .collect();
-        Array2::from_shape_vec((ys.len(), xs.len()), rows.into_iter().flatten().collect())
+        Array2::from_shape_vec((ys.len(), nx), rows.into_iter().flatten().collect())
             .map_err(|e| Error::Invalid { field: "window".into(), expected: e.to_string() })
+    }
+
+    /// The field on the line `(x, ys)` for each of `nz` equally spaced distances `z0 + i dz`: row i is
+    /// `z0 + i dz`, column j is `ys[j]`. The fast form of [`Self::line_y`] for y-z maps and on-axis scans:
+    /// along the z steps each plane wave's transfer factor is advanced by one complex multiplication,
+    /// `H(z + dz) = H(z) exp(i kz dz)`, and recomputed exactly every 32 steps so rounding cannot build up;
+    /// the y sums are one matrix product. Same result as [`Self::line_y`] per z (tested).
+    pub fn yz_field(&self, z0: f64, dz: f64, nz: usize, x: f64, ys: &[f64]) -> Result<Array2<Complex64>, Error> {
+        check_z(z0)?;
+        if !(dz.is_finite() && dz >= 0.0) {
+            return Err(Error::Invalid { field: "dz".into(), expected: format!("a finite step >= 0, got {dz}") });
+        }
+        check_z(z0 + dz * nz.saturating_sub(1) as f64)?;
+        self.check_reach(&[x], ys)?;
+        const RESYNC: usize = 32;
+        let two_pi = 2.0 * std::f64::consts::PI;
+        let (nfy, nfx) = self.spectrum.dim();
+        let zs: Vec<f64> = (0..nz).map(|i| z0 + dz * i as f64).collect();
+        let lims: Vec<(f64, f64)> = zs.iter().map(|&z| self.limits(z)).collect();
+        // R[r][i] = sum_c A[r, c] exp(2 pi i fx_c x) H(fx_c, fy_r, z_i), one spectrum row per task.
+        let rsum: Vec<Vec<Complex64>> = (0..nfy)
+            .into_par_iter()
+            .map(|r| {
+                let fy = self.fy[r];
+                let cols: Vec<usize> = (0..nfx).filter(|&c| self.spectrum[[r, c]].norm_sqr() > 0.0).collect();
+                let base: Vec<Complex64> =
+                    cols.iter().map(|&c| self.spectrum[[r, c]] * Complex64::from_polar(1.0, two_pi * self.fx[c] * x)).collect();
+                let kzs: Vec<Complex64> = cols.iter().map(|&c| kz(self.k, self.fx[c], fy)).collect();
+                let step: Vec<Complex64> = kzs.iter().map(|k| (Complex64::i() * k * dz).exp()).collect();
+                let mut p = vec![Complex64::new(0.0, 0.0); cols.len()];
+                let mut out = vec![Complex64::new(0.0, 0.0); nz];
+                for (i, &z) in zs.iter().enumerate() {
+                    if i % RESYNC == 0 {
+                        for ((pv, b), k) in p.iter_mut().zip(&base).zip(&kzs) {
+                            *pv = b * (Complex64::i() * k * z).exp();
+                        }
+                    } else {
+                        for (pv, s) in p.iter_mut().zip(&step) {
+                            *pv *= s;
+                        }
+                    }
+                    let (lx, ly) = lims[i];
+                    if self.band_limited && fy.abs() > ly {
+                        continue;
+                    }
+                    out[i] = if self.band_limited {
+                        cols.iter().zip(&p).filter(|(c, _)| self.fx[**c].abs() <= lx).map(|(_, v)| v).sum()
+                    } else {
+                        p.iter().sum()
+                    };
+                }
+                out
+            })
+            .collect();
+        let scale = self.dfx * self.dfy;
+        let ey: Vec<Vec<Complex64>> =
+            self.fy.iter().map(|&fy| ys.iter().map(|&y| Complex64::from_polar(scale, two_pi * fy * y)).collect()).collect();
+        let rows: Vec<Vec<Complex64>> = (0..nz)
+            .into_par_iter()
+            .map(|i| {
+                let mut out = vec![Complex64::new(0.0, 0.0); ys.len()];
+                for r in 0..nfy {
+                    let v = rsum[r][i];
+                    for (o, e) in out.iter_mut().zip(&ey[r]) {
+                        *o += v * e;
+                    }
+                }
+                out
+            })
+            .collect();
+        Array2::from_shape_vec((nz, ys.len()), rows.into_iter().flatten().collect())
+            .map_err(|e| Error::Invalid { field: "yz_field".into(), expected: e.to_string() })
+    }
+
+    /// Keep only the plane waves with `|fx| <= max_f` and `|fy| <= max_f` (cycles per metre), and return the
+    /// fraction of the power dropped. Used when the output region can only be reached by directions inside
+    /// that band (light at direction sine s from the aperture misses a window it cannot geometrically reach),
+    /// so a field sampled finely for its own structure (a metasurface lattice) costs no more to evaluate than
+    /// the band the answer needs. The dropped fraction says how much light went elsewhere.
+    pub fn crop(&mut self, max_f: f64) -> f64 {
+        let total = self.power();
+        let rows: Vec<usize> = (0..self.fy.len()).filter(|&r| self.fy[r].abs() <= max_f).collect();
+        let cols: Vec<usize> = (0..self.fx.len()).filter(|&c| self.fx[c].abs() <= max_f).collect();
+        let mut spec = Array2::zeros((rows.len(), cols.len()));
+        for (i, &r) in rows.iter().enumerate() {
+            for (j, &c) in cols.iter().enumerate() {
+                spec[[i, j]] = self.spectrum[[r, c]];
+            }
+        }
+        self.spectrum = spec;
+        self.fx = cols.iter().map(|&c| self.fx[c]).collect();
+        self.fy = rows.iter().map(|&r| self.fy[r]).collect();
+        if total > 0.0 { 1.0 - self.power() / total } else { 0.0 }
+    }
+
+    /// Power carried by the plane waves, `df_x df_y sum |A|^2` (by Parseval the input's power before any
+    /// [`Self::crop`]; propagating waves keep it along z).
+    pub fn power(&self) -> f64 {
+        self.spectrum.iter().map(|a| a.norm_sqr()).sum::<f64>() * self.dfx * self.dfy
+    }
+
+    /// The spectrum at distance z, `A H(z)`, in natural order (frequencies increasing along both axes) with
+    /// the frequencies of its columns and rows and the spacings `(dfx, dfy)`: what an optical transfer
+    /// function is computed from (the OTF is the autocorrelation of this).
+    pub fn spectrum_at(&self, z: f64) -> Result<SpectrumAt, Error> {
+        check_z(z)?;
+        let lim = self.limits(z);
+        let mut cols: Vec<usize> = (0..self.fx.len()).collect();
+        cols.sort_by(|&a, &b| self.fx[a].total_cmp(&self.fx[b]));
+        let mut rows: Vec<usize> = (0..self.fy.len()).collect();
+        rows.sort_by(|&a, &b| self.fy[a].total_cmp(&self.fy[b]));
+        let mut p = Array2::zeros((rows.len(), cols.len()));
+        for (i, &r) in rows.iter().enumerate() {
+            for (j, &c) in cols.iter().enumerate() {
+                p[[i, j]] = self.spectrum[[r, c]] * self.h(self.fx[c], self.fy[r], z, lim);
+            }
+        }
+        Ok(SpectrumAt {
+            values: p,
+            fx: cols.iter().map(|&c| self.fx[c]).collect(),
+            fy: rows.iter().map(|&r| self.fy[r]).collect(),
+            dfx: self.dfx,
+            dfy: self.dfy,
+        })
+    }
+
+    /// Frequency spacings `(dfx, dfy)` of the spectrum, cycles per metre: the output repeats with period
+    /// `1 / df` along each axis.
+    pub fn spacing(&self) -> (f64, f64) {
+        (self.dfx, self.dfy)
     }
 
     /// Intensity map over `(z, y)` at abscissa x: row i is `zs[i]`, column j is `ys[j]`, one line cut per z.
@@ -198,4 +344,19 @@ impl AngularSpectrumPlane {
         }
         Ok(m)
     }
+}
+
+/// The angular spectrum at one distance, in natural order (see [`AngularSpectrumPlane::spectrum_at`]).
+#[derive(Clone, Debug)]
+pub struct SpectrumAt {
+    /// `A H(z)`, row i at `fy[i]`, column j at `fx[j]`.
+    pub values: Array2<Complex64>,
+    /// Column frequencies, increasing, cycles per metre.
+    pub fx: Vec<f64>,
+    /// Row frequencies, increasing, cycles per metre.
+    pub fy: Vec<f64>,
+    /// Column spacing, cycles per metre.
+    pub dfx: f64,
+    /// Row spacing, cycles per metre.
+    pub dfy: f64,
 }

@@ -306,3 +306,59 @@ fn square_aperture_matches_the_fresnel_integrals() {
     // Measured 1.0e-3: what is left is the sampling of the edge (coverage weights at lambda / 2).
     assert!(err < 5e-3, "Fresnel impulse response against the Fresnel integrals: {err:e}");
 }
+
+#[test]
+fn stepped_yz_field_equals_the_direct_line_cuts() {
+    // The recurrence H(z + dz) = H(z) exp(i kz dz) against the transfer function evaluated afresh per z, over
+    // more than one resynchronisation period (32 steps), for the exact and the band-limited spectrum.
+    let f = square_aperture(48, LAMBDA / 2.0, 6.0 * LAMBDA);
+    let ys: Vec<f64> = (0..15).map(|i| (i as f64 - 7.0) * LAMBDA * 0.7).collect();
+    for band_limited in [false, true] {
+        let plane = AngularSpectrumPlane::new(&f, 2, band_limited).unwrap();
+        let (z0, dz, nz) = (3.0 * LAMBDA, 0.37 * LAMBDA, 70);
+        let m = plane.yz_field(z0, dz, nz, 0.4 * LAMBDA, &ys).unwrap();
+        let peak = m.iter().map(|v| v.norm()).fold(0.0, f64::max);
+        // Rounding: ~32 complex multiplications per step chain plus sums of ~10^4 terms.
+        let tol = 1e-12 * peak;
+        for i in [0, 1, 31, 32, 33, 69] {
+            let want = plane.line_y(z0 + dz * i as f64, 0.4 * LAMBDA, &ys).unwrap();
+            let err = m.row(i).iter().zip(&want).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
+            assert!(err < tol, "band_limited {band_limited}, step {i}: {err:e} > {tol:e}");
+        }
+    }
+    let plane = AngularSpectrumPlane::new(&f, 2, false).unwrap();
+    assert!(plane.yz_field(LAMBDA, f64::NAN, 3, 0.0, &[0.0]).is_err());
+    assert!(plane.yz_field(LAMBDA, 1e-6, 3, 0.0, &[1.0]).is_err(), "y beyond the padded window");
+}
+
+#[test]
+fn cropping_the_spectrum_keeps_the_light_that_reaches_the_window() {
+    // A tilted beam plus a wide-angle one: cropped to the band of the first, the window the first lands on
+    // is unchanged to the second's leakage, and the dropped power is the second's share.
+    // 64 lambda wide, so the envelope is exp(-28) at the edge (a truncated tail would spread both spectra).
+    let n = 256;
+    let dx = LAMBDA / 4.0;
+    let w0 = 6.0 * LAMBDA;
+    let (s1, s2) = (0.05, 0.6);
+    let k = 2.0 * std::f64::consts::PI / LAMBDA;
+    let g = Grid::square(n, dx).unwrap();
+    let f = Field::from_fn(g, LAMBDA, |x, y| {
+        let env = (-(x * x + y * y) / (w0 * w0)).exp();
+        Complex64::from_polar(env, k * s1 * x) + Complex64::from_polar(env, k * s2 * x)
+    })
+    .unwrap();
+    // Pad 2 (a 128 lambda window): the wide beam, 60 lambda off axis at z, must not wrap onto the first.
+    let full = AngularSpectrumPlane::new(&f, 2, false).unwrap();
+    let mut cropped = full.clone();
+    let dropped = cropped.crop(0.3 / LAMBDA);
+    assert!((dropped - 0.5).abs() < 1e-6, "{dropped}");
+    let z = 80.0 * LAMBDA;
+    let xs: Vec<f64> = (0..21).map(|i| s1 * z + (i as f64 - 10.0) * LAMBDA).collect();
+    let a = full.line_x(z, 0.0, &xs).unwrap();
+    let b = cropped.line_x(z, 0.0, &xs).unwrap();
+    // The wide beam is centred 60 lambda off axis at this z, 46 lambda (six beam radii) beyond the cut.
+    let num: f64 = a.iter().zip(&b).map(|(p, q)| (p - q).norm_sqr()).sum();
+    let den: f64 = a.iter().map(|p| p.norm_sqr()).sum();
+    assert!((num / den).sqrt() < 1e-6, "{:e}", (num / den).sqrt());
+    assert!((cropped.power() / full.power() - 0.5).abs() < 1e-6);
+}

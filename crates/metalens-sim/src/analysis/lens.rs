@@ -1,0 +1,466 @@
+//! One metalens characterised end to end, as the paper's Fig. 2 does for its lenses: the on-axis intensity
+//! and the focal length at its peak, the depth of focus, the y-z intensity map, the focal-plane PSF, the
+//! x cross-section with its half-maximum width and Airy fit, the MTF along x with both diffraction limits,
+//! focusing efficiency, Strehl ratio and encircled energy.
+//!
+//! Sampling is chosen by the propagation planner from what the answer needs: the lens's own bandwidth for a
+//! smooth (ideal, design-wavelength) phase; the metasurface lattice when the lattice matters (a quantised
+//! phase, or the wrapped phase away from its design wavelength), with the angular spectrum then cropped to
+//! the directions that can reach the output region. Everything is evaluated from one angular spectrum.
+
+use super::{AiryFit, fit_airy, fwhm, mtf_circle, mtf_square, mtf_x_from_spectrum, parabolic_peak};
+use crate::Error;
+use crate::design::{ApertureShape, CellPhaseError, LensDesign};
+use crate::propagation::AngularSpectrumPlane;
+use crate::propagation::planner::{self, Method, Request};
+use ndarray::Array2;
+use std::time::Instant;
+
+/// What to compute and how finely (the defaults are the paper's Fig. 2 views).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Settings {
+    /// Axial range `(z_min, z_max)` of the on-axis scan and the y-z map, metres; `None`: the first-order
+    /// focus `f lambda_d / lambda` plus and minus twice the paraxial depth-of-focus estimate.
+    pub z_range: Option<(f64, f64)>,
+    /// Samples along z (>= 3).
+    pub nz: usize,
+    /// Half height of the y-z map, metres.
+    pub y_half: f64,
+    /// Samples along y in the y-z map (odd, so y = 0 is one of them).
+    pub ny: usize,
+    /// Half width of the focal-plane window, metres (at least 3 FWHM for the focusing efficiency).
+    pub window_half: f64,
+    /// Samples per side of the focal-plane window (odd).
+    pub window_n: usize,
+    /// Axial step of the refinement around the coarse peak, metres (the issue asks for 1 um).
+    pub refine_step: f64,
+    /// Factor (>= 1) on the window the planner asks for: more room for the edge-diffracted light before the
+    /// periodic copies of the lens reach the output.
+    pub window_factor: f64,
+    /// Input pitch forced by the caller (metres); `None` lets the planner choose (the lattice when it matters).
+    pub pitch: Option<f64>,
+    /// Factor (>= 1) on the planner's sampling density when it chooses the pitch (2 halves the pitch).
+    pub oversampling: f64,
+    /// Check the on-axis intensity against the direct Rayleigh-Sommerfeld sum at this many distances spread
+    /// over the scan (0: no check). Cheap (one sum per point) and reported, so every run says how far its
+    /// fast answer is from the reference.
+    pub reference_points: usize,
+}
+
+impl Settings {
+    /// The accurate preset: half the planner's pitch and four times its window. The planner's choice resolves
+    /// the lens's phase, but a hard aperture edge has unbounded bandwidth: its tail folds back at a coarse
+    /// pitch and its transfer function aliases in a small window, which costs about 1e-2 of the on-axis
+    /// intensity far from the focus (docs/fig2.md); this preset brings that to about 2e-3 for ~10x the time.
+    pub fn fine() -> Self {
+        Settings { window_factor: 4.0, oversampling: 2.0, ..Settings::default() }
+    }
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            z_range: None,
+            nz: 401,
+            y_half: 30e-6,
+            ny: 121,
+            window_half: 24e-6,
+            window_n: 193,
+            refine_step: 1e-6,
+            window_factor: 1.0,
+            pitch: None,
+            oversampling: 1.0,
+            reference_points: 3,
+        }
+    }
+}
+
+/// How the lens was sampled.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sampling {
+    /// Input pitch, metres.
+    pub pitch: f64,
+    /// Samples per side of the computation grid (aperture plus padding).
+    pub n: usize,
+    /// True when sampled at the metasurface lattice.
+    pub lattice: bool,
+    /// Fraction of the transmitted power in plane waves that cannot reach the output region (dropped).
+    pub dropped_power: f64,
+    /// The planner's and this module's reasons, one line each.
+    pub explanation: Vec<String>,
+    /// Conditions that make the result doubtful.
+    pub warnings: Vec<String>,
+}
+
+/// The characterisation of one lens at one wavelength. Lengths in metres, frequencies in cycles per metre.
+#[derive(Clone, Debug)]
+pub struct LensReport {
+    /// Wavelength, metres.
+    pub wavelength: f64,
+    /// First-order focal length of the design at this wavelength, `f lambda_d / lambda`.
+    pub design_focal_length: f64,
+    /// Distance of the on-axis intensity peak (refined to `refine_step`, then by a parabola).
+    pub focal_length: f64,
+    /// Axial full width at half maximum of the on-axis intensity.
+    pub dof: f64,
+    /// Sampling used.
+    pub sampling: Sampling,
+    /// Axial samples of the scan.
+    pub zs: Vec<f64>,
+    /// On-axis intensity at `zs`, normalised to its peak.
+    pub on_axis: Vec<f64>,
+    /// y samples of the y-z map.
+    pub ys: Vec<f64>,
+    /// y-z intensity map at x = 0, row i at `zs[i]`, column j at `ys[j]`, normalised to its maximum.
+    pub yz: Array2<f64>,
+    /// Focal-plane window coordinates (both axes).
+    pub window: Vec<f64>,
+    /// Focal-plane intensity, row i at y = `window[i]`, column j at x = `window[j]`, normalised to its peak.
+    pub focal_plane: Array2<f64>,
+    /// The x cross-section through the peak (row y = 0 of `focal_plane`).
+    pub x_cut: Vec<f64>,
+    /// Half-maximum width of the x cross-section.
+    pub fwhm_x: f64,
+    /// Airy fit of the x cross-section (over +-2 FWHM).
+    pub airy: AiryFit,
+    /// MTF frequencies (multiples of the spectrum's spacing, up to the diagonal limit's cut-off).
+    pub mtf_freq: Vec<f64>,
+    /// MTF along x at the focal plane.
+    pub mtf_x: Vec<f64>,
+    /// Diffraction limit of the modelled aperture along x (square: triangle to `D / (lambda f)`; circle: its
+    /// circular MTF).
+    pub limit_square: Vec<f64>,
+    /// The paper's convention: a circular pupil whose diameter is the square's diagonal.
+    pub limit_diagonal: Vec<f64>,
+    /// Fraction of the incident power (unit irradiance on the aperture) within a focal-plane circle of radius
+    /// 3 FWHM (`None` if the window is smaller).
+    pub efficiency: Option<f64>,
+    /// Peak intensity over the aberration-free Fraunhofer peak `(area / (lambda z))^2` of the same aperture.
+    pub strehl: f64,
+    /// Radii of the encircled-energy curve.
+    pub ee_radius: Vec<f64>,
+    /// Fraction of the transmitted power within each radius.
+    pub encircled_energy: Vec<f64>,
+    /// Peak on-axis intensity of the scan for unit incident irradiance (the scale of `on_axis`).
+    pub on_axis_peak: f64,
+    /// Reference check: `(z, fast intensity, Rayleigh-Sommerfeld intensity)` on axis.
+    pub reference: Vec<(f64, f64, f64)>,
+    /// Largest relative difference of the reference check, each point against its own reference value (0 when
+    /// no check was asked for). Far from the focus the intensity is small, so this is the strict measure.
+    pub reference_error: f64,
+    /// Largest difference of the reference check relative to the on-axis peak (what a normalised map or
+    /// the depth of focus sees).
+    pub reference_error_peak: f64,
+    /// Seconds per stage, in order.
+    pub stages: Vec<(&'static str, f64)>,
+}
+
+/// Factor on the geometric reach band kept by the spectrum crop. Measured on the paper's lens against the
+/// Rayleigh-Sommerfeld sum (docs/fig2.md): a margin of 1.1 costs 2e-2 of the on-axis intensity, 1.5 costs 6e-3,
+/// 3 costs nothing measurable (3.5e-4, the same as no crop).
+pub const CROP_MARGIN: f64 = 3.0;
+
+fn bad(field: &str, expected: String) -> Error {
+    Error::Invalid { field: field.into(), expected }
+}
+
+/// Characterise `lens` at `wavelength` (see the module docs). `phase_error` is the lens's per-cell
+/// fabrication error, if any.
+///
+/// Errors, each naming the field: an invalid design or setting; an axial range that does not contain the
+/// focus (the peak at its edge is not reported as a focus); a depth of focus whose half-maximum points lie
+/// outside the range; a request no propagation method can serve; an Airy fit that does not converge.
+pub fn characterise(lens: &LensDesign, wavelength: f64, phase_error: Option<&CellPhaseError>, s: &Settings) -> Result<LensReport, Error> {
+    lens.validate()?;
+    if !(wavelength.is_finite() && wavelength > 0.0) {
+        return Err(bad("wavelength", format!("a finite value > 0 m, got {wavelength}")));
+    }
+    if s.nz < 3 || s.ny < 3 || s.ny % 2 == 0 || s.window_n < 5 || s.window_n % 2 == 0 {
+        return Err(bad("settings", format!("nz >= 3, odd ny >= 3 and odd window_n >= 5, got {}, {}, {}", s.nz, s.ny, s.window_n)));
+    }
+    for (name, v) in [("y half", s.y_half), ("window half", s.window_half), ("refine step", s.refine_step)] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(bad(name, format!("a finite value > 0 m, got {v}")));
+        }
+    }
+    let mut stages = Vec::new();
+    let mut t = Instant::now();
+    let mut lap = |name: &'static str, t: &mut Instant| {
+        stages.push((name, t.elapsed().as_secs_f64()));
+        *t = Instant::now();
+    };
+    let f1 = lens.focal_length_at(wavelength);
+    let a = lens.width / 2.0;
+    // Paraxial axial FWHM of a uniformly lit circular lens of radius a, 1.77 lambda (f / a)^2 (Born & Wolf
+    // sec. 8.8): the scale of the default range only.
+    let dof_estimate = 1.77 * wavelength * (f1 / a).powi(2);
+    let (z_min, z_max) = s.z_range.unwrap_or(((f1 - 2.0 * dof_estimate).max(0.1 * f1), f1 + 2.0 * dof_estimate));
+    if !(z_min.is_finite() && z_max.is_finite() && z_min > 0.0 && z_max > z_min) {
+        return Err(bad("axial range", format!("0 < z_min < z_max, got [{z_min:e}, {z_max:e}] m")));
+    }
+    let ohw = s.y_half.max(s.window_half);
+
+    // Sampling: the planner at both ends of the range (the near end sets the bandwidth, the far end the window).
+    let lattice = lens.needs_lattice(wavelength);
+    let na = lens.na(wavelength).max(lens.na(lens.design_wavelength));
+    let forced = s.pitch.or(lattice.then_some(lens.lattice));
+    let req = |z: f64| Request { wavelength, aperture: lens.width, na, z, output_half_width: ohw, pitch: forced };
+    let near = planner::plan(&req(z_min)).map_err(|r| bad("propagation", r.0))?;
+    let far = planner::plan(&req(z_max)).map_err(|r| bad("propagation", r.0))?;
+    if near.method != Method::AngularSpectrum || far.method != Method::AngularSpectrum {
+        return Err(bad("axial range", format!("distances the angular spectrum can serve, got [{z_min:e}, {z_max:e}] m")));
+    }
+    let mut dx = near.pitch.min(far.pitch);
+    if forced.is_none() {
+        dx /= s.oversampling.max(1.0);
+    }
+    let window_len = near.window_needed.max(far.window_needed) * s.window_factor.max(1.0);
+    let mut n = optics_core::conv::next_fast_len(((window_len / dx).ceil() as usize).max((lens.width / dx).ceil() as usize + 4));
+    while n % 2 == 1 {
+        n = optics_core::conv::next_fast_len(n + 1);
+    }
+    let mut explanation =
+        vec![format!("axial range [{:.4}, {:.4}] mm around the first-order focus {:.4} mm", z_min * 1e3, z_max * 1e3, f1 * 1e3)];
+    if lattice {
+        explanation.push(format!(
+            "sampled at the {:.0} nm lattice: the realised phase is constant per cell (quantised, or wrapped away from the design wavelength)",
+            lens.lattice * 1e9
+        ));
+    }
+    explanation.extend(near.explanation.iter().map(|l| format!("near end: {l}")));
+    explanation.extend(far.explanation.iter().map(|l| format!("far end: {l}")));
+    explanation.push(format!("grid {n} x {n} at {dx:.4e} m (window {:.4e} m, a fast FFT length)", n as f64 * dx));
+    let mut warnings: Vec<String> = near.warnings.iter().chain(&far.warnings).cloned().collect();
+    warnings.dedup();
+
+    let field = lens.field(wavelength, n, dx, phase_error)?;
+    lap("lens field", &mut t);
+    let mut plane = AngularSpectrumPlane::new(&field, 1, false)?;
+    let transmitted = plane.power();
+    // Only directions that can reach the output region from the aperture matter (the planner's s_edge); the
+    // rest (wide-angle orders of a quantised or wrapped phase) is dropped and counted. The margin is wide
+    // because a hard edge's spectral tail just outside that band still shapes the field there.
+    let reach = a + ohw;
+    let s_reach = (reach / (reach * reach + z_min * z_min).sqrt() * CROP_MARGIN).min(1.0);
+    let dropped = plane.crop(s_reach / wavelength);
+    explanation.push(format!(
+        "spectrum cropped to direction sines <= {s_reach:.4} (what reaches |y| <= {ohw:.2e} m from the aperture at z >= z_min): {:.3e} of the power dropped",
+        dropped
+    ));
+    if dropped > 0.05 {
+        warnings.push(format!("{:.1} % of the transmitted light leaves at angles that miss the output region", dropped * 100.0));
+    }
+    lap("angular spectrum", &mut t);
+
+    // The y-z map and the on-axis scan in one pass (y = 0 is the middle column).
+    let dz = (z_max - z_min) / (s.nz - 1) as f64;
+    let ys: Vec<f64> = (0..s.ny).map(|j| -s.y_half + 2.0 * s.y_half * j as f64 / (s.ny - 1) as f64).collect();
+    let yzf = plane.yz_field(z_min, dz, s.nz, 0.0, &ys)?;
+    let yz_raw = yzf.mapv(|v| v.norm_sqr());
+    let zs: Vec<f64> = (0..s.nz).map(|i| z_min + dz * i as f64).collect();
+    let axis: Vec<f64> = yz_raw.column(s.ny / 2).to_vec();
+    lap("y-z map", &mut t);
+    let (ipk, _) = axis.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).ok_or_else(|| bad("axial range", "samples".into()))?;
+    if ipk == 0 || ipk == s.nz - 1 {
+        return Err(bad(
+            "axial range",
+            format!(
+                "a range containing the focus: the on-axis intensity peaks at its edge z = {:.4} mm of [{:.4}, {:.4}] mm",
+                zs[ipk] * 1e3,
+                z_min * 1e3,
+                z_max * 1e3
+            ),
+        ));
+    }
+    let dof = fwhm(&zs, &axis).ok_or_else(|| {
+        bad(
+            "axial range",
+            format!("the on-axis intensity to fall to half its peak inside [{:.4}, {:.4}] mm; widen it", z_min * 1e3, z_max * 1e3),
+        )
+    })?;
+    // Refine the peak on a fine axial grid spanning the coarse neighbours.
+    let nfine = ((2.0 * dz / s.refine_step).ceil() as usize).max(2) + 1;
+    let zf0 = zs[ipk - 1];
+    let fine_step = 2.0 * dz / (nfine - 1) as f64;
+    let fine: Vec<f64> = plane.yz_field(zf0, fine_step, nfine, 0.0, &[0.0])?.iter().map(|v| v.norm_sqr()).collect();
+    let fzs: Vec<f64> = (0..nfine).map(|i| zf0 + fine_step * i as f64).collect();
+    let (z_focus, _) = parabolic_peak(&fzs, &fine).unwrap_or((zs[ipk], axis[ipk]));
+    lap("focus", &mut t);
+
+    // The focal plane on a fine window, by the matrix-Fourier form.
+    let window: Vec<f64> = (0..s.window_n).map(|j| -s.window_half + 2.0 * s.window_half * j as f64 / (s.window_n - 1) as f64).collect();
+    let wf = plane.window(z_focus, &window, &window)?;
+    let psf = wf.mapv(|v| v.norm_sqr());
+    let peak = psf.iter().copied().fold(0.0, f64::max);
+    lap("focal plane", &mut t);
+    let x_cut: Vec<f64> = psf.row(s.window_n / 2).iter().map(|v| v / peak).collect();
+    let fwhm_x = fwhm(&window, &x_cut)
+        .ok_or_else(|| bad("window half", format!("a focal-plane window wider than the spot, got +-{:.3e} m", s.window_half)))?;
+    let airy = fit_airy(&window, &x_cut, 2.0 * fwhm_x)?;
+    lap("airy fit", &mut t);
+
+    // MTF along x from the spectrum at the focal plane, up to the diagonal limit's cut-off.
+    let spec = plane.spectrum_at(z_focus)?;
+    let cutoff = lens.width / (wavelength * f1);
+    let cutoff_diag = match lens.shape {
+        ApertureShape::Square => cutoff * std::f64::consts::SQRT_2,
+        ApertureShape::Circle => cutoff,
+    };
+    let count = (cutoff_diag / spec.dfx).ceil() as usize + 2;
+    let mtf_x = mtf_x_from_spectrum(&spec, count);
+    let mtf_freq: Vec<f64> = (0..count).map(|m| m as f64 * spec.dfx).collect();
+    let limit_square: Vec<f64> = mtf_freq
+        .iter()
+        .map(|&nu| match lens.shape {
+            ApertureShape::Square => mtf_square(nu, cutoff),
+            ApertureShape::Circle => mtf_circle(nu, cutoff),
+        })
+        .collect();
+    let limit_diagonal: Vec<f64> = mtf_freq.iter().map(|&nu| mtf_circle(nu, cutoff_diag)).collect();
+    lap("mtf", &mut t);
+
+    // Energy measures on the focal window (pixel area dw^2).
+    let dw = window[1] - window[0];
+    let mut radial: Vec<(f64, f64)> = Vec::with_capacity(psf.len());
+    for (i, &y) in window.iter().enumerate() {
+        for (j, &x) in window.iter().enumerate() {
+            radial.push(((x * x + y * y).sqrt(), psf[[i, j]] * dw * dw));
+        }
+    }
+    radial.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let ee_radius: Vec<f64> = (1..=s.window_n / 2).map(|k| k as f64 * dw).collect();
+    let mut encircled_energy = Vec::with_capacity(ee_radius.len());
+    let (mut acc, mut it) = (0.0, radial.iter().peekable());
+    for &r in &ee_radius {
+        while let Some((_, p)) = it.next_if(|(rr, _)| *rr <= r) {
+            acc += p;
+        }
+        encircled_energy.push(acc / transmitted);
+    }
+    let r3 = 3.0 * fwhm_x;
+    let efficiency = (r3 <= s.window_half).then(|| radial.iter().filter(|(r, _)| *r <= r3).map(|(_, p)| p).sum::<f64>() / lens.area());
+    if efficiency.is_none() {
+        warnings
+            .push(format!("focusing efficiency not computed: the window half width {:.2e} m is below 3 FWHM = {r3:.2e} m", s.window_half));
+    }
+    let strehl = peak / (lens.area() / (wavelength * z_focus)).powi(2);
+    lap("energy", &mut t);
+
+    // The reference check: the direct Rayleigh-Sommerfeld sum on axis over the lens sampled at 0.5 um (or the
+    // lattice, if finer), against the fast scan's samples.
+    let mut reference = Vec::new();
+    if s.reference_points > 0 {
+        let rdx = if lattice { lens.lattice.min(0.5e-6) } else { 0.5e-6 };
+        let rn = (lens.width / rdx).ceil() as usize + 4;
+        let rfield = lens.field(wavelength, rn + rn % 2, rdx, phase_error)?;
+        let k = s.reference_points;
+        let picks: Vec<usize> = if k == 1 { vec![ipk] } else { (0..k).map(|i| i * (s.nz - 1) / (k - 1)).collect() };
+        for i in picks {
+            let v = crate::propagation::RayleighSommerfeld.at_points(&rfield, zs[i], &[(0.0, 0.0)])?[0].norm_sqr();
+            reference.push((zs[i], axis[i], v));
+        }
+        lap("reference check", &mut t);
+    }
+    let axis_max = axis.iter().copied().fold(0.0, f64::max);
+    let reference_error = reference.iter().map(|(_, a, b)| (a / b - 1.0).abs()).fold(0.0, f64::max);
+    let reference_error_peak = reference.iter().map(|(_, a, b)| (a - b).abs() / axis_max).fold(0.0, f64::max);
+    if reference_error_peak > 1e-2 {
+        warnings.push(format!(
+            "the on-axis intensity differs from the Rayleigh-Sommerfeld reference by {:.2} % of its peak; use the fine settings",
+            reference_error_peak * 100.0
+        ));
+    }
+    let yz_max = yz_raw.iter().copied().fold(0.0, f64::max);
+    Ok(LensReport {
+        wavelength,
+        design_focal_length: f1,
+        focal_length: z_focus,
+        dof,
+        sampling: Sampling { pitch: dx, n, lattice, dropped_power: dropped, explanation, warnings },
+        on_axis: axis.iter().map(|v| v / axis_max).collect(),
+        zs,
+        ys,
+        yz: yz_raw.mapv(|v| v / yz_max),
+        focal_plane: psf.mapv(|v| v / peak),
+        window,
+        x_cut,
+        fwhm_x,
+        airy,
+        mtf_freq,
+        mtf_x,
+        limit_square,
+        limit_diagonal,
+        efficiency,
+        strehl,
+        ee_radius,
+        encircled_energy,
+        on_axis_peak: axis_max,
+        reference,
+        reference_error,
+        reference_error_peak,
+        stages,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::propagation::RayleighSommerfeld;
+
+    /// The fast path (planner-sampled angular spectrum, stepped y-z sums, matrix-Fourier focal window) against
+    /// the direct Rayleigh-Sommerfeld sum over the lens sampled at 0.5 um (its floor at the focus is ~3e-6,
+    /// docs/propagation.md).
+    #[test]
+    fn the_paper_lens_matches_the_rayleigh_sommerfeld_reference() {
+        let lens = LensDesign::paper();
+        let lambda = lens.design_wavelength;
+        let r = characterise(&lens, lambda, None, &Settings::default()).unwrap();
+        let reference = lens.field(lambda, 924, 0.5e-6, None).unwrap();
+        let rs = RayleighSommerfeld;
+        // On-axis intensity over the scan, absolute. Within the depth of focus the planner's sampling is good to
+        // 1e-3; at the ends of the scan (2 DOF away) the hard edge's aliased tail costs ~1.5e-2 (docs/fig2.md).
+        let fast = |i: usize| r.on_axis[i] * r.on_axis_peak;
+        let err = |i: usize| (fast(i) / rs.at_points(&reference, r.zs[i], &[(0.0, 0.0)]).unwrap()[0].norm_sqr() - 1.0).abs();
+        for i in [160, 180, 200, 220, 240] {
+            assert!(err(i) < 1.5e-3, "z = {:.4e}: {:e}", r.zs[i], err(i));
+        }
+        for i in [0, 60, 340, 400] {
+            assert!(err(i) < 2.5e-2, "z = {:.4e}: {:e}", r.zs[i], err(i));
+        }
+        // The run's own reference check saw the same.
+        assert_eq!(r.reference.len(), 3);
+        assert!(r.reference_error > 1e-3 && r.reference_error < 2.5e-2, "{}", r.reference_error);
+        // The focal length: the vertex of the reference's parabola through z_f - 20 um, z_f, z_f + 20 um.
+        let h = 20e-6;
+        let zs = [r.focal_length - h, r.focal_length, r.focal_length + h];
+        let is: Vec<f64> = zs.iter().map(|&z| rs.at_points(&reference, z, &[(0.0, 0.0)]).unwrap()[0].norm_sqr()).collect();
+        let (z_ref, _) = parabolic_peak(&zs, &is).unwrap();
+        assert!((z_ref - r.focal_length).abs() < 1.5e-6, "focus {:.7e} vs reference {z_ref:.7e}", r.focal_length);
+        // It lies in front of the design focus (the focal shift of a lens of Fresnel number ~17), by < 0.5 %.
+        assert!(r.focal_length < r.design_focal_length && r.focal_length > 0.995 * r.design_focal_length, "{}", r.focal_length);
+        // The focal-plane x cut, every 4th window sample.
+        let xs: Vec<f64> = r.window.iter().step_by(4).copied().collect();
+        let want: Vec<f64> = rs.line_x(&reference, r.focal_length, 0.0, &xs).unwrap().iter().map(|v| v.norm_sqr()).collect();
+        let peak = want.iter().copied().fold(0.0, f64::max);
+        let got: Vec<f64> = r.x_cut.iter().step_by(4).copied().collect();
+        let num: f64 = got.iter().zip(&want).map(|(g, w)| (g - w / peak).powi(2)).sum();
+        let den: f64 = want.iter().map(|w| (w / peak).powi(2)).sum();
+        assert!((num / den).sqrt() < 3e-3, "x cut differs by {:e}", (num / den).sqrt());
+    }
+
+    #[test]
+    fn ranges_without_the_focus_and_windows_narrower_than_the_spot_are_refused() {
+        let lens = LensDesign::paper();
+        let lambda = lens.design_wavelength;
+        let s = Settings { z_range: Some((4.0e-3, 5.0e-3)), nz: 51, ..Settings::default() };
+        let e = characterise(&lens, lambda, None, &s).unwrap_err().to_string();
+        assert!(e.starts_with("axial range:") && e.contains("peaks at its edge"), "{e}");
+        let s = Settings { window_half: 2e-6, window_n: 21, ..Settings::default() };
+        let e = characterise(&lens, lambda, None, &s).unwrap_err().to_string();
+        assert!(e.starts_with("window half:"), "{e}");
+        let e = characterise(&lens, -1.0, None, &Settings::default()).unwrap_err().to_string();
+        assert!(e.starts_with("wavelength:"), "{e}");
+        let s = Settings { ny: 120, ..Settings::default() };
+        assert!(characterise(&lens, lambda, None, &s).is_err(), "even ny has no y = 0 sample");
+    }
+}

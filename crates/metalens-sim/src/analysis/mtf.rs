@@ -1,0 +1,113 @@
+//! The modulation transfer function along x, from an angular spectrum (exact) or from a sampled PSF image
+//! (simulated or measured), and the diffraction limits it is compared with.
+
+use crate::propagation::SpectrumAt;
+use num_complex::Complex64;
+use rayon::prelude::*;
+
+/// MTF along x at the frequencies `m dfx`, m = 0 .. count, from the spectrum `P = A H(z)` of the field at the
+/// PSF plane. The incoherent OTF is the autocorrelation of the coherent spectrum (Goodman, *Introduction to
+/// Fourier Optics*, 3rd ed., eq. 6-28): `OTF(nu, 0) = sum_f P(f + nu) conj(P(f)) / sum_f |P(f)|^2`. The shift
+/// is by whole bins of the natural-order spectrum without wrap-around, so this is the MTF of the continuous
+/// intensity of the band-limited field: exact, with no sampling of the PSF and no window truncation.
+pub fn mtf_x_from_spectrum(s: &SpectrumAt, count: usize) -> Vec<f64> {
+    let p = &s.values;
+    let (ny, nx) = p.dim();
+    let norm: f64 = p.iter().map(|v| v.norm_sqr()).sum();
+    if norm == 0.0 {
+        return vec![0.0; count];
+    }
+    (0..count)
+        .into_par_iter()
+        .map(|m| {
+            if m >= nx {
+                return 0.0;
+            }
+            let mut acc = Complex64::new(0.0, 0.0);
+            for r in 0..ny {
+                for c in 0..nx - m {
+                    acc += p[[r, c + m]] * p[[r, c]].conj();
+                }
+            }
+            acc.norm() / norm
+        })
+        .collect()
+}
+
+/// MTF along x at `freqs` (cycles per metre) of an intensity image `psf` (row i, column j at `xs[j]`): the
+/// line spread function `sum_i psf[i, j]` transformed by a direct sum and normalised at zero frequency. The
+/// form for measured PSFs; it is only as good as the image's window (energy outside it is missing) and
+/// sampling (the PSF must be sampled at least at twice its cut-off frequency).
+pub fn mtf_x_from_psf(psf: ndarray::ArrayView2<f64>, xs: &[f64], freqs: &[f64]) -> Vec<f64> {
+    let lsf: Vec<f64> = (0..psf.ncols()).map(|j| psf.column(j).sum()).collect();
+    let total: f64 = lsf.iter().sum();
+    let two_pi = 2.0 * std::f64::consts::PI;
+    freqs
+        .iter()
+        .map(|&nu| {
+            let v: Complex64 = lsf.iter().zip(xs).map(|(&l, &x)| Complex64::from_polar(l, -two_pi * nu * x)).sum();
+            if total > 0.0 { v.norm() / total } else { 0.0 }
+        })
+        .collect()
+}
+
+/// Diffraction-limited MTF along x of an aberration-free square (or any rectangular) pupil: the triangle
+/// `1 - nu / cutoff`, `cutoff = D / (lambda f)` (the autocorrelation of a rectangle).
+pub fn mtf_square(nu: f64, cutoff: f64) -> f64 {
+    (1.0 - nu.abs() / cutoff).max(0.0)
+}
+
+/// Diffraction-limited MTF of an aberration-free circular pupil of cut-off `cutoff = D / (lambda f)`:
+/// `(2 / pi) (acos s - s sqrt(1 - s^2))`, `s = nu / cutoff` (Goodman eq. 6-32). The paper's limit for its
+/// square lenses is this with D the square's diagonal.
+pub fn mtf_circle(nu: f64, cutoff: f64) -> f64 {
+    let s = nu.abs() / cutoff;
+    if s >= 1.0 { 0.0 } else { 2.0 / std::f64::consts::PI * (s.acos() - s * (1.0 - s * s).sqrt()) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ndarray::Array2;
+
+    #[test]
+    fn a_uniform_square_pupil_has_the_triangle_and_the_image_form_agrees() {
+        // A uniform spectrum over a 41 x 41 square of bins: the autocorrelation is the triangle exactly.
+        let n = 41;
+        let df = 1.0;
+        let s = SpectrumAt {
+            values: Array2::from_elem((n, n), Complex64::new(1.0, 0.0)),
+            fx: (0..n).map(|i| i as f64 - 20.0).collect(),
+            fy: (0..n).map(|i| i as f64 - 20.0).collect(),
+            dfx: df,
+            dfy: df,
+        };
+        let m = mtf_x_from_spectrum(&s, 50);
+        for (k, v) in m.iter().enumerate() {
+            let want = mtf_square(k as f64, n as f64);
+            assert!((v - want).abs() < 1e-12, "{k}: {v} vs {want}");
+        }
+        // The PSF of that pupil is separable, |sum_f exp(2 pi i f x)|^2: its line spread function along x
+        // (one row suffices), sampled at 1/(4 n) over one period 1/df, gives the same MTF by the image form.
+        let xs: Vec<f64> = (0..4 * n).map(|i| (i as f64 - 2.0 * n as f64) / (4.0 * n as f64)).collect();
+        let row: Vec<f64> = xs
+            .iter()
+            .map(|&x| s.fx.iter().map(|&f| Complex64::from_polar(1.0, 2.0 * std::f64::consts::PI * f * x)).sum::<Complex64>().norm_sqr())
+            .collect();
+        let psf = Array2::from_shape_vec((1, xs.len()), row).unwrap();
+        let freqs: Vec<f64> = (0..41).map(f64::from).collect();
+        let mi = mtf_x_from_psf(psf.view(), &xs, &freqs);
+        for (k, v) in mi.iter().enumerate() {
+            assert!((v - m[k]).abs() < 1e-9, "{k}: {v} vs {}", m[k]);
+        }
+    }
+
+    #[test]
+    fn the_circular_limit_has_its_closed_form_values() {
+        assert!((mtf_circle(0.0, 1.0) - 1.0).abs() < 1e-15);
+        assert_eq!(mtf_circle(1.0, 1.0), 0.0);
+        // s = 0.5: (2/pi)(pi/3 - 0.5 sqrt(0.75)) = 0.391002...
+        assert!((mtf_circle(0.5, 1.0) - 0.391_002_218_955_316).abs() < 1e-12);
+        assert_eq!(mtf_square(2.0, 1.0), 0.0);
+    }
+}

@@ -1,0 +1,407 @@
+//! Lens and array design: the phase a metalens imposes, sampled as a [`Field`], and the array of lenses with
+//! a seeded fabrication-variation model.
+//!
+//! The lens is the hyperbolic (aberration-free on axis) phase of the conventions,
+//! `phi(x, y) = -k_d (sqrt(x^2 + y^2 + f^2) - f)` at the design wavelength `lambda_d`, which a metasurface
+//! realises modulo 2 pi as a delay `phi_w = phi mod 2 pi` in `[0, 2 pi)`. At another wavelength `lambda` the
+//! same structure delays by `phi_w lambda_d / lambda` (a fixed optical path, the dispersion model of a
+//! diffractive lens: Sweeney & Sommargren, Appl. Opt. 34, 2469 (1995)), so the first-order focus moves to
+//! `f lambda_d / lambda` and some light goes to other orders. At the design wavelength the wrapping changes
+//! nothing.
+
+use crate::Error;
+use num_complex::Complex64;
+use optics_core::{Field, Grid};
+use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
+
+/// The metasurface lattice of the paper (416 nm, rectangular): the cell on which a realised (quantised or
+/// pillar) phase is constant.
+pub const PAPER_LATTICE: f64 = 416e-9;
+
+/// Shape of a lens aperture.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ApertureShape {
+    /// A square of side `width`.
+    Square,
+    /// A circle of diameter `width`.
+    Circle,
+}
+
+/// How the lens phase is realised.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PhaseModel {
+    /// The continuous hyperbolic phase.
+    Ideal,
+    /// The wrapped phase rounded to `levels` equally spaced values per lattice cell (constant over each cell
+    /// of the lattice, as a metasurface of `levels` pillar types realises it).
+    Quantized {
+        /// Number of phase levels over 2 pi (>= 2).
+        levels: usize,
+    },
+}
+
+/// One metalens.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LensDesign {
+    /// Aperture side (square) or diameter (circle), metres.
+    pub width: f64,
+    /// Aperture shape.
+    pub shape: ApertureShape,
+    /// Focal length at the design wavelength, metres.
+    pub focal_length: f64,
+    /// Design wavelength, metres.
+    pub design_wavelength: f64,
+    /// How the phase is realised.
+    pub model: PhaseModel,
+    /// Metasurface lattice constant (cell of a realised phase), metres.
+    pub lattice: f64,
+}
+
+impl LensDesign {
+    /// The paper's lens: 460 um square, f = 5.8 mm at 547 nm, ideal phase, 416 nm lattice.
+    pub fn paper() -> Self {
+        LensDesign {
+            width: 460e-6,
+            shape: ApertureShape::Square,
+            focal_length: 5.8e-3,
+            design_wavelength: 547e-9,
+            model: PhaseModel::Ideal,
+            lattice: PAPER_LATTICE,
+        }
+    }
+
+    /// Check every parameter, naming the first bad one.
+    pub fn validate(&self) -> Result<(), Error> {
+        for (name, v) in [
+            ("aperture width", self.width),
+            ("focal length", self.focal_length),
+            ("design wavelength", self.design_wavelength),
+            ("lattice", self.lattice),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::Invalid { field: name.into(), expected: format!("a finite value > 0 m, got {v}") });
+            }
+        }
+        if let PhaseModel::Quantized { levels } = self.model {
+            if levels < 2 {
+                return Err(Error::Invalid { field: "levels".into(), expected: format!("at least 2 phase levels, got {levels}") });
+            }
+        }
+        Ok(())
+    }
+
+    /// Half the aperture's largest extent from its centre (the half-diagonal of a square).
+    pub fn half_extent(&self) -> f64 {
+        match self.shape {
+            ApertureShape::Square => self.width / 2.0 * std::f64::consts::SQRT_2,
+            ApertureShape::Circle => self.width / 2.0,
+        }
+    }
+
+    /// Largest direction sine of the first-order light at `wavelength`: the marginal ray of the aperture's
+    /// largest extent towards the focus `f lambda_d / lambda`.
+    pub fn na(&self, wavelength: f64) -> f64 {
+        let rho = self.half_extent();
+        let f = self.focal_length_at(wavelength);
+        rho / (rho * rho + f * f).sqrt()
+    }
+
+    /// First-order focal length at `wavelength` (`f lambda_d / lambda`, the diffractive-lens dispersion).
+    pub fn focal_length_at(&self, wavelength: f64) -> f64 {
+        self.focal_length * self.design_wavelength / wavelength
+    }
+
+    /// Area of the aperture, square metres.
+    pub fn area(&self) -> f64 {
+        match self.shape {
+            ApertureShape::Square => self.width * self.width,
+            ApertureShape::Circle => std::f64::consts::PI * self.width * self.width / 4.0,
+        }
+    }
+
+    /// Whether the lattice matters for this lens at `wavelength`: a quantised phase is constant per cell, and
+    /// away from the design wavelength the wrapped phase's 2 pi jumps no longer vanish, so both must be
+    /// sampled at the lattice; the ideal phase at the design wavelength is smooth and needs only its bandwidth.
+    pub fn needs_lattice(&self, wavelength: f64) -> bool {
+        matches!(self.model, PhaseModel::Quantized { .. }) || (wavelength / self.design_wavelength - 1.0).abs() > 1e-9
+    }
+
+    /// The design delay (radians in `[0, 2 pi)`) at `(x, y)` relative to the lens centre, as realised by the
+    /// model: continuous, or the value at the centre of the lattice cell rounded to the nearest level.
+    pub fn delay(&self, x: f64, y: f64) -> f64 {
+        let two_pi = 2.0 * std::f64::consts::PI;
+        let (x, y) = match self.model {
+            PhaseModel::Ideal => (x, y),
+            PhaseModel::Quantized { .. } => {
+                let a = self.lattice;
+                (((x / a).floor() + 0.5) * a, ((y / a).floor() + 0.5) * a)
+            }
+        };
+        let kd = two_pi / self.design_wavelength;
+        let f = self.focal_length;
+        let phi = (-kd * ((x * x + y * y + f * f).sqrt() - f)).rem_euclid(two_pi);
+        match self.model {
+            PhaseModel::Ideal => phi,
+            PhaseModel::Quantized { levels } => {
+                let step = two_pi / levels as f64;
+                ((phi / step).round() * step).rem_euclid(two_pi)
+            }
+        }
+    }
+
+    /// Fraction of the square cell of side `dx` centred at `(x, y)` that lies inside the aperture, so that a
+    /// sampled aperture keeps its area and centroid at any pitch (a hard edge is not moved by sampling).
+    fn cover(&self, x: f64, y: f64, dx: f64) -> f64 {
+        let h = self.width / 2.0;
+        match self.shape {
+            ApertureShape::Square => {
+                let c = |u: f64| ((h - u.abs()) / dx + 0.5).clamp(0.0, 1.0);
+                c(x) * c(y)
+            }
+            // The edge is locally straight at the scale of a cell: the signed distance gives the fraction.
+            ApertureShape::Circle => ((h - (x * x + y * y).sqrt()) / dx + 0.5).clamp(0.0, 1.0),
+        }
+    }
+
+    /// The transmitted field of a unit-amplitude normally incident plane wave of `wavelength`, on a square
+    /// grid of `n` samples of pitch `dx` centred on the lens. `phase_error` adds a per-lattice-cell delay
+    /// error (radians, indexed by the cell's integer coordinates) for fabrication variation.
+    pub fn field(&self, wavelength: f64, n: usize, dx: f64, phase_error: Option<&CellPhaseError>) -> Result<Field, Error> {
+        self.validate()?;
+        if !(wavelength.is_finite() && wavelength > 0.0) {
+            return Err(Error::Invalid { field: "wavelength".into(), expected: format!("a finite value > 0 m, got {wavelength}") });
+        }
+        let grid = Grid::square(n, dx)?;
+        let scale = self.design_wavelength / wavelength;
+        let a = self.lattice;
+        let (xs, ys) = (grid.xs(), grid.ys());
+        let sample = |x: f64, y: f64| {
+            let c = self.cover(x, y, dx);
+            if c == 0.0 {
+                return Complex64::new(0.0, 0.0);
+            }
+            let mut delay = self.delay(x, y);
+            if let Some(e) = phase_error {
+                delay += e.at((x / a).floor() as i64, (y / a).floor() as i64);
+            }
+            Complex64::from_polar(c, delay * scale)
+        };
+        // Rows in parallel: a lattice-sampled lens is millions of samples.
+        let data: Vec<Complex64> = ys.par_iter().flat_map_iter(|&y| xs.iter().map(move |&x| sample(x, y))).collect();
+        let data =
+            ndarray::Array2::from_shape_vec((n, n), data).map_err(|e| Error::Invalid { field: "grid".into(), expected: e.to_string() })?;
+        Ok(Field::new(data, grid, wavelength)?)
+    }
+}
+
+/// A seeded per-cell delay error: independent normal values of standard deviation `sigma` radians per
+/// lattice cell, generated from `(seed, cell)` so that any sampling of the lens sees the same cells.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CellPhaseError {
+    /// Standard deviation, radians.
+    pub sigma: f64,
+    /// Seed (one per lens).
+    pub seed: u64,
+}
+
+impl CellPhaseError {
+    /// The error of cell `(i, j)`.
+    pub fn at(&self, i: i64, j: i64) -> f64 {
+        // SplitMix64 of the cell index and seed: a cheap, well-mixed, reproducible per-cell stream.
+        let mut z = self.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (j as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+        let mut next = || {
+            z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut x = z;
+            x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((x ^ (x >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        // Box-Muller from two uniforms in (0, 1].
+        let (u1, u2) = (1.0 - next(), next());
+        self.sigma * (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    }
+}
+
+/// Fabrication variation of an array: relative focal-length error per lens and delay error per lattice cell
+/// (the phase equivalent of a pillar-width error; with the pillar library it maps through the library's
+/// slope), both normal and seeded.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Variation {
+    /// Standard deviation of each lens's focal length, relative (0.01 = 1 %).
+    pub focal_sigma: f64,
+    /// Standard deviation of each lattice cell's delay, radians.
+    pub phase_sigma: f64,
+    /// Seed of the whole array.
+    pub seed: u64,
+}
+
+impl Variation {
+    /// No variation: every lens is the design.
+    pub fn none() -> Self {
+        Variation { focal_sigma: 0.0, phase_sigma: 0.0, seed: 0 }
+    }
+
+    /// True when lenses can differ.
+    pub fn is_some(&self) -> bool {
+        self.focal_sigma > 0.0 || self.phase_sigma > 0.0
+    }
+}
+
+/// A lens of an array as built: its position and its own design.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LensInstance {
+    /// Column (a, along x) and row (b, along y, 0 at the bottom) in the array.
+    pub index: (usize, usize),
+    /// Centre, metres (the conventions' lens centres).
+    pub centre: (f64, f64),
+    /// This lens's design (focal length with its error applied).
+    pub design: LensDesign,
+    /// Its per-cell delay error, if any.
+    pub phase_error: Option<CellPhaseError>,
+}
+
+/// A rectangular array of lenses.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArrayDesign {
+    /// The nominal lens.
+    pub lens: LensDesign,
+    /// Lens pitch, metres.
+    pub pitch: f64,
+    /// Lens count (Mx, My).
+    pub count: (usize, usize),
+}
+
+impl ArrayDesign {
+    /// The paper's 4 x 4 array of 460 um lenses.
+    pub fn paper() -> Self {
+        ArrayDesign { lens: LensDesign::paper(), pitch: 460e-6, count: (4, 4) }
+    }
+
+    /// Check the array: a valid lens, a positive pitch, an aperture that fits in its cell, and lenses.
+    pub fn validate(&self) -> Result<(), Error> {
+        self.lens.validate()?;
+        if !(self.pitch.is_finite() && self.pitch > 0.0) {
+            return Err(Error::Invalid { field: "lens pitch".into(), expected: format!("a finite value > 0 m, got {}", self.pitch) });
+        }
+        if self.lens.width > self.pitch * (1.0 + 1e-12) {
+            return Err(Error::Invalid {
+                field: "aperture width".into(),
+                expected: format!("at most the lens pitch {:.4e} m (lenses would overlap), got {:.4e} m", self.pitch, self.lens.width),
+            });
+        }
+        if self.count.0 == 0 || self.count.1 == 0 {
+            return Err(Error::Invalid { field: "lens count".into(), expected: format!("at least 1 x 1, got {:?}", self.count) });
+        }
+        Ok(())
+    }
+
+    /// Every lens as built under `variation` (row-major from the bottom-left lens). Without variation all are
+    /// the nominal design.
+    pub fn lenses(&self, variation: &Variation) -> Result<Vec<LensInstance>, Error> {
+        self.validate()?;
+        for (name, v) in [("focal sigma", variation.focal_sigma), ("phase sigma", variation.phase_sigma)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::Invalid { field: name.into(), expected: format!("a finite value >= 0, got {v}") });
+            }
+        }
+        let (mx, my) = self.count;
+        let mut rng = rand::rngs::StdRng::seed_from_u64(variation.seed);
+        let mut out = Vec::with_capacity(mx * my);
+        for b in 0..my {
+            for a in 0..mx {
+                let centre = ((a as f64 + 0.5 - mx as f64 / 2.0) * self.pitch, (b as f64 + 0.5 - my as f64 / 2.0) * self.pitch);
+                // Always draw, so lens (a, b) gets the same values whatever the sigmas.
+                let (u1, u2): (f64, f64) = (1.0 - rng.r#gen::<f64>(), rng.r#gen::<f64>());
+                let normal = (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos();
+                let seed: u64 = rng.r#gen();
+                let mut design = self.lens;
+                design.focal_length *= 1.0 + variation.focal_sigma * normal;
+                if design.focal_length.is_nan() || design.focal_length <= 0.0 {
+                    return Err(Error::Invalid {
+                        field: "focal sigma".into(),
+                        expected: format!("a spread that keeps every focal length > 0 (lens {a},{b} drew {:.4e} m)", design.focal_length),
+                    });
+                }
+                let phase_error = (variation.phase_sigma > 0.0).then_some(CellPhaseError { sigma: variation.phase_sigma, seed });
+                out.push(LensInstance { index: (a, b), centre, design, phase_error });
+            }
+        }
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_delay_is_the_wrapped_hyperbolic_phase_and_quantises_to_its_levels() {
+        let d = LensDesign::paper();
+        let two_pi = 2.0 * std::f64::consts::PI;
+        let (x, y) = (123e-6, -45e-6);
+        let phi = -two_pi / d.design_wavelength * ((x * x + y * y + d.focal_length * d.focal_length).sqrt() - d.focal_length);
+        let w = d.delay(x, y);
+        assert!((0.0..two_pi).contains(&w));
+        // Equal modulo 2 pi.
+        assert!(((w - phi) / two_pi - ((w - phi) / two_pi).round()).abs() < 1e-9);
+        let q = LensDesign { model: PhaseModel::Quantized { levels: 8 }, ..d };
+        let v = q.delay(x, y);
+        let level = v / (two_pi / 8.0);
+        assert!((level - level.round()).abs() < 1e-12, "{level}");
+        // Constant over a lattice cell.
+        let a = d.lattice;
+        let (cx, cy) = (((x / a).floor() + 0.1) * a, ((y / a).floor() + 0.9) * a);
+        assert_eq!(q.delay(cx, cy), v);
+        assert!(LensDesign { model: PhaseModel::Quantized { levels: 1 }, ..d }.validate().is_err());
+    }
+
+    #[test]
+    fn the_sampled_aperture_keeps_its_area_at_any_pitch() {
+        for shape in [ApertureShape::Square, ApertureShape::Circle] {
+            let d = LensDesign { shape, ..LensDesign::paper() };
+            for dx in [3.7e-6, 2.9e-6, 1.3e-6] {
+                let n = (d.width / dx) as usize + 4;
+                let f = d.field(d.design_wavelength, n, dx, None).unwrap();
+                let area: f64 = f.data.iter().map(|v| v.norm()).sum::<f64>() * dx * dx;
+                // Square: exact. Circle: the straight-edge approximation errs by ~ dx^2 / (R^2) relative.
+                let tol = if shape == ApertureShape::Square { 1e-12 } else { (dx / (d.width / 2.0)).powi(2) };
+                assert!((area / d.area() - 1.0).abs() < tol, "{shape:?} {dx}: {area} vs {}", d.area());
+            }
+        }
+    }
+
+    #[test]
+    fn arrays_refuse_overlapping_lenses_and_vary_reproducibly() {
+        let mut a = ArrayDesign::paper();
+        let lenses = a.lenses(&Variation::none()).unwrap();
+        assert_eq!(lenses.len(), 16);
+        assert!(lenses.iter().all(|l| l.design == a.lens && l.phase_error.is_none()));
+        assert!((lenses[0].centre.0 + 690e-6).abs() < 1e-18 && (lenses[0].centre.1 + 690e-6).abs() < 1e-18);
+        let v = Variation { focal_sigma: 0.01, phase_sigma: 0.1, seed: 7 };
+        let l1 = a.lenses(&v).unwrap();
+        let l2 = a.lenses(&v).unwrap();
+        assert_eq!(l1, l2, "same seed, same array");
+        let fs: Vec<f64> = l1.iter().map(|l| l.design.focal_length).collect();
+        let mean = fs.iter().sum::<f64>() / 16.0;
+        let sd = (fs.iter().map(|f| (f - mean).powi(2)).sum::<f64>() / 15.0).sqrt() / mean;
+        // 16 draws of sigma 1 %: the sample spread lies within a factor 2 of it with overwhelming probability.
+        assert!(sd > 0.005 && sd < 0.02, "{sd}");
+        let e = l1[3].phase_error.unwrap();
+        assert_eq!(e.at(5, -9), e.at(5, -9));
+        assert_ne!(e.at(5, -9), e.at(6, -9));
+        a.lens.width = 500e-6;
+        let err = a.lenses(&Variation::none()).unwrap_err().to_string();
+        assert!(err.starts_with("aperture width:"), "{err}");
+    }
+
+    #[test]
+    fn cell_errors_have_the_stated_spread() {
+        let e = CellPhaseError { sigma: 0.3, seed: 42 };
+        let v: Vec<f64> = (0..200).flat_map(|i| (0..200).map(move |j| e.at(i, j))).collect();
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
+        // 40000 samples: standard errors 0.0015 (mean) and 0.001 (sd).
+        assert!(mean.abs() < 0.01 && (sd - 0.3).abs() < 0.01, "{mean} {sd}");
+    }
+}
