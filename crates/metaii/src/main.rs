@@ -6,6 +6,7 @@
 
 mod bench;
 mod demo;
+mod fig2;
 mod inputs;
 mod study;
 mod system;
@@ -34,6 +35,8 @@ enum Command {
         #[command(subcommand)]
         what: bench::What,
     },
+    /// The metalens array simulated end to end: the paper's Fig. 2e-h (focal length, DOF, PSF, MTF).
+    Fig2(fig2::Args),
     /// Everything on the built-in paper systems, with figures and a summary report.
     Demo(demo::Args),
     /// Accuracy-against-time studies (`metaii study propagation`).
@@ -84,6 +87,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::System(a) => system::run(a),
         Command::Bench { what } => bench::run(what),
+        Command::Fig2(a) => fig2::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Study { what } => study::run(what),
     };

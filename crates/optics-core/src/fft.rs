@@ -246,7 +246,23 @@ pub fn ifftshift<A: Clone>(a: &Array2<A>) -> Array2<A> {
 
 fn roll<A: Clone>(a: &Array2<A>, sr: usize, sc: usize) -> Array2<A> {
     let (m, n) = a.dim();
-    Array2::from_shape_fn((m, n), |(r, c)| a[[(r + m - sr) % m, (c + n - sc) % n]].clone())
+    if m == 0 || n == 0 {
+        return a.clone();
+    }
+    let (sr, sc) = (sr % m, sc % n);
+    // Each output row is a source row rotated by sc: two contiguous copies per row, no per-element modulo.
+    let mut out = Vec::with_capacity(m * n);
+    for r in 0..m {
+        let src = a.row((r + m - sr) % m);
+        match src.as_slice() {
+            Some(row) => {
+                out.extend_from_slice(&row[n - sc..]);
+                out.extend_from_slice(&row[..n - sc]);
+            }
+            None => out.extend((0..n).map(|c| src[(c + n - sc) % n].clone())),
+        }
+    }
+    Array2::from_shape_vec((m, n), out).unwrap_or_else(|_| unreachable!("m * n elements were pushed"))
 }
 
 #[cfg(test)]

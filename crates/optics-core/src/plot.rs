@@ -405,31 +405,71 @@ impl Heatmap {
         lo: f64,
         hi: f64,
     ) -> std::result::Result<(), String> {
-        let e = |e: &dyn std::fmt::Debug| format!("{e:?}");
-        root.fill(&WHITE).map_err(|x| e(&x))?;
+        root.fill(&WHITE).map_err(|x| format!("{x:?}"))?;
         let (w, _) = root.dim_in_pixel();
         let (main, bar) = root.split_horizontally(w.saturating_sub(130));
+        let panel = Panel {
+            title: &self.title,
+            data,
+            x_extent: self.x_extent,
+            y_extent: self.y_extent,
+            origin: self.origin,
+            x_label: &self.x_label,
+            y_label: &self.y_label,
+            colormap: self.colormap,
+            range: (lo, hi),
+            font: 1.0,
+        };
+        panel.draw(&main)?;
+        draw_colorbar(&bar, self.colormap, (lo, hi), &self.value_label)?;
+        root.present().map_err(|x| format!("{x:?}"))
+    }
+}
+
+/// One heat-map panel: axes, cells, no colour bar.
+struct Panel<'a> {
+    title: &'a str,
+    data: &'a Array2<f64>,
+    x_extent: (f64, f64),
+    y_extent: (f64, f64),
+    origin: Origin,
+    x_label: &'a str,
+    y_label: &'a str,
+    colormap: Colormap,
+    range: (f64, f64),
+    /// Scale of fonts and label areas (1 for a full-size plot).
+    font: f64,
+}
+
+impl Panel<'_> {
+    fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> std::result::Result<(), String> {
+        let e = |e: &dyn std::fmt::Debug| format!("{e:?}");
+        let px = |v: f64| (v * self.font).round() as u32;
         let (x0, x1) = self.x_extent;
         let (y0, y1) = self.y_extent;
         let (ylo, yhi) = (y0.min(y1), y0.max(y1));
-        let mut chart = ChartBuilder::on(&main)
-            .caption(&self.title, (FAMILY, 24))
-            .margin(14)
-            .x_label_area_size(56)
-            .y_label_area_size(80)
+        let (lo, hi) = self.range;
+        let mut chart = ChartBuilder::on(area)
+            .caption(self.title, (FAMILY, px(24.0)))
+            .margin(px(14.0))
+            .x_label_area_size(px(56.0))
+            .y_label_area_size(px(80.0))
             .build_cartesian_2d(x0.min(x1)..x0.max(x1), ylo..yhi)
             .map_err(|x| e(&x))?;
         chart
             .configure_mesh()
             .disable_mesh()
-            .x_desc(&self.x_label)
-            .y_desc(&self.y_label)
-            .label_style((FAMILY, 16))
-            .axis_desc_style((FAMILY, 19))
+            .x_desc(self.x_label)
+            .y_desc(self.y_label)
+            .x_labels(if self.font < 1.0 { 4 } else { 10 })
+            .y_labels(if self.font < 1.0 { 4 } else { 10 })
+            .label_style((FAMILY, px(16.0)))
+            .axis_desc_style((FAMILY, px(19.0)))
             .x_label_formatter(&|v| short(*v))
             .y_label_formatter(&|v| short(*v))
             .draw()
             .map_err(|x| e(&x))?;
+        let data = self.data;
         let (rows, cols) = data.dim();
         let (cw, rh) = ((x1 - x0) / cols as f64, (y1 - y0) / rows as f64);
         let cells = data.indexed_iter().map(|((r, c), &v)| {
@@ -442,30 +482,121 @@ impl Heatmap {
             Rectangle::new([(xa, ya), (xa + cw, ya + rh)], color.filled())
         });
         chart.draw_series(cells).map_err(|x| e(&x))?;
-        // Colour bar.
-        let mut cb = ChartBuilder::on(&bar)
-            .margin_top(60)
-            .margin_bottom(70)
-            .margin_right(8)
-            .y_label_area_size(0)
-            .right_y_label_area_size(70)
-            .build_cartesian_2d(0.0..1.0, lo..hi)
-            .map_err(|x| e(&x))?;
-        cb.configure_mesh()
-            .disable_mesh()
-            .disable_x_axis()
-            .y_desc(&self.value_label)
-            .label_style((FAMILY, 14))
-            .axis_desc_style((FAMILY, 16))
-            .y_label_formatter(&|v| short(*v))
-            .draw()
-            .map_err(|x| e(&x))?;
-        let n = 128;
-        cb.draw_series((0..n).map(|i| {
-            let (a, b) = (lo + (hi - lo) * i as f64 / n as f64, lo + (hi - lo) * (i + 1) as f64 / n as f64);
-            Rectangle::new([(0.0, a), (1.0, b)], self.colormap.color((i as f64 + 0.5) / n as f64).filled())
-        }))
+        Ok(())
+    }
+}
+
+/// A colour bar for `range` with its label, filling `bar`.
+fn draw_colorbar<DB: DrawingBackend>(
+    bar: &DrawingArea<DB, Shift>,
+    colormap: Colormap,
+    (lo, hi): (f64, f64),
+    label: &str,
+) -> std::result::Result<(), String> {
+    let e = |e: &dyn std::fmt::Debug| format!("{e:?}");
+    let mut cb = ChartBuilder::on(bar)
+        .margin_top(60)
+        .margin_bottom(70)
+        .margin_right(8)
+        .y_label_area_size(0)
+        .right_y_label_area_size(70)
+        .build_cartesian_2d(0.0..1.0, lo..hi)
         .map_err(|x| e(&x))?;
+    cb.configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .y_desc(label)
+        .label_style((FAMILY, 14))
+        .axis_desc_style((FAMILY, 16))
+        .y_label_formatter(&|v| short(*v))
+        .draw()
+        .map_err(|x| e(&x))?;
+    let n = 128;
+    cb.draw_series((0..n).map(|i| {
+        let (a, b) = (lo + (hi - lo) * i as f64 / n as f64, lo + (hi - lo) * (i + 1) as f64 / n as f64);
+        Rectangle::new([(0.0, a), (1.0, b)], colormap.color((i as f64 + 0.5) / n as f64).filled())
+    }))
+    .map_err(|x| e(&x))?;
+    Ok(())
+}
+
+/// Several heat maps on a grid of panels over the same axes and one colour scale, with one colour bar
+/// (the paper's Fig. 2e: the y-z maps of all 16 lenses).
+#[derive(Clone, Debug)]
+pub struct HeatmapGrid {
+    /// Title above the grid.
+    pub title: String,
+    /// Panels in row-major order (top-left first), each with its own short title.
+    pub panels: Vec<(String, Array2<f64>)>,
+    /// Panel columns.
+    pub columns: usize,
+    /// x edges of every panel, in axis units.
+    pub x_extent: (f64, f64),
+    /// y edges of every panel, in axis units.
+    pub y_extent: (f64, f64),
+    /// Where row 0 of each panel goes.
+    pub origin: Origin,
+    /// x-axis label with unit.
+    pub x_label: String,
+    /// y-axis label with unit.
+    pub y_label: String,
+    /// Colour-bar label with unit.
+    pub value_label: String,
+    /// Colour map.
+    pub colormap: Colormap,
+    /// Value range shared by all panels.
+    pub value_range: (f64, f64),
+    /// Pixel size of the PNG.
+    pub size: (u32, u32),
+}
+
+impl HeatmapGrid {
+    /// Write `stem.png` and `stem.svg` (each panel at most 60 x 60 cells in the SVG).
+    pub fn save(&self, stem: &Path) -> Result<Vec<PathBuf>> {
+        if self.panels.is_empty() || self.columns == 0 || self.panels.iter().any(|(_, d)| d.is_empty()) {
+            return Err(Error::Plot { path: stem.into(), reason: "empty heat-map grid".into() });
+        }
+        let (lo, hi) = self.value_range;
+        if !(lo.is_finite() && hi.is_finite() && hi > lo) {
+            return Err(Error::Plot { path: stem.into(), reason: format!("value range must be finite and increasing, got {lo}..{hi}") });
+        }
+        save(self, stem)
+    }
+}
+
+impl Figure for HeatmapGrid {
+    fn size(&self) -> (u32, u32) {
+        self.size
+    }
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, target: Target) -> std::result::Result<(), String> {
+        let e = |e: &dyn std::fmt::Debug| format!("{e:?}");
+        root.fill(&WHITE).map_err(|x| e(&x))?;
+        let (w, _) = root.dim_in_pixel();
+        let titled = root.titled(&self.title, (FAMILY, 26)).map_err(|x| e(&x))?;
+        let (main, bar) = titled.split_horizontally(w.saturating_sub(130));
+        let rows = self.panels.len().div_ceil(self.columns);
+        let areas = main.split_evenly((rows, self.columns));
+        let cells = match target {
+            Target::Png => 400,
+            Target::Svg => 60,
+        };
+        for ((title, data), area) in self.panels.iter().zip(areas.iter()) {
+            let reduced = block_average(data, cells, cells);
+            let panel = Panel {
+                title,
+                data: &reduced,
+                x_extent: self.x_extent,
+                y_extent: self.y_extent,
+                origin: self.origin,
+                x_label: &self.x_label,
+                y_label: &self.y_label,
+                colormap: self.colormap,
+                range: self.value_range,
+                font: 0.6,
+            };
+            panel.draw(area)?;
+        }
+        draw_colorbar(&bar, self.colormap, self.value_range, &self.value_label)?;
         root.present().map_err(|x| e(&x))
     }
 }

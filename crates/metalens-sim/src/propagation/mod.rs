@@ -36,7 +36,7 @@ pub use spectrum::{AngularSpectrumPlane, SpectrumAt};
 use crate::Error;
 use ndarray::{Array2, s};
 use num_complex::Complex64;
-use optics_core::fft::{Direction, Fft2Planner, Parallelism, fftshift, ifftshift};
+use optics_core::fft::{Direction, Fft2Planner, Parallelism, fftshift};
 use optics_core::{Field, Grid};
 
 /// Whether a method is trustworthy for a request, and why.
@@ -71,10 +71,16 @@ pub(crate) fn check_z(z: f64) -> Result<(), Error> {
 /// field itself for z = 0 (propagation by nothing is the identity, not a division by zero).
 pub(crate) fn start(field: &Field, z: f64) -> Result<Option<Field>, Error> {
     check_z(z)?;
+    check_finite(field)?;
+    Ok((z == 0.0).then(|| field.clone()))
+}
+
+/// Refuse a field with NaN or infinite samples, naming the first.
+pub(crate) fn check_finite(field: &Field) -> Result<(), Error> {
     if let Some(((r, c), v)) = field.data.indexed_iter().find(|(_, v)| !(v.re.is_finite() && v.im.is_finite())) {
         return Err(Error::Invalid { field: "field".into(), expected: format!("finite samples, got {v} at row {r}, column {c}") });
     }
-    Ok((z == 0.0).then(|| field.clone()))
+    Ok(())
 }
 
 /// Frequency (cycles per metre) of FFT-order index `k` of `n` samples of pitch `d` (numpy's `fftfreq`).
@@ -110,9 +116,16 @@ pub(crate) fn padded_spectrum(field: &Field, pad: usize) -> Result<PaddedSpectru
     let (ny, nx) = field.grid.shape();
     let (py, px) = (ny * pad, nx * pad);
     let (oy, ox) = (py / 2 - ny / 2, px / 2 - nx / 2);
-    let mut a = Array2::zeros((py, px));
-    a.slice_mut(s![oy..oy + ny, ox..ox + nx]).assign(&field.data);
-    let mut spec = ifftshift(&a);
+    // Zero-pad and ifftshift in one pass into one array: padded index P lands at (P - p/2) mod p. (Separate
+    // padding and shifting copies cost more than the FFT itself at lattice sampling: page faults.)
+    let mut spec = Array2::zeros((py, px));
+    let cols: Vec<usize> = (0..nx).map(|c| (ox + c + px - px / 2) % px).collect();
+    for (r, row) in field.data.rows().into_iter().enumerate() {
+        let mut out = spec.row_mut((oy + r + py - py / 2) % py);
+        for (&c, v) in cols.iter().zip(row.iter()) {
+            out[c] = *v;
+        }
+    }
     let plan = Fft2Planner::new().plan(py, px);
     plan.process(&mut spec, Direction::Forward, Parallelism::Rayon)?;
     Ok((spec, (oy, ox), plan))

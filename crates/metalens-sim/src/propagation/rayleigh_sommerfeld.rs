@@ -36,17 +36,24 @@ impl RayleighSommerfeld {
         let src: Vec<(f64, f64, Complex64)> =
             field.data.indexed_iter().filter(|(_, v)| v.norm_sqr() > 0.0).map(|((r, c), v)| (xs[c], ys[r], *v)).collect();
         let z2 = z * z;
+        let kernel_sum = |x: f64, y: f64, part: &[(f64, f64, Complex64)]| {
+            let mut acc = Complex64::new(0.0, 0.0);
+            for &(sx, sy, u) in part {
+                let r2 = (x - sx).powi(2) + (y - sy).powi(2) + z2;
+                let r = r2.sqrt();
+                let h = Complex64::new(1.0 / r, -k) * Complex64::from_polar(z / (2.0 * std::f64::consts::PI * r2), k * r);
+                acc += u * h;
+            }
+            acc
+        };
+        // Parallel over fixed chunks of sources, the partial sums added in chunk order: balanced for a single
+        // point, and the same bits whatever the thread count.
+        const CHUNK: usize = 8192;
         Ok(points
-            .par_iter()
+            .iter()
             .map(|&(x, y)| {
-                let mut acc = Complex64::new(0.0, 0.0);
-                for &(sx, sy, u) in &src {
-                    let r2 = (x - sx).powi(2) + (y - sy).powi(2) + z2;
-                    let r = r2.sqrt();
-                    let h = Complex64::new(1.0 / r, -k) * Complex64::from_polar(z / (2.0 * std::f64::consts::PI * r2), k * r);
-                    acc += u * h;
-                }
-                acc * area
+                let parts: Vec<Complex64> = src.par_chunks(CHUNK).map(|part| kernel_sum(x, y, part)).collect();
+                parts.iter().sum::<Complex64>() * area
             })
             .collect())
     }

@@ -35,7 +35,7 @@ pub struct AngularSpectrumPlane {
 impl AngularSpectrumPlane {
     /// Transform `field`, zero-padded by `pad` (>= 1) in each dimension.
     pub fn new(field: &Field, pad: usize, band_limited: bool) -> Result<Self, Error> {
-        super::start(field, 0.0)?;
+        super::check_finite(field)?;
         let g = field.grid;
         let (mut spec, _, _) = super::padded_spectrum(field, pad)?;
         let (py, px) = spec.dim();
