@@ -4,6 +4,10 @@
 ci:
     bash .ci/run
 
+# The paper's Fig. 2 on its metalens array, into out/fig2.
+fig2:
+    cargo run --release -p metaii -- fig2 --out out/fig2
+
 # The main job: everything on the built-in paper systems, into out/demo.
 demo:
     cargo run --release -p metaii -- demo --out out/demo
@@ -17,4 +21,5 @@ bench:
 # Write golden values for the regression tests. Golden values are never written automatically; run this
 # only after checking that a change of result is intended, and commit the diff with the reason.
 bless:
-    @echo "no golden values yet: the regressions of this release compare against closed-form answers"
+    BLESS=1 cargo test -p metaii-tests --test regressions -- --ignored --exact bless_fig2
+    git diff --stat tests/golden

@@ -15,9 +15,9 @@ use std::path::{Path, PathBuf};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Aperture {
-    /// A square of side `pitch` (the paper's lenses; the array has no gaps).
+    /// A square of side `aperture_width` (default: the pitch, the paper's lenses; the array has no gaps).
     Square,
-    /// A circle of diameter `pitch` inscribed in the cell.
+    /// A circle of diameter `aperture_width` (default: the pitch, inscribed in the cell).
     Circle,
 }
 
@@ -45,6 +45,9 @@ pub struct LensArrayFile {
     pub design_wavelength: Length,
     /// Aperture shape.
     pub aperture: Aperture,
+    /// Clear aperture width (side or diameter); default: the pitch (no gaps between lenses).
+    #[serde(default)]
+    pub aperture_width: Option<Length>,
 }
 
 /// The `[layout]` table.
@@ -100,6 +103,8 @@ pub struct System {
     pub design_wavelength: f64,
     /// Aperture shape.
     pub aperture: Aperture,
+    /// Clear aperture width (side or diameter), metres, at most the pitch.
+    pub aperture_width: f64,
     /// Gap g (display to array), metres.
     pub gap: f64,
     /// Eye relief d (array to pupil), metres.
@@ -254,12 +259,23 @@ impl System {
             focal_length: positive("lens_array.focal_length", f.lens_array.focal_length)?,
             design_wavelength: positive("lens_array.design_wavelength", f.lens_array.design_wavelength)?,
             aperture: f.lens_array.aperture,
+            aperture_width: match f.lens_array.aperture_width {
+                Some(w) => positive("lens_array.aperture_width", w)?,
+                None => positive("lens_array.pitch", f.lens_array.pitch)?,
+            },
             gap: positive("layout.gap", f.layout.gap)?,
             eye_relief: positive("eye.relief", f.eye.relief)?,
             pupil_diameter: positive("eye.pupil_diameter", f.eye.pupil_diameter)?,
         };
         if sys.lens_pitch < sys.pixel_pitch {
             return Err(invalid("lens_array.pitch", "at least one pixel pitch", Length(sys.lens_pitch)));
+        }
+        if sys.aperture_width > sys.lens_pitch * (1.0 + 1e-12) {
+            return Err(invalid(
+                "lens_array.aperture_width",
+                "at most the lens pitch (apertures would overlap)",
+                Length(sys.aperture_width),
+            ));
         }
         Ok(sys)
     }
@@ -382,8 +398,8 @@ impl System {
             DepthPlane::Infinity => self.pixel_pitch / self.gap,
         };
         let diffraction = match self.aperture {
-            Aperture::Square => self.design_wavelength / self.lens_pitch,
-            Aperture::Circle => 1.22 * self.design_wavelength / self.lens_pitch,
+            Aperture::Square => self.design_wavelength / self.aperture_width,
+            Aperture::Circle => 1.22 * self.design_wavelength / self.aperture_width,
         };
         let (limiting, limited_by) = if diffraction >= geometric { (diffraction, Limit::Diffraction) } else { (geometric, Limit::Pixel) };
         AngularResolution {
@@ -566,6 +582,12 @@ pupil_diameter = "4mm"
         assert!((r.diffraction_rad - 547e-9 / 460e-6).abs() < 1e-18);
         // The voxel of the 36.25 mm plane (33.35 um) seen from 56.25 mm.
         assert!((r.geometric_rad - (4.6e-6 * 7.25 / 56.25e-3f64).atan()).abs() < 1e-15);
+        // A clear aperture smaller than the pitch sets the diffraction limit.
+        let small = sys(&PAPER_REAL.replace("aperture = \"square\"", "aperture = \"square\"\naperture_width = \"230um\"")).unwrap();
+        let full = sys(PAPER_REAL).unwrap();
+        assert_eq!(full.aperture_width, full.lens_pitch);
+        let ratio = small.angular_resolution().diffraction_rad / full.angular_resolution().diffraction_rad;
+        assert!((ratio - 2.0).abs() < 1e-12, "{ratio}");
         let c = sys(&PAPER_REAL.replace("\"square\"", "\"circle\"")).unwrap();
         assert!((c.angular_resolution().diffraction_rad / r.diffraction_rad - 1.22).abs() < 1e-12);
         // A coarse panel is pixel-limited.
@@ -616,6 +638,16 @@ pupil_diameter = "4mm"
             ("[400, 400]", "[400, -1]", "display.resolution[1]: expected a whole number"),
             ("gap = ", "gapp = ", "unknown field `gapp`"),
             ("\"square\"", "\"hexagon\"", "unknown variant `hexagon`"),
+            (
+                "aperture = \"square\"",
+                "aperture = \"square\"\naperture_width = \"500um\"",
+                "lens_array.aperture_width: expected at most the lens pitch",
+            ),
+            (
+                "aperture = \"square\"",
+                "aperture = \"square\"\naperture_width = \"0um\"",
+                "lens_array.aperture_width: expected a finite length > 0",
+            ),
             ("[eye]", "[eye", "t.toml:"),
         ];
         for (from, to, want) in cases {

@@ -107,7 +107,7 @@ fn design(a: &Args) -> Result<(ArrayDesign, String)> {
         Aperture::Circle => ApertureShape::Circle,
     };
     let lens = LensDesign {
-        width: sys.lens_pitch,
+        width: sys.aperture_width,
         shape,
         focal_length: sys.focal_length,
         design_wavelength: sys.design_wavelength,

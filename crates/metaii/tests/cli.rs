@@ -122,3 +122,96 @@ fn demo_writes_its_files_only_under_out() {
     refused(&["demo", "--out", blocker.to_str().unwrap()], "--out");
     refused(&["study", "propagation", "--out", blocker.to_str().unwrap()], "--out");
 }
+
+fn fig2_in(dir: &Path, extra: &[&str], threads: Option<&str>) -> Value {
+    let out = dir.to_str().unwrap();
+    let mut args = vec!["fig2", "--out", out, "--json"];
+    args.extend_from_slice(extra);
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_metaii"));
+    cmd.args(&args).current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."));
+    if let Some(t) = threads {
+        cmd.env("RAYON_NUM_THREADS", t);
+    }
+    let o = cmd.output().unwrap();
+    assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+#[test]
+fn fig2_json_has_the_contract_keys_and_writes_its_files_under_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fig2");
+    let v = fig2_in(&out, &["--wavelengths", "547nm,630nm"], None);
+    for key in ["focal_length_m", "fwhm_x_m", "fwhm_airy_m", "dof_m", "seconds"] {
+        assert!(v[key].as_f64().is_some_and(|x| x.is_finite() && x > 0.0), "{key}: {}", v[key]);
+    }
+    let mtf = &v["mtf"];
+    let n = mtf["freq_per_m"].as_array().unwrap().len();
+    assert!(n > 10);
+    for key in ["mtf_x", "limit_square", "limit_diagonal"] {
+        assert_eq!(mtf[key].as_array().unwrap().len(), n, "{key}");
+    }
+    assert_eq!(v["lens_count"], 16);
+    assert_eq!(v["lenses_simulated"], 1, "identical lenses are simulated once");
+    assert!((v["focal_length_m"].as_f64().unwrap() / 5.8e-3 - 1.0).abs() < 0.01);
+    // The dispersion: a diffractive lens's focus goes about as 1 / lambda.
+    let d = v["dispersion"].as_array().unwrap();
+    assert_eq!(d.len(), 2);
+    let ratio = d[1]["focal_length_m"].as_f64().unwrap() / d[0]["focal_length_m"].as_f64().unwrap();
+    assert!((ratio / (547.0 / 630.0) - 1.0).abs() < 0.01, "{ratio}");
+    let files = v["files"].as_array().unwrap();
+    assert!(files.len() >= 15);
+    for f in files {
+        let p = Path::new(f.as_str().unwrap());
+        assert!(p.starts_with(&out) && p.is_file(), "{}", p.display());
+    }
+    assert!(out.join("fig2e_yz_maps.png").is_file() && out.join("fig2h_mtf.svg").is_file());
+    assert!(v["reference_check"]["max_error_of_peak"].as_f64().unwrap() < 1e-2);
+}
+
+#[test]
+fn fig2_results_do_not_depend_on_the_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let strip = |mut v: Value| {
+        for k in ["seconds", "stages_s", "first_lens_stages_s", "dispersion_stages_s", "files"] {
+            v.as_object_mut().unwrap().remove(k);
+        }
+        v
+    };
+    let a = fig2_in(&dir.path().join("one"), &["--wavelengths", "547nm", "--z-samples", "201"], Some("1"));
+    let b = fig2_in(&dir.path().join("two"), &["--wavelengths", "547nm", "--z-samples", "201"], Some("2"));
+    assert_eq!(strip(a), strip(b));
+    for f in ["fig2_yz_maps.npy", "fig2_focal_plane.npy", "fig2_mtf.csv"] {
+        let (x, y) = (std::fs::read(dir.path().join("one").join(f)).unwrap(), std::fs::read(dir.path().join("two").join(f)).unwrap());
+        assert!(x == y, "{f} differs between 1 and 2 threads");
+    }
+}
+
+#[test]
+fn fig2_with_fabrication_variation_simulates_every_lens() {
+    let dir = tempfile::tempdir().unwrap();
+    let v = fig2_in(&dir.path().join("var"), &["--focal-sigma", "1%", "--wavelengths", "547nm", "--z-samples", "201", "--seed", "3"], None);
+    assert_eq!(v["lenses_simulated"], 16);
+    let fs: Vec<f64> = v["per_lens"].as_array().unwrap().iter().map(|l| l["focal_length_m"].as_f64().unwrap()).collect();
+    let designs: Vec<f64> = v["per_lens"].as_array().unwrap().iter().map(|l| l["design_focal_length_m"].as_f64().unwrap()).collect();
+    let spread = fs.iter().copied().fold(f64::NEG_INFINITY, f64::max) - fs.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(spread > 0.01 * 5.8e-3, "16 draws of a 1 % spread span more than 1 %: {spread:e}");
+    // Each lens focuses where its own design puts it (less its focal shift, ~0.2 %).
+    for (f, d) in fs.iter().zip(&designs) {
+        assert!((f / d - 1.0).abs() < 0.005, "{f} vs {d}");
+    }
+}
+
+#[test]
+fn fig2_bad_input_is_refused_without_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bad");
+    let o = out.to_str().unwrap();
+    refused(&["fig2", "--lens", "library", "--out", o], "--lens library");
+    refused(&["fig2", "--z-min", "4mm", "--z-max", "5mm", "--wavelengths", "547nm", "--out", o], "axial range");
+    refused(&["fig2", "--z-min", "4mm", "--out", o], "--z-min/--z-max");
+    refused(&["fig2", "--focal-sigma", "lots", "--out", o], "--focal-sigma");
+    refused(&["fig2", "--wavelengths", "5mm", "--out", o], "--wavelengths");
+    refused(&["fig2", "--levels", "1", "--lens", "quantized", "--out", o], "levels");
+    assert!(!out.join("fig2.json").exists(), "a refused run wrote its result");
+}
