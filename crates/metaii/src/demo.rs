@@ -100,12 +100,37 @@ pub fn run(a: Args) -> Result<()> {
     report += "\n## Figures\n\n- `cdp-vs-gap.png`: central depth plane and depth of field against the gap.\n";
     report += "- `resolution-map.png`: limiting angular resolution (PPD) against lens pitch and pixel pitch, AR gap; \
                the paper's design (460 um, 4.6 um) sits where diffraction, not the pixel, limits.\n";
+    // The paper's Fig. 2: the metalens array simulated end to end.
+    let fig2_args = crate::fig2::Args {
+        system: None,
+        lens: crate::fig2::LensKind::Ideal,
+        levels: 8,
+        wavelengths: "460nm,547nm,630nm".into(),
+        focal_sigma: None,
+        phase_sigma: None,
+        seed: 1,
+        z_min: None,
+        z_max: None,
+        z_samples: 401,
+        fine: false,
+        out: dir.join("fig2"),
+        json: true,
+    };
+    let fig2 = crate::fig2::compute(&fig2_args)?;
+    for f in fig2["files"].as_array().into_iter().flatten() {
+        files.push(PathBuf::from(f.as_str().unwrap_or_default()));
+    }
+    report += "\n## The metalens array (`metaii fig2`, the paper's Fig. 2e-h)\n\n```\n";
+    report += &crate::fig2::text(&fig2);
+    report += "```\n\nFigures in `fig2/`: `fig2e_yz_maps.png` (y-z intensity of all 16 lenses), `fig2f_focal_plane.png`, \
+               `fig2g_x_section.png` (with the Airy fit), `fig2h_mtf.png` (with both diffraction limits), \
+               `fig2_dispersion.png` (460, 547, 630 nm).\n";
     let rpath = dir.join("summary.md");
     optics_core::io::write_bytes(&rpath, report.as_bytes())?;
     files.push(rpath);
     let secs = t0.elapsed().as_secs_f64();
     if a.json {
-        crate::inputs::print_json(&json!({ "systems": systems, "files": files, "seconds": secs }))
+        crate::inputs::print_json(&json!({ "systems": systems, "fig2": fig2, "files": files, "seconds": secs }))
     } else {
         print!("{report}");
         println!("\nwrote {} files to {} in {:.2} s", files.len(), dir.display(), secs);
