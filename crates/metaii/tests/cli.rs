@@ -112,10 +112,19 @@ fn demo_writes_its_files_only_under_out() {
     }
     // Nothing outside --out: the working directory stays empty, and --out holds exactly the listed files.
     assert_eq!(std::fs::read_dir(cwd.path()).unwrap().count(), 0);
-    assert_eq!(std::fs::read_dir(&out).unwrap().count(), files.len());
+    fn walk(p: &Path, acc: &mut Vec<std::path::PathBuf>) {
+        for e in std::fs::read_dir(p).unwrap() {
+            let path = e.unwrap().path();
+            if path.is_dir() { walk(&path, acc) } else { acc.push(path) }
+        }
+    }
+    let mut present = Vec::new();
+    walk(&out, &mut present);
+    assert_eq!(present.len(), files.len(), "{present:?}");
     assert_eq!(d["systems"].as_array().unwrap().len(), 2);
+    assert!(d["fig2"]["focal_length_m"].is_f64(), "the demo runs fig2");
     // No temporary files are left behind.
-    assert!(std::fs::read_dir(&out).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".tmp")));
+    assert!(present.iter().all(|p| !p.to_string_lossy().ends_with(".tmp")));
     // An output path that is a file, not a directory, is bad input: exit 2, one line naming --out.
     let blocker = dir.path().join("file");
     std::fs::write(&blocker, "x").unwrap();
