@@ -1,8 +1,11 @@
 //! # ii-render
 //!
-//! The integral-imaging side of metaii: the display-system model (this release), and, as it grows, the
-//! voxel-pixel look-up table, scenes and elemental-image-array renderers.
+//! The integral-imaging side of metaii: the display-system model, layered scenes, and elemental-image-array
+//! rendering by the voxel-pixel look-up table beside the viewpoint-based reference it replaces.
 //!
+//! - [`scene`]: depth layers of RGB voxels from the layered-scene TOML (PNG layers, `pitch = "auto"`).
+//! - [`lut`]: the full look-up table (any calibration), the compact separable table of an unrotated array
+//!   (the fast path), and the viewpoint reference; all three give the same pixels.
 //! - [`system`]: load and validate a system file (display, lens array, gap, eye) and derive what an optics
 //!   engineer asks first: the central depth plane, magnification, field of view, angular resolution (pixel-
 //!   and diffraction-limited), eyebox, depth of field, and the memory of a look-up table.
@@ -36,6 +39,8 @@
 #![deny(missing_docs)]
 
 pub mod error;
+pub mod lut;
+pub mod scene;
 pub mod system;
 
 pub use error::{Error, Result};

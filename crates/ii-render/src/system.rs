@@ -222,6 +222,20 @@ fn key_at(text: &str, offset: usize) -> Option<String> {
     None
 }
 
+/// Deserialize TOML text, mapping errors to `file:line:col: key: message` (one line).
+pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -> Result<T> {
+    toml::from_str(text).map_err(|e| {
+        let offset = e.span().map_or(0, |s| s.start);
+        let (line, column) = line_col(text, offset);
+        let msg = e.message().trim().replace('\n', " ");
+        let message = match key_at(text, offset) {
+            Some(k) if !msg.contains(&format!("`{k}`")) => format!("{k}: {msg}"),
+            _ => msg,
+        };
+        Error::Parse { path: PathBuf::from(path), line, column, message }
+    })
+}
+
 impl System {
     /// Read and validate a system file.
     pub fn from_file(path: &Path) -> Result<Self> {
@@ -231,16 +245,7 @@ impl System {
 
     /// Parse and validate TOML text; `path` names the source in messages.
     pub fn from_toml(text: &str, path: &Path) -> Result<Self> {
-        let file: SystemFile = toml::from_str(text).map_err(|e| {
-            let offset = e.span().map_or(0, |s| s.start);
-            let (line, column) = line_col(text, offset);
-            let msg = e.message().trim().replace('\n', " ");
-            let message = match key_at(text, offset) {
-                Some(k) if !msg.contains(&format!("`{k}`")) => format!("{k}: {msg}"),
-                _ => msg,
-            };
-            Error::Parse { path: PathBuf::from(path), line, column, message }
-        })?;
+        let file: SystemFile = parse_toml(text, path)?;
         let name = file.name.clone().unwrap_or_else(|| path.file_stem().map_or("system".into(), |s| s.to_string_lossy().into_owned()));
         Self::from_parts(name, &file)
     }

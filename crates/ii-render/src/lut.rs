@@ -1,0 +1,504 @@
+//! The voxel-pixel look-up table (the paper's EIA rendering method) and the renderers built on it, beside the
+//! viewpoint-based reference they replace.
+//!
+//! Conventions (DESIGN.md, docs/conventions.md): pixel (row r, col j) centre `x = (j + 0.5 - Nx/2) d`,
+//! `y = (Ny/2 - r - 0.5) d`; the pixel belongs to the lens cell containing its centre (pixels outside the
+//! array stay black); its chief ray through the lens centre c meets layer z at `x_v = c + (x - c)(-z / g)`;
+//! the nearest voxel is taken; along the ray the first non-black voxel nearest the eye (largest z) wins.
+//!
+//! Three renderers, one answer (tested pixel for pixel):
+//! - [`Lut`]: one `u32` voxel index per pixel per layer, pixel-major (a pixel's layers share a cache line);
+//!   any calibration, including a rotated array. Its size is [`crate::system::System::lut_bytes`].
+//! - [`SeparableLut`]: for an unrotated array the voxel row depends only on the pixel row and the lens
+//!   column, and the voxel column only on the pixel column and the lens row, so two small tables
+//!   (`(Mx Ny + My Nx) L` entries) replace the full one: the compact layout, and the fast path.
+//! - [`render_viewpoint`]: the reference, the conventional viewpoint-based method (one pinhole camera per lens
+//!   renders the layers into its elemental image, geometry recomputed every frame).
+
+use crate::error::{Error, Result};
+use crate::scene::{Layer, Scene};
+use crate::system::System;
+use rayon::prelude::*;
+
+/// No voxel: the ray misses the layer's image.
+const NONE: u32 = u32::MAX;
+
+/// Where the lens array really sits against the panel (real hardware is never aligned exactly).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Calibration {
+    /// Shift of the whole array, metres (x, y).
+    pub shift: (f64, f64),
+    /// Rotation of the array about its centre, radians (counter-clockwise).
+    pub rotation: f64,
+    /// Per-lens offsets of the lens centres, metres, index `b Mx + a` (lens column a, row b from the
+    /// bottom); empty for none.
+    pub lens_offsets: Vec<(f64, f64)>,
+}
+
+/// The panel and array geometry under a calibration.
+#[derive(Clone, Debug)]
+struct Geometry {
+    nx: usize,
+    ny: usize,
+    d: f64,
+    p: f64,
+    mx: usize,
+    my: usize,
+    g: f64,
+    cal: Calibration,
+    cos: f64,
+    sin: f64,
+}
+
+impl Geometry {
+    fn new(sys: &System, cal: &Calibration) -> Result<Self> {
+        let [mx, my] = sys.lens_count;
+        if !cal.lens_offsets.is_empty() && cal.lens_offsets.len() != mx * my {
+            return Err(Error::Invalid {
+                field: "calibration.lens_offsets".into(),
+                expected: format!("{} offsets (one per lens) or none", mx * my),
+                got: format!("{}", cal.lens_offsets.len()),
+            });
+        }
+        let finite = [cal.shift.0, cal.shift.1, cal.rotation].iter().all(|v| v.is_finite())
+            && cal.lens_offsets.iter().all(|(a, b)| a.is_finite() && b.is_finite());
+        if !finite {
+            return Err(Error::Invalid {
+                field: "calibration".into(),
+                expected: "finite shifts and rotation".into(),
+                got: format!("{cal:?}"),
+            });
+        }
+        Ok(Geometry {
+            nx: sys.resolution[0],
+            ny: sys.resolution[1],
+            d: sys.pixel_pitch,
+            p: sys.lens_pitch,
+            mx,
+            my,
+            g: sys.gap,
+            cos: cal.rotation.cos(),
+            sin: cal.rotation.sin(),
+            cal: cal.clone(),
+        })
+    }
+
+    #[inline]
+    fn pixel_x(&self, j: usize) -> f64 {
+        (j as f64 + 0.5 - self.nx as f64 / 2.0) * self.d
+    }
+
+    #[inline]
+    fn pixel_y(&self, r: usize) -> f64 {
+        (self.ny as f64 / 2.0 - r as f64 - 0.5) * self.d
+    }
+
+    /// The lens cell containing the panel point (x, y), in the array's own frame.
+    #[inline]
+    fn lens_of(&self, x: f64, y: f64) -> Option<(usize, usize)> {
+        let (u, v) = (x - self.cal.shift.0, y - self.cal.shift.1);
+        let (u, v) = (self.cos * u + self.sin * v, -self.sin * u + self.cos * v);
+        let a = (u / self.p + self.mx as f64 / 2.0).floor();
+        let b = (v / self.p + self.my as f64 / 2.0).floor();
+        (a >= 0.0 && b >= 0.0 && a < self.mx as f64 && b < self.my as f64).then_some((a as usize, b as usize))
+    }
+
+    /// Centre of lens (a, b) on the panel's axes.
+    #[inline]
+    fn centre(&self, a: usize, b: usize) -> (f64, f64) {
+        let (u, v) = ((a as f64 + 0.5 - self.mx as f64 / 2.0) * self.p, (b as f64 + 0.5 - self.my as f64 / 2.0) * self.p);
+        let (mut x, mut y) = (self.cos * u - self.sin * v + self.cal.shift.0, self.sin * u + self.cos * v + self.cal.shift.1);
+        if let Some((ox, oy)) = self.cal.lens_offsets.get(b * self.mx + a) {
+            x += ox;
+            y += oy;
+        }
+        (x, y)
+    }
+
+    /// The voxel of `layer` on the chief ray from pixel (x, y) through lens centre c.
+    #[inline]
+    fn voxel(&self, layer: &Layer, (x, y): (f64, f64), (cx, cy): (f64, f64)) -> u32 {
+        let m = -layer.z / self.g;
+        layer.voxel_at(cx + (x - cx) * m, cy + (y - cy) * m).map_or(NONE, |i| i as u32)
+    }
+}
+
+/// What a table was built for: each layer's depth, pitch and size, nearest first.
+type Signature = Vec<(f64, f64, usize, usize)>;
+
+fn signature(layers: &[Layer]) -> Signature {
+    layers.iter().map(|l| (l.z, l.pitch, l.width, l.height)).collect()
+}
+
+fn check(sig: &Signature, scene: &Scene, out: &[u8], pixels: usize) -> Result<()> {
+    if *sig != signature(&scene.layers) {
+        return Err(Error::Invalid {
+            field: "scene".into(),
+            expected: "the layers (depth, pitch, size) the look-up table was built for".into(),
+            got: format!("{} layers that differ", scene.layers.len()),
+        });
+    }
+    if out.len() != pixels * 3 {
+        return Err(Error::Invalid {
+            field: "output".into(),
+            expected: format!("{} bytes (RGB)", pixels * 3),
+            got: format!("{}", out.len()),
+        });
+    }
+    Ok(())
+}
+
+/// The first non-black voxel along a pixel's layer indices (nearest the eye first), or black.
+#[inline]
+fn first_visible(layers: &[Layer], index: impl Iterator<Item = (usize, u32)>) -> [u8; 3] {
+    for (l, i) in index {
+        if i != NONE {
+            let v = layers[l].rgb[i as usize];
+            if v != [0, 0, 0] {
+                return v;
+            }
+        }
+    }
+    [0, 0, 0]
+}
+
+/// The full voxel-pixel look-up table.
+#[derive(Clone, Debug)]
+pub struct Lut {
+    nx: usize,
+    ny: usize,
+    layers: usize,
+    index: Vec<u32>,
+    sig: Signature,
+}
+
+impl Lut {
+    /// Build the table for `layers` (nearest the eye first, as in a [`Scene`]) under `cal`.
+    pub fn build(sys: &System, layers: &[Layer], cal: &Calibration) -> Result<Self> {
+        let geo = Geometry::new(sys, cal)?;
+        let (nx, ny, nl) = (geo.nx, geo.ny, layers.len());
+        let mut index = vec![NONE; nx * ny * nl];
+        index.par_chunks_mut(nx * nl).enumerate().for_each(|(r, row)| {
+            let y = geo.pixel_y(r);
+            for j in 0..nx {
+                let x = geo.pixel_x(j);
+                if let Some((a, b)) = geo.lens_of(x, y) {
+                    let c = geo.centre(a, b);
+                    for (l, layer) in layers.iter().enumerate() {
+                        row[j * nl + l] = geo.voxel(layer, (x, y), c);
+                    }
+                }
+            }
+        });
+        Ok(Lut { nx, ny, layers: nl, index, sig: signature(layers) })
+    }
+
+    /// Bytes of the table.
+    pub fn bytes(&self) -> usize {
+        self.index.len() * std::mem::size_of::<u32>()
+    }
+
+    /// Render `scene` into `out` (RGB, row-major from the top row, `3 Nx Ny` bytes).
+    pub fn render(&self, scene: &Scene, out: &mut [u8]) -> Result<()> {
+        check(&self.sig, scene, out, self.nx * self.ny)?;
+        let (nx, nl) = (self.nx, self.layers);
+        out.par_chunks_mut(nx * 3).zip(self.index.par_chunks(nx * nl)).for_each(|(row, idx)| {
+            for (px, ix) in row.chunks_exact_mut(3).zip(idx.chunks_exact(nl)) {
+                px.copy_from_slice(&first_visible(&scene.layers, ix.iter().copied().enumerate()));
+            }
+        });
+        Ok(())
+    }
+}
+
+/// The compact table of an unrotated array: voxel rows per (lens column, pixel row, layer) and voxel columns
+/// per (lens row, pixel column, layer).
+#[derive(Clone, Debug)]
+pub struct SeparableLut {
+    nx: usize,
+    ny: usize,
+    layers: usize,
+    /// Lens column of each pixel column, `u32::MAX` outside the array.
+    lens_col: Vec<u32>,
+    /// Lens row of each pixel row.
+    lens_row: Vec<u32>,
+    /// `rows[(a Ny + r) L + l]`: voxel row, `NONE` outside the layer.
+    rows: Vec<u32>,
+    /// `cols[(b Nx + j) L + l]`: voxel column.
+    cols: Vec<u32>,
+    sig: Signature,
+}
+
+impl SeparableLut {
+    /// Build the compact table; refused for a rotated array (use [`Lut`]).
+    pub fn build(sys: &System, layers: &[Layer], cal: &Calibration) -> Result<Self> {
+        if cal.rotation != 0.0 {
+            return Err(Error::Invalid {
+                field: "calibration.rotation".into(),
+                expected: "0 for the separable table (a rotated array needs the full table)".into(),
+                got: format!("{}", cal.rotation),
+            });
+        }
+        let geo = Geometry::new(sys, cal)?;
+        let (nx, ny, nl, mx, my) = (geo.nx, geo.ny, layers.len(), geo.mx, geo.my);
+        // Unrotated: the lens column depends on x only and the lens row on y only.
+        let lens_col: Vec<u32> = (0..nx)
+            .map(|j| {
+                let a = ((geo.pixel_x(j) - cal.shift.0) / geo.p + mx as f64 / 2.0).floor();
+                if a >= 0.0 && a < mx as f64 { a as u32 } else { NONE }
+            })
+            .collect();
+        let lens_row: Vec<u32> = (0..ny)
+            .map(|r| {
+                let b = ((geo.pixel_y(r) - cal.shift.1) / geo.p + my as f64 / 2.0).floor();
+                if b >= 0.0 && b < my as f64 { b as u32 } else { NONE }
+            })
+            .collect();
+        let mut rows = vec![NONE; mx * ny * nl];
+        let mut cols = vec![NONE; my * nx * nl];
+        for a in 0..mx {
+            for r in 0..ny {
+                let b = lens_row[r];
+                if b == NONE {
+                    continue;
+                }
+                let (_, cy) = geo.centre(a, b as usize);
+                let y = geo.pixel_y(r);
+                for (l, layer) in layers.iter().enumerate() {
+                    let m = -layer.z / geo.g;
+                    let row = (layer.height as f64 / 2.0 - (cy + (y - cy) * m) / layer.pitch).floor();
+                    if row >= 0.0 && row < layer.height as f64 {
+                        rows[(a * ny + r) * nl + l] = row as u32;
+                    }
+                }
+            }
+        }
+        for b in 0..my {
+            for j in 0..nx {
+                let a = lens_col[j];
+                if a == NONE {
+                    continue;
+                }
+                let (cx, _) = geo.centre(a as usize, b);
+                let x = geo.pixel_x(j);
+                for (l, layer) in layers.iter().enumerate() {
+                    let m = -layer.z / geo.g;
+                    let col = ((cx + (x - cx) * m) / layer.pitch + layer.width as f64 / 2.0).floor();
+                    if col >= 0.0 && col < layer.width as f64 {
+                        cols[(b * nx + j) * nl + l] = col as u32;
+                    }
+                }
+            }
+        }
+        Ok(SeparableLut { nx, ny, layers: nl, lens_col, lens_row, rows, cols, sig: signature(layers) })
+    }
+
+    /// Bytes of the tables.
+    pub fn bytes(&self) -> usize {
+        (self.rows.len() + self.cols.len() + self.lens_col.len() + self.lens_row.len()) * std::mem::size_of::<u32>()
+    }
+
+    /// Render `scene` into `out` (RGB, row-major from the top row).
+    pub fn render(&self, scene: &Scene, out: &mut [u8]) -> Result<()> {
+        check(&self.sig, scene, out, self.nx * self.ny)?;
+        let (nx, ny, nl) = (self.nx, self.ny, self.layers);
+        let widths: Vec<u32> = scene.layers.iter().map(|l| l.width as u32).collect();
+        out.par_chunks_mut(nx * 3).enumerate().for_each(|(r, row)| {
+            let b = self.lens_row[r];
+            if b == NONE {
+                row.fill(0);
+                return;
+            }
+            for (j, px) in row.chunks_exact_mut(3).enumerate() {
+                let a = self.lens_col[j];
+                if a == NONE {
+                    px.fill(0);
+                    continue;
+                }
+                let vr = &self.rows[(a as usize * ny + r) * nl..][..nl];
+                let vc = &self.cols[(b as usize * nx + j) * nl..][..nl];
+                let ix = (0..nl).map(|l| (l, if vr[l] == NONE || vc[l] == NONE { NONE } else { vr[l] * widths[l] + vc[l] }));
+                px.copy_from_slice(&first_visible(&scene.layers, ix));
+            }
+        });
+        Ok(())
+    }
+}
+
+/// The reference: the viewpoint-based method. Each lens is a pinhole camera at its centre; it renders its
+/// elemental image (the panel pixels whose centres lie in its cell) by casting each pixel's ray through the
+/// pinhole into every layer, nearest the eye first, with the geometry recomputed every frame and nothing
+/// tabulated. Slow and obviously correct; the look-up tables must equal it pixel for pixel.
+pub fn render_viewpoint(sys: &System, scene: &Scene, cal: &Calibration, out: &mut [u8]) -> Result<()> {
+    let geo = Geometry::new(sys, cal)?;
+    let (nx, ny) = (geo.nx, geo.ny);
+    if out.len() != nx * ny * 3 {
+        return Err(Error::Invalid {
+            field: "output".into(),
+            expected: format!("{} bytes (RGB)", nx * ny * 3),
+            got: format!("{}", out.len()),
+        });
+    }
+    out.fill(0);
+    for b in 0..geo.my {
+        for a in 0..geo.mx {
+            let (cx, cy) = geo.centre(a, b);
+            // The camera's elemental image: every pixel whose centre lies in this lens's cell, searched over
+            // the cell's bounding box on the panel (one pixel of margin).
+            let corners = [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)].map(|(da, db)| {
+                let (u, v) = ((a as f64 + da - geo.mx as f64 / 2.0) * geo.p, (b as f64 + db - geo.my as f64 / 2.0) * geo.p);
+                (geo.cos * u - geo.sin * v + cal.shift.0, geo.sin * u + geo.cos * v + cal.shift.1)
+            });
+            let (x0, x1) = corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| (lo.min(c.0), hi.max(c.0)));
+            let (y0, y1) = corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| (lo.min(c.1), hi.max(c.1)));
+            let col = |x: f64| (x / geo.d + nx as f64 / 2.0).floor();
+            let row = |y: f64| (ny as f64 / 2.0 - y / geo.d).floor();
+            let (j0, j1) = ((col(x0) - 1.0).max(0.0) as usize, ((col(x1) + 2.0).max(0.0) as usize).min(nx));
+            let (r0, r1) = ((row(y1) - 1.0).max(0.0) as usize, ((row(y0) + 2.0).max(0.0) as usize).min(ny));
+            for r in r0..r1 {
+                for j in j0..j1 {
+                    let (x, y) = (geo.pixel_x(j), geo.pixel_y(r));
+                    if geo.lens_of(x, y) != Some((a, b)) {
+                        continue;
+                    }
+                    let mut colour = [0u8; 3];
+                    for layer in &scene.layers {
+                        // The ray from the pixel (x, y, -g) through the pinhole (cx, cy, 0) meets the plane z at
+                        // the conventions' x_v = c + (x - c)(-z / g).
+                        let m = -layer.z / geo.g;
+                        let (xv, yv) = (cx + (x - cx) * m, cy + (y - cy) * m);
+                        if let Some(i) = layer.voxel_at(xv, yv) {
+                            if layer.rgb[i] != [0, 0, 0] {
+                                colour = layer.rgb[i];
+                                break;
+                            }
+                        }
+                    }
+                    out[(r * nx + j) * 3..][..3].copy_from_slice(&colour);
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng, rngs::StdRng};
+
+    fn system(nx: usize, ny: usize, d: &str, p: &str, m: [usize; 2], gap: &str) -> System {
+        let text = format!(
+            "[display]\npixel_pitch = \"{d}\"\nresolution = [{nx}, {ny}]\n[lens_array]\npitch = \"{p}\"\ncount = [{}, {}]\nfocal_length = \"5.8mm\"\ndesign_wavelength = \"547nm\"\naperture = \"square\"\n[layout]\ngap = \"{gap}\"\n[eye]\nrelief = \"20mm\"\npupil_diameter = \"4mm\"\n",
+            m[0], m[1]
+        );
+        System::from_toml(&text, "t.toml".as_ref()).unwrap()
+    }
+
+    /// Random sparse layers (about a third of the voxels lit) at random depths on both sides of the array.
+    fn scene(sys: &System, n: usize, rng: &mut StdRng) -> Scene {
+        let layers = (0..n)
+            .map(|i| {
+                let z: f64 = if rng.r#gen::<f64>() < 0.8 { -rng.gen_range(5e-3..300e-3) } else { rng.gen_range(2e-3..15e-3) };
+                let (w, h) = (rng.gen_range(40..160), rng.gen_range(40..160));
+                let pitch = sys.pixel_pitch * z.abs() / sys.gap * rng.gen_range(0.7..1.4);
+                let rgb = (0..w * h)
+                    .map(|_| if rng.r#gen::<f64>() < 0.35 { [rng.r#gen(), rng.r#gen(), 1 + rng.r#gen::<u8>() / 2] } else { [0, 0, 0] })
+                    .collect();
+                Layer::new(z, pitch, w, h, rgb, format!("layer{i}")).unwrap()
+            })
+            .collect();
+        Scene::new(layers, sys).unwrap()
+    }
+
+    fn render3(sys: &System, sc: &Scene, cal: &Calibration) -> (Vec<u8>, Vec<u8>, Option<Vec<u8>>) {
+        let n = sys.resolution[0] * sys.resolution[1] * 3;
+        let (mut a, mut b) = (vec![7u8; n], vec![9u8; n]);
+        Lut::build(sys, &sc.layers, cal).unwrap().render(sc, &mut a).unwrap();
+        render_viewpoint(sys, sc, cal, &mut b).unwrap();
+        let c = SeparableLut::build(sys, &sc.layers, cal).ok().map(|t| {
+            let mut c = vec![5u8; n];
+            t.render(sc, &mut c).unwrap();
+            c
+        });
+        (a, b, c)
+    }
+
+    #[test]
+    fn look_up_tables_equal_the_viewpoint_reference_pixel_for_pixel() {
+        let mut rng = StdRng::seed_from_u64(2024);
+        // The paper's panel; odd sizes with a fractional lens/pixel ratio; an array smaller than the panel
+        // (pixels outside stay black); one lens; a panel smaller than the array.
+        let cases = [
+            system(400, 400, "4.6um", "460um", [4, 4], "5mm"),
+            system(123, 77, "4.6um", "61.3um", [5, 3], "5.74mm"),
+            system(101, 99, "5um", "100um", [3, 2], "5mm"),
+            system(64, 48, "4.6um", "460um", [1, 1], "5mm"),
+            system(90, 90, "4.6um", "230um", [3, 3], "5mm"),
+        ];
+        for (k, sys) in cases.iter().enumerate() {
+            for cal in [
+                Calibration::default(),
+                Calibration { shift: (3.3e-6, -7.1e-6), ..Calibration::default() },
+                Calibration {
+                    shift: (-2e-6, 1e-6),
+                    lens_offsets: (0..sys.lens_count[0] * sys.lens_count[1]).map(|i| (i as f64 * 1e-7, -(i as f64) * 2e-7)).collect(),
+                    ..Calibration::default()
+                },
+                Calibration { rotation: 0.01, shift: (1e-6, 0.0), ..Calibration::default() },
+            ] {
+                let sc = scene(sys, rng.gen_range(1..9), &mut rng);
+                let (full, reference, sep) = render3(sys, &sc, &cal);
+                let diff = full.chunks(3).zip(reference.chunks(3)).filter(|(a, b)| a != b).count();
+                assert_eq!(diff, 0, "case {k}, {cal:?}: {diff} pixels differ from the reference");
+                assert!(full.iter().any(|&v| v != 0), "case {k}: nothing lit, the test would be vacuous");
+                match sep {
+                    Some(s) => assert!(s == full, "case {k}, {cal:?}: the separable table differs"),
+                    None => assert!(cal.rotation != 0.0, "the separable table refused an unrotated array"),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn near_layers_hide_far_ones_black_is_transparent_and_empty_is_black() {
+        let sys = system(40, 40, "4.6um", "92um", [2, 2], "5mm");
+        let lit = |z: f64, colour: [u8; 3], name: &str| Layer::new(z, 20e-6, 200, 200, vec![colour; 200 * 200], name).unwrap();
+        let black = |z: f64| Layer::new(z, 20e-6, 200, 200, vec![[0, 0, 0]; 200 * 200], "black").unwrap();
+        let n = 40 * 40 * 3;
+        let run = |layers: Vec<Layer>| {
+            let sc = Scene::new(layers, &sys).unwrap();
+            let mut out = vec![1u8; n];
+            Lut::build(&sys, &sc.layers, &Calibration::default()).unwrap().render(&sc, &mut out).unwrap();
+            out
+        };
+        // The layer nearer the eye (z = -10 mm) wins over the farther one (z = -40 mm), in either file order.
+        for layers in [
+            vec![lit(-10e-3, [200, 0, 0], "near"), lit(-40e-3, [0, 0, 200], "far")],
+            vec![lit(-40e-3, [0, 0, 200], "far"), lit(-10e-3, [200, 0, 0], "near")],
+        ] {
+            assert!(run(layers).chunks(3).all(|p| p == [200, 0, 0]));
+        }
+        // A black near layer is transparent.
+        assert!(run(vec![black(-10e-3), lit(-40e-3, [0, 0, 200], "far")]).chunks(3).all(|p| p == [0, 0, 200]));
+        // An all-black scene renders black.
+        assert!(run(vec![black(-10e-3), black(-40e-3)]).iter().all(|&v| v == 0));
+    }
+
+    #[test]
+    fn tables_refuse_a_scene_they_were_not_built_for_and_report_their_size() {
+        let sys = system(400, 400, "4.6um", "460um", [4, 4], "5mm");
+        let mut rng = StdRng::seed_from_u64(1);
+        let sc = scene(&sys, 8, &mut rng);
+        let lut = Lut::build(&sys, &sc.layers, &Calibration::default()).unwrap();
+        assert_eq!(lut.bytes() as u64, sys.lut_bytes(8));
+        let sep = SeparableLut::build(&sys, &sc.layers, &Calibration::default()).unwrap();
+        assert!(sep.bytes() * 40 < lut.bytes(), "{} vs {}", sep.bytes(), lut.bytes());
+        let other = scene(&sys, 8, &mut rng);
+        let mut out = vec![0u8; 400 * 400 * 3];
+        assert!(lut.render(&other, &mut out).unwrap_err().to_string().starts_with("scene:"));
+        assert!(sep.render(&sc, &mut out[..10]).unwrap_err().to_string().starts_with("output:"));
+        let bad = Calibration { lens_offsets: vec![(0.0, 0.0); 3], ..Calibration::default() };
+        assert!(Lut::build(&sys, &sc.layers, &bad).unwrap_err().to_string().starts_with("calibration.lens_offsets:"));
+    }
+}

@@ -1,0 +1,199 @@
+//! Scenes: depth layers of RGB voxels, from the layered-scene TOML of DESIGN.md.
+//!
+//! A layer is a W x H image at signed depth z (z < 0 behind the array) with voxel pitch v, centred on the
+//! axis: voxel (row, col) covers `x in [(col - W/2) v, (col + 1 - W/2) v)` and
+//! `y in ((H/2 - row - 1) v, (H/2 - row) v]` (row 0 at the top). Black voxels (all channels zero) are empty.
+
+use crate::error::{Error, Result};
+use crate::system::{DepthPlane, System, parse_toml};
+use optics_core::units::{Dimension, parse};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// The most layers a scene (and a look-up table) may have.
+pub const MAX_LAYERS: usize = 64;
+
+/// One depth layer.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Layer {
+    /// Signed depth, metres (z < 0 behind the array).
+    pub z: f64,
+    /// Voxel pitch, metres.
+    pub pitch: f64,
+    /// Width in voxels.
+    pub width: usize,
+    /// Height in voxels.
+    pub height: usize,
+    /// Voxels, row-major from the top row, RGB 8-bit.
+    pub rgb: Vec<[u8; 3]>,
+    /// Where the image came from (for messages).
+    pub source: String,
+}
+
+impl Layer {
+    /// A layer from raw voxels (validated: finite non-zero z, positive pitch, matching size).
+    pub fn new(z: f64, pitch: f64, width: usize, height: usize, rgb: Vec<[u8; 3]>, source: impl Into<String>) -> Result<Self> {
+        let source = source.into();
+        let bad = |field: &str, expected: &str, got: String| Error::Invalid {
+            field: format!("{source}: {field}"),
+            expected: expected.into(),
+            got,
+        };
+        if !z.is_finite() || z == 0.0 {
+            return Err(bad("z", "a finite non-zero depth (z = 0 is the lens array itself)", format!("{z}")));
+        }
+        if !(pitch.is_finite() && pitch > 0.0) {
+            return Err(bad("pitch", "a finite voxel pitch > 0", format!("{pitch}")));
+        }
+        if width == 0 || height == 0 || rgb.len() != width * height {
+            return Err(bad("image", "a non-empty image with width x height voxels", format!("{width} x {height}, {} voxels", rgb.len())));
+        }
+        Ok(Layer { z, pitch, width, height, rgb, source })
+    }
+
+    /// The voxel index (row-major) containing `(x, y)`, or `None` outside the image: the conventions'
+    /// `col = floor(x / v + W/2)`, `row = floor(H/2 - y / v)`.
+    #[inline]
+    pub fn voxel_at(&self, x: f64, y: f64) -> Option<usize> {
+        let col = (x / self.pitch + self.width as f64 / 2.0).floor();
+        let row = (self.height as f64 / 2.0 - y / self.pitch).floor();
+        if col >= 0.0 && row >= 0.0 && col < self.width as f64 && row < self.height as f64 {
+            Some(row as usize * self.width + col as usize)
+        } else {
+            None
+        }
+    }
+
+    /// Half extents `(x, y)` of the image, metres.
+    pub fn half_extent(&self) -> (f64, f64) {
+        (self.width as f64 * self.pitch / 2.0, self.height as f64 * self.pitch / 2.0)
+    }
+}
+
+/// A scene: layers sorted nearest the eye first (largest z first), so the first non-empty voxel along a
+/// pixel's ray is the visible one.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scene {
+    /// The layers, largest z first.
+    pub layers: Vec<Layer>,
+    /// Warnings about a valid but questionable scene (empty when none).
+    pub warnings: Vec<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SceneFile {
+    #[serde(default)]
+    layer: Vec<LayerFile>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LayerFile {
+    image: String,
+    z: String,
+    #[serde(default)]
+    pitch: Option<String>,
+}
+
+impl Scene {
+    /// Layers sorted nearest-eye first, checked against the system (at most [`MAX_LAYERS`], none at or
+    /// behind the eye; warnings for layers on the other side of the array from the central depth plane and
+    /// layers whose image does not cover what the panel's chief rays reach).
+    pub fn new(mut layers: Vec<Layer>, sys: &System) -> Result<Self> {
+        if layers.is_empty() {
+            return Err(Error::Invalid { field: "layer".into(), expected: "at least one [[layer]]".into(), got: "none".into() });
+        }
+        if layers.len() > MAX_LAYERS {
+            return Err(Error::Invalid {
+                field: "layer".into(),
+                expected: format!("at most {MAX_LAYERS} layers"),
+                got: format!("{}", layers.len()),
+            });
+        }
+        let mut warnings = Vec::new();
+        for l in &layers {
+            if l.z >= sys.eye_relief {
+                return Err(Error::Invalid {
+                    field: format!("{}: z", l.source),
+                    expected: format!("a depth in front of the eye (< {:.4e} m)", sys.eye_relief),
+                    got: format!("{:.4e} m", l.z),
+                });
+            }
+            if let DepthPlane::Finite { z } = sys.central_depth_plane() {
+                if z.signum() != l.z.signum() {
+                    warnings.push(format!(
+                        "{}: z = {:.4e} m is on the other side of the array from the central depth plane ({z:.4e} m): far from where the display images sharply",
+                        l.source, l.z
+                    ));
+                }
+            }
+            // The chief rays of the panel's outermost pixels through the outermost lens centres.
+            let (px, py) = sys.panel_size();
+            let (ax, ay) = sys.array_size();
+            let m = (-l.z / sys.gap).abs();
+            let reach = |panel: f64, array: f64| {
+                (array / 2.0 - sys.lens_pitch / 2.0) + (panel / 2.0 - (array / 2.0 - sys.lens_pitch / 2.0)).abs() * m
+            };
+            let (hx, hy) = l.half_extent();
+            if hx < reach(px, ax) || hy < reach(py, ay) {
+                warnings.push(format!(
+                    "{}: the layer covers +-{hx:.3e} x +-{hy:.3e} m but the panel's rays reach about +-{:.3e} x +-{:.3e} m there: pixels beyond see nothing on it",
+                    l.source,
+                    reach(px, ax),
+                    reach(py, ay)
+                ));
+            }
+        }
+        layers.sort_by(|a, b| b.z.total_cmp(&a.z));
+        Ok(Scene { layers, warnings })
+    }
+
+    /// Read a layered scene file (DESIGN.md: `[[layer]]` with `image`, `z`, `pitch` = "auto" or a length;
+    /// images are PNG, relative to the file; auto pitch is `pixel_pitch |z| / gap`).
+    pub fn from_file(path: &Path, sys: &System) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.into(), source })?;
+        let file: SceneFile = parse_toml(&text, path)?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        let mut layers = Vec::with_capacity(file.layer.len());
+        for (i, lf) in file.layer.iter().enumerate() {
+            let at = |key: &str| format!("{}: layer[{i}].{key}", path.display());
+            let qty = |key: &str, text: &str| {
+                parse(text, Dimension::Length).map_err(|e| Error::Invalid {
+                    field: at(key),
+                    expected: "a length".into(),
+                    got: e.to_string(),
+                })
+            };
+            let z = qty("z", &lf.z)?;
+            let pitch = match lf.pitch.as_deref() {
+                None | Some("auto") => sys.pixel_pitch * z.abs() / sys.gap,
+                Some(t) => qty("pitch", t)?,
+            };
+            let img_path: PathBuf = base.join(&lf.image);
+            let img = optics_core::io::read_png(&img_path)?;
+            let (h, w, ch) = img.data.dim();
+            let to8 = |v: f64| (v * 255.0).round().clamp(0.0, 255.0) as u8;
+            let rgb: Vec<[u8; 3]> = (0..h)
+                .flat_map(|r| (0..w).map(move |c| (r, c)))
+                .map(|(r, c)| {
+                    if ch == 1 {
+                        let g = to8(img.data[[r, c, 0]]);
+                        [g, g, g]
+                    } else {
+                        [to8(img.data[[r, c, 0]]), to8(img.data[[r, c, 1]]), to8(img.data[[r, c, 2]])]
+                    }
+                })
+                .collect();
+            if !z.is_finite() || z == 0.0 {
+                return Err(Error::Invalid {
+                    field: at("z"),
+                    expected: "a finite non-zero depth (z = 0 is the lens array)".into(),
+                    got: lf.z.clone(),
+                });
+            }
+            layers.push(Layer::new(z, pitch, w, h, rgb, img_path.display().to_string())?);
+        }
+        Self::new(layers, sys)
+    }
+}
