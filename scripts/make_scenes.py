@@ -51,8 +51,8 @@ def sparse(path, size, seed, colour):
 
 def main():
     os.makedirs(os.path.join(HERE, "paper-real"), exist_ok=True)
-    glyph(os.path.join(HERE, "paper-real", "three.png"), "3", 120, 12, [0, 255, 0])
-    glyph(os.path.join(HERE, "paper-real", "d.png"), "D", 120, 12, [0, 255, 0])
+    glyph(os.path.join(HERE, "paper-real", "three.png"), "3", 150, 12, [0, 255, 0])
+    glyph(os.path.join(HERE, "paper-real", "d.png"), "D", 150, 12, [0, 255, 0])
     os.makedirs(os.path.join(HERE, "bench8"), exist_ok=True)
     colours = [[255, 64, 64], [64, 255, 64], [64, 64, 255], [255, 255, 64], [255, 64, 255], [64, 255, 255], [255, 160, 64], [200, 200, 200]]
     for i in range(8):

@@ -148,18 +148,32 @@ fn check(sig: &Signature, scene: &Scene, out: &[u8], pixels: usize) -> Result<()
     Ok(())
 }
 
-/// The first non-black voxel along a pixel's layer indices (nearest the eye first), or black.
+/// The first non-black voxel along a pixel's layer indices (nearest the eye first), packed, or 0 (black).
 #[inline]
-fn first_visible(layers: &[Layer], index: impl Iterator<Item = (usize, u32)>) -> [u8; 3] {
+fn first_visible(layers: &[Layer], index: impl Iterator<Item = (usize, u32)>) -> u32 {
     for (l, i) in index {
         if i != NONE {
-            let v = layers[l].rgb[i as usize];
-            if v != [0, 0, 0] {
+            let v = layers[l].packed[i as usize];
+            if v != 0 {
                 return v;
             }
         }
     }
-    [0, 0, 0]
+    0
+}
+
+/// Write packed voxels (little-endian R, G, B, 0) as RGB bytes: one 4-byte store per pixel, each overlapping
+/// the next pixel's first byte, which that pixel then overwrites; the last pixel is written by bytes.
+#[inline]
+fn unpack(src: &[u32], dst: &mut [u8]) {
+    let n = src.len().min(dst.len() / 3);
+    if n == 0 {
+        return;
+    }
+    for (j, &v) in src[..n - 1].iter().enumerate() {
+        dst[3 * j..3 * j + 4].copy_from_slice(&v.to_le_bytes());
+    }
+    dst[3 * (n - 1)..3 * n].copy_from_slice(&src[n - 1].to_le_bytes()[..3]);
 }
 
 /// The full voxel-pixel look-up table.
@@ -204,7 +218,8 @@ impl Lut {
         let (nx, nl) = (self.nx, self.layers);
         out.par_chunks_mut(nx * 3).zip(self.index.par_chunks(nx * nl)).for_each(|(row, idx)| {
             for (px, ix) in row.chunks_exact_mut(3).zip(idx.chunks_exact(nl)) {
-                px.copy_from_slice(&first_visible(&scene.layers, ix.iter().copied().enumerate()));
+                let v = first_visible(&scene.layers, ix.iter().copied().enumerate());
+                unpack(&[v], px);
             }
         });
         Ok(())
@@ -226,7 +241,24 @@ pub struct SeparableLut {
     rows: Vec<u32>,
     /// `cols[(b Nx + j) L + l]`: voxel column.
     cols: Vec<u32>,
+    /// The render plan: per pixel row, the runs to paint, farthest layer first (`run_start[r]..run_start[r+1]`).
+    runs: Vec<Run>,
+    run_start: Vec<usize>,
     sig: Signature,
+}
+
+/// Pixels `[dst, dst + len)` of one pixel row that see layer `layer` through one lens. When `src` is set the
+/// voxels are the contiguous run `packed[src..src + len]` of that layer (always so at the automatic voxel
+/// pitch, where a pixel step is a voxel step); otherwise each column is looked up in `cols` (with the voxel
+/// row `row`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Run {
+    layer: u32,
+    dst: u32,
+    len: u32,
+    src: u32,
+    row: u32,
+    lens_row: u32,
 }
 
 impl SeparableLut {
@@ -290,35 +322,104 @@ impl SeparableLut {
                 }
             }
         }
-        Ok(SeparableLut { nx, ny, layers: nl, lens_col, lens_row, rows, cols, sig: signature(layers) })
+        // The pixel columns of each lens column (pixel rows outside the array get no runs and render black).
+        let lens_span: Vec<(usize, usize)> = (0..mx)
+            .map(|a| {
+                let js: Vec<usize> = (0..nx).filter(|&j| lens_col[j] == a as u32).collect();
+                js.first().zip(js.last()).map_or((0, 0), |(&f, &l)| (f, l + 1))
+            })
+            .collect();
+        // Per (lens row b, lens column a, layer l): the pixel columns that meet the layer, contiguous or not.
+        let mut segs = Vec::with_capacity(my * mx * nl);
+        for b in 0..my {
+            for &(s0, s1) in &lens_span {
+                for l in 0..nl {
+                    let col = |j: usize| cols[(b * nx + j) * nl + l];
+                    let valid: Vec<usize> = (s0..s1).filter(|&j| col(j) != NONE).collect();
+                    segs.push(match (valid.first(), valid.last()) {
+                        (Some(&j0), Some(&jl)) => {
+                            let run = valid.len() == jl + 1 - j0 && (j0..=jl).all(|j| col(j) == col(j0) + (j - j0) as u32);
+                            Some((j0, jl + 1, run.then(|| col(j0))))
+                        }
+                        _ => None,
+                    });
+                }
+            }
+        }
+        // The plan: per pixel row, every (lens, layer) run, farthest layer first.
+        let mut runs = Vec::new();
+        let mut run_start = Vec::with_capacity(ny + 1);
+        for r in 0..ny {
+            run_start.push(runs.len());
+            let b = lens_row[r];
+            if b == NONE {
+                continue;
+            }
+            for l in (0..nl).rev() {
+                for a in 0..mx {
+                    let vr = rows[(a * ny + r) * nl + l];
+                    let Some((j0, j1, c0)) = segs[(b as usize * mx + a) * nl + l] else { continue };
+                    if vr == NONE {
+                        continue;
+                    }
+                    let w = layers[l].width as u32;
+                    runs.push(Run {
+                        layer: l as u32,
+                        dst: j0 as u32,
+                        len: (j1 - j0) as u32,
+                        src: c0.map_or(NONE, |c| vr * w + c),
+                        row: vr,
+                        lens_row: b,
+                    });
+                }
+            }
+        }
+        run_start.push(runs.len());
+        Ok(SeparableLut { nx, ny, layers: nl, lens_col, lens_row, rows, cols, runs, run_start, sig: signature(layers) })
     }
 
     /// Bytes of the tables.
     pub fn bytes(&self) -> usize {
         (self.rows.len() + self.cols.len() + self.lens_col.len() + self.lens_row.len()) * std::mem::size_of::<u32>()
+            + self.runs.len() * std::mem::size_of::<Run>()
+            + self.run_start.len() * std::mem::size_of::<usize>()
     }
 
     /// Render `scene` into `out` (RGB, row-major from the top row).
+    ///
+    /// Painter's order per lens and pixel row: layers from the farthest to the nearest, each overwriting the
+    /// row with its non-black voxels, which gives the nearest non-black voxel (the same pixels as the
+    /// front-to-back search). A contiguous run is a branch-free masked copy of one voxel row that the
+    /// compiler vectorises; other runs look up each column.
     pub fn render(&self, scene: &Scene, out: &mut [u8]) -> Result<()> {
         check(&self.sig, scene, out, self.nx * self.ny)?;
-        let (nx, ny, nl) = (self.nx, self.ny, self.layers);
-        let widths: Vec<u32> = scene.layers.iter().map(|l| l.width as u32).collect();
-        out.par_chunks_mut(nx * 3).enumerate().for_each(|(r, row)| {
-            let b = self.lens_row[r];
-            if b == NONE {
-                row.fill(0);
-                return;
-            }
-            for (j, px) in row.chunks_exact_mut(3).enumerate() {
-                let a = self.lens_col[j];
-                if a == NONE {
-                    px.fill(0);
-                    continue;
+        let (nx, nl) = (self.nx, self.layers);
+        const ROWS: usize = 8;
+        out.par_chunks_mut(nx * 3 * ROWS).enumerate().for_each(|(block, rows_out)| {
+            let mut acc = vec![0u32; nx];
+            for (k, row_out) in rows_out.chunks_exact_mut(nx * 3).enumerate() {
+                let r = block * ROWS + k;
+                acc.fill(0);
+                for run in &self.runs[self.run_start[r]..self.run_start[r + 1]] {
+                    let layer = &scene.layers[run.layer as usize];
+                    let (d0, len) = (run.dst as usize, run.len as usize);
+                    if run.src != NONE {
+                        let s = &layer.packed[run.src as usize..][..len];
+                        for (d, &v) in acc[d0..d0 + len].iter_mut().zip(s) {
+                            *d = if v != 0 { v } else { *d };
+                        }
+                    } else {
+                        let src = &layer.packed[run.row as usize * layer.width..][..layer.width];
+                        let l = run.layer as usize;
+                        for (j, d) in acc.iter_mut().enumerate().skip(d0).take(len) {
+                            let c = self.cols[(run.lens_row as usize * nx + j) * nl + l];
+                            if c != NONE && src[c as usize] != 0 {
+                                *d = src[c as usize];
+                            }
+                        }
+                    }
                 }
-                let vr = &self.rows[(a as usize * ny + r) * nl..][..nl];
-                let vc = &self.cols[(b as usize * nx + j) * nl..][..nl];
-                let ix = (0..nl).map(|l| (l, if vr[l] == NONE || vc[l] == NONE { NONE } else { vr[l] * widths[l] + vc[l] }));
-                px.copy_from_slice(&first_visible(&scene.layers, ix));
+                unpack(&acc, row_out);
             }
         });
         Ok(())
@@ -367,11 +468,11 @@ pub fn render_viewpoint(sys: &System, scene: &Scene, cal: &Calibration, out: &mu
                         // the conventions' x_v = c + (x - c)(-z / g).
                         let m = -layer.z / geo.g;
                         let (xv, yv) = (cx + (x - cx) * m, cy + (y - cy) * m);
-                        if let Some(i) = layer.voxel_at(xv, yv) {
-                            if layer.rgb[i] != [0, 0, 0] {
-                                colour = layer.rgb[i];
-                                break;
-                            }
+                        if let Some(i) = layer.voxel_at(xv, yv)
+                            && layer.rgb[i] != [0, 0, 0]
+                        {
+                            colour = layer.rgb[i];
+                            break;
                         }
                     }
                     out[(r * nx + j) * 3..][..3].copy_from_slice(&colour);
@@ -401,7 +502,9 @@ mod tests {
             .map(|i| {
                 let z: f64 = if rng.r#gen::<f64>() < 0.8 { -rng.gen_range(5e-3..300e-3) } else { rng.gen_range(2e-3..15e-3) };
                 let (w, h) = (rng.gen_range(40..160), rng.gen_range(40..160));
-                let pitch = sys.pixel_pitch * z.abs() / sys.gap * rng.gen_range(0.7..1.4);
+                // Half the layers at the automatic pitch (a pixel step is a voxel step: contiguous runs).
+                let scale = if rng.r#gen::<bool>() { 1.0 } else { rng.gen_range(0.7..1.4) };
+                let pitch = sys.pixel_pitch * z.abs() / sys.gap * scale;
                 let rgb = (0..w * h)
                     .map(|_| if rng.r#gen::<f64>() < 0.35 { [rng.r#gen(), rng.r#gen(), 1 + rng.r#gen::<u8>() / 2] } else { [0, 0, 0] })
                     .collect();
@@ -493,7 +596,7 @@ mod tests {
         let lut = Lut::build(&sys, &sc.layers, &Calibration::default()).unwrap();
         assert_eq!(lut.bytes() as u64, sys.lut_bytes(8));
         let sep = SeparableLut::build(&sys, &sc.layers, &Calibration::default()).unwrap();
-        assert!(sep.bytes() * 40 < lut.bytes(), "{} vs {}", sep.bytes(), lut.bytes());
+        assert!(sep.bytes() * 10 < lut.bytes(), "{} vs {}", sep.bytes(), lut.bytes());
         let other = scene(&sys, 8, &mut rng);
         let mut out = vec![0u8; 400 * 400 * 3];
         assert!(lut.render(&other, &mut out).unwrap_err().to_string().starts_with("scene:"));

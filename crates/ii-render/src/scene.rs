@@ -26,6 +26,9 @@ pub struct Layer {
     pub height: usize,
     /// Voxels, row-major from the top row, RGB 8-bit.
     pub rgb: Vec<[u8; 3]>,
+    /// The same voxels packed as `R | G << 8 | B << 16` (little-endian bytes R, G, B, 0; 0 = black = empty),
+    /// what the renderers read.
+    pub packed: Vec<u32>,
     /// Where the image came from (for messages).
     pub source: String,
 }
@@ -48,7 +51,8 @@ impl Layer {
         if width == 0 || height == 0 || rgb.len() != width * height {
             return Err(bad("image", "a non-empty image with width x height voxels", format!("{width} x {height}, {} voxels", rgb.len())));
         }
-        Ok(Layer { z, pitch, width, height, rgb, source })
+        let packed = rgb.iter().map(|&[r, g, b]| u32::from_le_bytes([r, g, b, 0])).collect();
+        Ok(Layer { z, pitch, width, height, rgb, packed, source })
     }
 
     /// The voxel index (row-major) containing `(x, y)`, or `None` outside the image: the conventions'

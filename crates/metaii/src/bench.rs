@@ -17,6 +17,8 @@ pub enum What {
     /// The paper's lens, focal-plane x cut: planner-sampled spectrum cut against lattice-sampled
     /// band-limited ASM, with the FWHM of each against the Rayleigh-Sommerfeld reference.
     Propagation(PropArgs),
+    /// Elemental-image-array rendering: the look-up tables against the viewpoint reference, same run.
+    Render(crate::render::BenchArgs),
 }
 
 /// Arguments of `metaii bench propagation`.
@@ -52,6 +54,7 @@ pub fn run(w: What) -> Result<()> {
     match w {
         What::Fft(a) => fft(a),
         What::Propagation(a) => propagation(a),
+        What::Render(a) => crate::render::bench(a),
     }
 }
 

@@ -8,6 +8,7 @@ mod bench;
 mod demo;
 mod fig2;
 mod inputs;
+mod render;
 mod study;
 mod system;
 
@@ -37,6 +38,8 @@ enum Command {
     },
     /// The metalens array simulated end to end: the paper's Fig. 2e-h (focal length, DOF, PSF, MTF).
     Fig2(fig2::Args),
+    /// Render an elemental image array by the voxel-pixel look-up table.
+    Render(render::Args),
     /// Everything on the built-in paper systems, with figures and a summary report.
     Demo(demo::Args),
     /// Accuracy-against-time studies (`metaii study propagation`).
@@ -88,6 +91,7 @@ fn main() -> ExitCode {
         Command::System(a) => system::run(a),
         Command::Bench { what } => bench::run(what),
         Command::Fig2(a) => fig2::run(a),
+        Command::Render(a) => render::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Study { what } => study::run(what),
     };

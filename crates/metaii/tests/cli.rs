@@ -224,3 +224,131 @@ fn fig2_bad_input_is_refused_without_output() {
     refused(&["fig2", "--levels", "1", "--lens", "quantized", "--out", o], "levels");
     assert!(!out.join("fig2.json").exists(), "a refused run wrote its result");
 }
+
+#[test]
+fn render_writes_the_eia_and_the_methods_agree() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut images = Vec::new();
+    for method in ["auto", "lut", "viewpoint"] {
+        let out = dir.path().join(format!("eia-{method}.png"));
+        let v = json(&[
+            "render",
+            "--system",
+            "paper-real",
+            "--scene",
+            "data/scenes/paper-real.toml",
+            "--out",
+            out.to_str().unwrap(),
+            "--method",
+            method,
+            "--json",
+        ]);
+        assert_eq!(v["pixels"], 160000);
+        assert_eq!(v["layers"], 2);
+        assert!(out.is_file());
+        images.push(std::fs::read(&out).unwrap());
+    }
+    assert!(images[0] == images[1] && images[1] == images[2], "the three renderers wrote different images");
+    // A rotated array: the full table (auto falls back to it) against the reference.
+    let (a, b) = (dir.path().join("rot-auto.png"), dir.path().join("rot-ref.png"));
+    for (out, m) in [(&a, "auto"), (&b, "viewpoint")] {
+        json(&[
+            "render",
+            "--system",
+            "paper-real",
+            "--scene",
+            "data/scenes/paper-real.toml",
+            "--out",
+            out.to_str().unwrap(),
+            "--method",
+            m,
+            "--rotation",
+            "0.2deg",
+            "--json",
+        ]);
+    }
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+}
+
+#[test]
+fn bench_render_reports_its_keys() {
+    let v = json(&["bench", "render", "--frames", "3", "--json"]);
+    for key in ["median_frame_s", "lut_build_s", "reference_median_frame_s", "speedup_vs_reference", "output_copy_s"] {
+        assert!(v[key].as_f64().is_some_and(|x| x > 0.0), "{key}: {}", v[key]);
+    }
+    assert_eq!(v["lut_bytes"], 400 * 400 * 8 * 4);
+    assert_eq!(v["pixels"], 160000);
+    assert_eq!(v["layers"], 8);
+    assert_eq!(v["identical_to_reference"], true);
+}
+
+#[test]
+fn render_bad_input_is_refused_without_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.png");
+    let o = out.to_str().unwrap();
+    let scene = |text: &str| {
+        let p = dir.path().join(format!("s{}.toml", text.len()));
+        std::fs::write(&p, text).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let three = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/scenes/paper-real/three.png");
+    let t = three.to_str().unwrap();
+    refused(&["render", "--system", "paper-real", "--scene", "no/such.toml", "--out", o], "no/such.toml");
+    refused(
+        &["render", "--system", "paper-real", "--scene", &scene(&format!("[[layer]]\nimage = \"{t}\"\nz = \"0mm\"\n")), "--out", o],
+        "layer[0].z",
+    );
+    refused(
+        &["render", "--system", "paper-real", "--scene", &scene("[[layer]]\nimage = \"missing.png\"\nz = \"-36mm\"\n"), "--out", o],
+        "missing.png",
+    );
+    refused(&["render", "--system", "paper-real", "--scene", &scene(""), "--out", o], "layer");
+    refused(
+        &["render", "--system", "paper-real", "--scene", &scene(&format!("[[layer]]\nimage = \"{t}\"\nz = \"25mm\"\n")), "--out", o],
+        "in front of the eye",
+    );
+    refused(
+        &[
+            "render",
+            "--system",
+            "paper-real",
+            "--scene",
+            &scene(&format!("[[layer]]\nimage = \"{t}\"\nz = \"-36mm\"\npitch = \"-1um\"\n")),
+            "--out",
+            o,
+        ],
+        "pitch",
+    );
+    refused(
+        &[
+            "render",
+            "--system",
+            "paper-real",
+            "--scene",
+            "data/scenes/paper-real.toml",
+            "--out",
+            o,
+            "--method",
+            "separable",
+            "--rotation",
+            "1deg",
+        ],
+        "calibration.rotation",
+    );
+    refused(
+        &[
+            "render",
+            "--system",
+            "paper-real",
+            "--scene",
+            "data/scenes/paper-real.toml",
+            "--out",
+            dir.path().join("x.jpg").to_str().unwrap(),
+        ],
+        "--out",
+    );
+    assert!(!out.exists(), "a refused render wrote its image");
+    let many: String = (0..65).map(|i| format!("[[layer]]\nimage = \"{t}\"\nz = \"-{}mm\"\n", 30 + i)).collect();
+    refused(&["render", "--system", "paper-real", "--scene", &scene(&many), "--out", o], "at most 64 layers");
+}

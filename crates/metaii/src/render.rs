@@ -1,0 +1,248 @@
+//! `metaii render` and `metaii bench render`: elemental image arrays by the voxel-pixel look-up table.
+
+use crate::bad_input;
+use crate::inputs::{load_system, print_json, quantity};
+use anyhow::Result;
+use ii_render::lut::{Calibration, Lut, SeparableLut, render_viewpoint};
+use ii_render::scene::Scene;
+use ii_render::system::System;
+use optics_core::units::Dimension;
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The renderer.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// The compact separable table when the array is not rotated, else the full table.
+    Auto,
+    /// The full look-up table (one index per pixel per layer).
+    Lut,
+    /// The compact separable table (unrotated arrays only).
+    Separable,
+    /// The viewpoint-based reference (one pinhole camera per lens, geometry every frame).
+    Viewpoint,
+}
+
+/// Calibration flags shared by both commands.
+#[derive(clap::Args, Debug, Clone)]
+pub struct CalArgs {
+    /// Shift of the lens array against the panel along x, e.g. `2um`.
+    #[arg(long, allow_hyphen_values = true)]
+    pub shift_x: Option<String>,
+    /// Shift along y.
+    #[arg(long, allow_hyphen_values = true)]
+    pub shift_y: Option<String>,
+    /// Rotation of the array about its centre, e.g. `0.1deg`.
+    #[arg(long, allow_hyphen_values = true)]
+    pub rotation: Option<String>,
+}
+
+impl CalArgs {
+    fn calibration(&self) -> Result<Calibration> {
+        let len = |flag: &str, v: &Option<String>| {
+            v.as_deref().map(|t| quantity(flag, t, Dimension::Length)).transpose().map(|v| v.unwrap_or(0.0))
+        };
+        Ok(Calibration {
+            shift: (len("--shift-x", &self.shift_x)?, len("--shift-y", &self.shift_y)?),
+            rotation: self.rotation.as_deref().map(|t| quantity("--rotation", t, Dimension::Angle)).transpose()?.unwrap_or(0.0),
+            lens_offsets: Vec::new(),
+        })
+    }
+}
+
+/// Arguments of `metaii render`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// System file (TOML), or a built-in name (paper-real, paper-ar).
+    #[arg(long)]
+    pub system: String,
+    /// Scene file (TOML with [[layer]] entries).
+    #[arg(long)]
+    pub scene: PathBuf,
+    /// Output PNG (the elemental image array, panel resolution).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Renderer.
+    #[arg(long, value_enum, default_value_t = Method::Auto)]
+    pub method: Method,
+    #[command(flatten)]
+    pub cal: CalArgs,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `metaii bench render`.
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    /// System file (TOML), or a built-in name.
+    #[arg(long, default_value = "paper-real")]
+    pub system: String,
+    /// Scene file.
+    #[arg(long, default_value = "data/scenes/bench8.toml")]
+    pub scene: PathBuf,
+    /// Timed frames per renderer (the viewpoint reference runs at most 20).
+    #[arg(long, default_value_t = 200)]
+    pub frames: usize,
+    #[command(flatten)]
+    pub cal: CalArgs,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn load(system: &str, scene: &Path) -> Result<(System, Scene)> {
+    let (sys, _) = load_system(Some(system), "paper-real")?;
+    let sc = Scene::from_file(scene, &sys).map_err(bad_input)?;
+    Ok((sys, sc))
+}
+
+/// Render once with the chosen method; returns the method used, the table's bytes and build time.
+fn render_with(method: Method, sys: &System, sc: &Scene, cal: &Calibration, out: &mut [u8]) -> Result<(&'static str, usize, f64)> {
+    let t = Instant::now();
+    Ok(match method {
+        Method::Auto if cal.rotation == 0.0 => return render_with(Method::Separable, sys, sc, cal, out),
+        Method::Auto | Method::Lut => {
+            let lut = Lut::build(sys, &sc.layers, cal).map_err(bad_input)?;
+            let build = t.elapsed().as_secs_f64();
+            lut.render(sc, out)?;
+            ("lut", lut.bytes(), build)
+        }
+        Method::Separable => {
+            let lut = SeparableLut::build(sys, &sc.layers, cal).map_err(bad_input)?;
+            let build = t.elapsed().as_secs_f64();
+            lut.render(sc, out)?;
+            ("separable", lut.bytes(), build)
+        }
+        Method::Viewpoint => {
+            render_viewpoint(sys, sc, cal, out).map_err(bad_input)?;
+            ("viewpoint", 0, 0.0)
+        }
+    })
+}
+
+/// Run `metaii render`.
+pub fn run(a: Args) -> Result<()> {
+    let t0 = Instant::now();
+    if a.out.extension().is_none_or(|e| !e.eq_ignore_ascii_case("png")) {
+        return Err(bad_input(format!("--out {}: expected a .png file", a.out.display())));
+    }
+    let (sys, sc) = load(&a.system, &a.scene)?;
+    let cal = a.cal.calibration()?;
+    let [nx, ny] = sys.resolution;
+    let mut out = vec![0u8; nx * ny * 3];
+    let t = Instant::now();
+    let (method, bytes, build) = render_with(a.method, &sys, &sc, &cal, &mut out)?;
+    let render_s = t.elapsed().as_secs_f64() - build;
+    if let Some(dir) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| bad_input(format!("--out {}: cannot create its folder: {e}", a.out.display())))?;
+    }
+    optics_core::io::write_png_rgb8_bytes(&a.out, nx as u32, ny as u32, out)?;
+    let mut warnings = sc.warnings.clone();
+    warnings.extend(sys.warnings());
+    let v = json!({
+        "method": method, "pixels": nx * ny, "layers": sc.layers.len(), "lut_bytes": bytes, "lut_build_s": build,
+        "render_s": render_s, "seconds": t0.elapsed().as_secs_f64(), "warnings": warnings, "files": [a.out],
+    });
+    if a.json {
+        print_json(&v)
+    } else {
+        for w in &warnings {
+            eprintln!("metaii: warning: {w}");
+        }
+        println!(
+            "rendered {nx} x {ny} pixels, {} layers, by the {method} method in {:.3} ms (table {:.2} MB built in {:.3} ms) -> {}",
+            sc.layers.len(),
+            render_s * 1e3,
+            bytes as f64 / 1e6,
+            build * 1e3,
+            a.out.display()
+        );
+        Ok(())
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 { v[n / 2] } else { (v[n / 2 - 1] + v[n / 2]) / 2.0 }
+}
+
+fn frames(n: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
+    f()?; // warm-up
+    let mut t = Vec::with_capacity(n);
+    for _ in 0..n {
+        let s = Instant::now();
+        f()?;
+        t.push(s.elapsed().as_secs_f64());
+    }
+    Ok(median(t))
+}
+
+/// Run `metaii bench render`.
+pub fn bench(a: BenchArgs) -> Result<()> {
+    if a.frames == 0 {
+        return Err(bad_input("--frames: expected at least 1"));
+    }
+    let (sys, sc) = load(&a.system, &a.scene)?;
+    let cal = a.cal.calibration()?;
+    let [nx, ny] = sys.resolution;
+    let n = nx * ny * 3;
+    let t = Instant::now();
+    let lut = Lut::build(&sys, &sc.layers, &cal).map_err(bad_input)?;
+    let lut_build_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let sep = (cal.rotation == 0.0).then(|| SeparableLut::build(&sys, &sc.layers, &cal)).transpose().map_err(bad_input)?;
+    let sep_build_s = t.elapsed().as_secs_f64();
+    let mut out = vec![0u8; n];
+    let lut_s = frames(a.frames, || Ok(lut.render(&sc, &mut out)?))?;
+    let lut_img = out.clone();
+    let sep_s = match &sep {
+        Some(s) => Some(frames(a.frames, || Ok(s.render(&sc, &mut out)?))?),
+        None => None,
+    };
+    let sep_equal = sep.is_none() || out == lut_img;
+    let ref_frames = a.frames.clamp(1, 20);
+    let reference_s = frames(ref_frames, || Ok(render_viewpoint(&sys, &sc, &cal, &mut out)?))?;
+    let ref_equal = out == lut_img;
+    // The floor: writing the output once (a memcpy of its size), in the same run.
+    let src = vec![1u8; n];
+    let copy_s = frames(a.frames, || {
+        out.copy_from_slice(&src);
+        std::hint::black_box(&out);
+        Ok(())
+    })?;
+    let best = sep_s.unwrap_or(lut_s);
+    let v = json!({
+        "system": a.system, "scene": a.scene, "pixels": nx * ny, "layers": sc.layers.len(), "frames": a.frames,
+        "median_frame_s": best,
+        "method": if sep_s.is_some() { "separable" } else { "lut" },
+        "lut_median_frame_s": lut_s, "separable_median_frame_s": sep_s,
+        "lut_build_s": lut_build_s, "lut_bytes": lut.bytes(),
+        "separable_build_s": sep.as_ref().map(|_| sep_build_s), "separable_bytes": sep.as_ref().map(|s| s.bytes()),
+        "reference_median_frame_s": reference_s, "reference_frames": ref_frames,
+        "speedup_vs_reference": reference_s / best,
+        "output_copy_s": copy_s, "output_bytes": n,
+        "identical_to_reference": ref_equal && sep_equal,
+        "threads": rayon::current_num_threads(),
+    });
+    if !(ref_equal && sep_equal) {
+        return Err(anyhow::anyhow!("renderers disagree with the viewpoint reference on this scene (a bug: please report it)"));
+    }
+    if a.json {
+        print_json(&v)
+    } else {
+        println!(
+            "{nx} x {ny} pixels, {} layers: {:.4} ms/frame ({}), full LUT {:.4} ms, viewpoint reference {:.3} ms ({:.0}x); output copy floor {:.4} ms",
+            sc.layers.len(),
+            best * 1e3,
+            v["method"].as_str().unwrap_or(""),
+            lut_s * 1e3,
+            reference_s * 1e3,
+            reference_s / best,
+            copy_s * 1e3
+        );
+        Ok(())
+    }
+}
