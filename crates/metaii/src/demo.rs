@@ -125,6 +125,22 @@ pub fn run(a: Args) -> Result<()> {
     report += "```\n\nFigures in `fig2/`: `fig2e_yz_maps.png` (y-z intensity of all 16 lenses), `fig2f_focal_plane.png`, \
                `fig2g_x_section.png` (with the Airy fit), `fig2h_mtf.png` (with both diffraction limits), \
                `fig2_dispersion.png` (460, 547, 630 nm).\n";
+    // The paper's real-mode scene as an elemental image array.
+    let eia = dir.join("eia-paper-real.png");
+    let (real, _) = load_system(Some("paper-real"), "paper-real")?;
+    let scene_path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/scenes/paper-real.toml");
+    let scene = ii_render::scene::Scene::from_file(&scene_path, &real)?;
+    let table = ii_render::lut::SeparableLut::build(&real, &scene.layers, &Default::default())?;
+    let [nx, ny] = real.resolution;
+    let mut pixels = vec![0u8; nx * ny * 3];
+    let t = Instant::now();
+    table.render(&scene, &mut pixels)?;
+    let render_ms = t.elapsed().as_secs_f64() * 1e3;
+    optics_core::io::write_png_rgb8_bytes(&eia, nx as u32, ny as u32, pixels)?;
+    files.push(eia);
+    report += &format!(
+        "\n## Elemental image array (`metaii render`)\n\n`eia-paper-real.png`: the paper's real-mode scene (\"3\" on the central depth plane, \"D\" 10 mm behind) rendered by the look-up table in {render_ms:.3} ms.\n"
+    );
     let rpath = dir.join("summary.md");
     optics_core::io::write_bytes(&rpath, report.as_bytes())?;
     files.push(rpath);
