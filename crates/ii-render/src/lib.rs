@@ -6,6 +6,8 @@
 //! - [`scene`]: depth layers of RGB voxels from the layered-scene TOML (PNG layers, `pitch = "auto"`).
 //! - [`lut`]: the full look-up table (any calibration), the compact separable table of an unrotated array
 //!   (the fast path), and the viewpoint reference; all three give the same pixels.
+//! - [`raytrace`]: the exact reference for continuous-depth (RGB-D) scenes, against which layered
+//!   renders of resampled RGB-D images are scored (PSNR rises with the layer count).
 //! - [`system`]: load and validate a system file (display, lens array, gap, eye) and derive what an optics
 //!   engineer asks first: the central depth plane, magnification, field of view, angular resolution (pixel-
 //!   and diffraction-limited), eyebox, depth of field, and the memory of a look-up table.
@@ -40,6 +42,7 @@
 
 pub mod error;
 pub mod lut;
+pub mod raytrace;
 pub mod scene;
 pub mod system;
 

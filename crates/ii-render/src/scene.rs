@@ -201,3 +201,107 @@ impl Scene {
         Self::new(layers, sys)
     }
 }
+
+/// An RGB-D image: a colour and a signed depth (metres) per sample, the samples on a centred lateral grid of
+/// `pitch`: sample (row, col) is the square of side `pitch` centred at `x = (col + 0.5 - W/2) pitch`,
+/// `y = (H/2 - row - 0.5) pitch`, facing the array at its depth. Black samples are empty.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Rgbd {
+    /// Width in samples.
+    pub width: usize,
+    /// Height in samples.
+    pub height: usize,
+    /// Lateral sample pitch, metres.
+    pub pitch: f64,
+    /// Colours, row-major from the top row.
+    pub rgb: Vec<[u8; 3]>,
+    /// Signed depths, metres (all on one side of the array).
+    pub depth: Vec<f64>,
+}
+
+impl Rgbd {
+    /// Validate sizes (colour and depth must match), depths (finite, non-zero, one side of the array, in front
+    /// of the eye) and the pitch.
+    pub fn new(width: usize, height: usize, pitch: f64, rgb: Vec<[u8; 3]>, depth: Vec<f64>, sys: &System) -> Result<Self> {
+        let bad =
+            |field: &str, expected: &str, got: String| Error::Invalid { field: format!("rgbd.{field}"), expected: expected.into(), got };
+        if width == 0 || height == 0 || rgb.len() != width * height || depth.len() != width * height {
+            return Err(bad(
+                "size",
+                "a colour image and a depth map of the same width x height",
+                format!("{width} x {height}, {} colours, {} depths", rgb.len(), depth.len()),
+            ));
+        }
+        if !(pitch.is_finite() && pitch > 0.0) {
+            return Err(bad("pitch", "a finite lateral pitch > 0", format!("{pitch}")));
+        }
+        if let Some((i, z)) = depth.iter().enumerate().find(|(_, z)| !z.is_finite() || **z == 0.0 || **z >= sys.eye_relief) {
+            return Err(bad("depth", "finite, non-zero depths in front of the eye", format!("{z} at sample {i}")));
+        }
+        if depth.iter().any(|z| z.signum() != depth[0].signum()) {
+            return Err(bad("depth", "all depths on one side of the array", "both signs".into()));
+        }
+        Ok(Rgbd { width, height, pitch, rgb, depth })
+    }
+
+    /// Centre `(x, y)` of sample `i`.
+    pub fn centre(&self, i: usize) -> (f64, f64) {
+        let (r, c) = (i / self.width, i % self.width);
+        ((c as f64 + 0.5 - self.width as f64 / 2.0) * self.pitch, (self.height as f64 / 2.0 - r as f64 - 0.5) * self.pitch)
+    }
+
+    /// Resample into `n` layers (the paper's "image resampling"): layer depths at the centres of `n` bins
+    /// uniform in diopters (1/|z|, the eye's depth resolution) over the image's depth range; each sample goes to
+    /// its bin's layer, its square projected along the rays through the array centre (`x z_l / z`) and painted
+    /// into every voxel whose centre it covers, the nearer sample winning where two overlap. Automatic voxel
+    /// pitch `d |z_l| / g`; each layer just covers its samples.
+    pub fn to_layers(&self, n: usize, sys: &System) -> Result<Vec<Layer>> {
+        if n == 0 || n > MAX_LAYERS {
+            return Err(Error::Invalid { field: "layers".into(), expected: format!("1 to {MAX_LAYERS}"), got: format!("{n}") });
+        }
+        let lit: Vec<usize> = (0..self.rgb.len()).filter(|&i| self.rgb[i] != [0, 0, 0]).collect();
+        let sign = self.depth[0].signum();
+        let dio: Vec<f64> = self.depth.iter().map(|z| 1.0 / z.abs()).collect();
+        let (d0, d1) = lit.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &i| (a.min(dio[i]), b.max(dio[i])));
+        let (d0, d1) = if lit.is_empty() { (dio[0], dio[0]) } else { (d0, d1) };
+        let span = (d1 - d0).max(1e-12);
+        let bin = |d: f64| (((d - d0) / span * n as f64).floor() as usize).min(n - 1);
+        let mut layers = Vec::with_capacity(n);
+        for k in 0..n {
+            let zl = sign / (d0 + span * (k as f64 + 0.5) / n as f64);
+            let v = sys.pixel_pitch * zl.abs() / sys.gap;
+            let members: Vec<usize> = lit.iter().copied().filter(|&i| bin(dio[i]) == k).collect();
+            // Extent of the projected squares.
+            let mut half: f64 = v;
+            for &i in &members {
+                let (x, y) = self.centre(i);
+                let s = zl / self.depth[i];
+                half = half.max((x.abs() + self.pitch / 2.0) * s).max((y.abs() + self.pitch / 2.0) * s);
+            }
+            let w = ((2.0 * half / v).ceil() as usize + 2).min(1 << 14);
+            let mut rgb = vec![[0u8; 3]; w * w];
+            let mut zbuf = vec![f64::NEG_INFINITY; w * w];
+            for &i in &members {
+                let (x, y) = self.centre(i);
+                let s = zl / self.depth[i];
+                let (h, cx, cy) = (self.pitch / 2.0 * s, x * s, y * s);
+                // Voxel centres inside [cx - h, cx + h) x (cy - h, cy + h].
+                let c0 = ((cx - h) / v + w as f64 / 2.0 - 0.5).ceil().max(0.0) as usize;
+                let c1 = (((cx + h) / v + w as f64 / 2.0 - 0.5).ceil().max(0.0) as usize).min(w);
+                let r0 = ((w as f64 / 2.0 - (cy + h) / v - 0.5).ceil().max(0.0)) as usize;
+                let r1 = (((w as f64 / 2.0 - (cy - h) / v - 0.5).ceil().max(0.0)) as usize).min(w);
+                for r in r0..r1 {
+                    for c in c0..c1 {
+                        let j = r * w + c;
+                        if self.depth[i] > zbuf[j] {
+                            zbuf[j] = self.depth[i];
+                            rgb[j] = self.rgb[i];
+                        }
+                    }
+                }
+            }
+            layers.push(Layer::new(zl, v, w, w, rgb, format!("rgbd layer {k} of {n}"))?);
+        }
+        Ok(layers)
+    }
+}
