@@ -81,47 +81,11 @@ mod tests {
     use super::*;
     use crate::lut::{Calibration, SeparableLut};
     use crate::scene::Scene;
-    use rand::{Rng, SeedableRng, rngs::StdRng};
+    use crate::scene::synthetic::{patches, tilted};
 
     fn paper() -> System {
         let text = include_str!("../../../data/systems/paper-real.toml");
         System::from_toml(text, "paper-real.toml".as_ref()).unwrap()
-    }
-
-    /// A plane tilted in depth from 30 mm to 60 mm behind the array, covering the field, with a smooth colour
-    /// texture (random phases, periods of 12-24 samples): smooth, so that what the score sees is the layers'
-    /// depth error, not the nearest-voxel quantisation of sharp edges.
-    fn tilted(sys: &System) -> Rgbd {
-        let (w, h, pitch) = (96, 96, 62e-6);
-        let mut rng = StdRng::seed_from_u64(5);
-        let waves: Vec<(f64, f64, f64)> =
-            (0..3).map(|_| (rng.gen_range(12.0..24.0), rng.gen_range(12.0..24.0), rng.gen_range(0.0..6.3))).collect();
-        let rgb = (0..w * h)
-            .map(|i| {
-                let (r, c) = ((i / w) as f64, (i % w) as f64);
-                let ch = |k: usize| {
-                    let (px, py, ph) = waves[k];
-                    let (px, py) = (px * 3.0, py * 3.0);
-                    (140.0 + 100.0 * (2.0 * std::f64::consts::PI * (c / px + r / py) + ph).sin()).round() as u8
-                };
-                [ch(0), ch(1), ch(2)]
-            })
-            .collect();
-        let depth = (0..w * h).map(|i| -30e-3 - 30e-3 * (i % w) as f64 / (w - 1) as f64).collect();
-        Rgbd::new(w, h, pitch, rgb, depth, sys).unwrap()
-    }
-
-    /// The same texture on 6 x 6 fronto-parallel patches, each at its own depth drawn from 30-60 mm: continuous
-    /// depths that no layer set matches exactly, without the steep depth slopes of the tilted plane.
-    fn patches(sys: &System) -> Rgbd {
-        let mut s = tilted(sys);
-        let mut rng = StdRng::seed_from_u64(9);
-        let depths: Vec<f64> = (0..36).map(|_| -rng.gen_range(30e-3..60e-3)).collect();
-        for i in 0..s.depth.len() {
-            let (r, c) = (i / s.width, i % s.width);
-            s.depth[i] = depths[(r / 16) * 6 + c / 16];
-        }
-        s
     }
 
     fn scores(sys: &System, scene: &Rgbd, counts: &[usize]) -> Vec<f64> {

@@ -305,3 +305,46 @@ impl Rgbd {
         Ok(layers)
     }
 }
+
+/// Seeded synthetic RGB-D scenes for tests and studies (they fill the paper's real-mode field of view).
+pub mod synthetic {
+    use super::Rgbd;
+    use crate::system::System;
+    use rand::{Rng, SeedableRng, rngs::StdRng};
+
+    /// A plane tilted in depth from 30 mm to 60 mm behind the array, covering the field, with a smooth colour
+    /// texture (random phases, periods of 12-24 samples): smooth, so that what the score sees is the layers'
+    /// depth error, not the nearest-voxel quantisation of sharp edges.
+    pub fn tilted(sys: &System) -> Rgbd {
+        let (w, h, pitch) = (96, 96, 62e-6);
+        let mut rng = StdRng::seed_from_u64(5);
+        let waves: Vec<(f64, f64, f64)> =
+            (0..3).map(|_| (rng.gen_range(12.0..24.0), rng.gen_range(12.0..24.0), rng.gen_range(0.0..6.3))).collect();
+        let rgb = (0..w * h)
+            .map(|i| {
+                let (r, c) = ((i / w) as f64, (i % w) as f64);
+                let ch = |k: usize| {
+                    let (px, py, ph) = waves[k];
+                    let (px, py) = (px * 3.0, py * 3.0);
+                    (140.0 + 100.0 * (2.0 * std::f64::consts::PI * (c / px + r / py) + ph).sin()).round() as u8
+                };
+                [ch(0), ch(1), ch(2)]
+            })
+            .collect();
+        let depth = (0..w * h).map(|i| -30e-3 - 30e-3 * (i % w) as f64 / (w - 1) as f64).collect();
+        Rgbd::new(w, h, pitch, rgb, depth, sys).unwrap_or_else(|e| unreachable!("fixed valid scene: {e}"))
+    }
+
+    /// The same texture on 6 x 6 fronto-parallel patches, each at its own depth drawn from 30-60 mm: continuous
+    /// depths that no layer set matches exactly, without the steep depth slopes of the tilted plane.
+    pub fn patches(sys: &System) -> Rgbd {
+        let mut s = tilted(sys);
+        let mut rng = StdRng::seed_from_u64(9);
+        let depths: Vec<f64> = (0..36).map(|_| -rng.gen_range(30e-3..60e-3)).collect();
+        for i in 0..s.depth.len() {
+            let (r, c) = (i / s.width, i % s.width);
+            s.depth[i] = depths[(r / 16) * 6 + c / 16];
+        }
+        s
+    }
+}

@@ -19,6 +19,20 @@ use std::time::Instant;
 pub enum What {
     /// Propagation methods on the paper's lens: error of the x cut against Rayleigh-Sommerfeld, and time.
     Propagation(PropArgs),
+    /// EIA rendering of continuous-depth (RGB-D) scenes: PSNR against the ray-traced reference, and frame
+    /// time, for 1-64 layers by the look-up table and the viewpoint method, and for ray tracing itself.
+    Render(RenderArgs),
+}
+
+/// Arguments of `metaii study render`.
+#[derive(clap::Args, Debug)]
+pub struct RenderArgs {
+    /// Output directory (the committed charts live in docs/render/).
+    #[arg(long, default_value = "out/study-render")]
+    pub out: PathBuf,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Arguments of `metaii study propagation`.
@@ -39,6 +53,7 @@ pub struct PropArgs {
 pub fn run(w: What) -> Result<()> {
     match w {
         What::Propagation(a) => propagation(a),
+        What::Render(a) => render(a),
     }
 }
 
@@ -310,4 +325,88 @@ fn charts(rows: &[Row], dir: &std::path::Path, p0: f64) -> Result<Vec<PathBuf>> 
     chart = chart.with(Series::dashed("reference floor", fl));
     files.extend(chart.save(&dir.join("error-vs-z"))?);
     Ok(files)
+}
+
+fn median_time(n: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
+    for _ in 0..3 {
+        f()?;
+    }
+    let mut t = Vec::with_capacity(n);
+    for _ in 0..n {
+        let s = Instant::now();
+        f()?;
+        t.push(s.elapsed().as_secs_f64());
+    }
+    t.sort_by(f64::total_cmp);
+    Ok(t[n / 2])
+}
+
+fn render(a: RenderArgs) -> Result<()> {
+    use ii_render::lut::{Calibration, SeparableLut, render_viewpoint};
+    use ii_render::raytrace::{psnr, render_rgbd};
+    use ii_render::scene::{Scene, synthetic};
+    let t0 = Instant::now();
+    let dir = out_dir(&a.out)?;
+    let (sys, _) = crate::inputs::load_system(Some("paper-real"), "paper-real")?;
+    let [nx, ny] = sys.resolution;
+    let n = nx * ny * 3;
+    let counts = [1usize, 2, 4, 8, 16, 32, 64];
+    let mut rows = Vec::new();
+    let mut files = Vec::new();
+    let mut psnr_chart =
+        LineChart::new("EIA accuracy against layer count (paper real mode, 400 x 400)", "depth layers", "PSNR against ray tracing (dB)")
+            .log(true, false);
+    let mut time_chart =
+        LineChart::new("EIA accuracy against frame time (paper real mode, 400 x 400)", "frame time (s)", "PSNR against ray tracing (dB)")
+            .log(true, false);
+    for (name, scene) in [("patches", synthetic::patches(&sys)), ("tilted", synthetic::tilted(&sys))] {
+        let mut exact = vec![0u8; n];
+        let rt = median_time(3, || Ok(render_rgbd(&sys, &scene, &mut exact)?))?;
+        rows.push(
+            json!({"scene": name, "method": "ray-tracing", "layers": Value::Null, "psnr_db": Value::Null, "frame_s": rt, "prepare_s": 0.0}),
+        );
+        let (mut lut_pts, mut view_pts, mut by_layers) = (Vec::new(), Vec::new(), Vec::new());
+        for &k in &counts {
+            let tp = Instant::now();
+            let sc = Scene::new(scene.to_layers(k, &sys)?, &sys)?;
+            let table = SeparableLut::build(&sys, &sc.layers, &Calibration::default())?;
+            let prepare = tp.elapsed().as_secs_f64();
+            let mut out = vec![0u8; n];
+            let lut_s = median_time(50, || Ok(table.render(&sc, &mut out)?))?;
+            let q = psnr(&out, &exact);
+            let mut view = vec![0u8; n];
+            let view_s = median_time(3, || Ok(render_viewpoint(&sys, &sc, &Calibration::default(), &mut view)?))?;
+            anyhow::ensure!(view == out, "the viewpoint and look-up-table renders differ on {name} with {k} layers (a bug)");
+            rows.push(json!({"scene": name, "method": "lut", "layers": k, "psnr_db": q, "frame_s": lut_s, "prepare_s": prepare}));
+            rows.push(json!({"scene": name, "method": "viewpoint", "layers": k, "psnr_db": q, "frame_s": view_s, "prepare_s": 0.0}));
+            lut_pts.push((lut_s, q));
+            view_pts.push((view_s, q));
+            by_layers.push((k as f64, q));
+        }
+        psnr_chart = psnr_chart.with(Series::line_points(format!("{name} (LUT = viewpoint, identical pixels)"), by_layers));
+        time_chart = time_chart
+            .with(Series::line_points(format!("{name}: look-up table, 1-64 layers"), lut_pts))
+            .with(Series::line_points(format!("{name}: viewpoint method, 1-64 layers"), view_pts))
+            .with(Series::dashed(format!("{name}: ray tracing's frame time (the exact reference)"), vec![(rt, 10.0), (rt, 25.0)]));
+    }
+    files.extend(psnr_chart.save(&dir.join("psnr-vs-layers"))?);
+    files.extend(time_chart.save(&dir.join("psnr-vs-time"))?);
+    let v = json!({ "system": "paper-real", "pixels": nx * ny, "rows": rows, "files": files, "seconds": t0.elapsed().as_secs_f64() });
+    write_json(&dir.join("study-render.json"), &v)?;
+    if a.json {
+        print_json(&v)
+    } else {
+        for r in v["rows"].as_array().into_iter().flatten() {
+            println!(
+                "{:8} {:12} layers {:>4}  PSNR {:>7}  frame {:.3e} s",
+                r["scene"].as_str().unwrap_or(""),
+                r["method"].as_str().unwrap_or(""),
+                r["layers"].as_u64().map_or("-".into(), |k| k.to_string()),
+                r["psnr_db"].as_f64().map_or("exact".into(), |p| format!("{p:.2}")),
+                r["frame_s"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
+        println!("wrote {}", dir.display());
+        Ok(())
+    }
 }

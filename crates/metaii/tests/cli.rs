@@ -352,3 +352,20 @@ fn render_bad_input_is_refused_without_output() {
     let many: String = (0..65).map(|i| format!("[[layer]]\nimage = \"{t}\"\nz = \"-{}mm\"\n", 30 + i)).collect();
     refused(&["render", "--system", "paper-real", "--scene", &scene(&many), "--out", o], "at most 64 layers");
 }
+
+#[test]
+fn study_render_writes_rows_for_every_method_and_layer_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sr");
+    let v = json(&["study", "render", "--out", out.to_str().unwrap(), "--json"]);
+    let rows = v["rows"].as_array().unwrap();
+    // Two scenes x (ray tracing + 7 layer counts x 2 methods).
+    assert_eq!(rows.len(), 2 * (1 + 7 * 2));
+    for r in rows {
+        assert!(r["frame_s"].as_f64().is_some_and(|t| t > 0.0), "{r}");
+        if r["method"] != "ray-tracing" {
+            assert!(r["psnr_db"].as_f64().is_some_and(|p| p.is_finite() && p > 5.0), "{r}");
+        }
+    }
+    assert!(out.join("psnr-vs-time.png").is_file() && out.join("study-render.json").is_file());
+}
