@@ -425,8 +425,16 @@ impl SeparableLut {
             let layer = &scene.layers[run.layer as usize];
             let (d0, len) = (run.dst as usize, run.len as usize);
             if run.src != NONE {
-                let s = &layer.packed[run.src as usize..][..len];
-                for (d, &v) in acc[d0..d0 + len].iter_mut().zip(s) {
+                // Only the lit part of the voxel row: black voxels change nothing (sparse scenes are faster).
+                let (lo, hi) = layer.lit_span[run.row as usize];
+                let c0 = run.src - run.row * layer.width as u32;
+                let (a, b) = (lo.max(c0), hi.min(c0 + run.len));
+                if a >= b {
+                    continue;
+                }
+                let (off, n) = ((a - c0) as usize, (b - a) as usize);
+                let s = &layer.packed[(run.src as usize + off)..][..n];
+                for (d, &v) in acc[d0 + off..d0 + off + n].iter_mut().zip(s) {
                     *d = if v != 0 { v } else { *d };
                 }
             } else {

@@ -29,6 +29,9 @@ pub struct Layer {
     /// The same voxels packed as `R | G << 8 | B << 16` (little-endian bytes R, G, B, 0; 0 = black = empty),
     /// what the renderers read.
     pub packed: Vec<u32>,
+    /// Per voxel row, the lit columns `[first, last + 1)` (`(0, 0)` for an all-black row): what a renderer
+    /// may skip in a sparse layer.
+    pub lit_span: Vec<(u32, u32)>,
     /// Where the image came from (for messages).
     pub source: String,
 }
@@ -51,8 +54,15 @@ impl Layer {
         if width == 0 || height == 0 || rgb.len() != width * height {
             return Err(bad("image", "a non-empty image with width x height voxels", format!("{width} x {height}, {} voxels", rgb.len())));
         }
-        let packed = rgb.iter().map(|&[r, g, b]| u32::from_le_bytes([r, g, b, 0])).collect();
-        Ok(Layer { z, pitch, width, height, rgb, packed, source })
+        let packed: Vec<u32> = rgb.iter().map(|&[r, g, b]| u32::from_le_bytes([r, g, b, 0])).collect();
+        let lit_span = packed
+            .chunks_exact(width)
+            .map(|row| match (row.iter().position(|&v| v != 0), row.iter().rposition(|&v| v != 0)) {
+                (Some(a), Some(b)) => (a as u32, b as u32 + 1),
+                _ => (0, 0),
+            })
+            .collect();
+        Ok(Layer { z, pitch, width, height, rgb, packed, lit_span, source })
     }
 
     /// The voxel index (row-major) containing `(x, y)`, or `None` outside the image: the conventions'
