@@ -99,7 +99,22 @@ pub struct Scene {
 struct SceneFile {
     #[serde(default)]
     layer: Vec<LayerFile>,
+    #[serde(default)]
+    rgbd: Option<RgbdFile>,
 }
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RgbdFile {
+    color: String,
+    depth: String,
+    pitch: String,
+    #[serde(default)]
+    layers: Option<usize>,
+}
+
+/// Layers resampled from an RGB-D image when a scene file has no `layers` key for it.
+pub const DEFAULT_RGBD_LAYERS: usize = 8;
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -208,8 +223,68 @@ impl Scene {
             }
             layers.push(Layer::new(z, pitch, w, h, rgb, img_path.display().to_string())?);
         }
+        if let Some(rf) = &file.rgbd {
+            layers.extend(load_rgbd(rf, base, path, sys)?.to_layers(rf.layers.unwrap_or(DEFAULT_RGBD_LAYERS), sys)?);
+        }
         Self::new(layers, sys)
     }
+}
+
+/// Read the `[rgbd]` table: a colour PNG and a depth map (`.npy` of f64 metres, or `.exr`, first
+/// channel) of the same size.
+fn load_rgbd(rf: &RgbdFile, base: &Path, path: &Path, sys: &System) -> Result<Rgbd> {
+    let at = |key: &str| format!("{}: rgbd.{key}", path.display());
+    let pitch = parse(&rf.pitch, Dimension::Length).map_err(|e| Error::Invalid {
+        field: at("pitch"),
+        expected: "a length".into(),
+        got: e.to_string(),
+    })?;
+    let cpath = base.join(&rf.color);
+    let img = optics_core::io::read_png(&cpath)?;
+    let (h, w, ch) = img.data.dim();
+    let to8 = |v: f64| (v * 255.0).round().clamp(0.0, 255.0) as u8;
+    let rgb: Vec<[u8; 3]> = (0..h * w)
+        .map(|i| {
+            let (r, c) = (i / w, i % w);
+            if ch == 1 {
+                [to8(img.data[[r, c, 0]]); 3]
+            } else {
+                [to8(img.data[[r, c, 0]]), to8(img.data[[r, c, 1]]), to8(img.data[[r, c, 2]])]
+            }
+        })
+        .collect();
+    let dpath = base.join(&rf.depth);
+    let ext = dpath.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    let (dh, dw, depth): (usize, usize, Vec<f64>) = match ext.as_str() {
+        "npy" => {
+            let a = optics_core::io::read_npy_f64(&dpath)?;
+            if a.ndim() != 2 {
+                return Err(Error::Invalid { field: at("depth"), expected: "a 2-D array".into(), got: format!("{} dimensions", a.ndim()) });
+            }
+            (a.shape()[0], a.shape()[1], a.iter().copied().collect())
+        }
+        "exr" => {
+            let chans = optics_core::io::read_exr(&dpath)?;
+            let (_, a) = chans.into_iter().next().ok_or_else(|| Error::Invalid {
+                field: at("depth"),
+                expected: "an EXR with a channel".into(),
+                got: "none".into(),
+            })?;
+            (a.nrows(), a.ncols(), a.iter().map(|&v| v as f64).collect())
+        }
+        _ => return Err(Error::Invalid { field: at("depth"), expected: "a .npy or .exr depth map".into(), got: rf.depth.clone() }),
+    };
+    if (dh, dw) != (h, w) {
+        return Err(Error::Invalid {
+            field: at("depth"),
+            expected: format!("the colour image's size {w} x {h}"),
+            got: format!("{dw} x {dh} ({})", dpath.display()),
+        });
+    }
+    Rgbd::new(w, h, pitch, rgb, depth, sys).map_err(|e| match e {
+        Error::Invalid { field, expected, got } => Error::Invalid { field: format!("{}: {field}", dpath.display()), expected, got },
+        e => e,
+    })
 }
 
 /// An RGB-D image: a colour and a signed depth (metres) per sample, the samples on a centred lateral grid of

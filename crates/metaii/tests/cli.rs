@@ -369,3 +369,48 @@ fn study_render_writes_rows_for_every_method_and_layer_count() {
     }
     assert!(out.join("psnr-vs-time.png").is_file() && out.join("study-render.json").is_file());
 }
+
+/// A little-endian f64 `.npy` file of shape (h, w).
+fn write_npy(path: &Path, h: usize, w: usize, v: &[f64]) {
+    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({h}, {w}), }}");
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+    bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    bytes.extend_from_slice(header.as_bytes());
+    for x in v {
+        bytes.extend_from_slice(&x.to_le_bytes());
+    }
+    std::fs::write(path, bytes).unwrap();
+}
+
+#[test]
+fn render_takes_rgbd_scenes_and_refuses_bad_depth_maps() {
+    let dir = tempfile::tempdir().unwrap();
+    let three = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/scenes/paper-real/three.png");
+    std::fs::copy(&three, dir.path().join("c.png")).unwrap();
+    // A depth ramp from 30 to 45 mm behind the array across the 150 x 150 glyph image.
+    let depth: Vec<f64> = (0..150 * 150).map(|i| -30e-3 - 15e-3 * (i % 150) as f64 / 149.0).collect();
+    write_npy(&dir.path().join("d.npy"), 150, 150, &depth);
+    write_npy(&dir.path().join("small.npy"), 10, 10, &depth[..100]);
+    let mut nan = depth.clone();
+    nan[77] = f64::NAN;
+    write_npy(&dir.path().join("nan.npy"), 150, 150, &nan);
+    let scene = |d: &str, extra: &str| {
+        let p = dir.path().join(format!("scene-{d}.toml"));
+        std::fs::write(&p, format!("[rgbd]\ncolor = \"c.png\"\ndepth = \"{d}\"\npitch = \"33um\"\n{extra}")).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let out = dir.path().join("eia.png");
+    let v =
+        json(&["render", "--system", "paper-real", "--scene", &scene("d.npy", "layers = 6\n"), "--out", out.to_str().unwrap(), "--json"]);
+    assert_eq!(v["layers"], 6);
+    assert!(out.is_file());
+    let o = dir.path().join("bad.png");
+    refused(&["render", "--system", "paper-real", "--scene", &scene("small.npy", ""), "--out", o.to_str().unwrap()], "rgbd.depth");
+    refused(&["render", "--system", "paper-real", "--scene", &scene("nan.npy", ""), "--out", o.to_str().unwrap()], "NaN");
+    refused(&["render", "--system", "paper-real", "--scene", &scene("d.txt", ""), "--out", o.to_str().unwrap()], ".npy or .exr");
+    assert!(!o.exists());
+}
