@@ -225,24 +225,21 @@ fn fig2_bad_input_is_refused_without_output() {
     assert!(!out.join("fig2.json").exists(), "a refused run wrote its result");
 }
 
+/// `metaii render` of the paper's scene with `method` and extra flags, into `out`.
+fn render_paper(out: &Path, method: &str, extra: &[&str]) -> Value {
+    let mut args = vec!["render", "--system", "paper-real", "--scene", "data/scenes/paper-real.toml", "--method", method, "--json"];
+    args.extend_from_slice(&["--out", out.to_str().unwrap()]);
+    args.extend_from_slice(extra);
+    json(&args)
+}
+
 #[test]
 fn render_writes_the_eia_and_the_methods_agree() {
     let dir = tempfile::tempdir().unwrap();
     let mut images = Vec::new();
     for method in ["auto", "lut", "viewpoint"] {
         let out = dir.path().join(format!("eia-{method}.png"));
-        let v = json(&[
-            "render",
-            "--system",
-            "paper-real",
-            "--scene",
-            "data/scenes/paper-real.toml",
-            "--out",
-            out.to_str().unwrap(),
-            "--method",
-            method,
-            "--json",
-        ]);
+        let v = render_paper(&out, method, &[]);
         assert_eq!(v["pixels"], 160000);
         assert_eq!(v["layers"], 2);
         assert!(out.is_file());
@@ -251,22 +248,8 @@ fn render_writes_the_eia_and_the_methods_agree() {
     assert!(images[0] == images[1] && images[1] == images[2], "the three renderers wrote different images");
     // A rotated array: the full table (auto falls back to it) against the reference.
     let (a, b) = (dir.path().join("rot-auto.png"), dir.path().join("rot-ref.png"));
-    for (out, m) in [(&a, "auto"), (&b, "viewpoint")] {
-        json(&[
-            "render",
-            "--system",
-            "paper-real",
-            "--scene",
-            "data/scenes/paper-real.toml",
-            "--out",
-            out.to_str().unwrap(),
-            "--method",
-            m,
-            "--rotation",
-            "0.2deg",
-            "--json",
-        ]);
-    }
+    assert_eq!(render_paper(&a, "auto", &["--rotation", "0.2deg"])["method"], "lut");
+    render_paper(&b, "viewpoint", &["--rotation", "0.2deg"]);
     assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
 }
 
