@@ -129,6 +129,9 @@ mod tests {
         let p = scores(&sys, &patches(&sys), &[8, 64]);
         eprintln!("tilted: {s:?}, patches: {p:?}");
         assert!(s[1] < p[1] - 5.0, "tilted {s:?} against patches {p:?}");
+        // And the detector flags exactly the tilted one.
+        let (ft, fp) = (tilted(&sys).slip_fraction(&sys), patches(&sys).slip_fraction(&sys));
+        assert!(ft > crate::scene::MAX_SLIP && fp < crate::scene::MAX_SLIP, "slip fractions {ft} (tilted), {fp} (patches)");
     }
 
     /// Where the layered method is exact: one flat image on its own layer's voxel grid. Then the resampled

@@ -113,6 +113,9 @@ struct RgbdFile {
     layers: Option<usize>,
 }
 
+/// The slip fraction ([`Rgbd::slip_fraction`]) above which an RGB-D scene is warned about.
+pub const MAX_SLIP: f64 = 0.05;
+
 /// Layers resampled from an RGB-D image when a scene file has no `layers` key for it.
 pub const DEFAULT_RGBD_LAYERS: usize = 8;
 
@@ -223,10 +226,22 @@ impl Scene {
             }
             layers.push(Layer::new(z, pitch, w, h, rgb, img_path.display().to_string())?);
         }
+        let mut slip = None;
         if let Some(rf) = &file.rgbd {
-            layers.extend(load_rgbd(rf, base, path, sys)?.to_layers(rf.layers.unwrap_or(DEFAULT_RGBD_LAYERS), sys)?);
+            let img = load_rgbd(rf, base, path, sys)?;
+            slip = Some(img.slip_fraction(sys));
+            layers.extend(img.to_layers(rf.layers.unwrap_or(DEFAULT_RGBD_LAYERS), sys)?);
         }
-        Self::new(layers, sys)
+        let mut scene = Self::new(layers, sys)?;
+        if let Some(f) = slip.filter(|f| *f > MAX_SLIP) {
+            scene.warnings.push(format!(
+                "{}: rgbd: the depth slopes make rays slip past {:.0} % of each layer strip (limit {:.0} %): the layered render will not converge to the continuous scene with more layers",
+                path.display(),
+                f * 100.0,
+                MAX_SLIP * 100.0
+            ));
+        }
+        Ok(scene)
     }
 }
 
@@ -333,6 +348,34 @@ impl Rgbd {
     pub fn centre(&self, i: usize) -> (f64, f64) {
         let (r, c) = (i / self.width, i % self.width);
         ((c as f64 + 0.5 - self.width as f64 / 2.0) * self.pitch, (self.height as f64 / 2.0 - r as f64 - 0.5) * self.pitch)
+    }
+
+    /// The fraction of a layer strip that a pixel's ray slips past between layers, for the image's median depth
+    /// slope: the ray from a pixel at the edge of its lens (offset p/2 from the centre) moves laterally by
+    /// `(p / 2g) dz` while the surface's layer strip moves by `dz / slope`, so a staircase of layers misses
+    /// `(p / 2g) |dz/dx|` of each strip whatever the layer count. Above about 0.05 the layered render stops
+    /// converging to the continuous scene (docs/render.md, the tilted-plane study).
+    pub fn slip_fraction(&self, sys: &System) -> f64 {
+        let mut slopes: Vec<f64> = Vec::new();
+        for i in 0..self.rgb.len() {
+            let (r, c) = (i / self.width, i % self.width);
+            if self.rgb[i] == [0, 0, 0] {
+                continue;
+            }
+            let mut g2 = 0.0;
+            if c + 1 < self.width && self.rgb[i + 1] != [0, 0, 0] {
+                g2 += ((self.depth[i + 1] - self.depth[i]) / self.pitch).powi(2);
+            }
+            if r + 1 < self.height && self.rgb[i + self.width] != [0, 0, 0] {
+                g2 += ((self.depth[i + self.width] - self.depth[i]) / self.pitch).powi(2);
+            }
+            slopes.push(g2.sqrt());
+        }
+        if slopes.is_empty() {
+            return 0.0;
+        }
+        slopes.sort_by(f64::total_cmp);
+        sys.lens_pitch / (2.0 * sys.gap) * slopes[slopes.len() / 2]
     }
 
     /// Resample into `n` layers (the paper's "image resampling"): layer depths at the centres of `n` bins

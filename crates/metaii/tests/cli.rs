@@ -391,6 +391,8 @@ fn render_takes_rgbd_scenes_and_refuses_bad_depth_maps() {
         json(&["render", "--system", "paper-real", "--scene", &scene("d.npy", "layers = 6\n"), "--out", out.to_str().unwrap(), "--json"]);
     assert_eq!(v["layers"], 6);
     assert!(out.is_file());
+    // A 15 mm ramp over 5 mm of image is a steep slope: warned as the layered method's failure region.
+    assert!(v["warnings"].as_array().unwrap().iter().any(|w| w.as_str().unwrap().contains("slip")), "{}", v["warnings"]);
     let o = dir.path().join("bad.png");
     refused(&["render", "--system", "paper-real", "--scene", &scene("small.npy", ""), "--out", o.to_str().unwrap()], "rgbd.depth");
     refused(&["render", "--system", "paper-real", "--scene", &scene("nan.npy", ""), "--out", o.to_str().unwrap()], "NaN");
