@@ -383,6 +383,12 @@ impl SeparableLut {
         Ok(SeparableLut { nx, ny, layers: nl, lens_col, lens_row, rows, cols, runs, run_start, sig: signature(layers) })
     }
 
+    /// Whether `scene` has the layer geometry (depths, pitches, sizes) this plan was built for, so that a
+    /// sequence of frames can reuse it.
+    pub fn matches(&self, scene: &Scene) -> bool {
+        self.sig == signature(&scene.layers)
+    }
+
     /// Bytes of the tables.
     pub fn bytes(&self) -> usize {
         (self.rows.len() + self.cols.len() + self.lens_col.len() + self.lens_row.len()) * std::mem::size_of::<u32>()

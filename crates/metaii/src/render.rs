@@ -57,10 +57,11 @@ pub struct Args {
     /// System file (TOML), or a built-in name (paper-real, paper-ar).
     #[arg(long)]
     pub system: String,
-    /// Scene file (TOML with [[layer]] entries).
+    /// Scene file (TOML with [[layer]] or [rgbd] entries), or a folder of them: a sequence, rendered in name
+    /// order into the folder `--out`, with the throughput reported.
     #[arg(long)]
     pub scene: PathBuf,
-    /// Output PNG (the elemental image array, panel resolution).
+    /// Output PNG (the elemental image array, panel resolution), or a folder for a sequence.
     #[arg(long)]
     pub out: PathBuf,
     /// Renderer.
@@ -124,6 +125,9 @@ fn render_with(method: Method, sys: &System, sc: &Scene, cal: &Calibration, out:
 
 /// Run `metaii render`.
 pub fn run(a: Args) -> Result<()> {
+    if a.scene.is_dir() {
+        return sequence(a);
+    }
     let t0 = Instant::now();
     if a.out.extension().is_none_or(|e| !e.eq_ignore_ascii_case("png")) {
         return Err(bad_input(format!("--out {}: expected a .png file", a.out.display())));
@@ -242,6 +246,65 @@ pub fn bench(a: BenchArgs) -> Result<()> {
             reference_s * 1e3,
             reference_s / best,
             copy_s * 1e3
+        );
+        Ok(())
+    }
+}
+
+/// Render every scene file of a folder (name order) with one table while the layer geometry stays the same.
+fn sequence(a: Args) -> Result<()> {
+    let t0 = Instant::now();
+    let (sys, _) = load_system(Some(&a.system), "paper-real")?;
+    let cal = a.cal.calibration()?;
+    if cal.rotation != 0.0 || !matches!(a.method, Method::Auto | Method::Separable) {
+        return Err(bad_input("--scene DIR: sequences use the separable table (--method auto, no --rotation)"));
+    }
+    let mut scenes: Vec<PathBuf> = std::fs::read_dir(&a.scene)
+        .map_err(|e| bad_input(format!("--scene {}: {e}", a.scene.display())))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    scenes.sort();
+    if scenes.is_empty() {
+        return Err(bad_input(format!("--scene {}: expected a folder with scene files (*.toml), found none", a.scene.display())));
+    }
+    let dir = crate::inputs::out_dir(&a.out)?;
+    let [nx, ny] = sys.resolution;
+    let mut pixels = vec![0u8; nx * ny * 3];
+    let (mut table, mut builds, mut render_times, mut files, mut warnings) =
+        (None::<SeparableLut>, 0usize, Vec::new(), Vec::new(), Vec::new());
+    for path in &scenes {
+        let sc = Scene::from_file(path, &sys).map_err(bad_input)?;
+        warnings.extend(sc.warnings.iter().cloned());
+        if !table.as_ref().is_some_and(|t| t.matches(&sc)) {
+            table = Some(SeparableLut::build(&sys, &sc.layers, &cal).map_err(bad_input)?);
+            builds += 1;
+        }
+        let t = Instant::now();
+        if let Some(tab) = &table {
+            tab.render(&sc, &mut pixels)?;
+        }
+        render_times.push(t.elapsed().as_secs_f64());
+        let out = dir.join(format!("{}.png", path.file_stem().map_or("frame".into(), |s| s.to_string_lossy().into_owned())));
+        optics_core::io::write_png_rgb8_bytes(&out, nx as u32, ny as u32, pixels.clone())?;
+        files.push(out);
+    }
+    let seconds = t0.elapsed().as_secs_f64();
+    let v = json!({
+        "frames": scenes.len(), "pixels": nx * ny, "table_builds": builds,
+        "render_median_s": median(render_times), "seconds": seconds, "frames_per_s": scenes.len() as f64 / seconds,
+        "warnings": warnings, "files": files,
+    });
+    if a.json {
+        print_json(&v)
+    } else {
+        println!(
+            "rendered {} frames into {} ({} table builds): {:.1} frames/s end to end (reading scenes, rendering, writing PNGs), {:.3} ms median render",
+            scenes.len(),
+            dir.display(),
+            builds,
+            scenes.len() as f64 / seconds,
+            v["render_median_s"].as_f64().unwrap_or(0.0) * 1e3
         );
         Ok(())
     }

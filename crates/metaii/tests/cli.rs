@@ -399,3 +399,33 @@ fn render_takes_rgbd_scenes_and_refuses_bad_depth_maps() {
     refused(&["render", "--system", "paper-real", "--scene", &scene("d.txt", ""), "--out", o.to_str().unwrap()], ".npy or .exr");
     assert!(!o.exists());
 }
+
+#[test]
+fn render_a_folder_of_scenes_as_a_sequence() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = dir.path().join("frames");
+    std::fs::create_dir(&frames).unwrap();
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/scenes/paper-real");
+    let (three, d) = (data.join("three.png"), data.join("d.png"));
+    // Three frames: the "3" moving in depth in front of a fixed "D" (the first and last share geometry).
+    for (i, z) in ["-36.25mm", "-40mm", "-36.25mm"].iter().enumerate() {
+        let text = format!(
+            "[[layer]]\nimage = \"{}\"\nz = \"{z}\"\n\n[[layer]]\nimage = \"{}\"\nz = \"-46.25mm\"\n",
+            three.display(),
+            d.display()
+        );
+        std::fs::write(frames.join(format!("f{i}.toml")), text).unwrap();
+    }
+    let out = dir.path().join("eias");
+    let v = json(&["render", "--system", "paper-real", "--scene", frames.to_str().unwrap(), "--out", out.to_str().unwrap(), "--json"]);
+    assert_eq!(v["frames"], 3);
+    assert_eq!(v["table_builds"], 3, "each frame's geometry differs from the one before it");
+    assert!(v["frames_per_s"].as_f64().unwrap() > 0.0);
+    for i in 0..3 {
+        assert!(out.join(format!("f{i}.png")).is_file());
+    }
+    assert_eq!(std::fs::read(out.join("f0.png")).unwrap(), std::fs::read(out.join("f2.png")).unwrap());
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    refused(&["render", "--system", "paper-real", "--scene", empty.to_str().unwrap(), "--out", out.to_str().unwrap()], "found none");
+}
