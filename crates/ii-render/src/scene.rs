@@ -203,20 +203,8 @@ impl Scene {
                 Some(t) => qty("pitch", t)?,
             };
             let img_path: PathBuf = base.join(&lf.image);
-            let img = optics_core::io::read_png(&img_path)?;
-            let (h, w, ch) = img.data.dim();
-            let to8 = |v: f64| (v * 255.0).round().clamp(0.0, 255.0) as u8;
-            let rgb: Vec<[u8; 3]> = (0..h)
-                .flat_map(|r| (0..w).map(move |c| (r, c)))
-                .map(|(r, c)| {
-                    if ch == 1 {
-                        let g = to8(img.data[[r, c, 0]]);
-                        [g, g, g]
-                    } else {
-                        [to8(img.data[[r, c, 0]]), to8(img.data[[r, c, 1]]), to8(img.data[[r, c, 2]])]
-                    }
-                })
-                .collect();
+            let (w, h, bytes) = optics_core::io::read_png_rgb8(&img_path)?;
+            let rgb: Vec<[u8; 3]> = bytes.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
             if !z.is_finite() || z == 0.0 {
                 return Err(Error::Invalid {
                     field: at("z"),
@@ -255,19 +243,8 @@ fn load_rgbd(rf: &RgbdFile, base: &Path, path: &Path, sys: &System) -> Result<Rg
         got: e.to_string(),
     })?;
     let cpath = base.join(&rf.color);
-    let img = optics_core::io::read_png(&cpath)?;
-    let (h, w, ch) = img.data.dim();
-    let to8 = |v: f64| (v * 255.0).round().clamp(0.0, 255.0) as u8;
-    let rgb: Vec<[u8; 3]> = (0..h * w)
-        .map(|i| {
-            let (r, c) = (i / w, i % w);
-            if ch == 1 {
-                [to8(img.data[[r, c, 0]]); 3]
-            } else {
-                [to8(img.data[[r, c, 0]]), to8(img.data[[r, c, 1]]), to8(img.data[[r, c, 2]])]
-            }
-        })
-        .collect();
+    let (w, h, bytes) = optics_core::io::read_png_rgb8(&cpath)?;
+    let rgb: Vec<[u8; 3]> = bytes.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
     let dpath = base.join(&rf.depth);
     let ext = dpath.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
     let (dh, dw, depth): (usize, usize, Vec<f64>) = match ext.as_str() {

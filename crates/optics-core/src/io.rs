@@ -120,6 +120,16 @@ pub struct Image {
     pub bits: u8,
 }
 
+/// Read a PNG as 8-bit RGB: `(width, height, bytes)`, row-major from the top row, 3 bytes a pixel (grey is
+/// replicated, alpha dropped, 16-bit samples reduced to 8 by the image crate's conversion). The fast path for
+/// images that are colours rather than measurements.
+pub fn read_png_rgb8(path: &Path) -> Result<(usize, usize, Vec<u8>)> {
+    let reader = image::ImageReader::open(path).map_err(|e| Error::io(path, e))?;
+    let img = reader.with_guessed_format().map_err(|e| Error::io(path, e))?.decode().map_err(|e| Error::format(path, e))?;
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    Ok((w, h, img.into_rgb8().into_raw()))
+}
+
 /// Read a PNG (8 or 16 bits, grey or colour, with or without alpha).
 pub fn read_png(path: &Path) -> Result<Image> {
     let reader = image::ImageReader::open(path).map_err(|e| Error::io(path, e))?;
