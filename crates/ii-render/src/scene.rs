@@ -101,6 +101,18 @@ struct SceneFile {
     layer: Vec<LayerFile>,
     #[serde(default)]
     rgbd: Option<RgbdFile>,
+    #[serde(default)]
+    points: Option<PointsFile>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PointsFile {
+    file: String,
+    #[serde(default)]
+    scale: Option<f64>,
+    #[serde(default)]
+    layers: Option<usize>,
 }
 
 #[derive(Deserialize)]
@@ -219,6 +231,19 @@ impl Scene {
             let img = load_rgbd(rf, base, path, sys)?;
             slip = Some(img.slip_fraction(sys));
             layers.extend(img.to_layers(rf.layers.unwrap_or(DEFAULT_RGBD_LAYERS), sys)?);
+        }
+        if let Some(pf) = &file.points {
+            let ppath = base.join(&pf.file);
+            let scale = pf.scale.unwrap_or(1.0);
+            if !(scale.is_finite() && scale > 0.0) {
+                return Err(Error::Invalid {
+                    field: format!("{}: points.scale", path.display()),
+                    expected: "a finite factor > 0".into(),
+                    got: format!("{scale}"),
+                });
+            }
+            let pts = crate::ply::read_ply(&ppath, scale)?;
+            layers.extend(crate::ply::points_to_layers(&pts, pf.layers.unwrap_or(DEFAULT_RGBD_LAYERS), sys, &ppath.display().to_string())?);
         }
         let mut scene = Self::new(layers, sys)?;
         if let Some(f) = slip.filter(|f| *f > MAX_SLIP) {

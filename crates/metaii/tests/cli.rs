@@ -429,3 +429,37 @@ fn render_a_folder_of_scenes_as_a_sequence() {
     std::fs::create_dir(&empty).unwrap();
     refused(&["render", "--system", "paper-real", "--scene", empty.to_str().unwrap(), "--out", out.to_str().unwrap()], "found none");
 }
+
+#[test]
+fn render_takes_point_clouds_and_refuses_truncated_ones() {
+    let dir = tempfile::tempdir().unwrap();
+    let n = 2000;
+    let mut body = Vec::new();
+    for i in 0..n {
+        // A spiral of points 30-50 mm behind the array, in millimetres (scale 1e-3).
+        let t = i as f64 / n as f64;
+        let (x, y, z) = ((t * 40.0).cos() * 2.0 * t, (t * 40.0).sin() * 2.0 * t, -30.0 - 20.0 * t);
+        for v in [x as f32, y as f32, z as f32] {
+            body.extend_from_slice(&v.to_le_bytes());
+        }
+        body.extend_from_slice(&[255, (i % 256) as u8, 40]);
+    }
+    let header = format!(
+        "ply\nformat binary_little_endian 1.0\nelement vertex {n}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n"
+    );
+    let mut ply = header.into_bytes();
+    ply.extend_from_slice(&body);
+    std::fs::write(dir.path().join("c.ply"), &ply).unwrap();
+    std::fs::write(dir.path().join("t.ply"), &ply[..ply.len() - 100]).unwrap();
+    for (name, file) in [("good", "c.ply"), ("trunc", "t.ply")] {
+        std::fs::write(dir.path().join(format!("{name}.toml")), format!("[points]\nfile = \"{file}\"\nscale = 1e-3\nlayers = 5\n"))
+            .unwrap();
+    }
+    let out = dir.path().join("eia.png");
+    let scene = |n: &str| dir.path().join(format!("{n}.toml")).to_str().unwrap().to_string();
+    let v = json(&["render", "--system", "paper-real", "--scene", &scene("good"), "--out", out.to_str().unwrap(), "--json"]);
+    assert_eq!(v["layers"], 5);
+    let bad = dir.path().join("bad.png");
+    refused(&["render", "--system", "paper-real", "--scene", &scene("trunc"), "--out", bad.to_str().unwrap()], "truncated");
+    assert!(!bad.exists());
+}
