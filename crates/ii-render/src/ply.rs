@@ -4,7 +4,7 @@
 //! `green`, `blue` (uchar; white when absent). Other properties and elements after the vertices are ignored.
 
 use crate::error::{Error, Result};
-use crate::scene::{Layer, MAX_LAYERS};
+use crate::scene::{DiopterBins, Layer, MAX_LAYERS, voxel_index};
 use crate::system::System;
 use std::path::Path;
 
@@ -183,32 +183,26 @@ pub fn points_to_layers(points: &[Point], n: usize, sys: &System, source: &str) 
     if let Some(p) = lit.iter().find(|p| p.p[2] == 0.0 || p.p[2] >= sys.eye_relief || p.p[2].signum() != lit[0].p[2].signum()) {
         return Err(bad("depths on one side of the array, non-zero and in front of the eye", format!("z = {:e} m", p.p[2])));
     }
-    let sign = lit[0].p[2].signum();
-    let dio = |p: &Point| 1.0 / p.p[2].abs();
-    let (d0, d1) = lit.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(dio(p)), b.max(dio(p))));
-    let span = (d1 - d0).max(1e-12);
-    let bin = |p: &Point| (((dio(p) - d0) / span * n as f64).floor() as usize).min(n - 1);
+    let bins = DiopterBins::new(lit.iter().map(|p| p.p[2]), n).ok_or_else(|| bad("at least one non-black point", "none".into()))?;
     (0..n)
         .map(|k| {
-            let zl = sign / (d0 + span * (k as f64 + 0.5) / n as f64);
+            let zl = bins.depth(k);
             let v = sys.pixel_pitch * zl.abs() / sys.gap;
-            let members: Vec<&&Point> = lit.iter().filter(|p| bin(p) == k).collect();
+            let members: Vec<&&Point> = lit.iter().filter(|p| bins.bin(p.p[2]) == k).collect();
             let half = members.iter().fold(v, |h, p| h.max(p.p[0].abs() * zl / p.p[2]).max(p.p[1].abs() * zl / p.p[2]));
             let w = ((2.0 * half / v).ceil() as usize + 2).min(1 << 14);
             let mut rgb = vec![[0u8; 3]; w * w];
             let mut zbuf = vec![f64::NEG_INFINITY; w * w];
-            let mut layer = Layer::new(zl, v, w, w, rgb.clone(), format!("{source}: layer {k} of {n}"))?;
             for p in members {
                 let s = zl / p.p[2];
-                if let Some(j) = layer.voxel_at(p.p[0] * s, p.p[1] * s) {
-                    if p.p[2] > zbuf[j] {
-                        zbuf[j] = p.p[2];
-                        rgb[j] = p.rgb;
-                    }
+                if let Some(j) = voxel_index(p.p[0] * s, p.p[1] * s, v, w, w)
+                    && p.p[2] > zbuf[j]
+                {
+                    zbuf[j] = p.p[2];
+                    rgb[j] = p.rgb;
                 }
             }
-            layer = Layer::new(zl, v, w, w, rgb, layer.source)?;
-            Ok(layer)
+            Layer::new(zl, v, w, w, rgb, format!("{source}: layer {k} of {n}"))
         })
         .collect()
 }

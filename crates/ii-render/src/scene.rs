@@ -69,19 +69,60 @@ impl Layer {
     /// `col = floor(x / v + W/2)`, `row = floor(H/2 - y / v)`.
     #[inline]
     pub fn voxel_at(&self, x: f64, y: f64) -> Option<usize> {
-        let col = (x / self.pitch + self.width as f64 / 2.0).floor();
-        let row = (self.height as f64 / 2.0 - y / self.pitch).floor();
-        if col >= 0.0 && row >= 0.0 && col < self.width as f64 && row < self.height as f64 {
-            Some(row as usize * self.width + col as usize)
-        } else {
-            None
-        }
+        voxel_index(x, y, self.pitch, self.width, self.height)
     }
 
     /// Half extents `(x, y)` of the image, metres.
     pub fn half_extent(&self) -> (f64, f64) {
         (self.width as f64 * self.pitch / 2.0, self.height as f64 * self.pitch / 2.0)
     }
+}
+
+/// The voxel (row-major index) of a `width x height` layer of voxel pitch `pitch` containing `(x, y)`: the
+/// conventions' `col = floor(x / v + W/2)`, `row = floor(H/2 - y / v)`; `None` outside.
+#[inline]
+pub(crate) fn voxel_index(x: f64, y: f64, pitch: f64, width: usize, height: usize) -> Option<usize> {
+    let col = (x / pitch + width as f64 / 2.0).floor();
+    let row = (height as f64 / 2.0 - y / pitch).floor();
+    if col >= 0.0 && row >= 0.0 && col < width as f64 && row < height as f64 { Some(row as usize * width + col as usize) } else { None }
+}
+
+/// `n` bins uniform in diopters (1/|z|, the eye's depth resolution) over a range of depths on one side of the
+/// array: which bin a depth falls in, and the depth at each bin's centre (where its layer goes).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct DiopterBins {
+    d0: f64,
+    span: f64,
+    n: usize,
+    sign: f64,
+}
+
+impl DiopterBins {
+    /// Bins over the range of `depths` (all of one sign, non-zero; at least one).
+    pub(crate) fn new(depths: impl Iterator<Item = f64>, n: usize) -> Option<Self> {
+        let mut sign = None;
+        let (d0, d1) = depths.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), z| {
+            sign = Some(z.signum());
+            (a.min(1.0 / z.abs()), b.max(1.0 / z.abs()))
+        });
+        Some(DiopterBins { d0, span: (d1 - d0).max(1e-12), n, sign: sign? })
+    }
+
+    /// The bin of depth `z`.
+    pub(crate) fn bin(&self, z: f64) -> usize {
+        (((1.0 / z.abs() - self.d0) / self.span * self.n as f64).floor() as usize).min(self.n - 1)
+    }
+
+    /// The depth at the centre of bin `k`.
+    pub(crate) fn depth(&self, k: usize) -> f64 {
+        self.sign / (self.d0 + self.span * (k as f64 + 0.5) / self.n as f64)
+    }
+}
+
+/// A PNG read as 8-bit RGB voxels, with its width and height.
+fn read_rgb(path: &Path) -> Result<(usize, usize, Vec<[u8; 3]>)> {
+    let (w, h, bytes) = optics_core::io::read_png_rgb8(path)?;
+    Ok((w, h, bytes.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect()))
 }
 
 /// A scene: layers sorted nearest the eye first (largest z first), so the first non-empty voxel along a
@@ -210,13 +251,7 @@ impl Scene {
                 })
             };
             let z = qty("z", &lf.z)?;
-            let pitch = match lf.pitch.as_deref() {
-                None | Some("auto") => sys.pixel_pitch * z.abs() / sys.gap,
-                Some(t) => qty("pitch", t)?,
-            };
-            let img_path: PathBuf = base.join(&lf.image);
-            let (w, h, bytes) = optics_core::io::read_png_rgb8(&img_path)?;
-            let rgb: Vec<[u8; 3]> = bytes.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
+            // Checked here, before the image is read, to name the key in the file.
             if !z.is_finite() || z == 0.0 {
                 return Err(Error::Invalid {
                     field: at("z"),
@@ -224,6 +259,12 @@ impl Scene {
                     got: lf.z.clone(),
                 });
             }
+            let pitch = match lf.pitch.as_deref() {
+                None | Some("auto") => sys.pixel_pitch * z.abs() / sys.gap,
+                Some(t) => qty("pitch", t)?,
+            };
+            let img_path: PathBuf = base.join(&lf.image);
+            let (w, h, rgb) = read_rgb(&img_path)?;
             layers.push(Layer::new(z, pitch, w, h, rgb, img_path.display().to_string())?);
         }
         let mut slip = None;
@@ -267,9 +308,7 @@ fn load_rgbd(rf: &RgbdFile, base: &Path, path: &Path, sys: &System) -> Result<Rg
         expected: "a length".into(),
         got: e.to_string(),
     })?;
-    let cpath = base.join(&rf.color);
-    let (w, h, bytes) = optics_core::io::read_png_rgb8(&cpath)?;
-    let rgb: Vec<[u8; 3]> = bytes.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
+    let (w, h, rgb) = read_rgb(&base.join(&rf.color))?;
     let dpath = base.join(&rf.depth);
     let ext = dpath.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
     let (dh, dw, depth): (usize, usize, Vec<f64>) = match ext.as_str() {
@@ -390,17 +429,15 @@ impl Rgbd {
             return Err(Error::Invalid { field: "layers".into(), expected: format!("1 to {MAX_LAYERS}"), got: format!("{n}") });
         }
         let lit: Vec<usize> = (0..self.rgb.len()).filter(|&i| self.rgb[i] != [0, 0, 0]).collect();
-        let sign = self.depth[0].signum();
-        let dio: Vec<f64> = self.depth.iter().map(|z| 1.0 / z.abs()).collect();
-        let (d0, d1) = lit.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &i| (a.min(dio[i]), b.max(dio[i])));
-        let (d0, d1) = if lit.is_empty() { (dio[0], dio[0]) } else { (d0, d1) };
-        let span = (d1 - d0).max(1e-12);
-        let bin = |d: f64| (((d - d0) / span * n as f64).floor() as usize).min(n - 1);
+        // Over the lit samples' depths (over the first sample's when none is lit: all layers black).
+        let bins = DiopterBins::new(lit.iter().map(|&i| self.depth[i]), n)
+            .or_else(|| DiopterBins::new(std::iter::once(self.depth[0]), n))
+            .ok_or_else(|| Error::Invalid { field: "rgbd".into(), expected: "samples".into(), got: "none".into() })?;
         let mut layers = Vec::with_capacity(n);
         for k in 0..n {
-            let zl = sign / (d0 + span * (k as f64 + 0.5) / n as f64);
+            let zl = bins.depth(k);
             let v = sys.pixel_pitch * zl.abs() / sys.gap;
-            let members: Vec<usize> = lit.iter().copied().filter(|&i| bin(dio[i]) == k).collect();
+            let members: Vec<usize> = lit.iter().copied().filter(|&i| bins.bin(self.depth[i]) == k).collect();
             // Extent of the projected squares.
             let mut half: f64 = v;
             for &i in &members {

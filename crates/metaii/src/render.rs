@@ -167,14 +167,18 @@ pub fn run(a: Args) -> Result<()> {
     }
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+/// Median of seconds (the middle value, or the mean of the two middle ones).
+pub(crate) fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
     if n % 2 == 1 { v[n / 2] } else { (v[n / 2 - 1] + v[n / 2]) / 2.0 }
 }
 
-fn frames(n: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
-    f()?; // warm-up
+/// Median seconds of `n` timed calls of `f`, after `warmup` untimed ones.
+pub(crate) fn median_seconds(warmup: usize, n: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
+    for _ in 0..warmup {
+        f()?;
+    }
     let mut t = Vec::with_capacity(n);
     for _ in 0..n {
         let s = Instant::now();
@@ -200,19 +204,19 @@ pub fn bench(a: BenchArgs) -> Result<()> {
     let sep = (cal.rotation == 0.0).then(|| SeparableLut::build(&sys, &sc.layers, &cal)).transpose().map_err(bad_input)?;
     let sep_build_s = t.elapsed().as_secs_f64();
     let mut out = vec![0u8; n];
-    let lut_s = frames(a.frames, || Ok(lut.render(&sc, &mut out)?))?;
+    let lut_s = median_seconds(1, a.frames, || Ok(lut.render(&sc, &mut out)?))?;
     let lut_img = out.clone();
     let sep_s = match &sep {
-        Some(s) => Some(frames(a.frames, || Ok(s.render(&sc, &mut out)?))?),
+        Some(s) => Some(median_seconds(1, a.frames, || Ok(s.render(&sc, &mut out)?))?),
         None => None,
     };
     let sep_equal = sep.is_none() || out == lut_img;
     let ref_frames = a.frames.clamp(1, 20);
-    let reference_s = frames(ref_frames, || Ok(render_viewpoint(&sys, &sc, &cal, &mut out)?))?;
+    let reference_s = median_seconds(1, ref_frames, || Ok(render_viewpoint(&sys, &sc, &cal, &mut out)?))?;
     let ref_equal = out == lut_img;
     // The floor: writing the output once (a memcpy of its size), in the same run.
     let src = vec![1u8; n];
-    let copy_s = frames(a.frames, || {
+    let copy_s = median_seconds(1, a.frames, || {
         out.copy_from_slice(&src);
         std::hint::black_box(&out);
         Ok(())

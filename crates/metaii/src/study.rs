@@ -327,21 +327,8 @@ fn charts(rows: &[Row], dir: &std::path::Path, p0: f64) -> Result<Vec<PathBuf>> 
     Ok(files)
 }
 
-fn median_time(n: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
-    for _ in 0..3 {
-        f()?;
-    }
-    let mut t = Vec::with_capacity(n);
-    for _ in 0..n {
-        let s = Instant::now();
-        f()?;
-        t.push(s.elapsed().as_secs_f64());
-    }
-    t.sort_by(f64::total_cmp);
-    Ok(t[n / 2])
-}
-
 fn render(a: RenderArgs) -> Result<()> {
+    use crate::render::median_seconds;
     use ii_render::lut::{Calibration, SeparableLut, render_viewpoint};
     use ii_render::raytrace::{psnr, render_rgbd};
     use ii_render::scene::{Scene, synthetic};
@@ -361,7 +348,7 @@ fn render(a: RenderArgs) -> Result<()> {
             .log(true, false);
     for (name, scene) in [("patches", synthetic::patches(&sys)), ("tilted", synthetic::tilted(&sys))] {
         let mut exact = vec![0u8; n];
-        let rt = median_time(3, || Ok(render_rgbd(&sys, &scene, &mut exact)?))?;
+        let rt = median_seconds(3, 3, || Ok(render_rgbd(&sys, &scene, &mut exact)?))?;
         rows.push(
             json!({"scene": name, "method": "ray-tracing", "layers": Value::Null, "psnr_db": Value::Null, "frame_s": rt, "prepare_s": 0.0}),
         );
@@ -372,10 +359,10 @@ fn render(a: RenderArgs) -> Result<()> {
             let table = SeparableLut::build(&sys, &sc.layers, &Calibration::default())?;
             let prepare = tp.elapsed().as_secs_f64();
             let mut out = vec![0u8; n];
-            let lut_s = median_time(50, || Ok(table.render(&sc, &mut out)?))?;
+            let lut_s = median_seconds(3, 50, || Ok(table.render(&sc, &mut out)?))?;
             let q = psnr(&out, &exact);
             let mut view = vec![0u8; n];
-            let view_s = median_time(3, || Ok(render_viewpoint(&sys, &sc, &Calibration::default(), &mut view)?))?;
+            let view_s = median_seconds(3, 3, || Ok(render_viewpoint(&sys, &sc, &Calibration::default(), &mut view)?))?;
             anyhow::ensure!(view == out, "the viewpoint and look-up-table renders differ on {name} with {k} layers (a bug)");
             rows.push(json!({"scene": name, "method": "lut", "layers": k, "psnr_db": q, "frame_s": lut_s, "prepare_s": prepare}));
             rows.push(json!({"scene": name, "method": "viewpoint", "layers": k, "psnr_db": q, "frame_s": view_s, "prepare_s": 0.0}));
