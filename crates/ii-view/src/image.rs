@@ -1,0 +1,414 @@
+//! The fast retinal image: every lens's view of the panel mapped through the lens and the eye, weighted by
+//! the pupil, convolved with the beam's PSF, summed incoherently.
+//!
+//! For lens `c` and retinal sample `q` (world tangents), the first-order optics of [`Beam`] give the pixel
+//! whose beam is centred there, `delta = (q - (c - E) A) / kappa`, and where that beam crosses the pupil,
+//! `u_c = c - z_e delta / g`. The sample receives `L(c + delta) x gain x clip(u_c - E)` from that lens, for
+//! every lens and every pixel of the panel (light from neighbouring elemental images through a lens, the
+//! crosstalk that makes repeated images, included); each sample integrates the panel over its own footprint.
+//! Every beam through a lens has the same shape, so one
+//! kernel per wavelength ([`crate::psf`]) spreads the sum (the image-formation model of Huang & Hua,
+//! "Systematic characterization and optimization of 3D light field displays", Opt. Express 25, 18508
+//! (2017), with the pupil handled per beam). Only lenses and retinal samples whose beams can reach the
+//! pupil are visited; the mapping is separable in x and y, so the inner loop is a table look-up.
+//!
+//! **Where it is approximate** (reported in [`Diagnostics`] and checked against [`crate::reference`]):
+//! - a beam partly clipped by the pupil keeps its unclipped centroid and shape: its position is wrong by up
+//!   to `h |beta|` (h the footprint's half-width), which matters when the eye is defocused from the central
+//!   depth plane and the pupil cuts many beams (small pupils, eyes off the eyebox);
+//! - the first-order lens: beams from pixels far off a lens's axis (crosstalk at large field angles) meet
+//!   the hyperbolic lens's off-axis aberrations, which the on-axis kernel does not have.
+
+use crate::eye::{Beam, Eye, Retina};
+use crate::psf::{FocalPsf, Psf, geometric_psf, measured_psf, wave_psf};
+use crate::{Error, Result};
+use ii_render::system::System;
+use ndarray::{Array2, Array3};
+use optics_core::conv::{ConvMode, FftConvolver};
+use optics_core::fft::Parallelism;
+use rayon::prelude::*;
+
+/// The wavelengths of the R, G and B channels: the paper's 630, 547 and 460 nm.
+pub const RGB_WAVELENGTHS: [f64; 3] = [630e-9, 547e-9, 460e-9];
+
+/// Field angle (from a lens's axis) beyond which a beam is counted as off-axis in [`Diagnostics`]
+/// (0.1 rad, 5.7 deg: the paraxial lens's ray-angle error `theta^3 / 2` there is 5e-4 rad, two retinal
+/// samples of the default retina).
+pub const MAX_FIELD_ANGLE: f64 = 0.1;
+
+/// Share of off-axis light above which a warning is given. On the paper's system in focus, the relative
+/// L2 error against the ray-sampled eye is 1.8 % on axis, 2.5 % at a 4 deg view (27 % off-axis), 4.6 % at
+/// 8 deg (72 %) and 10 % at 12 deg (100 %): the warning marks the 5 % line (ii-view's `tests/view.rs`,
+/// `field_angle_is_the_failure_region`).
+pub const MAX_OFF_AXIS_SHARE: f64 = 0.7;
+
+/// Which kernel spreads the beams.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PsfModel {
+    /// Wave optics from the ideal lens design (defocus and diffraction together).
+    Wave,
+    /// The footprint's geometric defocus blur only (no diffraction).
+    Geometric,
+    /// A measured focal-plane PSF (at the system's design wavelength), plus geometric defocus.
+    Measured(FocalPsf),
+}
+
+/// Options of a retinal image.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ViewOptions {
+    /// The retina's sampling.
+    pub retina: Retina,
+    /// The kernel model.
+    pub psf: PsfModel,
+    /// Wavelength of each RGB channel, metres.
+    pub wavelengths: [f64; 3],
+    /// Threads for the FFTs (the warp always uses rayon's pool; results do not depend on it).
+    pub parallelism: Parallelism,
+}
+
+impl ViewOptions {
+    /// The default: 512 samples over 1.4 times the system's field of view, wave kernels, the paper's RGB.
+    pub fn default_for(sys: &System) -> Result<Self> {
+        Ok(ViewOptions {
+            retina: Retina::default_for(sys)?,
+            psf: PsfModel::Wave,
+            wavelengths: RGB_WAVELENGTHS,
+            parallelism: Parallelism::Rayon,
+        })
+    }
+}
+
+/// What the fast method knows about its own validity for one image.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Diagnostics {
+    /// Fraction of the image's energy carried by beams the pupil clips partly.
+    pub clipped_energy_fraction: f64,
+    /// Largest centroid error a clipped beam can have, `h |beta|`, radians (0 when nothing is clipped).
+    pub clipped_centroid_error_rad: f64,
+    /// Fraction of the energy from beams more than [`MAX_FIELD_ANGLE`] off their lens's axis.
+    pub off_axis_energy_fraction: f64,
+    /// Largest field angle of a contributing beam, radians.
+    pub max_field_angle_rad: f64,
+    /// Geometric blur of one beam, radians.
+    pub beam_blur_rad: f64,
+    /// The kernel's share of the beam power inside its window.
+    pub psf_window_fraction: f64,
+    /// Lenses that contributed.
+    pub lenses: usize,
+    /// Warnings: where this image leaves the method's tested region (empty when it does not).
+    pub warnings: Vec<String>,
+}
+
+/// A simulated retinal image.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RetinalImage {
+    /// Irradiance per channel `(3, n, n)`, image order, normalised so that an in-focus white layer's
+    /// brightest sample is 1 (per channel).
+    pub data: Array3<f64>,
+    /// The sampling.
+    pub retina: Retina,
+    /// The normalisers: the unnormalised peak of the white panel per channel (0 for a channel not simulated).
+    pub white_peak: [f64; 3],
+    /// Per channel diagnostics (default for channels without content).
+    pub diagnostics: [Diagnostics; 3],
+    /// The kernel model used, one line per simulated channel.
+    pub models: Vec<String>,
+}
+
+impl RetinalImage {
+    /// The channels summed (the figure of merit for a monochrome glyph).
+    pub fn luminance(&self) -> Array2<f64> {
+        self.data.sum_axis(ndarray::Axis(0))
+    }
+
+    /// All warnings of all channels.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut w: Vec<String> = self.diagnostics.iter().flat_map(|d| d.warnings.iter().cloned()).collect();
+        w.dedup();
+        w
+    }
+}
+
+/// The panel, the eye and one lens axis: per retinal column (or row), the panel columns (rows) its sample
+/// covers with their overlap weights, the pupil-relative footprint coordinate of the sample's centre, and the
+/// span of samples whose beams can reach the pupil.
+struct AxisMap {
+    /// Per sample: the range of `taps` it uses.
+    range: Vec<(u32, u32)>,
+    /// (panel index, weight) pairs; a sample's weights sum to the fraction of it that lies on the panel.
+    taps: Vec<(u32, f64)>,
+    u: Vec<f64>,
+    field: Vec<f64>,
+    span: (usize, usize),
+}
+
+/// Parameters of the separable mapping along one axis.
+struct Axis {
+    /// World tangents of each retinal sample's low edge, centre and high edge.
+    q: Vec<[f64; 3]>,
+    /// Eye pupil coordinate.
+    e: f64,
+    /// Panel samples and pitch.
+    pixels: usize,
+    pitch: f64,
+    /// Image-row order (index grows downwards).
+    flipped: bool,
+}
+
+/// Each retinal sample integrates the panel over its own footprint (the box the sample's edges map to),
+/// so a pixel's image carries exactly its area whatever the sampling: point sampling would snap every pixel
+/// to a whole number of samples.
+fn axis_map(axis: &Axis, beam: &Beam, c: f64, reach: f64) -> AxisMap {
+    let n = axis.q.len();
+    let mut range = vec![(0, 0); n];
+    let mut taps = Vec::with_capacity(2 * n);
+    let mut u = vec![f64::INFINITY; n];
+    let mut field = vec![0.0; n];
+    let (mut lo, mut hi) = (n, 0);
+    let to_panel = |q: f64| {
+        let x = c + (q - (c - axis.e) * beam.vergence) / beam.kappa;
+        if axis.flipped { axis.pixels as f64 / 2.0 - x / axis.pitch } else { x / axis.pitch + axis.pixels as f64 / 2.0 }
+    };
+    for (j, q) in axis.q.iter().enumerate() {
+        let delta = (q[1] - (c - axis.e) * beam.vergence) / beam.kappa;
+        let uc = c - beam.z_e * delta / beam.gap - axis.e;
+        if uc.abs() >= reach {
+            continue;
+        }
+        let (a, b) = (to_panel(q[0]), to_panel(q[2]));
+        let (a, b) = (a.min(b), a.max(b));
+        let len = b - a;
+        let start = taps.len() as u32;
+        let (i0, i1) = (a.floor().max(0.0), b.ceil().min(axis.pixels as f64));
+        let mut i = i0;
+        while i < i1 {
+            let w = ((i + 1.0).min(b) - i.max(a)) / len;
+            if w > 0.0 {
+                taps.push((i as u32, w));
+            }
+            i += 1.0;
+        }
+        if taps.len() as u32 > start {
+            range[j] = (start, taps.len() as u32);
+            u[j] = uc;
+            field[j] = delta / beam.gap;
+            lo = lo.min(j);
+            hi = hi.max(j + 1);
+        }
+    }
+    AxisMap { range, taps, u, field, span: (lo, hi.max(lo)) }
+}
+
+/// Lens centres along one axis, centred: `(a + 0.5 - M/2) p`.
+fn centres(count: usize, pitch: f64) -> Vec<f64> {
+    (0..count).map(|a| (a as f64 + 0.5 - count as f64 / 2.0) * pitch).collect()
+}
+
+struct Warp {
+    image: Array2<f64>,
+    energy: f64,
+    clipped: f64,
+    off_axis: f64,
+    max_field: f64,
+    lenses: usize,
+}
+
+/// Accumulate every lens's mapped, pupil-weighted view of `value(row, col)` (radiance in [0, 1]).
+fn warp(sys: &System, eye: &Eye, beam: &Beam, retina: &Retina, value: &(dyn Fn(usize, usize) -> f64 + Sync)) -> Warp {
+    let n = retina.n;
+    let (ex, ey, _) = eye.pupil_centre();
+    let r_pupil = eye.pupil_radius();
+    let h = beam.footprint_width() / 2.0;
+    let reach = r_pupil + h * std::f64::consts::SQRT_2;
+    let edges = |psi: f64, off: f64| {
+        let h = retina.pitch / 2.0;
+        [(psi - h - off).tan(), (psi - off).tan(), (psi + h - off).tan()]
+    };
+    let ax = Axis {
+        q: (0..n).map(|j| edges(retina.psi_x(j), eye.view_angle)).collect(),
+        e: ex,
+        pixels: sys.resolution[0],
+        pitch: sys.pixel_pitch,
+        flipped: false,
+    };
+    let ay = Axis {
+        // Rows grow downwards: the sample's low edge in y is its high psi.
+        q: (0..n).map(|r| edges(retina.psi_y(r), 0.0)).collect(),
+        e: ey,
+        pixels: sys.resolution[1],
+        pitch: sys.pixel_pitch,
+        flipped: true,
+    };
+    let cols: Vec<AxisMap> = centres(sys.lens_count[0], sys.lens_pitch).iter().map(|&c| axis_map(&ax, beam, c, reach)).collect();
+    let rows: Vec<AxisMap> = centres(sys.lens_count[1], sys.lens_pitch).iter().map(|&c| axis_map(&ay, beam, c, reach)).collect();
+    let gain = beam.gain(r_pupil);
+    let inner = (r_pupil - h * std::f64::consts::SQRT_2).max(0.0);
+    let tan_max = MAX_FIELD_ANGLE.tan();
+    let mut image = Array2::zeros((n, n));
+    let stats: Vec<(f64, f64, f64, f64, u64)> = image
+        .axis_iter_mut(ndarray::Axis(0))
+        .into_par_iter()
+        .enumerate()
+        .map(|(r, mut line)| {
+            let (mut energy, mut clipped, mut off_axis, mut max_field, mut lens_mask) = (0.0, 0.0, 0.0, 0.0f64, 0u64);
+            for (b, rm) in rows.iter().enumerate() {
+                let (r0, r1) = rm.range[r];
+                if r0 == r1 {
+                    continue;
+                }
+                let row_taps = &rm.taps[r0 as usize..r1 as usize];
+                let (uy, fy) = (rm.u[r], rm.field[r]);
+                for (a, cm) in cols.iter().enumerate() {
+                    for j in cm.span.0..cm.span.1 {
+                        let (c0, c1) = cm.range[j];
+                        if c0 == c1 {
+                            continue;
+                        }
+                        let mut v = 0.0;
+                        for &(pr, wr) in row_taps {
+                            for &(pc, wc) in &cm.taps[c0 as usize..c1 as usize] {
+                                v += wr * wc * value(pr as usize, pc as usize);
+                            }
+                        }
+                        if v == 0.0 {
+                            continue;
+                        }
+                        let ux = cm.u[j];
+                        let d2 = ux * ux + uy * uy;
+                        let f = if d2 <= inner * inner { 1.0 } else { beam.clip_fraction(ux, uy, r_pupil) };
+                        if f == 0.0 {
+                            continue;
+                        }
+                        let e = v * f * gain;
+                        line[j] += e;
+                        energy += e;
+                        if f < 1.0 {
+                            clipped += e;
+                        }
+                        let fx = cm.field[j];
+                        let t2 = fx * fx + fy * fy;
+                        if t2 > tan_max * tan_max {
+                            off_axis += e;
+                        }
+                        max_field = max_field.max(t2.sqrt().atan());
+                        lens_mask |= 1u64 << ((b * cols.len() + a) % 64);
+                    }
+                }
+            }
+            (energy, clipped, off_axis, max_field, lens_mask)
+        })
+        .collect();
+    let (energy, clipped, off_axis, max_field, mask) =
+        stats.iter().fold((0.0, 0.0, 0.0, 0.0f64, 0u64), |s, t| (s.0 + t.0, s.1 + t.1, s.2 + t.2, s.3.max(t.3), s.4 | t.4));
+    Warp { image, energy, clipped, off_axis, max_field, lenses: mask.count_ones() as usize }
+}
+
+/// Whether a pixel's centre lies in the lens array's footprint (the LUT lights no other pixel).
+fn in_array(sys: &System, r: usize, c: usize) -> bool {
+    let (w, h) = sys.array_size();
+    let x = (c as f64 + 0.5 - sys.resolution[0] as f64 / 2.0) * sys.pixel_pitch;
+    let y = (sys.resolution[1] as f64 / 2.0 - r as f64 - 0.5) * sys.pixel_pitch;
+    x.abs() < w / 2.0 && y.abs() < h / 2.0
+}
+
+/// The kernel of one channel.
+pub fn channel_psf(sys: &System, beam: &Beam, opts: &ViewOptions) -> Result<Psf> {
+    let pitch = opts.retina.pitch;
+    match &opts.psf {
+        PsfModel::Wave => wave_psf(beam, metalens_sim::design::PAPER_LATTICE, pitch, opts.parallelism),
+        PsfModel::Geometric => Ok(geometric_psf(beam, pitch)),
+        PsfModel::Measured(f) => measured_psf(beam, f, sys.focal_length, pitch),
+    }
+}
+
+/// The unnormalised peak of an in-focus white layer: the white panel (every pixel in the array footprint
+/// lit) mapped without a kernel (a uniform region is unchanged by a kernel that sums to one).
+pub fn white_peak(sys: &System, eye: &Eye, beam: &Beam, retina: &Retina) -> f64 {
+    let w = warp(sys, eye, beam, retina, &|r, c| if in_array(sys, r, c) { 1.0 } else { 0.0 });
+    w.image.iter().fold(0.0f64, |m, &v| m.max(v))
+}
+
+/// Check an EIA buffer against the system.
+pub fn check_eia(sys: &System, eia: &[u8]) -> Result<()> {
+    let [nx, ny] = sys.resolution;
+    if eia.len() != nx * ny * 3 {
+        return Err(Error::Invalid {
+            field: "elemental image array".into(),
+            expected: format!("{nx} x {ny} RGB pixels ({} bytes) for this system, got {} bytes", nx * ny * 3, eia.len()),
+        });
+    }
+    Ok(())
+}
+
+/// The retinal image of elemental image array `eia` (RGB bytes, `Nx x Ny`, row 0 at the top) shown on
+/// `sys`, seen by `eye`. Channels without content are not simulated (left zero).
+pub fn retinal_image(sys: &System, eye: &Eye, eia: &[u8], opts: &ViewOptions) -> Result<RetinalImage> {
+    eye.validate()?;
+    opts.retina.validate()?;
+    check_eia(sys, eia)?;
+    let n = opts.retina.n;
+    let nx = sys.resolution[0];
+    let mut data = Array3::zeros((3, n, n));
+    let mut white = [0.0; 3];
+    let mut diagnostics: [Diagnostics; 3] = Default::default();
+    let mut models = Vec::new();
+    for ch in 0..3 {
+        if !eia.chunks_exact(3).any(|p| p[ch] != 0) {
+            continue;
+        }
+        let beam = Beam::new(sys, eye, opts.wavelengths[ch])?;
+        let psf = channel_psf(sys, &beam, opts)?;
+        let w = warp(sys, eye, &beam, &opts.retina, &|r, c| eia[(r * nx + c) * 3 + ch] as f64 / 255.0);
+        let peak = white_peak(sys, eye, &beam, &opts.retina);
+        if peak.is_nan() || peak <= 0.0 {
+            return Err(Error::Invalid {
+                field: "eye".into(),
+                expected: "a pupil that sees the display (no beam reaches it from here)".into(),
+            });
+        }
+        let conv = FftConvolver::new(psf.data.view(), (n, n), ConvMode::Same, opts.parallelism)?;
+        let img = conv.apply(w.image.view())?;
+        data.index_axis_mut(ndarray::Axis(0), ch).assign(&img.mapv(|v| v.max(0.0) / peak));
+        white[ch] = peak;
+        diagnostics[ch] = diagnose(&w, &beam, &psf, eye, &opts.retina);
+        models.push(format!("{}: {}", ["red", "green", "blue"][ch], psf.model));
+    }
+    Ok(RetinalImage { data, retina: opts.retina, white_peak: white, diagnostics, models })
+}
+
+fn diagnose(w: &Warp, beam: &Beam, psf: &Psf, eye: &Eye, retina: &Retina) -> Diagnostics {
+    let frac = |x: f64| if w.energy > 0.0 { x / w.energy } else { 0.0 };
+    let h = beam.footprint_width() / 2.0;
+    let mut d = Diagnostics {
+        clipped_energy_fraction: frac(w.clipped),
+        clipped_centroid_error_rad: if w.clipped > 0.0 { h * beam.beta.abs() } else { 0.0 },
+        off_axis_energy_fraction: frac(w.off_axis),
+        max_field_angle_rad: w.max_field,
+        beam_blur_rad: beam.blur_width(),
+        psf_window_fraction: psf.window_fraction,
+        lenses: w.lenses,
+        warnings: Vec::new(),
+    };
+    let tolerance = retina.pitch.max(0.25 * beam.diffraction_width());
+    if d.clipped_energy_fraction > 0.05 && d.clipped_centroid_error_rad > tolerance {
+        d.warnings.push(format!(
+            "pupil clipping: {:.0} % of the light comes through beams the {:.2} mm pupil cuts, whose positions the fast method may misplace by up to {:.2e} rad (> {:.2e} rad); compare with --method reference",
+            100.0 * d.clipped_energy_fraction,
+            eye.pupil_diameter * 1e3,
+            d.clipped_centroid_error_rad,
+            tolerance
+        ));
+    }
+    if d.off_axis_energy_fraction > MAX_OFF_AXIS_SHARE {
+        d.warnings.push(format!(
+            "field angle: {:.0} % of the light leaves its lens more than {:.1} deg off axis (up to {:.1} deg), where the first-order lens model misplaces beams; compare with --method reference",
+            100.0 * d.off_axis_energy_fraction,
+            MAX_FIELD_ANGLE.to_degrees(),
+            d.max_field_angle_rad.to_degrees()
+        ));
+    }
+    if retina.half_field() < 1e-9 {
+        d.warnings.push("empty retina".into());
+    }
+    d
+}

@@ -1,0 +1,308 @@
+//! ii-view against its references and against analytic answers, in the valid region and in the failure
+//! regions, plus the paper's focus-cue and parallax experiment.
+
+use ii_render::scene::{Layer, Scene};
+use ii_render::system::{DepthPlane, System};
+use ii_view::eye::{Beam, Eye, Retina};
+use ii_view::focus::{focus_cue, render_eia};
+use ii_view::image::{ViewOptions, retinal_image};
+use ii_view::metrics::relative_l2;
+use ii_view::psf::{FocalPsf, measured_psf, wave_psf};
+use ii_view::reference::{ray_sampled, wave_pixels};
+use ndarray::Array2;
+use optics_core::fft::Parallelism;
+use std::path::{Path, PathBuf};
+
+fn data(p: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data").join(p)
+}
+
+fn paper() -> System {
+    System::from_file(&data("systems/paper-real.toml")).unwrap()
+}
+
+fn glyphs(sys: &System) -> Vec<Layer> {
+    Scene::from_file(&data("scenes/paper-real.toml"), sys).unwrap().layers
+}
+
+fn cdp(sys: &System) -> f64 {
+    let DepthPlane::Finite { z } = sys.central_depth_plane() else { panic!("finite CDP expected") };
+    z
+}
+
+fn opts(sys: &System, n: usize, field: f64) -> ViewOptions {
+    let mut o = ViewOptions::default_for(sys).unwrap();
+    o.retina = Retina::spanning(n, field).unwrap();
+    o
+}
+
+const DEG: f64 = std::f64::consts::PI / 180.0;
+
+/// In focus on the central depth plane, a beam's kernel is the Fraunhofer pattern of the aperture seen from
+/// the image point: sinc^2(q |m_f| w / lambda) along x for the square lens (exact in the paraxial limit).
+#[test]
+fn in_focus_kernel_is_the_aperture_sinc() {
+    let sys = paper();
+    let eye = Eye::of_system(&sys, cdp(&sys));
+    let beam = Beam::new(&sys, &eye, 547e-9).unwrap();
+    assert!(beam.beta.abs() < 1e-9, "accommodated on the CDP: no defocus, got {}", beam.beta);
+    let pitch = 0.1e-3;
+    let psf = wave_psf(&beam, 416e-9, pitch, Parallelism::Sequential).unwrap();
+    let (h, _) = psf.data.dim();
+    let k = h / 2;
+    let peak = psf.data[[k, k]];
+    let mut worst = 0.0f64;
+    for c in 0..h {
+        let q = (c as f64 - k as f64) * pitch;
+        let a = std::f64::consts::PI * q * beam.footprint_width() / beam.wavelength;
+        let sinc2 = if a == 0.0 { 1.0 } else { (a.sin() / a).powi(2) };
+        worst = worst.max((psf.data[[k, c]] / peak - sinc2).abs());
+    }
+    assert!(worst < 1e-2, "kernel against sinc^2: worst {worst:.3e} of the peak");
+    assert!(psf.window_fraction > 0.99, "window holds {:.4}", psf.window_fraction);
+    // The kernel carries the aperture's power (lossless propagation, an unlimited pupil).
+    assert!((psf.power - 1.0).abs() < 1e-3, "power {}", psf.power);
+}
+
+/// The whole wave path (exact angular spectrum to the pupil, the eye's phase, FFT to retinal angle) against
+/// the obviously-correct answer for an ideal eye: the intensity of the field on the accommodated plane,
+/// computed by the direct Rayleigh-Sommerfeld sum from the lens plane (back-propagated to the virtual plane
+/// as the conjugate of the forward sum of the conjugate field), at `X = q (z_e - z_acc)`.
+#[test]
+fn wave_kernel_matches_rayleigh_sommerfeld() {
+    use ii_view::psf::source_field;
+    use metalens_sim::propagation::RayleighSommerfeld;
+    let sys = paper();
+    for z_acc in [cdp(&sys) - 10e-3, -100e-3] {
+        let eye = Eye::of_system(&sys, z_acc);
+        let beam = Beam::new(&sys, &eye, 547e-9).unwrap();
+        let pitch = 5e-4; // coarse enough that the kernel is not binned (its FFT window is lambda / pitch)
+        let psf = wave_psf(&beam, 416e-9, pitch, Parallelism::Sequential).unwrap();
+        let k = psf.data.dim().0 / 2;
+        let reach = ((beam.blur_width() / 2.0 + 4.0 * beam.diffraction_width()) / pitch).ceil() as usize;
+        let cols: Vec<usize> = (k - reach..=k + reach).collect();
+        let kernel: Vec<f64> = cols.iter().map(|&c| psf.data[[k, c]]).collect();
+        let s_acc = eye.pupil_z() - z_acc;
+        let xs: Vec<f64> = cols.iter().map(|&c| (c as f64 - k as f64) * pitch * s_acc).collect();
+        let dx = 0.5e-6;
+        let n = (sys.aperture_width / dx) as usize + 8;
+        let mut field = source_field(&beam, 416e-9, n, dx, (0.0, 0.0)).unwrap();
+        field.data.mapv_inplace(|v| v.conj());
+        let direct: Vec<f64> = RayleighSommerfeld.line_x(&field, -z_acc, 0.0, &xs).unwrap().iter().map(|v| v.norm_sqr()).collect();
+        let (sk, sd): (f64, f64) = (kernel.iter().sum(), direct.iter().sum());
+        let num: f64 = kernel.iter().zip(&direct).map(|(a, b)| (a / sk - b / sd).powi(2)).sum();
+        let den: f64 = direct.iter().map(|b| (b / sd).powi(2)).sum();
+        let err = (num / den).sqrt();
+        assert!(err < 0.02, "accommodation {z_acc}: kernel row against the direct sum {err:.4}");
+    }
+}
+
+/// The measured-PSF route, fed the ideal lens's analytic focal spot (sinc^2 at the focal plane), gives the
+/// wave kernel in focus.
+#[test]
+fn measured_focal_psf_reproduces_the_wave_kernel_in_focus() {
+    let sys = paper();
+    let eye = Eye::of_system(&sys, cdp(&sys));
+    let beam = Beam::new(&sys, &eye, 547e-9).unwrap();
+    let pitch = 0.1e-3;
+    let wave = wave_psf(&beam, 416e-9, pitch, Parallelism::Sequential).unwrap();
+    let (w, f, lambda) = (sys.aperture_width, sys.focal_length, 547e-9);
+    let dx = 0.25e-6;
+    let n = 801;
+    let sinc2 = |x: f64| {
+        let a = std::f64::consts::PI * x * w / (lambda * f);
+        if a == 0.0 { 1.0 } else { (a.sin() / a).powi(2) }
+    };
+    let img = Array2::from_shape_fn((n, n), |(r, c)| sinc2((c as f64 - 400.0) * dx) * sinc2((400.0 - r as f64) * dx));
+    let focal = FocalPsf { data: img, pitch: dx, source: "analytic".into() };
+    let measured = measured_psf(&beam, &focal, f, pitch).unwrap();
+    // Compare on the measured kernel's support (it is smaller: the image is 200 um wide).
+    let (hm, hw) = (measured.data.dim().0 / 2, wave.data.dim().0 / 2);
+    let h = hm.min(hw);
+    let cut = |a: &Array2<f64>, k: usize| a.slice(ndarray::s![k - h..=k + h, k - h..=k + h]).to_owned();
+    let (a, b) = (cut(&measured.data, hm), cut(&wave.data, hw));
+    let (sa, sb) = (a.sum(), b.sum());
+    let err = relative_l2(&(a / sa), &(b / sb));
+    assert!(err < 0.05, "measured-PSF kernel against the wave kernel: {err:.4}");
+}
+
+/// Bad PSF images are refused naming the source.
+#[test]
+fn bad_focal_psf_is_refused() {
+    let sys = paper();
+    let beam = Beam::new(&sys, &Eye::of_system(&sys, cdp(&sys)), 547e-9).unwrap();
+    let mut img = Array2::from_elem((5, 5), 1.0);
+    img[[2, 3]] = f64::NAN;
+    let e = measured_psf(&beam, &FocalPsf { data: img, pitch: 1e-6, source: "spot.npy".into() }, 5.8e-3, 1e-4).unwrap_err();
+    assert!(e.to_string().contains("spot.npy") && e.to_string().contains("row 2, column 3"), "{e}");
+    let e = measured_psf(&beam, &FocalPsf { data: Array2::from_elem((5, 5), 1.0), pitch: 0.0, source: "spot.png".into() }, 5.8e-3, 1e-4)
+        .unwrap_err();
+    assert!(e.to_string().contains("spot.png: pitch"), "{e}");
+}
+
+/// In the valid region (pupil clipping harmless, beams near their lens axes) the fast image agrees with the
+/// ray-sampled eye: in focus on the CDP and accommodated 10 mm behind it, with the system's 4 mm pupil.
+#[test]
+fn fast_matches_the_ray_sampled_eye() {
+    let sys = paper();
+    let eia = render_eia(&sys, glyphs(&sys)).unwrap();
+    let o = opts(&sys, 160, 0.13);
+    for (z, tol) in [(cdp(&sys), 0.04), (cdp(&sys) - 10e-3, 0.07)] {
+        let eye = Eye::of_system(&sys, z);
+        let fast = retinal_image(&sys, &eye, &eia, &o).unwrap();
+        let reference = ray_sampled(&sys, &eye, &eia, &o, 400, true).unwrap();
+        let err = relative_l2(&fast.luminance(), &reference.luminance());
+        assert!(err < tol, "accommodation {z}: fast against ray-sampled eye {err:.4} (tolerance {tol})");
+        assert!(fast.warnings().iter().all(|w| !w.starts_with("field angle")), "{:?}", fast.warnings());
+    }
+    // With a 1 mm pupil in focus: every beam is clipped but none is misplaced (beta = 0), no warning.
+    let sys1 = sys.clone().with_pupil(1e-3).unwrap();
+    let eye = Eye::of_system(&sys1, cdp(&sys1));
+    let fast = retinal_image(&sys1, &eye, &eia, &o).unwrap();
+    let reference = ray_sampled(&sys1, &eye, &eia, &o, 400, true).unwrap();
+    let err = relative_l2(&fast.luminance(), &reference.luminance());
+    assert!(err < 0.04, "1 mm pupil in focus: {err:.4}");
+    assert!(fast.warnings().is_empty(), "{:?}", fast.warnings());
+}
+
+/// Pupil clipping with defocus is the fast method's failure region: a small pupil cuts every beam and the
+/// eye accommodates far from the CDP, so each clipped beam's centroid moves and the error is large; the
+/// diagnostics say so, and stay silent on the valid case above.
+#[test]
+fn pupil_clipping_is_the_failure_region() {
+    let sys = paper().with_pupil(1e-3).unwrap();
+    let eia = render_eia(&sys, glyphs(&sys)).unwrap();
+    let o = opts(&sys, 160, 0.13);
+    let eye = Eye::of_system(&sys, -100e-3);
+    let fast = retinal_image(&sys, &eye, &eia, &o).unwrap();
+    let reference = ray_sampled(&sys, &eye, &eia, &o, 400, true).unwrap();
+    let err = relative_l2(&fast.luminance(), &reference.luminance());
+    assert!(err > 0.12, "the failure region should fail visibly: {err:.4}");
+    assert!(fast.warnings().iter().any(|w| w.starts_with("pupil clipping")), "no clipping warning: {:?}", fast.warnings());
+    assert!(fast.diagnostics[1].clipped_centroid_error_rad > 3.0 * o.retina.pitch);
+}
+
+/// Large field angles (the eye 12 deg off axis, seeing its light through beams far from their lens axes)
+/// degrade the first-order lens model: the error grows from under 2 % on axis to about 10 %, and the
+/// diagnostics warn there and not on axis.
+#[test]
+fn field_angle_is_the_failure_region() {
+    let sys = paper();
+    let eia = render_eia(&sys, glyphs(&sys)).unwrap();
+    let o = opts(&sys, 160, 0.13);
+    let err_at = |angle: f64| {
+        let eye = Eye::of_system(&sys, cdp(&sys)).at_angle(angle);
+        let fast = retinal_image(&sys, &eye, &eia, &o).unwrap();
+        let reference = ray_sampled(&sys, &eye, &eia, &o, 400, true).unwrap();
+        (relative_l2(&fast.luminance(), &reference.luminance()), fast)
+    };
+    let (e0, f0) = err_at(0.0);
+    let (e12, f12) = err_at(12.0 * DEG);
+    assert!(e0 < 0.03, "on axis {e0:.4}");
+    assert!(e12 > 3.0 * e0 && e12 > 0.07, "error at 12 deg {e12:.4} against {e0:.4} on axis");
+    assert!(f12.warnings().iter().any(|w| w.starts_with("field angle")), "{:?}", f12.warnings());
+    assert!(!f0.warnings().iter().any(|w| w.starts_with("field angle")), "{:?}", f0.warnings());
+}
+
+/// Per-pixel wave optics (each lit pixel's own clipped beam through each lens, no shift invariance, the
+/// lens's off-axis aberrations included) against the fast method on a sparse case: the energy agrees to a
+/// few per cent; the shapes of isolated 3 x 3 pixel spots differ by 5-20 % (L2), because the fast kernel is
+/// the on-axis pixel's and these spots sit up to 2.6 deg off their lens axes, with crosstalk beams further
+/// out (extended content averages this down: see `fast_matches_the_ray_sampled_eye`).
+#[test]
+fn fast_matches_per_pixel_wave_optics() {
+    let sys = paper();
+    let [nx, ny] = sys.resolution;
+    let mut eia = vec![0u8; nx * ny * 3];
+    for &(r, c) in &[(200usize, 200usize), (240, 130)] {
+        for dr in 0..3 {
+            for dc in 0..3 {
+                eia[((r + dr) * nx + c + dc) * 3 + 1] = 255;
+            }
+        }
+    }
+    let o = opts(&sys, 128, 0.1);
+    for z in [cdp(&sys), cdp(&sys) - 10e-3] {
+        let eye = Eye::of_system(&sys, z);
+        let fast = retinal_image(&sys, &eye, &eia, &o).unwrap().data.index_axis(ndarray::Axis(0), 1).to_owned();
+        let wave = wave_pixels(&sys, &eye, &eia, &o, 1, 1000).unwrap();
+        let energy = fast.sum() / wave.sum();
+        assert!((energy - 1.0).abs() < 0.03, "accommodation {z}: energy ratio {energy:.4}");
+        let err = relative_l2(&fast, &wave);
+        assert!(err < 0.25, "accommodation {z}: fast against per-pixel wave optics {err:.4}");
+    }
+}
+
+/// A white panel in focus peaks at 1 (the normalisation of the contract), and an empty panel is black.
+#[test]
+fn normalisation_and_empty() {
+    let sys = paper();
+    let o = opts(&sys, 128, 0.12);
+    let eye = Eye::of_system(&sys, cdp(&sys));
+    let white = vec![255u8; sys.resolution[0] * sys.resolution[1] * 3];
+    let img = retinal_image(&sys, &eye, &white, &o).unwrap();
+    for ch in 0..3 {
+        let peak = img.data.index_axis(ndarray::Axis(0), ch).iter().fold(0.0f64, |m, &v| m.max(v));
+        assert!((peak - 1.0).abs() < 0.02, "channel {ch}: white peak {peak}");
+    }
+    let black = vec![0u8; white.len()];
+    assert!(retinal_image(&sys, &eye, &black, &o).unwrap().data.iter().all(|&v| v == 0.0));
+}
+
+/// Bad eyes are refused naming the parameter.
+#[test]
+fn bad_eyes_are_refused() {
+    let sys = paper();
+    let eia = vec![0u8; sys.resolution[0] * sys.resolution[1] * 3];
+    let o = opts(&sys, 32, 0.1);
+    let good = Eye::of_system(&sys, cdp(&sys));
+    for (eye, field) in [
+        (Eye { pupil_diameter: 0.0, ..good }, "pupil diameter"),
+        (Eye { relief: -1e-3, ..good }, "eye relief"),
+        (Eye { accommodation_z: 25e-3, ..good }, "accommodation"),
+        (Eye { accommodation_z: f64::NAN, ..good }, "accommodation"),
+        (Eye { view_angle: f64::NAN, ..good }, "view angle"),
+    ] {
+        let e = retinal_image(&sys, &eye, &eia, &o).unwrap_err().to_string();
+        assert!(e.starts_with(field), "{field}: {e}");
+    }
+    let e = retinal_image(&sys, &good, &eia[..30], &o).unwrap_err().to_string();
+    assert!(e.contains("elemental image array"), "{e}");
+}
+
+/// The paper's experiment (Sec. 3.1): accommodated on "3" (the CDP) it is clearly sharper than "D", and
+/// accommodated on "D" the reverse, with the system's 4 mm pupil.
+#[test]
+fn focus_cue_follows_accommodation() {
+    let sys = paper();
+    let g = glyphs(&sys);
+    let (z3, zd) = (g[0].z, g[1].z);
+    let o = opts(&sys, 256, 0.13);
+    let fc = focus_cue(&sys, &g, &[z3, zd], &[-DEG, 0.0, DEG], &o).unwrap();
+    for iv in 0..3 {
+        let on3 = &fc.case(0, iv).glyphs;
+        let ond = &fc.case(1, iv).glyphs;
+        assert!(on3[0].sharpness > 2.0 * on3[1].sharpness, "on 3: {} vs {}", on3[0].sharpness, on3[1].sharpness);
+        assert!(ond[1].sharpness > 2.0 * ond[0].sharpness, "on D: {} vs {}", ond[1].sharpness, ond[0].sharpness);
+    }
+}
+
+/// Motion parallax: with a pupil smaller than the eye's travel between the views (1 mm against 0.7 mm of
+/// travel between -1 and +1 deg), the simulated relative shift of "3" against "D" has the geometric sign and
+/// lies within 20 % of the pinhole prediction. With the 4 mm pupil the pupil takes in almost the same rays
+/// from both positions, so the relative shift nearly vanishes (a translated camera that captures the same
+/// rays sees the same image, shifted as a whole): the prediction applies to pupils smaller than the travel.
+#[test]
+fn parallax_matches_geometry_for_a_small_pupil() {
+    let sys = paper();
+    let g = glyphs(&sys);
+    // The default retina: 2.4 samples per pixel image, so centroids are not biased by the pixel grid.
+    let o = ViewOptions::default_for(&sys).unwrap();
+    let small = sys.clone().with_pupil(1e-3).unwrap();
+    let fc = focus_cue(&small, &g, &[g[0].z], &[-DEG, DEG], &o).unwrap();
+    let (pred, sim) = (fc.parallax_predicted, fc.parallax_simulated[0]);
+    assert!(pred < 0.0, "the near glyph moves against the eye: {pred}");
+    assert!(sim.signum() == pred.signum() && (sim / pred - 1.0).abs() < 0.2, "simulated {sim:.4e} against predicted {pred:.4e}");
+    let big = focus_cue(&sys, &g, &[g[0].z], &[-DEG, DEG], &o).unwrap();
+    assert!(big.parallax_simulated[0].abs() < 0.3 * pred.abs(), "4 mm pupil: {:.4e} against {pred:.4e}", big.parallax_simulated[0]);
+}
