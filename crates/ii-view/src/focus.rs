@@ -11,7 +11,7 @@
 //! the pupil centre, and measured on the simulated centroids.
 
 use crate::eye::Eye;
-use crate::image::{RetinalImage, ViewOptions, retinal_image};
+use crate::image::{RetinalImage, ViewOptions, Viewer};
 use crate::metrics::{Window, centroid, gradient_energy, ideal_image, layer_centroid, seen_angle_x};
 use crate::{Error, Result};
 use ii_render::lut::{Calibration, SeparableLut};
@@ -104,9 +104,10 @@ pub fn focus_cue(sys: &System, glyphs: &[Layer], accommodations: &[f64], angles:
     for &z_acc in accommodations {
         for &angle in angles {
             let eye = Eye::of_system(sys, z_acc).at_angle(angle);
+            let mut viewer = Viewer::new(sys, &eye, opts)?;
             let mut metrics = Vec::new();
             for (i, layer) in glyphs.iter().enumerate() {
-                let img = retinal_image(sys, &eye, &single[i], opts)?.luminance();
+                let img = viewer.image(&single[i])?.luminance();
                 let ideal = ideal_image(layer, &eye, &opts.retina);
                 let win = Window::around(&ideal, 0.0, GLYPH_MARGIN).unwrap_or_else(|| Window::all(&ideal));
                 let g_sim = gradient_energy(&img, opts.retina.pitch, win);
@@ -121,7 +122,7 @@ pub fn focus_cue(sys: &System, glyphs: &[Layer], accommodations: &[f64], angles:
                     predicted_x: seen_angle_x(&eye, centres[i].0, layer.z),
                 });
             }
-            let image = retinal_image(sys, &eye, &both, opts)?;
+            let image = viewer.image(&both)?;
             cases.push(FocusCase { accommodation_z: z_acc, view_angle: angle, glyphs: metrics, image });
         }
     }

@@ -213,94 +213,155 @@ struct Warp {
     lenses: usize,
 }
 
-/// Accumulate every lens's mapped, pupil-weighted view of `value(row, col)` (radiance in [0, 1]).
-fn warp(sys: &System, eye: &Eye, beam: &Beam, retina: &Retina, value: &(dyn Fn(usize, usize) -> f64 + Sync)) -> Warp {
-    let n = retina.n;
-    let (ex, ey, _) = eye.pupil_centre();
-    let r_pupil = eye.pupil_radius();
-    let h = beam.footprint_width() / 2.0;
-    let reach = r_pupil + h * std::f64::consts::SQRT_2;
-    let edges = |psi: f64, off: f64| {
-        let h = retina.pitch / 2.0;
-        [(psi - h - off).tan(), (psi - off).tan(), (psi + h - off).tan()]
-    };
-    let ax = Axis {
-        q: (0..n).map(|j| edges(retina.psi_x(j), eye.view_angle)).collect(),
-        e: ex,
-        pixels: sys.resolution[0],
-        pitch: sys.pixel_pitch,
-        flipped: false,
-    };
-    let ay = Axis {
-        // Rows grow downwards: the sample's low edge in y is its high psi.
-        q: (0..n).map(|r| edges(retina.psi_y(r), 0.0)).collect(),
-        e: ey,
-        pixels: sys.resolution[1],
-        pitch: sys.pixel_pitch,
-        flipped: true,
-    };
-    let cols: Vec<AxisMap> = centres(sys.lens_count[0], sys.lens_pitch).iter().map(|&c| axis_map(&ax, beam, c, reach)).collect();
-    let rows: Vec<AxisMap> = centres(sys.lens_count[1], sys.lens_pitch).iter().map(|&c| axis_map(&ay, beam, c, reach)).collect();
-    let gain = beam.gain(r_pupil);
-    let inner = (r_pupil - h * std::f64::consts::SQRT_2).max(0.0);
-    let tan_max = MAX_FIELD_ANGLE.tan();
-    let mut image = Array2::zeros((n, n));
-    let stats: Vec<(f64, f64, f64, f64, u64)> = image
-        .axis_iter_mut(ndarray::Axis(0))
-        .into_par_iter()
-        .enumerate()
-        .map(|(r, mut line)| {
-            let (mut energy, mut clipped, mut off_axis, mut max_field, mut lens_mask) = (0.0, 0.0, 0.0, 0.0f64, 0u64);
-            for (b, rm) in rows.iter().enumerate() {
-                let (r0, r1) = rm.range[r];
-                if r0 == r1 {
+/// The separable mapping of every lens for one eye, wavelength and retina (reused for every image).
+struct Mapping {
+    cols: Vec<AxisMap>,
+    rows: Vec<AxisMap>,
+    n: usize,
+    gain: f64,
+    inner: f64,
+    r_pupil: f64,
+    beam: Beam,
+}
+
+impl Mapping {
+    fn new(sys: &System, eye: &Eye, beam: &Beam, retina: &Retina) -> Self {
+        let n = retina.n;
+        let (ex, ey, _) = eye.pupil_centre();
+        let r_pupil = eye.pupil_radius();
+        let h = beam.footprint_width() / 2.0;
+        let reach = r_pupil + h * std::f64::consts::SQRT_2;
+        let edges = |psi: f64, off: f64| {
+            let h = retina.pitch / 2.0;
+            [(psi - h - off).tan(), (psi - off).tan(), (psi + h - off).tan()]
+        };
+        let ax = Axis {
+            q: (0..n).map(|j| edges(retina.psi_x(j), eye.view_angle)).collect(),
+            e: ex,
+            pixels: sys.resolution[0],
+            pitch: sys.pixel_pitch,
+            flipped: false,
+        };
+        let ay = Axis {
+            q: (0..n).map(|r| edges(retina.psi_y(r), 0.0)).collect(),
+            e: ey,
+            pixels: sys.resolution[1],
+            pitch: sys.pixel_pitch,
+            flipped: true,
+        };
+        Mapping {
+            cols: centres(sys.lens_count[0], sys.lens_pitch).iter().map(|&c| axis_map(&ax, beam, c, reach)).collect(),
+            rows: centres(sys.lens_count[1], sys.lens_pitch).iter().map(|&c| axis_map(&ay, beam, c, reach)).collect(),
+            n,
+            gain: beam.gain(r_pupil),
+            inner: (r_pupil - h * std::f64::consts::SQRT_2).max(0.0),
+            r_pupil,
+            beam: *beam,
+        }
+    }
+
+    /// One sample's irradiance from every lens (no statistics).
+    fn at<F: Fn(usize, usize) -> f64>(&self, value: &F, r: usize, j: usize) -> f64 {
+        let mut sum = 0.0;
+        for rm in &self.rows {
+            let (r0, r1) = rm.range[r];
+            if r0 == r1 {
+                continue;
+            }
+            let uy = rm.u[r];
+            for cm in &self.cols {
+                let (c0, c1) = cm.range[j];
+                if c0 == c1 {
                     continue;
                 }
-                let row_taps = &rm.taps[r0 as usize..r1 as usize];
-                let (uy, fy) = (rm.u[r], rm.field[r]);
-                for (a, cm) in cols.iter().enumerate() {
-                    for j in cm.span.0..cm.span.1 {
-                        let (c0, c1) = cm.range[j];
-                        if c0 == c1 {
-                            continue;
-                        }
-                        let mut v = 0.0;
-                        for &(pr, wr) in row_taps {
-                            for &(pc, wc) in &cm.taps[c0 as usize..c1 as usize] {
-                                v += wr * wc * value(pr as usize, pc as usize);
-                            }
-                        }
-                        if v == 0.0 {
-                            continue;
-                        }
-                        let ux = cm.u[j];
-                        let d2 = ux * ux + uy * uy;
-                        let f = if d2 <= inner * inner { 1.0 } else { beam.clip_fraction(ux, uy, r_pupil) };
-                        if f == 0.0 {
-                            continue;
-                        }
-                        let e = v * f * gain;
-                        line[j] += e;
-                        energy += e;
-                        if f < 1.0 {
-                            clipped += e;
-                        }
-                        let fx = cm.field[j];
-                        let t2 = fx * fx + fy * fy;
-                        if t2 > tan_max * tan_max {
-                            off_axis += e;
-                        }
-                        max_field = max_field.max(t2.sqrt().atan());
-                        lens_mask |= 1u64 << ((b * cols.len() + a) % 64);
+                let mut v = 0.0;
+                for &(pr, wr) in &rm.taps[r0 as usize..r1 as usize] {
+                    for &(pc, wc) in &cm.taps[c0 as usize..c1 as usize] {
+                        v += wr * wc * value(pr as usize, pc as usize);
                     }
                 }
+                if v != 0.0 {
+                    let ux = cm.u[j];
+                    let f = if ux * ux + uy * uy <= self.inner * self.inner { 1.0 } else { self.beam.clip_fraction(ux, uy, self.r_pupil) };
+                    sum += v * f * self.gain;
+                }
             }
-            (energy, clipped, off_axis, max_field, lens_mask)
-        })
-        .collect();
-    let (energy, clipped, off_axis, max_field, mask) =
-        stats.iter().fold((0.0, 0.0, 0.0, 0.0f64, 0u64), |s, t| (s.0 + t.0, s.1 + t.1, s.2 + t.2, s.3.max(t.3), s.4 | t.4));
-    Warp { image, energy, clipped, off_axis, max_field, lenses: mask.count_ones() as usize }
+        }
+        sum
+    }
+
+    /// The largest sample over `rows x cols` and where it is.
+    fn peak<F: Fn(usize, usize) -> f64 + Sync>(&self, value: &F, rows: &[usize], cols: &[usize]) -> (f64, usize, usize) {
+        rows.par_iter()
+            .map(|&r| {
+                cols.iter().map(|&j| (self.at(value, r, j), r, j)).fold((f64::NEG_INFINITY, 0, 0), |a, b| if b.0 > a.0 { b } else { a })
+            })
+            .reduce(|| (f64::NEG_INFINITY, 0, 0), |a, b| if b.0 > a.0 || (b.0 == a.0 && (b.1, b.2) < (a.1, a.2)) { b } else { a })
+    }
+
+    /// Accumulate every lens's mapped, pupil-weighted view of `value(row, col)` (radiance in [0, 1]).
+    fn apply<F: Fn(usize, usize) -> f64 + Sync>(&self, value: &F) -> Warp {
+        let n = self.n;
+        let tan_max = MAX_FIELD_ANGLE.tan();
+        let (cols, rows) = (&self.cols, &self.rows);
+        let mut image = Array2::zeros((n, n));
+        let stats: Vec<(f64, f64, f64, f64, u64)> = image
+            .axis_iter_mut(ndarray::Axis(0))
+            .into_par_iter()
+            .enumerate()
+            .map(|(r, mut line)| {
+                let (mut energy, mut clipped, mut off_axis, mut max_field, mut lens_mask) = (0.0, 0.0, 0.0, 0.0f64, 0u64);
+                for (b, rm) in rows.iter().enumerate() {
+                    let (r0, r1) = rm.range[r];
+                    if r0 == r1 {
+                        continue;
+                    }
+                    let row_taps = &rm.taps[r0 as usize..r1 as usize];
+                    let (uy, fy) = (rm.u[r], rm.field[r]);
+                    for (a, cm) in cols.iter().enumerate() {
+                        for j in cm.span.0..cm.span.1 {
+                            let (c0, c1) = cm.range[j];
+                            if c0 == c1 {
+                                continue;
+                            }
+                            let mut v = 0.0;
+                            for &(pr, wr) in row_taps {
+                                for &(pc, wc) in &cm.taps[c0 as usize..c1 as usize] {
+                                    v += wr * wc * value(pr as usize, pc as usize);
+                                }
+                            }
+                            if v == 0.0 {
+                                continue;
+                            }
+                            let ux = cm.u[j];
+                            let d2 = ux * ux + uy * uy;
+                            let f = if d2 <= self.inner * self.inner { 1.0 } else { self.beam.clip_fraction(ux, uy, self.r_pupil) };
+                            if f == 0.0 {
+                                continue;
+                            }
+                            let e = v * f * self.gain;
+                            line[j] += e;
+                            energy += e;
+                            if f < 1.0 {
+                                clipped += e;
+                            }
+                            let fx = cm.field[j];
+                            let t2 = fx * fx + fy * fy;
+                            if t2 > tan_max * tan_max {
+                                off_axis += e;
+                            }
+                            max_field = max_field.max(t2.sqrt().atan());
+                            lens_mask |= 1u64 << ((b * cols.len() + a) % 64);
+                        }
+                    }
+                }
+                (energy, clipped, off_axis, max_field, lens_mask)
+            })
+            .collect();
+        let (energy, clipped, off_axis, max_field, mask) =
+            stats.iter().fold((0.0, 0.0, 0.0, 0.0f64, 0u64), |s, t| (s.0 + t.0, s.1 + t.1, s.2 + t.2, s.3.max(t.3), s.4 | t.4));
+        Warp { image, energy, clipped, off_axis, max_field, lenses: mask.count_ones() as usize }
+    }
 }
 
 /// Whether a pixel's centre lies in the lens array's footprint (the LUT lights no other pixel).
@@ -324,8 +385,19 @@ pub fn channel_psf(sys: &System, beam: &Beam, opts: &ViewOptions) -> Result<Psf>
 /// The unnormalised peak of an in-focus white layer: the white panel (every pixel in the array footprint
 /// lit) mapped without a kernel (a uniform region is unchanged by a kernel that sums to one).
 pub fn white_peak(sys: &System, eye: &Eye, beam: &Beam, retina: &Retina) -> f64 {
-    let w = warp(sys, eye, beam, retina, &|r, c| if in_array(sys, r, c) { 1.0 } else { 0.0 });
-    w.image.iter().fold(0.0f64, |m, &v| m.max(v))
+    white_of(sys, &Mapping::new(sys, eye, beam, retina))
+}
+
+fn white_of(sys: &System, m: &Mapping) -> f64 {
+    // The white image is smooth at the scale of a few samples (sums of pupil-overlap fractions), so its peak is
+    // found on every 4th sample and then refined at full resolution around the best of those.
+    let lit: Vec<bool> = (0..sys.resolution[1]).flat_map(|r| (0..sys.resolution[0]).map(move |c| in_array(sys, r, c))).collect();
+    let nx = sys.resolution[0];
+    let value = |r: usize, c: usize| if lit[r * nx + c] { 1.0 } else { 0.0 };
+    let coarse: Vec<usize> = (0..m.n).step_by(4).collect();
+    let (_, r0, c0) = m.peak(&value, &coarse, &coarse);
+    let near = |k: usize| -> Vec<usize> { (k.saturating_sub(6)..(k + 7).min(m.n)).collect() };
+    m.peak(&value, &near(r0), &near(c0)).0
 }
 
 /// Check an EIA buffer against the system.
@@ -340,40 +412,84 @@ pub fn check_eia(sys: &System, eia: &[u8]) -> Result<()> {
     Ok(())
 }
 
-/// The retinal image of elemental image array `eia` (RGB bytes, `Nx x Ny`, row 0 at the top) shown on
-/// `sys`, seen by `eye`. Channels without content are not simulated (left zero).
-pub fn retinal_image(sys: &System, eye: &Eye, eia: &[u8], opts: &ViewOptions) -> Result<RetinalImage> {
-    eye.validate()?;
-    opts.retina.validate()?;
-    check_eia(sys, eia)?;
-    let n = opts.retina.n;
-    let nx = sys.resolution[0];
-    let mut data = Array3::zeros((3, n, n));
-    let mut white = [0.0; 3];
-    let mut diagnostics: [Diagnostics; 3] = Default::default();
-    let mut models = Vec::new();
-    for ch in 0..3 {
-        if !eia.chunks_exact(3).any(|p| p[ch] != 0) {
-            continue;
-        }
-        let beam = Beam::new(sys, eye, opts.wavelengths[ch])?;
-        let psf = channel_psf(sys, &beam, opts)?;
-        let w = warp(sys, eye, &beam, &opts.retina, &|r, c| eia[(r * nx + c) * 3 + ch] as f64 / 255.0);
-        let peak = white_peak(sys, eye, &beam, &opts.retina);
-        if peak.is_nan() || peak <= 0.0 {
-            return Err(Error::Invalid {
-                field: "eye".into(),
-                expected: "a pupil that sees the display (no beam reaches it from here)".into(),
-            });
-        }
-        let conv = FftConvolver::new(psf.data.view(), (n, n), ConvMode::Same, opts.parallelism)?;
-        let img = conv.apply(w.image.view())?;
-        data.index_axis_mut(ndarray::Axis(0), ch).assign(&img.mapv(|v| v.max(0.0) / peak));
-        white[ch] = peak;
-        diagnostics[ch] = diagnose(&w, &beam, &psf, eye, &opts.retina);
-        models.push(format!("{}: {}", ["red", "green", "blue"][ch], psf.model));
+/// One channel's prepared state: its beam, mapping, kernel (and its FFT) and white peak.
+struct Channel {
+    beam: Beam,
+    mapping: Mapping,
+    psf: Psf,
+    conv: FftConvolver,
+    white: f64,
+}
+
+/// A prepared eye: everything that does not depend on the image (per channel, built on first use), so
+/// many images seen by one eye cost one mapping and one convolution each.
+pub struct Viewer<'a> {
+    sys: &'a System,
+    eye: Eye,
+    opts: ViewOptions,
+    channels: [Option<Channel>; 3],
+}
+
+impl<'a> Viewer<'a> {
+    /// Check the eye and the sampling; channels are prepared when an image first needs them.
+    pub fn new(sys: &'a System, eye: &Eye, opts: &ViewOptions) -> Result<Self> {
+        eye.validate()?;
+        opts.retina.validate()?;
+        Ok(Viewer { sys, eye: *eye, opts: opts.clone(), channels: [None, None, None] })
     }
-    Ok(RetinalImage { data, retina: opts.retina, white_peak: white, diagnostics, models })
+
+    fn channel(&mut self, ch: usize) -> Result<&Channel> {
+        if self.channels[ch].is_none() {
+            let (sys, opts) = (self.sys, &self.opts);
+            let beam = Beam::new(sys, &self.eye, opts.wavelengths[ch])?;
+            let psf = channel_psf(sys, &beam, opts)?;
+            let mapping = Mapping::new(sys, &self.eye, &beam, &opts.retina);
+            let white = white_of(sys, &mapping);
+            if white.is_nan() || white <= 0.0 {
+                return Err(Error::Invalid {
+                    field: "eye".into(),
+                    expected: "a pupil that sees the display (no beam reaches it from here)".into(),
+                });
+            }
+            let n = opts.retina.n;
+            let conv = FftConvolver::new(psf.data.view(), (n, n), ConvMode::Same, opts.parallelism)?;
+            self.channels[ch] = Some(Channel { beam, mapping, psf, conv, white });
+        }
+        Ok(self.channels[ch].as_ref().expect("prepared above"))
+    }
+
+    /// The retinal image of `eia` (RGB bytes, `Nx x Ny`, row 0 at the top). Channels without content are
+    /// not simulated (left zero).
+    pub fn image(&mut self, eia: &[u8]) -> Result<RetinalImage> {
+        check_eia(self.sys, eia)?;
+        let n = self.opts.retina.n;
+        let nx = self.sys.resolution[0];
+        let retina = self.opts.retina;
+        let eye = self.eye;
+        let mut data = Array3::zeros((3, n, n));
+        let mut white = [0.0; 3];
+        let mut diagnostics: [Diagnostics; 3] = Default::default();
+        let mut models = Vec::new();
+        for ch in 0..3 {
+            if !eia.chunks_exact(3).any(|p| p[ch] != 0) {
+                continue;
+            }
+            let c = self.channel(ch)?;
+            let w = c.mapping.apply(&|r, col| eia[(r * nx + col) * 3 + ch] as f64 / 255.0);
+            let img = c.conv.apply(w.image.view())?;
+            data.index_axis_mut(ndarray::Axis(0), ch).assign(&img.mapv(|v| v.max(0.0) / c.white));
+            white[ch] = c.white;
+            diagnostics[ch] = diagnose(&w, &c.beam, &c.psf, &eye, &retina);
+            models.push(format!("{}: {}", ["red", "green", "blue"][ch], c.psf.model));
+        }
+        Ok(RetinalImage { data, retina, white_peak: white, diagnostics, models })
+    }
+}
+
+/// The retinal image of elemental image array `eia` (RGB bytes, `Nx x Ny`, row 0 at the top) shown on
+/// `sys`, seen by `eye` (a one-image [`Viewer`]).
+pub fn retinal_image(sys: &System, eye: &Eye, eia: &[u8], opts: &ViewOptions) -> Result<RetinalImage> {
+    Viewer::new(sys, eye, opts)?.image(eia)
 }
 
 fn diagnose(w: &Warp, beam: &Beam, psf: &Psf, eye: &Eye, retina: &Retina) -> Diagnostics {
@@ -389,14 +505,19 @@ fn diagnose(w: &Warp, beam: &Beam, psf: &Psf, eye: &Eye, retina: &Retina) -> Dia
         lenses: w.lenses,
         warnings: Vec::new(),
     };
-    let tolerance = retina.pitch.max(0.25 * beam.diffraction_width());
-    if d.clipped_energy_fraction > 0.05 && d.clipped_centroid_error_rad > tolerance {
+    // The light-weighted misplacement the clipped beams can have, against half the beam's diffraction width
+    // (the display's resolution): on the paper's system this separates the cases where the error against the
+    // ray-sampled eye stays near its in-focus 2-3 % from those where it passes 10 % (tests/view.rs).
+    let displacement = d.clipped_energy_fraction * d.clipped_centroid_error_rad;
+    let tolerance = 0.5 * beam.diffraction_width();
+    if displacement > tolerance {
         d.warnings.push(format!(
-            "pupil clipping: {:.0} % of the light comes through beams the {:.2} mm pupil cuts, whose positions the fast method may misplace by up to {:.2e} rad (> {:.2e} rad); compare with --method reference",
+            "pupil clipping: {:.0} % of the light comes through beams the {:.2} mm pupil cuts, which the fast method may misplace by up to {:.2e} rad ({:.2e} rad on average, over half the beam's diffraction width {:.2e} rad); compare with --method reference",
             100.0 * d.clipped_energy_fraction,
             eye.pupil_diameter * 1e3,
             d.clipped_centroid_error_rad,
-            tolerance
+            displacement,
+            beam.diffraction_width()
         ));
     }
     if d.off_axis_energy_fraction > MAX_OFF_AXIS_SHARE {

@@ -71,8 +71,8 @@ pub struct PointSource {
 }
 
 /// The retinal image, by wave optics, of a point source at offset `delta` from a lens centre, for `beam`'s
-/// eye and wavelength. `centre` is the retinal tangent (relative to the lens-centred frame: `(c - E) A` is
-/// added by the caller's geometry) at the output's centre sample, a multiple of `pitch`; the output is
+/// eye and wavelength. `centre` is the world retinal tangent at the output's centre sample (the eye's phase
+/// is centred on the pupil, so the result is in absolute retinal tangents), rounded to the FFT's grid; the output is
 /// `(2 half + 1)^2` samples, image order, in units of the aperture's transmitted power per sample.
 /// `source.pupil` clips the beam (None: an unlimited pupil, the fast method's shift-invariant kernel).
 /// Returns the image and the fraction of the aperture power that reached the pupil plane's window.

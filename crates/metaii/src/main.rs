@@ -11,6 +11,7 @@ mod inputs;
 mod render;
 mod study;
 mod system;
+mod view;
 
 use clap::{Parser, Subcommand};
 use std::io::Write;
@@ -40,6 +41,10 @@ enum Command {
     Fig2(fig2::Args),
     /// Render an elemental image array by the voxel-pixel look-up table.
     Render(render::Args),
+    /// The retinal image of a scene shown on the display, for an eye at an accommodation and view angle.
+    View(view::Args),
+    /// The paper's focus-cue and motion-parallax experiment (Fig. 3; `--mode ar` for Fig. 4's set-up).
+    FocusCue(view::FocusArgs),
     /// Everything on the built-in paper systems, with figures and a summary report.
     Demo(demo::Args),
     /// Accuracy-against-time studies (`metaii study propagation`).
@@ -92,6 +97,8 @@ fn main() -> ExitCode {
         Command::Bench { what } => bench::run(what),
         Command::Fig2(a) => fig2::run(a),
         Command::Render(a) => render::run(a),
+        Command::View(a) => view::run(a),
+        Command::FocusCue(a) => view::focus_run(a),
         Command::Demo(a) => demo::run(a),
         Command::Study { what } => study::run(what),
     };
