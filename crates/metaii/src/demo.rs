@@ -141,12 +141,35 @@ pub fn run(a: Args) -> Result<()> {
     report += &format!(
         "\n## Elemental image array (`metaii render`)\n\n`eia-paper-real.png`: the paper's real-mode scene (\"3\" on the central depth plane, \"D\" 10 mm behind) rendered by the look-up table in {render_ms:.3} ms.\n"
     );
+    // What an eye sees: the paper's focus-cue and parallax experiment, real mode (Fig. 3) and AR mode (Fig. 4).
+    let mut cues = serde_json::Map::new();
+    for (mode, label) in [(crate::view::Mode::Real, "real"), (crate::view::Mode::Ar, "ar")] {
+        let args = crate::view::FocusArgs {
+            out: dir.join(format!("focus-cue-{label}")),
+            mode,
+            system: None,
+            scene: None,
+            angles: "-1deg,0deg,1deg".into(),
+            pupils: "0.5mm,0.75mm,1mm,1.25mm,1.5mm,2mm,3mm,4mm".into(),
+            optics: crate::view::Optics { pupil: None, retina: 512, field: None, psf: "wave".into(), psf_pitch: None },
+            json: true,
+        };
+        let v = crate::view::focus_compute(&args)?;
+        for f in v["files"].as_array().into_iter().flatten() {
+            files.push(PathBuf::from(f.as_str().unwrap_or_default()));
+        }
+        report += &format!(
+            "\n## What the eye sees, {label} mode (`metaii focus-cue --mode {label}`)\n\n```\n{}```\n\n`focus-cue-{label}/contact-sheet.png`: the retinal images (rows: accommodated on each glyph; columns: views), `parallax-vs-pupil.png`: the simulated relative shift against the pinhole prediction for pupils from 0.5 to 4 mm.\n",
+            crate::view::focus_text(&v)
+        );
+        cues.insert(label.into(), v);
+    }
     let rpath = dir.join("summary.md");
     optics_core::io::write_bytes(&rpath, report.as_bytes())?;
     files.push(rpath);
     let secs = t0.elapsed().as_secs_f64();
     if a.json {
-        crate::inputs::print_json(&json!({ "systems": systems, "fig2": fig2, "files": files, "seconds": secs }))
+        crate::inputs::print_json(&json!({ "systems": systems, "fig2": fig2, "focus_cue": cues, "files": files, "seconds": secs }))
     } else {
         print!("{report}");
         println!("\nwrote {} files to {} in {:.2} s", files.len(), dir.display(), secs);

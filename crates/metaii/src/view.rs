@@ -31,7 +31,7 @@ pub enum Method {
 #[derive(clap::Args, Debug, Clone)]
 pub struct Optics {
     /// Pupil diameter (default: the system file's), e.g. `2mm`.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub pupil: Option<String>,
     /// Retinal samples per side.
     #[arg(long, default_value_t = 512)]
@@ -262,7 +262,7 @@ fn list(flag: &str, text: &str, dim: Dimension) -> Result<Vec<f64>> {
 }
 
 /// The mode's built-in system and scene file.
-pub fn mode_inputs(mode: Mode) -> (&'static str, PathBuf) {
+fn mode_inputs(mode: Mode) -> (&'static str, PathBuf) {
     let scenes = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/scenes");
     match mode {
         Mode::Real => ("paper-real", scenes.join("paper-real.toml")),
@@ -442,7 +442,7 @@ pub fn focus_text(v: &Value) -> String {
     );
     for p in v["parallax_by_pupil"].as_array().into_iter().flatten() {
         s += &format!(
-            "  pupil {:.1} mm: simulated {:+.3} mrad\n",
+            "  pupil {:.2} mm: simulated {:+.3} mrad\n",
             p["pupil_diameter_m"].as_f64().unwrap_or(f64::NAN) * 1e3,
             p["parallax_simulated_rad"].as_f64().unwrap_or(f64::NAN) * 1e3
         );

@@ -463,3 +463,102 @@ fn render_takes_point_clouds_and_refuses_truncated_ones() {
     refused(&["render", "--system", "paper-real", "--scene", &scene("trunc"), "--out", bad.to_str().unwrap()], "truncated");
     assert!(!bad.exists());
 }
+
+fn view_paper(out: &Path, extra: &[&str], threads: &str) -> Output {
+    let mut args = vec!["view", "--system", "paper-real", "--scene", "data/scenes/paper-real.toml", "--retina", "128", "--json"];
+    args.extend_from_slice(&["--out", out.to_str().unwrap()]);
+    args.extend_from_slice(extra);
+    Command::new(env!("CARGO_BIN_EXE_metaii"))
+        .args(&args)
+        .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."))
+        .env("RAYON_NUM_THREADS", threads)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn view_writes_the_retinal_image_independently_of_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut bytes = Vec::new();
+    for threads in ["1", "2"] {
+        let out = dir.path().join(format!("retina-{threads}.png"));
+        let o = view_paper(&out, &["--focus", "-36.25mm", "--angle", "1deg"], threads);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+        for key in ["focus_z_m", "view_angle_rad", "peak", "image_s", "seconds"] {
+            assert!(v[key].is_f64(), "{key}: {}", v[key]);
+        }
+        assert!((v["focus_z_m"].as_f64().unwrap() + 36.25e-3).abs() < 1e-12);
+        assert!(v["diagnostics"].as_array().unwrap().len() == 3 && v["files"][0].as_str().unwrap().ends_with(".png"));
+        assert!(v["peak"].as_f64().unwrap() > 0.3, "a glyph in focus is bright: {}", v["peak"]);
+        bytes.push(std::fs::read(&out).unwrap());
+    }
+    assert!(bytes[0] == bytes[1], "1 and 2 threads wrote different images");
+    // The reference method runs through the same command.
+    let out = dir.path().join("reference.png");
+    let o = view_paper(&out, &["--focus", "-36.25mm", "--method", "reference", "--rays", "50"], "2");
+    assert!(o.status.success() && out.is_file(), "{}", String::from_utf8_lossy(&o.stderr));
+    // An angle outside the field of view is a warning, not a refusal.
+    let out = dir.path().join("wide.png");
+    let o = view_paper(&out, &["--focus", "-36.25mm", "--angle", "4deg"], "2");
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["warnings"].as_array().unwrap().iter().any(|w| w.as_str().unwrap().contains("outside the field of view")), "{v}");
+}
+
+#[test]
+fn view_bad_input_is_refused_without_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.png");
+    let o = out.to_str().unwrap();
+    let base = ["view", "--scene", "data/scenes/paper-real.toml", "--out", o];
+    fn join<'a>(base: &[&'a str], extra: &[&'a str]) -> Vec<&'a str> {
+        base.iter().chain(extra).copied().collect()
+    }
+    refused(&join(&base, &["--focus", "30mm"]), "accommodation");
+    refused(&join(&base, &["--focus", "-36.25mm", "--pupil", "0mm"]), "--pupil");
+    refused(&join(&base, &["--focus", "-36.25mm", "--pupil", "-2mm"]), "--pupil");
+    refused(&join(&base, &["--focus", "banana"]), "--focus");
+    refused(&join(&base, &["--focus", "-36.25mm", "--retina", "1"]), "--retina");
+    let npy = dir.path().join("spot.npy");
+    write_npy(&npy, 2, 2, &[1.0, f64::NAN, 0.5, 0.2]);
+    refused(&join(&base, &["--focus", "-36.25mm", "--psf", npy.to_str().unwrap()]), "--psf-pitch");
+    refused(&join(&base, &["--focus", "-36.25mm", "--psf", npy.to_str().unwrap(), "--psf-pitch", "0.1um"]), "spot.npy");
+    refused(
+        &["view", "--scene", "data/scenes/paper-real.toml", "--focus", "-36.25mm", "--out", dir.path().join("x.jpg").to_str().unwrap()],
+        "--out",
+    );
+    // A scene that does not fit the system: a layer behind the eye.
+    let scene = dir.path().join("behind.toml");
+    let png = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/scenes/paper-real/three.png");
+    std::fs::write(&scene, format!("[[layer]]\nimage = \"{}\"\nz = \"30mm\"\n", png.display())).unwrap();
+    refused(&["view", "--scene", scene.to_str().unwrap(), "--focus", "-36.25mm", "--out", o], "z");
+    assert!(!out.exists(), "a refused command wrote its output");
+}
+
+#[test]
+fn focus_cue_json_has_the_contract_keys() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fc");
+    let v = json(&["focus-cue", "--out", out.to_str().unwrap(), "--retina", "160", "--pupils", "1mm", "--json"]);
+    for key in ["parallax_predicted_rad", "parallax_simulated_rad", "seconds", "cue_s"] {
+        assert!(v[key].is_f64(), "{key}: {}", v[key]);
+    }
+    let cases = v["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 6, "two accommodations x three views");
+    for c in cases {
+        let g = c["glyphs"].as_array().unwrap();
+        assert_eq!(g.len(), 2);
+        for glyph in g {
+            assert!(glyph["sharpness"].as_f64().unwrap() > 0.0 && glyph["centroid_rad"][0].is_f64(), "{glyph}");
+        }
+    }
+    // The focus cue: on the near glyph it is the sharper one, on the far glyph the reverse.
+    let s = |i: usize, k: usize| cases[i]["glyphs"][k]["sharpness"].as_f64().unwrap();
+    assert!(s(1, 0) > s(1, 1) && s(4, 1) > s(4, 0), "{} {} {} {}", s(1, 0), s(1, 1), s(4, 0), s(4, 1));
+    assert!(v["parallax_predicted_rad"].as_f64().unwrap() < 0.0);
+    assert_eq!(v["parallax_by_pupil"].as_array().unwrap().len(), 1);
+    for f in v["files"].as_array().unwrap() {
+        let f = Path::new(f.as_str().unwrap());
+        assert!(f.starts_with(&out) && f.exists(), "{}", f.display());
+    }
+}
