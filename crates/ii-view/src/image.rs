@@ -95,6 +95,11 @@ pub struct Diagnostics {
     pub psf_window_fraction: f64,
     /// Lenses that contributed.
     pub lenses: usize,
+    /// Total light of the mapped image before normalisation (pupil-area units times retinal samples).
+    pub energy: f64,
+    /// Fraction of the energy that reached the eye from pixels outside the lens's own cell (light from
+    /// neighbouring elemental images: the repeated images).
+    pub crosstalk_energy_fraction: f64,
     /// Warnings: where this image leaves the method's tested region (empty when it does not).
     pub warnings: Vec<String>,
 }
@@ -135,8 +140,9 @@ impl RetinalImage {
 struct AxisMap {
     /// Per sample: the range of `taps` it uses.
     range: Vec<(u32, u32)>,
-    /// (panel index, weight) pairs; a sample's weights sum to the fraction of it that lies on the panel.
-    taps: Vec<(u32, f64)>,
+    /// (panel index, weight, in the lens's own cell) triples; a sample's weights sum to the fraction of it
+    /// that lies on the panel.
+    taps: Vec<(u32, f64, bool)>,
     u: Vec<f64>,
     field: Vec<f64>,
     span: (usize, usize),
@@ -153,6 +159,8 @@ struct Axis {
     pitch: f64,
     /// Image-row order (index grows downwards).
     flipped: bool,
+    /// Lens pitch (the cell whose pixels are the lens's own elemental image).
+    cell: f64,
 }
 
 /// Each retinal sample integrates the panel over its own footprint (the box the sample's edges map to),
@@ -184,7 +192,13 @@ fn axis_map(axis: &Axis, beam: &Beam, c: f64, reach: f64) -> AxisMap {
         while i < i1 {
             let w = ((i + 1.0).min(b) - i.max(a)) / len;
             if w > 0.0 {
-                taps.push((i as u32, w));
+                let centre = if axis.flipped {
+                    (axis.pixels as f64 / 2.0 - i - 0.5) * axis.pitch
+                } else {
+                    (i + 0.5 - axis.pixels as f64 / 2.0) * axis.pitch
+                };
+                let own = centre >= c - axis.cell / 2.0 && centre < c + axis.cell / 2.0;
+                taps.push((i as u32, w, own));
             }
             i += 1.0;
         }
@@ -211,6 +225,7 @@ struct Warp {
     off_axis: f64,
     max_field: f64,
     lenses: usize,
+    crosstalk: f64,
 }
 
 /// The separable mapping of every lens for one eye, wavelength and retina (reused for every image).
@@ -241,6 +256,7 @@ impl Mapping {
             pixels: sys.resolution[0],
             pitch: sys.pixel_pitch,
             flipped: false,
+            cell: sys.lens_pitch,
         };
         let ay = Axis {
             q: (0..n).map(|r| edges(retina.psi_y(r), 0.0)).collect(),
@@ -248,6 +264,7 @@ impl Mapping {
             pixels: sys.resolution[1],
             pitch: sys.pixel_pitch,
             flipped: true,
+            cell: sys.lens_pitch,
         };
         Mapping {
             cols: centres(sys.lens_count[0], sys.lens_pitch).iter().map(|&c| axis_map(&ax, beam, c, reach)).collect(),
@@ -275,8 +292,8 @@ impl Mapping {
                     continue;
                 }
                 let mut v = 0.0;
-                for &(pr, wr) in &rm.taps[r0 as usize..r1 as usize] {
-                    for &(pc, wc) in &cm.taps[c0 as usize..c1 as usize] {
+                for &(pr, wr, _) in &rm.taps[r0 as usize..r1 as usize] {
+                    for &(pc, wc, _) in &cm.taps[c0 as usize..c1 as usize] {
                         v += wr * wc * value(pr as usize, pc as usize);
                     }
                 }
@@ -305,12 +322,13 @@ impl Mapping {
         let tan_max = MAX_FIELD_ANGLE.tan();
         let (cols, rows) = (&self.cols, &self.rows);
         let mut image = Array2::zeros((n, n));
-        let stats: Vec<(f64, f64, f64, f64, u64)> = image
+        let stats: Vec<(f64, f64, f64, f64, u64, f64)> = image
             .axis_iter_mut(ndarray::Axis(0))
             .into_par_iter()
             .enumerate()
             .map(|(r, mut line)| {
-                let (mut energy, mut clipped, mut off_axis, mut max_field, mut lens_mask) = (0.0, 0.0, 0.0, 0.0f64, 0u64);
+                let (mut energy, mut clipped, mut off_axis, mut max_field, mut lens_mask, mut crosstalk) =
+                    (0.0, 0.0, 0.0, 0.0f64, 0u64, 0.0);
                 for (b, rm) in rows.iter().enumerate() {
                     let (r0, r1) = rm.range[r];
                     if r0 == r1 {
@@ -324,10 +342,14 @@ impl Mapping {
                             if c0 == c1 {
                                 continue;
                             }
-                            let mut v = 0.0;
-                            for &(pr, wr) in row_taps {
-                                for &(pc, wc) in &cm.taps[c0 as usize..c1 as usize] {
-                                    v += wr * wc * value(pr as usize, pc as usize);
+                            let (mut v, mut own) = (0.0, 0.0);
+                            for &(pr, wr, own_r) in row_taps {
+                                for &(pc, wc, own_c) in &cm.taps[c0 as usize..c1 as usize] {
+                                    let x = wr * wc * value(pr as usize, pc as usize);
+                                    v += x;
+                                    if own_r && own_c {
+                                        own += x;
+                                    }
                                 }
                             }
                             if v == 0.0 {
@@ -342,6 +364,7 @@ impl Mapping {
                             let e = v * f * self.gain;
                             line[j] += e;
                             energy += e;
+                            crosstalk += (v - own) * f * self.gain;
                             if f < 1.0 {
                                 clipped += e;
                             }
@@ -355,12 +378,13 @@ impl Mapping {
                         }
                     }
                 }
-                (energy, clipped, off_axis, max_field, lens_mask)
+                (energy, clipped, off_axis, max_field, lens_mask, crosstalk)
             })
             .collect();
-        let (energy, clipped, off_axis, max_field, mask) =
-            stats.iter().fold((0.0, 0.0, 0.0, 0.0f64, 0u64), |s, t| (s.0 + t.0, s.1 + t.1, s.2 + t.2, s.3.max(t.3), s.4 | t.4));
-        Warp { image, energy, clipped, off_axis, max_field, lenses: mask.count_ones() as usize }
+        let (energy, clipped, off_axis, max_field, mask, crosstalk) = stats
+            .iter()
+            .fold((0.0, 0.0, 0.0, 0.0f64, 0u64, 0.0), |s, t| (s.0 + t.0, s.1 + t.1, s.2 + t.2, s.3.max(t.3), s.4 | t.4, s.5 + t.5));
+        Warp { image, energy, clipped, off_axis, max_field, lenses: mask.count_ones() as usize, crosstalk }
     }
 }
 
@@ -503,11 +527,14 @@ fn diagnose(w: &Warp, beam: &Beam, psf: &Psf, eye: &Eye, retina: &Retina) -> Dia
         beam_blur_rad: beam.blur_width(),
         psf_window_fraction: psf.window_fraction,
         lenses: w.lenses,
+        energy: w.energy,
+        crosstalk_energy_fraction: frac(w.crosstalk),
         warnings: Vec::new(),
     };
     // The light-weighted misplacement the clipped beams can have, against half the beam's diffraction width
-    // (the display's resolution): on the paper's system this separates the cases where the error against the
-    // ray-sampled eye stays near its in-focus 2-3 % from those where it passes 10 % (tests/view.rs).
+    // (the display's resolution). On the paper's system accommodated 10 mm behind the CDP (`metaii study
+    // view`): silent with the 4 mm pupil (error 3.3 % against the ray-sampled eye), warning from 2 mm (4.6 %)
+    // down to 1 mm (6.4 %) and beyond (18 % at 1 mm accommodated at 100 mm); silent in focus at any pupil.
     let displacement = d.clipped_energy_fraction * d.clipped_centroid_error_rad;
     let tolerance = 0.5 * beam.diffraction_width();
     if displacement > tolerance {

@@ -306,3 +306,38 @@ fn parallax_matches_geometry_for_a_small_pupil() {
     let big = focus_cue(&sys, &g, &[g[0].z], &[-DEG, DEG], &o).unwrap();
     assert!(big.parallax_simulated[0].abs() < 0.3 * pred.abs(), "4 mm pupil: {:.4e} against {pred:.4e}", big.parallax_simulated[0]);
 }
+
+fn paper_ar() -> System {
+    System::from_file(&data("systems/paper-ar.toml")).unwrap()
+}
+
+/// The paper's ring target (Fig. 5a: 8 pairs, 14.2 mm across at 355 mm) is resolved to the last pair, and
+/// rings half as wide, beyond the diffraction limit of the 460 um apertures, are not.
+#[test]
+fn rings_resolve_at_the_papers_size_and_not_beyond_the_limit() {
+    use ii_view::resolution::rings;
+    let sys = paper_ar();
+    let o = ViewOptions::default_for(&sys).unwrap();
+    let width = 14.2e-3 / 33.0;
+    let paper = rings(&sys, -355e-3, width, 8, &o).unwrap();
+    assert_eq!(paper.resolved_pairs, 8, "modulation {:?}", paper.modulation);
+    assert_eq!(paper.resolved_voxels, 33);
+    let fine = rings(&sys, -355e-3, width / 2.0, 8, &o).unwrap();
+    assert!(fine.resolved_pairs < 8, "half-width rings all resolved: {:?}", fine.modulation);
+}
+
+/// A grating drives accommodation to its own depth: the through-focus modulation of a layer 300 mm from the
+/// array peaks within a quarter dioptre of its vergence from the eye.
+#[test]
+fn through_focus_peaks_at_the_layer() {
+    use ii_view::resolution::through_focus;
+    let sys = paper_ar();
+    let o = opts(&sys, 256, 0.07);
+    let z = -300e-3;
+    let intended = 1.0 / (sys.eye_relief - z);
+    let vergences: Vec<f64> = (0..=32).map(|i| 1.0 + 0.125 * i as f64).collect();
+    let m = through_focus(&sys, z, 3.0 * 180.0 / std::f64::consts::PI, &vergences, &o).unwrap();
+    let (i, _) = m.iter().enumerate().fold((0, f64::NEG_INFINITY), |b, (i, &v)| if v > b.1 { (i, v) } else { b });
+    assert!((vergences[i] - intended).abs() <= 0.25, "peak at {} D, layer at {intended:.3} D: {m:?}", vergences[i]);
+    assert!(m[i] > 2.0 * m[0].max(m[m.len() - 1]), "the peak stands out 2 D either side: {m:?}");
+}

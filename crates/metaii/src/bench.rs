@@ -19,6 +19,9 @@ pub enum What {
     Propagation(PropArgs),
     /// Elemental-image-array rendering: the look-up tables against the viewpoint reference, same run.
     Render(crate::render::BenchArgs),
+    /// Retinal images: the fast method (from nothing and with a prepared eye), the focus-cue set, and the
+    /// ray-sampled reference on the same scene.
+    View(crate::view_study::BenchArgs),
 }
 
 /// Arguments of `metaii bench propagation`.
@@ -55,6 +58,7 @@ pub fn run(w: What) -> Result<()> {
         What::Fft(a) => fft(a),
         What::Propagation(a) => propagation(a),
         What::Render(a) => crate::render::bench(a),
+        What::View(a) => crate::view_study::bench(a),
     }
 }
 

@@ -164,12 +164,30 @@ pub fn run(a: Args) -> Result<()> {
         );
         cues.insert(label.into(), v);
     }
+    // Resolution as the eye sees it (Fig. 5a and Sec. S6).
+    let res = crate::view_study::resolution_compute(&crate::view_study::ResolutionArgs {
+        out: dir.join("resolution"),
+        system: None,
+        ring_z: "-355mm".into(),
+        ring_width: "0.4303mm".into(),
+        cycles_per_degree: 3.0,
+        json: true,
+    })?;
+    for f in res["files"].as_array().into_iter().flatten() {
+        files.push(PathBuf::from(f.as_str().unwrap_or_default()));
+    }
+    report += &format!(
+        "\n## Resolution (`metaii resolution`, AR system)\n\n```\n{}```\n\nFigures in `resolution/`: `rings.png` (the ring target's retinal image), `ring-modulation.png`, `through-focus.png`, `eyebox-vs-fnumber.png`.\n",
+        crate::view_study::resolution_text(&res)
+    );
     let rpath = dir.join("summary.md");
     optics_core::io::write_bytes(&rpath, report.as_bytes())?;
     files.push(rpath);
     let secs = t0.elapsed().as_secs_f64();
     if a.json {
-        crate::inputs::print_json(&json!({ "systems": systems, "fig2": fig2, "focus_cue": cues, "files": files, "seconds": secs }))
+        crate::inputs::print_json(
+            &json!({ "systems": systems, "fig2": fig2, "focus_cue": cues, "resolution": res, "files": files, "seconds": secs }),
+        )
     } else {
         print!("{report}");
         println!("\nwrote {} files to {} in {:.2} s", files.len(), dir.display(), secs);

@@ -12,6 +12,7 @@ mod render;
 mod study;
 mod system;
 mod view;
+mod view_study;
 
 use clap::{Parser, Subcommand};
 use std::io::Write;
@@ -45,6 +46,9 @@ enum Command {
     View(view::Args),
     /// The paper's focus-cue and motion-parallax experiment (Fig. 3; `--mode ar` for Fig. 4's set-up).
     FocusCue(view::FocusArgs),
+    /// Resolution as the eye sees it: the ring target and PPD (Fig. 5a), through-focus modulation, the eyebox
+    /// against lens F-number (Sec. S6).
+    Resolution(view_study::ResolutionArgs),
     /// Everything on the built-in paper systems, with figures and a summary report.
     Demo(demo::Args),
     /// Accuracy-against-time studies (`metaii study propagation`).
@@ -99,6 +103,7 @@ fn main() -> ExitCode {
         Command::Render(a) => render::run(a),
         Command::View(a) => view::run(a),
         Command::FocusCue(a) => view::focus_run(a),
+        Command::Resolution(a) => view_study::resolution(a),
         Command::Demo(a) => demo::run(a),
         Command::Study { what } => study::run(what),
     };

@@ -22,6 +22,9 @@ pub enum What {
     /// EIA rendering of continuous-depth (RGB-D) scenes: PSNR against the ray-traced reference, and frame
     /// time, for 1-64 layers by the look-up table and the viewpoint method, and for ray tracing itself.
     Render(RenderArgs),
+    /// Retinal images: error against a converged ray-sampled eye and time, for the fast method and the
+    /// reference at several ray counts, and the fast method's failure regions (view angle, pupil clipping).
+    View(crate::view_study::StudyArgs),
 }
 
 /// Arguments of `metaii study render`.
@@ -54,6 +57,7 @@ pub fn run(w: What) -> Result<()> {
     match w {
         What::Propagation(a) => propagation(a),
         What::Render(a) => render(a),
+        What::View(a) => crate::view_study::study(a),
     }
 }
 

@@ -132,11 +132,12 @@ pub struct Args {
     pub json: bool,
 }
 
-fn diagnostics_json(d: &Diagnostics) -> Value {
+pub(crate) fn diagnostics_json(d: &Diagnostics) -> Value {
     json!({
         "clipped_energy_fraction": d.clipped_energy_fraction, "clipped_centroid_error_rad": d.clipped_centroid_error_rad,
         "off_axis_energy_fraction": d.off_axis_energy_fraction, "max_field_angle_rad": d.max_field_angle_rad,
         "beam_blur_rad": d.beam_blur_rad, "psf_window_fraction": d.psf_window_fraction, "lenses": d.lenses,
+        "crosstalk_energy_fraction": d.crosstalk_energy_fraction,
     })
 }
 
