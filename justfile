@@ -12,11 +12,18 @@ fig2:
 demo:
     cargo run --release -p metaii -- demo --out out/demo
 
+# The paper's focus-cue and parallax experiment (Fig. 3), real and AR mode, into out/focus-cue-*.
+focus-cue:
+    cargo run --release -p metaii -- focus-cue --out out/focus-cue-real
+    cargo run --release -p metaii -- focus-cue --mode ar --out out/focus-cue-ar
+
 # Benchmarks: the program's own timings (docs/benchmarks.md) and the criterion benches.
 bench:
     cargo build --release -p metaii
     for p in f64 f32; do for n in 2048 4096; do ./target/release/metaii bench fft --size $n --precision $p --json; done; done
+    ./target/release/metaii bench view --json
     cargo bench -p optics-core
+    cargo bench -p ii-view
 
 # Write golden values for the regression tests. Golden values are never written automatically; run this
 # only after checking that a change of result is intended, and commit the diff with the reason.

@@ -396,7 +396,7 @@ pub fn resolution_compute(a: &ResolutionArgs) -> Result<Value> {
     }
     bar.inc(1);
     let eb_chart = LineChart::new(
-        format!("Eyebox against lens F-number (central depth plane held at {:.0} mm, eye at {:.0} mm)", -zc * 1e3, sys.eye_relief * 1e3),
+        format!("Eyebox against F-number (CDP held at {:.0} mm, eye at {:.0} mm)", -zc * 1e3, sys.eye_relief * 1e3),
         "F-number f / p",
         "eyebox (mm)",
     )
