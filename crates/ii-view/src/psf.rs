@@ -267,6 +267,8 @@ pub struct FocalPsf {
     pub pitch: f64,
     /// Where it came from (a file name), for messages.
     pub source: String,
+    /// The share of the beam's power the kernel carries (None: 1, a measured image carries no efficiency).
+    pub power: Option<f64>,
 }
 
 impl FocalPsf {
@@ -349,11 +351,12 @@ pub fn measured_psf(beam: &Beam, focal: &FocalPsf, design_focal_length: f64, pit
     let mut data = convolve2d(core.view(), blur.data.view(), ConvMode::Full, Parallelism::Sequential)?;
     data.mapv_inplace(|v| v.max(0.0));
     let s2 = data.sum();
-    data.mapv_inplace(|v| v / s2);
+    let power = focal.power.unwrap_or(1.0);
+    data.mapv_inplace(|v| v / s2 * power);
     Ok(Psf {
         data,
         pitch,
-        power: 1.0,
+        power,
         window_fraction: 1.0,
         model: format!(
             "measured ({}): focal-plane PSF resampled at x = f q / (1 - z_e A), convolved with the footprint's geometric defocus blur ({:.3e} rad)",

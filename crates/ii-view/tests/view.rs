@@ -114,7 +114,7 @@ fn measured_focal_psf_reproduces_the_wave_kernel_in_focus() {
         if a == 0.0 { 1.0 } else { (a.sin() / a).powi(2) }
     };
     let img = Array2::from_shape_fn((n, n), |(r, c)| sinc2((c as f64 - 400.0) * dx) * sinc2((400.0 - r as f64) * dx));
-    let focal = FocalPsf { data: img, pitch: dx, source: "analytic".into() };
+    let focal = FocalPsf { data: img, pitch: dx, source: "analytic".into(), power: None };
     let measured = measured_psf(&beam, &focal, f, pitch).unwrap();
     // Compare on the measured kernel's support (it is smaller: the image is 200 um wide).
     let (hm, hw) = (measured.data.dim().0 / 2, wave.data.dim().0 / 2);
@@ -133,10 +133,15 @@ fn bad_focal_psf_is_refused() {
     let beam = Beam::new(&sys, &Eye::of_system(&sys, cdp(&sys)), 547e-9).unwrap();
     let mut img = Array2::from_elem((5, 5), 1.0);
     img[[2, 3]] = f64::NAN;
-    let e = measured_psf(&beam, &FocalPsf { data: img, pitch: 1e-6, source: "spot.npy".into() }, 5.8e-3, 1e-4).unwrap_err();
+    let e = measured_psf(&beam, &FocalPsf { data: img, pitch: 1e-6, source: "spot.npy".into(), power: None }, 5.8e-3, 1e-4).unwrap_err();
     assert!(e.to_string().contains("spot.npy") && e.to_string().contains("row 2, column 3"), "{e}");
-    let e = measured_psf(&beam, &FocalPsf { data: Array2::from_elem((5, 5), 1.0), pitch: 0.0, source: "spot.png".into() }, 5.8e-3, 1e-4)
-        .unwrap_err();
+    let e = measured_psf(
+        &beam,
+        &FocalPsf { data: Array2::from_elem((5, 5), 1.0), pitch: 0.0, source: "spot.png".into(), power: None },
+        5.8e-3,
+        1e-4,
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("spot.png: pitch"), "{e}");
 }
 

@@ -151,7 +151,7 @@ pub fn run(a: Args) -> Result<()> {
             scene: None,
             angles: "-1deg,0deg,1deg".into(),
             pupils: "0.5mm,0.75mm,1mm,1.25mm,1.5mm,2mm,3mm,4mm".into(),
-            optics: crate::view::Optics { pupil: None, retina: 512, field: None, psf: "wave".into(), psf_pitch: None },
+            optics: crate::view::Optics { pupil: None, retina: 512, field: None, psf: "wave".into(), psf_pitch: None, levels: 8 },
             json: true,
         };
         let v = crate::view::focus_compute(&args)?;

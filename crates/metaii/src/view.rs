@@ -39,10 +39,15 @@ pub struct Optics {
     /// Angular field the retina spans (default: 1.4 times the system's field of view), e.g. `7deg`.
     #[arg(long)]
     pub field: Option<String>,
-    /// Beam kernel: `wave` (from the lens design), `geometric`, or a measured focal-plane PSF image (.npy or
-    /// grey .png, collimated light at the design wavelength) with `--psf-pitch`.
+    /// Beam kernel: `wave` (from the ideal lens design), `quantized` (the focal-plane PSF metalens-sim
+    /// computes for the lens with `--levels` phase levels per 416 nm cell, dimmed by its efficiency against the
+    /// ideal lens's), `geometric`, or a measured focal-plane PSF image (.npy or grey .png, collimated light
+    /// at the design wavelength) with `--psf-pitch`.
     #[arg(long, default_value = "wave")]
     pub psf: String,
+    /// Phase levels of `--psf quantized`.
+    #[arg(long, default_value_t = 8)]
+    pub levels: usize,
     /// Sample pitch of the measured PSF image in the focal plane, e.g. `0.1um`.
     #[arg(long)]
     pub psf_pitch: Option<String>,
@@ -64,10 +69,41 @@ impl Optics {
         o.psf = match self.psf.as_str() {
             "wave" => PsfModel::Wave,
             "geometric" => PsfModel::Geometric,
+            "quantized" => PsfModel::Measured(quantized_psf(&sys, self.levels)?),
             file => PsfModel::Measured(read_psf(Path::new(file), self.psf_pitch.as_deref())?),
         };
         Ok((sys, o))
     }
+}
+
+/// The focal-plane PSF of the system's lens with a quantised phase, from metalens-sim's lens
+/// characterisation (lattice-sampled), with its power relative to the ideal lens's focusing efficiency.
+fn quantized_psf(sys: &System, levels: usize) -> Result<FocalPsf> {
+    use metalens_sim::analysis::lens::{Settings, characterise};
+    use metalens_sim::design::{ApertureShape, LensDesign, PAPER_LATTICE, PhaseModel};
+    let lens = |model| LensDesign {
+        width: sys.aperture_width,
+        shape: match sys.aperture {
+            ii_render::system::Aperture::Square => ApertureShape::Square,
+            ii_render::system::Aperture::Circle => ApertureShape::Circle,
+        },
+        focal_length: sys.focal_length,
+        design_wavelength: sys.design_wavelength,
+        model,
+        lattice: PAPER_LATTICE,
+    };
+    let settings = Settings::default();
+    let q = characterise(&lens(PhaseModel::Quantized { levels }), sys.design_wavelength, None, &settings)
+        .map_err(|e| crate::bad_input(format!("--levels: {e}")))?;
+    let ideal = characterise(&lens(PhaseModel::Ideal), sys.design_wavelength, None, &settings)?;
+    let pitch = q.window[1] - q.window[0];
+    // The report's rows run up in y; a FocalPsf is in image order.
+    let data = q.focal_plane.slice(ndarray::s![..;-1, ..]).to_owned();
+    let power = match (q.efficiency, ideal.efficiency) {
+        (Some(a), Some(b)) if b > 0.0 => Some(a / b),
+        _ => None,
+    };
+    Ok(FocalPsf { data, pitch, source: format!("metalens-sim, {levels}-level quantised lens"), power })
 }
 
 /// A measured PSF image: a 2-D .npy array or a grey PNG, with its pitch from `--psf-pitch`.
@@ -88,7 +124,7 @@ fn read_psf(path: &Path, pitch: Option<&str>) -> Result<FocalPsf> {
         }
         _ => return Err(bad_input(format!("--psf {}: expected `wave`, `geometric`, or a .npy or .png file", path.display()))),
     };
-    let psf = FocalPsf { data, pitch, source: path.display().to_string() };
+    let psf = FocalPsf { data, pitch, source: path.display().to_string(), power: None };
     psf.validate().map_err(bad_input)?;
     Ok(psf)
 }

@@ -498,6 +498,15 @@ fn view_writes_the_retinal_image_independently_of_threads() {
     let out = dir.path().join("reference.png");
     let o = view_paper(&out, &["--focus", "-36.25mm", "--method", "reference", "--rays", "50"], "2");
     assert!(o.status.success() && out.is_file(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The quantised lens's kernel (from metalens-sim's focal plane) dims the image by its efficiency.
+    let peak = |extra: &[&str]| {
+        let out = dir.path().join("k.png");
+        let o = view_paper(&out, &[&["--focus", "-36.25mm"], extra].concat(), "2");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice::<Value>(&o.stdout).unwrap()["peak"].as_f64().unwrap()
+    };
+    let (ideal, quantized) = (peak(&[]), peak(&["--psf", "quantized", "--levels", "4"]));
+    assert!(quantized < 0.95 * ideal && quantized > 0.5 * ideal, "4-level lens {quantized} against ideal {ideal}");
     // An angle outside the field of view is a warning, not a refusal.
     let out = dir.path().join("wide.png");
     let o = view_paper(&out, &["--focus", "-36.25mm", "--angle", "4deg"], "2");
