@@ -57,3 +57,24 @@ pub fn print_json(value: &serde_json::Value) -> Result<()> {
     println!("{}", serde_json::to_string_pretty(value)?);
     Ok(())
 }
+
+/// Create the folder an output file goes into (and its parents).
+pub fn out_parent(file: &Path) -> Result<()> {
+    if let Some(dir) = file.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| bad_input(format!("--out {}: cannot create its folder: {e}", file.display())))?;
+    }
+    Ok(())
+}
+
+/// Finish a command: the JSON object on stdout with `--json`, else the warnings on stderr and `text` on
+/// stdout.
+pub fn finish(json: bool, v: &serde_json::Value, warnings: &[String], text: impl FnOnce() -> String) -> Result<()> {
+    if json {
+        return print_json(v);
+    }
+    for w in warnings {
+        eprintln!("metaii: warning: {w}");
+    }
+    println!("{}", text());
+    Ok(())
+}

@@ -139,9 +139,7 @@ pub fn run(a: Args) -> Result<()> {
     let t = Instant::now();
     let (method, bytes, build) = render_with(a.method, &sys, &sc, &cal, &mut out)?;
     let render_s = t.elapsed().as_secs_f64() - build;
-    if let Some(dir) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| bad_input(format!("--out {}: cannot create its folder: {e}", a.out.display())))?;
-    }
+    crate::inputs::out_parent(&a.out)?;
     optics_core::io::write_png_rgb8_bytes(&a.out, nx as u32, ny as u32, out)?;
     let mut warnings = sc.warnings.clone();
     warnings.extend(sys.warnings());
@@ -149,22 +147,16 @@ pub fn run(a: Args) -> Result<()> {
         "method": method, "pixels": nx * ny, "layers": sc.layers.len(), "lut_bytes": bytes, "lut_build_s": build,
         "render_s": render_s, "seconds": t0.elapsed().as_secs_f64(), "warnings": warnings, "files": [a.out],
     });
-    if a.json {
-        print_json(&v)
-    } else {
-        for w in &warnings {
-            eprintln!("metaii: warning: {w}");
-        }
-        println!(
+    crate::inputs::finish(a.json, &v, &warnings, || {
+        format!(
             "rendered {nx} x {ny} pixels, {} layers, by the {method} method in {:.3} ms (table {:.2} MB built in {:.3} ms) -> {}",
             sc.layers.len(),
             render_s * 1e3,
             bytes as f64 / 1e6,
             build * 1e3,
             a.out.display()
-        );
-        Ok(())
-    }
+        )
+    })
 }
 
 /// Median of seconds (the middle value, or the mean of the two middle ones).

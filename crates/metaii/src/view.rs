@@ -220,9 +220,7 @@ pub fn run(a: Args) -> Result<()> {
     };
     let image_s = t.elapsed().as_secs_f64();
     warnings.extend(img.warnings());
-    if let Some(dir) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| bad_input(format!("--out {}: cannot create its folder: {e}", a.out.display())))?;
-    }
+    crate::inputs::out_parent(&a.out)?;
     write_retina(&a.out, &img)?;
     let peak = img.data.iter().fold(0.0f64, |m, &v| m.max(v));
     let v = json!({
@@ -234,23 +232,17 @@ pub fn run(a: Args) -> Result<()> {
         "diagnostics": img.diagnostics.iter().map(diagnostics_json).collect::<Vec<_>>(),
         "image_s": image_s, "seconds": t0.elapsed().as_secs_f64(), "warnings": warnings, "files": [a.out],
     });
-    if a.json {
-        print_json(&v)
-    } else {
-        for w in &warnings {
-            eprintln!("metaii: warning: {w}");
-        }
-        println!(
-            "retinal image {n} x {n} over {:.2} deg, accommodated at {} , view {:.2} deg, in {:.3} s (peak {peak:.3}) -> {}",
+    crate::inputs::finish(a.json, &v, &warnings, || {
+        format!(
+            "retinal image {n} x {n} over {:.2} deg, accommodated at {}, view {:.2} deg, in {:.3} s (peak {peak:.3}) -> {}",
             (opts.retina.pitch * opts.retina.n as f64).to_degrees(),
             a.focus,
             angle.to_degrees(),
             image_s,
             a.out.display(),
             n = opts.retina.n
-        );
-        Ok(())
-    }
+        )
+    })
 }
 
 /// The paper's experiment mode.
