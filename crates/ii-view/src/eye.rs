@@ -211,6 +211,15 @@ impl Beam {
                 ),
             });
         }
+        if (1.0 - z_e * a).abs() < 1e-3 {
+            return Err(Error::Invalid {
+                field: "accommodation".into(),
+                expected: format!(
+                    "a plane away from the lens array (accommodated at z = {:.4e} m, the eye would see each lens as a uniform patch and no image)",
+                    eye.accommodation_z
+                ),
+            });
+        }
         let kappa = (1.0 - z_e * a) / g;
         Ok(Beam {
             wavelength,

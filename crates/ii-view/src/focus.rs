@@ -6,7 +6,7 @@
 //! scene's image is their sum up to occlusion) for the per-glyph figures, and together for the pictures.
 //! Per case and glyph: the sharpness of [`crate::metrics`] and the centroid, both over the glyph's window
 //! (its ideal image's bounding box grown by [`GLYPH_MARGIN`] of its larger side: the repeated images that
-//! neighbouring elemental images form through each lens, a lens pitch over `g` away in angle, stay outside). The parallax is the change of the relative angle of the first glyph against the
+//! neighbouring elemental images form through each lens, `kappa p = p (1 - z_e A) / g` away in angle, stay outside). The parallax is the change of the relative angle of the first glyph against the
 //! second between the first and the last view: predicted from the glyphs' light-weighted centres seen from
 //! the pupil centre, and measured on the simulated centroids.
 

@@ -36,10 +36,10 @@ pub const RGB_WAVELENGTHS: [f64; 3] = [630e-9, 547e-9, 460e-9];
 /// samples of the default retina).
 pub const MAX_FIELD_ANGLE: f64 = 0.1;
 
-/// Share of off-axis light above which a warning is given. On the paper's system in focus, the relative
-/// L2 error against the ray-sampled eye is 1.8 % on axis, 2.5 % at a 4 deg view (27 % off-axis), 4.6 % at
-/// 8 deg (72 %) and 10 % at 12 deg (100 %): the warning marks the 5 % line (ii-view's `tests/view.rs`,
-/// `field_angle_is_the_failure_region`).
+/// Share of off-axis light above which a warning is given. On the paper's system in focus (`metaii study
+/// view`), the relative L2 error against the ray-sampled eye is 1.3 % on axis, 1.9 % at a 4 deg view
+/// (27 % off-axis), 2.9 % at 6 deg (50 %), 4.2 % at 8 deg (72 %) and 9.4 % at 12 deg (100 %): the warning
+/// starts at 8 deg, where the error has tripled from its on-axis value.
 pub const MAX_OFF_AXIS_SHARE: f64 = 0.7;
 
 /// Which kernel spreads the beams.
@@ -49,7 +49,9 @@ pub enum PsfModel {
     Wave,
     /// The footprint's geometric defocus blur only (no diffraction).
     Geometric,
-    /// A measured focal-plane PSF (at the system's design wavelength), plus geometric defocus.
+    /// A measured focal-plane PSF (at the system's design wavelength; other channels take the same
+    /// physical spot, as a diffractive lens gives, at their own first-order focal length), plus geometric
+    /// defocus.
     Measured(FocalPsf),
 }
 
@@ -322,13 +324,13 @@ impl Mapping {
         let tan_max = MAX_FIELD_ANGLE.tan();
         let (cols, rows) = (&self.cols, &self.rows);
         let mut image = Array2::zeros((n, n));
-        let stats: Vec<(f64, f64, f64, f64, u64, f64)> = image
+        let stats: Vec<(f64, f64, f64, f64, Vec<bool>, f64)> = image
             .axis_iter_mut(ndarray::Axis(0))
             .into_par_iter()
             .enumerate()
             .map(|(r, mut line)| {
-                let (mut energy, mut clipped, mut off_axis, mut max_field, mut lens_mask, mut crosstalk) =
-                    (0.0, 0.0, 0.0, 0.0f64, 0u64, 0.0);
+                let (mut energy, mut clipped, mut off_axis, mut max_field, mut crosstalk) = (0.0, 0.0, 0.0, 0.0f64, 0.0);
+                let mut lens_mask = vec![false; rows.len() * cols.len()];
                 for (b, rm) in rows.iter().enumerate() {
                     let (r0, r1) = rm.range[r];
                     if r0 == r1 {
@@ -374,17 +376,24 @@ impl Mapping {
                                 off_axis += e;
                             }
                             max_field = max_field.max(t2.sqrt().atan());
-                            lens_mask |= 1u64 << ((b * cols.len() + a) % 64);
+                            lens_mask[b * cols.len() + a] = true;
                         }
                     }
                 }
                 (energy, clipped, off_axis, max_field, lens_mask, crosstalk)
             })
             .collect();
-        let (energy, clipped, off_axis, max_field, mask, crosstalk) = stats
-            .iter()
-            .fold((0.0, 0.0, 0.0, 0.0f64, 0u64, 0.0), |s, t| (s.0 + t.0, s.1 + t.1, s.2 + t.2, s.3.max(t.3), s.4 | t.4, s.5 + t.5));
-        Warp { image, energy, clipped, off_axis, max_field, lenses: mask.count_ones() as usize, crosstalk }
+        let mut used = vec![false; rows.len() * cols.len()];
+        let (mut energy, mut clipped, mut off_axis, mut max_field, mut crosstalk) = (0.0, 0.0, 0.0, 0.0f64, 0.0);
+        for t in &stats {
+            energy += t.0;
+            clipped += t.1;
+            off_axis += t.2;
+            max_field = max_field.max(t.3);
+            used.iter_mut().zip(&t.4).for_each(|(u, &l)| *u |= l);
+            crosstalk += t.5;
+        }
+        Warp { image, energy, clipped, off_axis, max_field, lenses: used.iter().filter(|&&u| u).count(), crosstalk }
     }
 }
 
@@ -397,12 +406,12 @@ fn in_array(sys: &System, r: usize, c: usize) -> bool {
 }
 
 /// The kernel of one channel.
-pub fn channel_psf(sys: &System, beam: &Beam, opts: &ViewOptions) -> Result<Psf> {
+pub fn channel_psf(beam: &Beam, opts: &ViewOptions) -> Result<Psf> {
     let pitch = opts.retina.pitch;
     match &opts.psf {
         PsfModel::Wave => wave_psf(beam, metalens_sim::design::PAPER_LATTICE, pitch, opts.parallelism),
         PsfModel::Geometric => Ok(geometric_psf(beam, pitch)),
-        PsfModel::Measured(f) => measured_psf(beam, f, sys.focal_length, pitch),
+        PsfModel::Measured(f) => measured_psf(beam, f, beam.focal_length, pitch),
     }
 }
 
@@ -466,7 +475,7 @@ impl<'a> Viewer<'a> {
         if self.channels[ch].is_none() {
             let (sys, opts) = (self.sys, &self.opts);
             let beam = Beam::new(sys, &self.eye, opts.wavelengths[ch])?;
-            let psf = channel_psf(sys, &beam, opts)?;
+            let psf = channel_psf(&beam, opts)?;
             let mapping = Mapping::new(sys, &self.eye, &beam, &opts.retina);
             let white = white_of(sys, &mapping);
             if white.is_nan() || white <= 0.0 {

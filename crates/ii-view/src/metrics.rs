@@ -47,6 +47,9 @@ impl Window {
                 c1 = c1.max(c + 1);
             }
         }
+        if r0 == usize::MAX {
+            return None;
+        }
         let (h, w) = img.dim();
         let m = ((r1 - r0).max(c1 - c0) as f64 * grow).ceil() as usize;
         Some(Window { r0: r0.saturating_sub(m), r1: (r1 + m).min(h), c0: c0.saturating_sub(m), c1: (c1 + m).min(w) })
@@ -55,9 +58,10 @@ impl Window {
 
 /// Intensity-weighted centroid in camera angles `(psi_x, psi_y)`, radians; `None` without light.
 pub fn centroid(img: &Array2<f64>, retina: &Retina, win: Window) -> Option<(f64, f64)> {
+    let (h, w) = img.dim();
     let (mut s, mut sx, mut sy) = (0.0, 0.0, 0.0);
-    for r in win.r0..win.r1 {
-        for c in win.c0..win.c1 {
+    for r in win.r0..win.r1.min(h) {
+        for c in win.c0..win.c1.min(w) {
             let v = img[[r, c]];
             s += v;
             sx += v * retina.psi_x(c);
@@ -70,6 +74,9 @@ pub fn centroid(img: &Array2<f64>, retina: &Retina, win: Window) -> Option<(f64,
 /// Normalised gradient energy `sum |grad I|^2 / sum I^2` over the window (interior samples), per radian^2.
 pub fn gradient_energy(img: &Array2<f64>, pitch: f64, win: Window) -> f64 {
     let (h, w) = img.dim();
+    if h < 3 || w < 3 {
+        return 0.0;
+    }
     let (mut g, mut e) = (0.0, 0.0);
     for r in win.r0.max(1)..win.r1.min(h - 1) {
         for c in win.c0.max(1)..win.c1.min(w - 1) {

@@ -299,8 +299,9 @@ pub fn measured_psf(beam: &Beam, focal: &FocalPsf, design_focal_length: f64, pit
     focal.validate()?;
     let (h, w) = focal.data.dim();
     let s = 1.0 - beam.z_e * beam.vergence;
-    // Focal-plane metres per retinal radian.
-    let scale = design_focal_length / s.abs();
+    // Focal-plane metres per retinal radian (signed: an eye focused between the array and the pupil, s < 0,
+    // sees the spot inverted).
+    let scale = design_focal_length / s;
     // Centre the measured spot on its intensity centroid (the beam's centroid is where the fast method puts it).
     let total = focal.data.sum();
     let (mut mr, mut mc) = (0.0, 0.0);
@@ -309,8 +310,9 @@ pub fn measured_psf(beam: &Beam, focal: &FocalPsf, design_focal_length: f64, pit
         mc += c as f64 * v;
     }
     let (mr, mc) = (mr / total, mc / total);
-    let half_x = (w.max(h) as f64 / 2.0 * focal.pitch / scale / pitch).ceil() as usize + 1;
-    let half = half_x.min(256);
+    // The kernel reaches the image edge farthest from the centroid (at most 256 samples each side).
+    let reach = mr.max(h as f64 - 1.0 - mr).max(mc).max(w as f64 - 1.0 - mc) + 1.0;
+    let half = ((reach * focal.pitch / scale.abs() / pitch).ceil() as usize + 1).min(256);
     let side = 2 * half + 1;
     let sub = 8;
     let bilinear = |r: f64, c: f64| -> f64 {
@@ -331,14 +333,17 @@ pub fn measured_psf(beam: &Beam, focal: &FocalPsf, design_focal_length: f64, pit
                 for sx in 0..sub {
                     let qx = (ocol as f64 - half as f64 + (sx as f64 + 0.5) / sub as f64 - 0.5) * pitch;
                     let qy = (half as f64 - orow as f64 + (sy as f64 + 0.5) / sub as f64 - 0.5) * pitch;
-                    // The image is point-symmetric about the centroid to first order; q = -x / scale.
+                    // A ray off by theta lands -theta s from the centroid: x = -f q / s.
                     let (x, y) = (-qx * scale, -qy * scale);
                     acc += bilinear(mr - y / focal.pitch, mc + x / focal.pitch);
                 }
             }
-            core[[orow, ocol]] = acc;
+            core[[orow, ocol]] = acc / (sub * sub) as f64;
         }
     }
+    // The share of the measured light the kernel window holds (a retinal sample covers this many image pixels).
+    let pixels_per_sample = (pitch * scale.abs() / focal.pitch).powi(2);
+    let window_fraction = (core.sum() * pixels_per_sample / total).min(1.0);
     let sum = core.sum();
     if sum.is_nan() || sum <= 0.0 {
         return Err(Error::Invalid {
@@ -357,7 +362,7 @@ pub fn measured_psf(beam: &Beam, focal: &FocalPsf, design_focal_length: f64, pit
         data,
         pitch,
         power,
-        window_fraction: 1.0,
+        window_fraction,
         model: format!(
             "measured ({}): focal-plane PSF resampled at x = f q / (1 - z_e A), convolved with the footprint's geometric defocus blur ({:.3e} rad)",
             focal.source,

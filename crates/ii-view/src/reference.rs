@@ -9,8 +9,11 @@
 //! lens centre; a ray that would be evanescent is dropped), and reaches the panel, whose pixel it reads
 //! (box pixels, Lambertian). No first-order lens, no pupil model beyond the disc, no per-lens shift
 //! invariance: clipping, field angle and crosstalk come out of the tracing. The lens diffraction is then
-//! added by convolving with the in-focus wave kernel of the beam (normalised to 1): geometric optics
-//! followed by diffraction, exact in focus and the usual hybrid out of focus.
+//! added by convolving with the in-focus wave kernel of the beam (normalised to 1), its angles scaled to
+//! this eye (a ray deviated by theta at the lens lands theta (1 - z_e A) away): geometric optics followed by
+//! diffraction, exact in focus and the usual hybrid out of focus. It shares with the fast method the ideal
+//! eye's ray transfer, the white-panel normaliser and (in focus) the wave kernel, so those are checked
+//! independently: against sinc^2 and the Rayleigh-Sommerfeld sum (`tests/view.rs`).
 //!
 //! **Per-pixel wave optics** ([`wave_pixels`]): on a small case, each lit pixel is a point source whose
 //! field is propagated through its lens and the pupil to the retina by [`crate::psf::wave_beam`] with the
@@ -117,9 +120,12 @@ pub fn ray_sampled(sys: &System, eye: &Eye, eia: &[u8], opts: &ViewOptions, rays
         });
         let beam = Beam::new(sys, eye, lambda)?;
         if diffraction {
+            // The in-focus beam's kernel, its angles rescaled to this eye: a ray deviated by theta at the lens
+            // lands theta (1 - z_e A) away, and theta / m_f in the focused eye the kernel is computed for.
             let focused =
                 Beam { vergence: -beam.w_c / beam.m_f, beta: 0.0, kappa: (1.0 + beam.z_e * beam.w_c / beam.m_f) / beam.gap, ..beam };
-            let mut k = wave_psf(&focused, metalens_sim::design::PAPER_LATTICE, retina.pitch, opts.parallelism)?;
+            let stretch = (beam.m_f * (1.0 - beam.z_e * beam.vergence)).abs();
+            let mut k = wave_psf(&focused, metalens_sim::design::PAPER_LATTICE, retina.pitch / stretch, opts.parallelism)?;
             let s = k.data.sum();
             k.data.mapv_inplace(|v| v / s);
             img = FftConvolver::new(k.data.view(), (n, n), ConvMode::Same, opts.parallelism)?.apply(img.view())?;

@@ -6,7 +6,9 @@
 //!   a bright central disc (the paper's target: 8 pairs, 33 voxels across, 14.2 mm at 355 mm). A pair is
 //!   resolved when the azimuthally averaged retinal profile's Michelson modulation between its dark and
 //!   bright ring centres is at least [`RESOLVED_MODULATION`]; the resolved voxels are `1 + 4 k` for the first
-//!   `k` resolved pairs, and PPD is the voxels over the angle they span.
+//!   `k` resolved pairs. Their PPD (voxels over the angle they span) is one over the ring's angular width
+//!   whenever any pair is resolved: the measurement is which widths resolve, so the limit comes from a sweep
+//!   of widths (`metaii resolution`'s `limit_ppd`).
 //! - **Through focus.** A sinusoidal grating layer at depth z, of fixed angular frequency at the eye; its
 //!   retinal modulation (the fundamental's amplitude over the mean, in the central band of the field) as the
 //!   accommodation sweeps. Where it peaks is where a grating drives accommodation: at the layer if the
@@ -138,6 +140,10 @@ pub fn grating_layer(sys: &System, z: f64, freq: f64, half_field: f64) -> Result
 /// (the middle half of the field), relative to the mean.
 pub fn modulation_at(img: &Array2<f64>, retina: &Retina, freq: f64) -> f64 {
     let n = retina.n;
+    // At least one whole period must fit the central half of the field.
+    if !(freq.is_finite() && freq * (n / 2) as f64 * retina.pitch >= 1.0) || img.dim() != (n, n) {
+        return f64::NAN;
+    }
     let (lo, hi) = (n / 4, 3 * n / 4);
     // Whole periods only, so the fundamental is orthogonal to the mean.
     let span = (hi - lo) as f64 * retina.pitch;
@@ -160,6 +166,15 @@ pub fn modulation_at(img: &Array2<f64>, retina: &Retina, freq: f64) -> f64 {
 /// The retinal modulation of a grating at depth `z` for each accommodation vergence in `vergences`
 /// (dioptres from the eye; 0 = relaxed), relative to the grating's own modulation (127/128).
 pub fn through_focus(sys: &System, z: f64, freq: f64, vergences: &[f64], opts: &ViewOptions) -> Result<Vec<f64>> {
+    if !(freq.is_finite() && freq * opts.retina.half_field() >= 1.0) {
+        return Err(Error::Invalid {
+            field: "grating frequency".into(),
+            expected: format!(
+                "at least one period over the central half of the field (>= {:.3e} cycles/rad), got {freq}",
+                1.0 / opts.retina.half_field()
+            ),
+        });
+    }
     let layer = grating_layer(sys, z, freq, opts.retina.half_field())?;
     let eia = render_eia(sys, vec![layer])?;
     vergences
@@ -198,6 +213,9 @@ pub fn eyebox_scan(sys: &System, positions: &[f64], opts: &ViewOptions) -> Resul
 /// Width of the widest run of consecutive `positions` inside the eyebox: crosstalk share below `limit` and
 /// own-image light at least `1 - limit` of that at the position nearest zero (0 when none is inside).
 pub fn eyebox_width(positions: &[f64], scan: &[(f64, f64)], limit: f64) -> f64 {
+    if positions.len() != scan.len() || positions.is_empty() {
+        return 0.0;
+    }
     let centre = positions.iter().enumerate().min_by(|a, b| a.1.abs().total_cmp(&b.1.abs())).map_or(0, |(i, _)| i);
     let own0 = scan.get(centre).map_or(0.0, |s| s.1);
     let (mut best, mut start) = (0.0f64, None);

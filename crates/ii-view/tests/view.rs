@@ -158,7 +158,7 @@ fn fast_matches_the_ray_sampled_eye() {
         let reference = ray_sampled(&sys, &eye, &eia, &o, 400, true).unwrap();
         let err = relative_l2(&fast.luminance(), &reference.luminance());
         assert!(err < tol, "accommodation {z}: fast against ray-sampled eye {err:.4} (tolerance {tol})");
-        assert!(fast.warnings().iter().all(|w| !w.starts_with("field angle")), "{:?}", fast.warnings());
+        assert!(fast.warnings().is_empty(), "the valid region is silent: {:?}", fast.warnings());
     }
     // With a 1 mm pupil in focus: every beam is clipped but none is misplaced (beta = 0), no warning.
     let sys1 = sys.clone().with_pupil(1e-3).unwrap();
