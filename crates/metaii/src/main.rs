@@ -8,6 +8,7 @@ mod bench;
 mod demo;
 mod fig2;
 mod inputs;
+mod rcwa;
 mod render;
 mod study;
 mod system;
@@ -40,6 +41,8 @@ enum Command {
     },
     /// The metalens array simulated end to end: the paper's Fig. 2e-h (focal length, DOF, PSF, MTF).
     Fig2(fig2::Args),
+    /// One nanopillar cell by RCWA: zero-order transmission and phase against the empty cell.
+    Rcwa(rcwa::Args),
     /// Render an elemental image array by the voxel-pixel look-up table.
     Render(render::Args),
     /// The retinal image of a scene shown on the display, for an eye at an accommodation and view angle.
@@ -101,6 +104,7 @@ fn main() -> ExitCode {
         Command::Bench { what } => bench::run(what),
         Command::Fig2(a) => fig2::run(a),
         Command::Render(a) => render::run(a),
+        Command::Rcwa(a) => rcwa::run(a),
         Command::View(a) => view::run(a),
         Command::FocusCue(a) => view::focus_run(a),
         Command::Resolution(a) => view_study::resolution(a),

@@ -571,3 +571,40 @@ fn focus_cue_json_has_the_contract_keys() {
         assert!(f.starts_with(&out) && f.exists(), "{}", f.display());
     }
 }
+
+#[test]
+fn rcwa_json_has_the_contract_keys_and_refuses_bad_input() {
+    let v = json(&[
+        "rcwa",
+        "--period",
+        "416nm",
+        "--height",
+        "500nm",
+        "--width",
+        "200nm",
+        "--shape",
+        "square",
+        "--n-pillar",
+        "1.9",
+        "--n-substrate",
+        "1.46",
+        "--wavelength",
+        "547nm",
+        "--harmonics",
+        "25",
+        "--json",
+    ]);
+    for key in ["t00_re", "t00_im", "t00_power", "phase_rad", "r_total", "t_total", "seconds"] {
+        assert!(v[key].is_f64(), "{key}: {}", v[key]);
+    }
+    let (r, t) = (v["r_total"].as_f64().unwrap(), v["t_total"].as_f64().unwrap());
+    assert!((r + t - 1.0).abs() < 1e-9, "lossless: R + T = {}", r + t);
+    // No pillar: the phase against the empty cell is zero.
+    let e = json(&["rcwa", "--width", "0nm", "--harmonics", "9", "--json"]);
+    assert!(e["phase_rad"].as_f64().unwrap().abs() < 1e-12, "{e}");
+    refused(&["rcwa", "--width", "500nm"], "--width");
+    refused(&["rcwa", "--width", "200nm", "--harmonics", "0"], "harmonics");
+    refused(&["rcwa", "--width", "200nm", "--n-pillar", "NaN"], "--n-pillar");
+    refused(&["rcwa", "--width", "200nm", "--factorization", "li"], "--factorization");
+    refused(&["rcwa", "--width", "200nm", "--wavelength", "-5nm"], "wavelength");
+}

@@ -31,6 +31,7 @@
 pub mod analysis;
 pub mod design;
 pub mod propagation;
+pub mod rcwa;
 
 /// Errors of metalens-sim.
 #[derive(Debug, thiserror::Error)]
