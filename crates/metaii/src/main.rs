@@ -43,6 +43,8 @@ enum Command {
     Fig2(fig2::Args),
     /// One nanopillar cell by RCWA: zero-order transmission and phase against the empty cell.
     Rcwa(rcwa::Args),
+    /// The nanopillar phase/amplitude library: a width sweep by RCWA at each wavelength and the discrete set.
+    Library(rcwa::LibraryArgs),
     /// Render an elemental image array by the voxel-pixel look-up table.
     Render(render::Args),
     /// The retinal image of a scene shown on the display, for an eye at an accommodation and view angle.
@@ -105,6 +107,7 @@ fn main() -> ExitCode {
         Command::Fig2(a) => fig2::run(a),
         Command::Render(a) => render::run(a),
         Command::Rcwa(a) => rcwa::run(a),
+        Command::Library(a) => rcwa::library(a),
         Command::View(a) => view::run(a),
         Command::FocusCue(a) => view::focus_run(a),
         Command::Resolution(a) => view_study::resolution(a),

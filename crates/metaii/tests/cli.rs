@@ -608,3 +608,29 @@ fn rcwa_json_has_the_contract_keys_and_refuses_bad_input() {
     refused(&["rcwa", "--width", "200nm", "--factorization", "li"], "--factorization");
     refused(&["rcwa", "--width", "200nm", "--wavelength", "-5nm"], "wavelength");
 }
+
+#[test]
+fn library_writes_its_files_and_reports_coverage() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("lib");
+    let v =
+        json(&["library", "--out", out.to_str().unwrap(), "--widths", "9", "--harmonics", "9", "--wavelengths", "547nm,630nm", "--json"]);
+    let cov = v["phase_coverage_rad"].as_array().unwrap();
+    assert_eq!(cov.len(), 2);
+    assert!(cov.iter().all(|c| c.as_f64().unwrap() > 1.0), "{cov:?}");
+    assert_eq!(v["set"]["pillars"].as_array().unwrap().len(), 8);
+    for f in v["files"].as_array().unwrap() {
+        let f = Path::new(f.as_str().unwrap());
+        assert!(f.starts_with(&out) && f.exists(), "{}", f.display());
+    }
+    let csv = std::fs::read_to_string(out.join("library.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 2 * 9, "header and one row per width and wavelength");
+    // A config file, and bad input refused in one line.
+    let cfg = dir.path().join("lib.toml");
+    std::fs::write(&cfg, "period = \"416nm\"\nwidths = 5\nharmonics = 9\nwavelengths = [\"547nm\"]\nshape = \"circle\"\n").unwrap();
+    let c = json(&["library", "--out", out.to_str().unwrap(), "--config", cfg.to_str().unwrap(), "--json"]);
+    assert_eq!(c["shape"], "circle");
+    std::fs::write(&cfg, "perriod = \"416nm\"\n").unwrap();
+    refused(&["library", "--out", out.to_str().unwrap(), "--config", cfg.to_str().unwrap()], "--config");
+    refused(&["library", "--out", out.to_str().unwrap(), "--gap", "500nm"], "--gap");
+}

@@ -30,6 +30,7 @@
 
 pub mod analysis;
 pub mod design;
+pub mod library;
 pub mod propagation;
 pub mod rcwa;
 
