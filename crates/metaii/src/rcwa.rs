@@ -222,7 +222,7 @@ pub fn library(a: LibraryArgs) -> Result<()> {
         return Err(bad_input("--widths/--levels: expected at least 2"));
     }
     let widest = period - gap;
-    if !(widest > 0.0) {
+    if widest.is_nan() || widest <= 0.0 {
         return Err(bad_input(format!("--gap: expected less than the period ({period:.4e} m), got {gap:.4e} m")));
     }
     for (name, v) in [("--n-pillar", n_pillar), ("--n-substrate", n_substrate)] {
