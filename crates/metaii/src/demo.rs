@@ -180,13 +180,35 @@ pub fn run(a: Args) -> Result<()> {
         "\n## Resolution (`metaii resolution`, AR system)\n\n```\n{}```\n\nFigures in `resolution/`: `rings.png` (the ring target's retinal image), `ring-modulation.png`, `through-focus.png`, `eyebox-vs-fnumber.png`.\n",
         crate::view_study::resolution_text(&res)
     );
+    // The nanopillar library by RCWA (the paper's Fig. S1).
+    let (lib, lib_text) = crate::rcwa::library_compute(&crate::rcwa::LibraryArgs {
+        out: dir.join("library"),
+        config: None,
+        period: None,
+        height: None,
+        n_pillar: None,
+        n_substrate: None,
+        shape: None,
+        gap: None,
+        widths: None,
+        wavelengths: None,
+        harmonics: None,
+        levels: None,
+        json: true,
+    })?;
+    for f in lib["files"].as_array().into_iter().flatten() {
+        files.push(PathBuf::from(f.as_str().unwrap_or_default()));
+    }
+    report += &format!(
+        "\n## Nanopillar library (`metaii library`, RCWA with Laurent's rule, 49 orders)\n\n```\n{lib_text}\n```\n\n`library/library-phase.png` and `library-t00.png`: phase and zero-order transmission against width at 460, 547 and 630 nm.\n"
+    );
     let rpath = dir.join("summary.md");
     optics_core::io::write_bytes(&rpath, report.as_bytes())?;
     files.push(rpath);
     let secs = t0.elapsed().as_secs_f64();
     if a.json {
         crate::inputs::print_json(
-            &json!({ "systems": systems, "fig2": fig2, "focus_cue": cues, "resolution": res, "files": files, "seconds": secs }),
+            &json!({ "systems": systems, "fig2": fig2, "focus_cue": cues, "resolution": res, "library": lib, "files": files, "seconds": secs }),
         )
     } else {
         print!("{report}");

@@ -186,6 +186,12 @@ struct LibraryFile {
 
 /// Run `metaii library`.
 pub fn library(a: LibraryArgs) -> Result<()> {
+    let (v, text) = library_compute(&a)?;
+    finish(a.json, &v, &[], || text)
+}
+
+/// The library: JSON (with `files`) and lines for people. Shared with the demo.
+pub fn library_compute(a: &LibraryArgs) -> Result<(serde_json::Value, String)> {
     use metalens_sim::library::{LibrarySpec, choose, sweep};
     use optics_core::plot::{LineChart, Series};
     let t0 = Instant::now();
@@ -324,7 +330,7 @@ pub fn library(a: LibraryArgs) -> Result<()> {
             )
         })
         .collect();
-    finish(a.json, &v, &[], || {
+    let text = {
         let mut s = format!("phase coverage {}\n", cov.join(", "));
         s += &format!("{levels}-level set at {:.0} nm (rms phase error {rms:.3} rad):\n", design.wavelength * 1e9);
         for c in &set {
@@ -337,5 +343,6 @@ pub fn library(a: LibraryArgs) -> Result<()> {
             );
         }
         s + &format!("{} widths x {} wavelengths in {:.1} s -> {}", n_widths, curves.len(), t0.elapsed().as_secs_f64(), dir.display())
-    })
+    };
+    Ok((v, text))
 }
