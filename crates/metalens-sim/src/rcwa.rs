@@ -548,6 +548,57 @@ mod tests {
         }
     }
 
+    /// A deep-subwavelength lamellar grating is an anisotropic slab (Rytov's effective-medium limit, e.g.
+    /// Born & Wolf sec. 15.5.2): E along the lines sees `eps_par = f eps_p + (1 - f) eps_b`, E across them
+    /// `1 / eps_perp = f / eps_p + (1 - f) / eps_b`. Returns the solved and the effective-slab `t`.
+    fn lamellar(pol_x: bool, harmonics: usize) -> (Complex64, Complex64) {
+        let (period, f, h, lambda) = (50e-9, 0.5, 500e-9, 1e-6);
+        let (ep, eb) = (1.9f64 * 1.9, 1.0);
+        let stack = Stack {
+            period: (period, period),
+            incident_index: 1.46,
+            exit_index: 1.0,
+            // Lines along y: a rectangle the full period tall.
+            layers: vec![Layer::patterned(
+                h,
+                Complex64::new(1.0, 0.0),
+                Shape::Rectangle { wx: f * period, wy: period },
+                Complex64::new(1.9, 0.0),
+            )],
+        };
+        let inc = if pol_x {
+            Incidence::normal_x(lambda)
+        } else {
+            Incidence { te: Complex64::new(1.0, 0.0), tm: Complex64::new(0.0, 0.0), ..Incidence::normal_x(lambda) }
+        };
+        let s = solve(&stack, &inc, harmonics).unwrap();
+        let t = if pol_x { s.t00[0] } else { s.t00[1] };
+        let eps = if pol_x { 1.0 / (f / ep + (1.0 - f) / eb) } else { f * ep + (1.0 - f) * eb };
+        let (want, _) = fabry_perot(1.46, Complex64::new(eps.sqrt(), 0.0), 1.0, h, lambda);
+        (t, want)
+    }
+
+    #[test]
+    fn subwavelength_lamellar_grating_is_the_effective_medium() {
+        // E along the lines: Laurent's rule is exact in this limit (the field is continuous across the
+        // interfaces); the residual is the second-order effective-medium correction, (pi L / lambda)^2
+        // f^2 (1 - f)^2 (eps_p - eps_b)^2 / 3 = 3.5e-3 in eps, a few 1e-3 in t.
+        let (t, want) = lamellar(false, 49);
+        assert!((t - want).norm() < 1e-2, "E along the lines: {t} vs {want}");
+        // E across the lines: Laurent's rule converges slowly (the normal D, not E, is continuous): the
+        // error falls with the orders but stays larger; this is what Li's inverse rule fixes.
+        let errs: Vec<f64> = [9usize, 25, 81]
+            .iter()
+            .map(|&n| {
+                let (t, want) = lamellar(true, n);
+                (t - want).norm()
+            })
+            .collect();
+        assert!(errs[2] < errs[1] && errs[1] < errs[0], "E across the lines does not converge: {errs:?}");
+        let (t_par, want_par) = lamellar(false, 81);
+        assert!((t_par - want_par).norm() < errs[2], "{errs:?}");
+    }
+
     #[test]
     fn truncation_keeps_whole_shells() {
         let o = orders((1.0, 1.0), 10);
