@@ -279,29 +279,37 @@ impl Mapping {
         }
     }
 
+    /// What lens `(rm, cm)` sends to sample `(r, j)`: the tap-weighted radiance, the part of it from the
+    /// lens's own cell, and the share of the beam inside the pupil; `None` when nothing arrives.
+    fn beam_at<F: Fn(usize, usize) -> f64>(&self, value: &F, rm: &AxisMap, cm: &AxisMap, r: usize, j: usize) -> Option<(f64, f64, f64)> {
+        let ((r0, r1), (c0, c1)) = (rm.range[r], cm.range[j]);
+        if r0 == r1 || c0 == c1 {
+            return None;
+        }
+        let (mut v, mut own) = (0.0, 0.0);
+        for &(pr, wr, own_r) in &rm.taps[r0 as usize..r1 as usize] {
+            for &(pc, wc, own_c) in &cm.taps[c0 as usize..c1 as usize] {
+                let x = wr * wc * value(pr as usize, pc as usize);
+                v += x;
+                if own_r && own_c {
+                    own += x;
+                }
+            }
+        }
+        if v == 0.0 {
+            return None;
+        }
+        let (ux, uy) = (cm.u[j], rm.u[r]);
+        let f = if ux * ux + uy * uy <= self.inner * self.inner { 1.0 } else { self.beam.clip_fraction(ux, uy, self.r_pupil) };
+        (f > 0.0).then_some((v, own, f))
+    }
+
     /// One sample's irradiance from every lens (no statistics).
     fn at<F: Fn(usize, usize) -> f64>(&self, value: &F, r: usize, j: usize) -> f64 {
         let mut sum = 0.0;
         for rm in &self.rows {
-            let (r0, r1) = rm.range[r];
-            if r0 == r1 {
-                continue;
-            }
-            let uy = rm.u[r];
             for cm in &self.cols {
-                let (c0, c1) = cm.range[j];
-                if c0 == c1 {
-                    continue;
-                }
-                let mut v = 0.0;
-                for &(pr, wr, _) in &rm.taps[r0 as usize..r1 as usize] {
-                    for &(pc, wc, _) in &cm.taps[c0 as usize..c1 as usize] {
-                        v += wr * wc * value(pr as usize, pc as usize);
-                    }
-                }
-                if v != 0.0 {
-                    let ux = cm.u[j];
-                    let f = if ux * ux + uy * uy <= self.inner * self.inner { 1.0 } else { self.beam.clip_fraction(ux, uy, self.r_pupil) };
+                if let Some((v, _, f)) = self.beam_at(value, rm, cm, r, j) {
                     sum += v * f * self.gain;
                 }
             }
@@ -332,37 +340,13 @@ impl Mapping {
                 let (mut energy, mut clipped, mut off_axis, mut max_field, mut crosstalk) = (0.0, 0.0, 0.0, 0.0f64, 0.0);
                 let mut lens_mask = vec![false; rows.len() * cols.len()];
                 for (b, rm) in rows.iter().enumerate() {
-                    let (r0, r1) = rm.range[r];
-                    if r0 == r1 {
+                    if rm.range[r].0 == rm.range[r].1 {
                         continue;
                     }
-                    let row_taps = &rm.taps[r0 as usize..r1 as usize];
-                    let (uy, fy) = (rm.u[r], rm.field[r]);
+                    let fy = rm.field[r];
                     for (a, cm) in cols.iter().enumerate() {
                         for j in cm.span.0..cm.span.1 {
-                            let (c0, c1) = cm.range[j];
-                            if c0 == c1 {
-                                continue;
-                            }
-                            let (mut v, mut own) = (0.0, 0.0);
-                            for &(pr, wr, own_r) in row_taps {
-                                for &(pc, wc, own_c) in &cm.taps[c0 as usize..c1 as usize] {
-                                    let x = wr * wc * value(pr as usize, pc as usize);
-                                    v += x;
-                                    if own_r && own_c {
-                                        own += x;
-                                    }
-                                }
-                            }
-                            if v == 0.0 {
-                                continue;
-                            }
-                            let ux = cm.u[j];
-                            let d2 = ux * ux + uy * uy;
-                            let f = if d2 <= self.inner * self.inner { 1.0 } else { self.beam.clip_fraction(ux, uy, self.r_pupil) };
-                            if f == 0.0 {
-                                continue;
-                            }
+                            let Some((v, own, f)) = self.beam_at(value, rm, cm, r, j) else { continue };
                             let e = v * f * self.gain;
                             line[j] += e;
                             energy += e;

@@ -228,33 +228,36 @@ pub fn wave_psf(beam: &Beam, lattice: f64, pitch: f64, par: Parallelism) -> Resu
 pub fn geometric_psf(beam: &Beam, pitch: f64) -> Psf {
     let b = beam.blur_width() / pitch; // in samples
     let half = (b / 2.0 * std::f64::consts::SQRT_2).ceil() as usize + 1;
+    let data = match beam.aperture {
+        Aperture::Circle if b > 1e-9 => {
+            let side = 2 * half + 1;
+            let mut data = Array2::from_shape_fn((side, side), |(r, c)| {
+                let (x, y) = (c as f64 - half as f64, half as f64 - r as f64);
+                disc_rect_area(b / 2.0, x - 0.5, x + 0.5, y - 0.5, y + 0.5)
+            });
+            let s: f64 = data.sum();
+            data.mapv_inplace(|v| v / s);
+            data
+        }
+        _ => box_kernel(b, half),
+    };
+    Psf { data, pitch, power: 1.0, window_fraction: 1.0, model: "geometric: the beam footprint's defocus blur, no diffraction".into() }
+}
+
+/// A centred square box `width` samples wide on `(2 half + 1)^2` samples, by exact overlap per sample,
+/// summing to 1 (a single sample when narrower than 1e-9 of one).
+pub(crate) fn box_kernel(width: f64, half: usize) -> Array2<f64> {
     let side = 2 * half + 1;
-    let mut data = Array2::zeros((side, side));
-    let box1 = |i: f64| -> f64 {
-        // overlap of [i - 1/2, i + 1/2] with [-b/2, b/2], normalised to b
-        if b <= 1e-9 {
+    let one = |i: f64| -> f64 {
+        if width <= 1e-9 {
             return if i == 0.0 { 1.0 } else { 0.0 };
         }
-        ((i + 0.5).min(b / 2.0) - (i - 0.5).max(-b / 2.0)).max(0.0) / b
+        ((i + 0.5).min(width / 2.0) - (i - 0.5).max(-width / 2.0)).max(0.0)
     };
-    for r in 0..side {
-        for c in 0..side {
-            let (x, y) = (c as f64 - half as f64, half as f64 - r as f64);
-            data[[r, c]] = match beam.aperture {
-                Aperture::Square => box1(x) * box1(y),
-                Aperture::Circle => {
-                    if b <= 1e-9 {
-                        box1(x) * box1(y)
-                    } else {
-                        disc_rect_area(b / 2.0, x - 0.5, x + 0.5, y - 0.5, y + 0.5) / (std::f64::consts::PI * b * b / 4.0)
-                    }
-                }
-            };
-        }
-    }
-    let s: f64 = data.sum();
-    data.mapv_inplace(|v| v / s);
-    Psf { data, pitch, power: 1.0, window_fraction: 1.0, model: "geometric: the beam footprint's defocus blur, no diffraction".into() }
+    let mut k = Array2::from_shape_fn((side, side), |(r, c)| one(r as f64 - half as f64) * one(c as f64 - half as f64));
+    let s = k.sum();
+    k.mapv_inplace(|v| v / s);
+    k
 }
 
 /// A measured focal-plane PSF: intensity for collimated light at the design wavelength, image order, with

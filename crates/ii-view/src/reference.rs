@@ -22,7 +22,7 @@
 
 use crate::eye::{Beam, Eye, Retina};
 use crate::image::{RetinalImage, ViewOptions, check_eia, white_peak};
-use crate::psf::{PointSource, PupilClip, kernel_half, wave_beam, wave_psf};
+use crate::psf::{PointSource, PupilClip, box_kernel, kernel_half, wave_beam, wave_psf};
 use crate::{Error, Result};
 use ii_render::system::{Aperture, System};
 use ndarray::{Array2, Array3};
@@ -228,20 +228,9 @@ pub fn wave_pixels(sys: &System, eye: &Eye, eia: &[u8], opts: &ViewOptions, ch: 
     // Each point source stands for a pixel of side d, whose image is a box kappa d wide; in the fast method's
     // units that box carries (kappa d / pitch)^2 samples of the pixel's irradiance.
     let width = (beam.kappa * sys.pixel_pitch / retina.pitch).abs();
-    let pixel = box_kernel(width);
+    let pixel = box_kernel(width, (width / 2.0).ceil() as usize + 1);
     let mut img = FftConvolver::new(pixel.view(), (n, n), ConvMode::Same, opts.parallelism)?.apply(img.view())?;
     let peak = white_peak(sys, eye, &beam, &retina);
     img.mapv_inplace(|x| x * width * width / peak);
     Ok(img)
-}
-
-/// A centred square box `width` samples wide, by exact overlap per sample, summing to 1.
-fn box_kernel(width: f64) -> Array2<f64> {
-    let half = (width / 2.0).ceil() as usize + 1;
-    let side = 2 * half + 1;
-    let one = |i: f64| ((i + 0.5).min(width / 2.0) - (i - 0.5).max(-width / 2.0)).max(0.0);
-    let mut k = Array2::from_shape_fn((side, side), |(r, c)| one(r as f64 - half as f64) * one(c as f64 - half as f64));
-    let s = k.sum();
-    k.mapv_inplace(|v| v / s);
-    k
 }
