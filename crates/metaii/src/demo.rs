@@ -128,7 +128,7 @@ pub fn run(a: Args) -> Result<()> {
     // The paper's real-mode scene as an elemental image array.
     let eia = dir.join("eia-paper-real.png");
     let (real, _) = load_system(Some("paper-real"), "paper-real")?;
-    let scene_path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/scenes/paper-real.toml");
+    let scene_path = crate::inputs::data_path("scenes/paper-real.toml");
     let scene = ii_render::scene::Scene::from_file(&scene_path, &real)?;
     let table = ii_render::lut::SeparableLut::build(&real, &scene.layers, &Default::default())?;
     let [nx, ny] = real.resolution;

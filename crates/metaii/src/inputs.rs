@@ -13,6 +13,12 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("paper-ar", include_str!("../../../data/systems/paper-ar.toml")),
 ];
 
+/// A file under the repository's `data/` folder (the built-in scenes, which reference their images by
+/// relative path and so are read from disk, unlike the embedded systems).
+pub fn data_path(relative: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data").join(relative)
+}
+
 /// A system from `--system`: an existing file, else a built-in name; `None` gives `default`.
 pub fn load_system(arg: Option<&str>, default: &str) -> Result<(System, String)> {
     let name = arg.unwrap_or(default);

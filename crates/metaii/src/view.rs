@@ -292,7 +292,7 @@ fn list(flag: &str, text: &str, dim: Dimension) -> Result<Vec<f64>> {
 
 /// The mode's built-in system and scene file.
 fn mode_inputs(mode: Mode) -> (&'static str, PathBuf) {
-    let scenes = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/scenes");
+    let scenes = crate::inputs::data_path("scenes");
     match mode {
         Mode::Real => ("paper-real", scenes.join("paper-real.toml")),
         Mode::Ar => ("paper-ar", scenes.join("paper-ar.toml")),

@@ -14,7 +14,7 @@ use ii_view::reference::ray_sampled;
 use indicatif::{ProgressBar, ProgressStyle};
 use optics_core::plot::{LineChart, Series};
 use serde_json::{Value, json};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 /// Arguments of `metaii bench view`.
@@ -44,7 +44,7 @@ pub struct StudyArgs {
 
 fn paper() -> Result<(System, Vec<Layer>, f64)> {
     let (sys, _) = load_system(Some("paper-real"), "paper-real")?;
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/scenes/paper-real.toml");
+    let path = crate::inputs::data_path("scenes/paper-real.toml");
     let layers = Scene::from_file(&path, &sys)?.layers;
     let DepthPlane::Finite { z } = sys.central_depth_plane() else { anyhow::bail!("the paper's system has a finite central depth plane") };
     Ok((sys, layers, z))
