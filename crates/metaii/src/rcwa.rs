@@ -3,8 +3,6 @@
 use crate::bad_input;
 use crate::inputs::{finish, quantity};
 use anyhow::Result;
-use metalens_sim::rcwa::{Incidence, Layer, Shape, Stack, solve};
-use num_complex::Complex64;
 use optics_core::units::Dimension;
 use serde_json::json;
 use std::time::Instant;
@@ -81,29 +79,23 @@ pub fn run(a: Args) -> Result<()> {
     if !(width.is_finite() && width >= 0.0 && width <= period) {
         return Err(bad_input(format!("--width: expected a width between 0 and the period ({period:.4e} m), got {width:.4e} m")));
     }
-    let shape = match a.shape {
-        PillarShape::Square => Shape::Rectangle { wx: width, wy: width },
-        PillarShape::Circle => Shape::Ellipse { dx: width, dy: width },
+    let spec = metalens_sim::library::LibrarySpec {
+        period,
+        height,
+        n_pillar: a.n_pillar,
+        n_substrate: a.n_substrate,
+        circular: a.shape == PillarShape::Circle,
+        widths: vec![width],
+        wavelengths: vec![lambda],
+        harmonics: a.harmonics,
     };
-    let air = Complex64::new(1.0, 0.0);
-    let cell = |pillar: bool| Stack {
-        period: (period, period),
-        incident_index: a.n_substrate,
-        exit_index: 1.0,
-        layers: vec![if pillar {
-            Layer::patterned(height, air, shape, Complex64::new(a.n_pillar, 0.0))
-        } else {
-            Layer::uniform(height, air)
-        }],
-    };
-    let inc = Incidence::normal_x(lambda);
-    let s = solve(&cell(true), &inc, a.harmonics).map_err(bad_input)?;
-    let empty = solve(&cell(false), &inc, a.harmonics).map_err(bad_input)?;
-    let t = s.t00[0];
-    let phase = (t / empty.t00[0]).arg();
+    let curves = metalens_sim::library::sweep(&spec).map_err(bad_input)?;
+    let s = curves[0].points[0];
+    let (t, phase) = (s.t00, s.phase);
+    let orders = metalens_sim::rcwa::orders((period, period), a.harmonics).len();
     let v = json!({
         "t00_re": t.re, "t00_im": t.im, "t00_power": s.t00_power, "phase_rad": phase, "r_total": s.r_total, "t_total": s.t_total,
-        "orders": s.orders.len(), "factorization": "laurent", "seconds": t0.elapsed().as_secs_f64(),
+        "orders": orders, "factorization": "laurent", "seconds": t0.elapsed().as_secs_f64(),
         "convention": "light from the substrate at normal incidence, x-polarised, into air; phase_rad = arg(t00) against the cell without the pillar, positive = more delay (exp(-i omega t))",
     });
     finish(a.json, &v, &[], || {
@@ -114,7 +106,7 @@ pub fn run(a: Args) -> Result<()> {
             height * 1e9,
             period * 1e9,
             lambda * 1e9,
-            s.orders.len(),
+            orders,
             s.t00_power,
             phase,
             s.r_total,

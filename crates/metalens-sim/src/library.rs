@@ -38,6 +38,8 @@ pub struct LibrarySpec {
 pub struct Point {
     /// Pillar width, metres.
     pub width: f64,
+    /// Zero-order transmitted x field per unit incident field.
+    pub t00: Complex64,
     /// Zero-order transmission relative to the empty cell's (amplitude and phase).
     pub t_rel: Complex64,
     /// Phase against the empty cell, unwrapped along the width (positive = more delay), radians.
@@ -86,6 +88,22 @@ fn wrap(x: f64) -> f64 {
     if y <= -std::f64::consts::PI { y + t } else { y }
 }
 
+impl LibrarySpec {
+    /// The unit cell: light from the substrate through a pillar layer (air around the pillar of `width`, or
+    /// air alone for `None`) into air.
+    pub fn cell(&self, width: Option<f64>) -> Stack {
+        let air = Complex64::new(1.0, 0.0);
+        let layer = match width {
+            None => Layer::uniform(self.height, air),
+            Some(w) => {
+                let shape = if self.circular { Shape::Ellipse { dx: w, dy: w } } else { Shape::Rectangle { wx: w, wy: w } };
+                Layer::patterned(self.height, air, shape, Complex64::new(self.n_pillar, 0.0))
+            }
+        };
+        Stack { period: (self.period, self.period), incident_index: self.n_substrate, exit_index: 1.0, layers: vec![layer] }
+    }
+}
+
 /// Solve every width at every wavelength (widths in parallel).
 pub fn sweep(spec: &LibrarySpec) -> Result<Vec<Curve>, Error> {
     if spec.widths.is_empty() || spec.wavelengths.is_empty() {
@@ -94,23 +112,26 @@ pub fn sweep(spec: &LibrarySpec) -> Result<Vec<Curve>, Error> {
     if spec.widths.windows(2).any(|w| w[1] <= w[0]) {
         return Err(Error::Invalid { field: "library widths".into(), expected: "strictly increasing widths".into() });
     }
-    let air = Complex64::new(1.0, 0.0);
-    let cell =
-        |layer: Layer| Stack { period: (spec.period, spec.period), incident_index: spec.n_substrate, exit_index: 1.0, layers: vec![layer] };
     spec.wavelengths
         .iter()
         .map(|&lambda| {
             let inc = Incidence::normal_x(lambda);
-            let empty = solve(&cell(Layer::uniform(spec.height, air)), &inc, spec.harmonics)?;
+            let empty = solve(&spec.cell(None), &inc, spec.harmonics)?;
             let solved: Vec<Point> = spec
                 .widths
                 .par_iter()
                 .map(|&w| {
-                    let shape = if spec.circular { Shape::Ellipse { dx: w, dy: w } } else { Shape::Rectangle { wx: w, wy: w } };
-                    let s =
-                        solve(&cell(Layer::patterned(spec.height, air, shape, Complex64::new(spec.n_pillar, 0.0))), &inc, spec.harmonics)?;
+                    let s = solve(&spec.cell(Some(w)), &inc, spec.harmonics)?;
                     let t_rel = s.t00[0] / empty.t00[0];
-                    Ok(Point { width: w, t_rel, phase: t_rel.arg(), t00_power: s.t00_power, t_total: s.t_total, r_total: s.r_total })
+                    Ok(Point {
+                        width: w,
+                        t00: s.t00[0],
+                        t_rel,
+                        phase: t_rel.arg(),
+                        t00_power: s.t00_power,
+                        t_total: s.t_total,
+                        r_total: s.r_total,
+                    })
                 })
                 .collect::<Result<_, Error>>()?;
             // Unwrap along the width, starting from the narrowest.
