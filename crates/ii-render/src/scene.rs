@@ -214,13 +214,13 @@ impl Scene {
                     got: format!("{:.4e} m", l.z),
                 });
             }
-            if let DepthPlane::Finite { z } = sys.central_depth_plane() {
-                if z.signum() != l.z.signum() {
-                    warnings.push(format!(
+            if let DepthPlane::Finite { z } = sys.central_depth_plane()
+                && z.signum() != l.z.signum()
+            {
+                warnings.push(format!(
                         "{}: z = {:.4e} m is on the other side of the array from the central depth plane ({z:.4e} m): far from where the display images sharply",
                         l.source, l.z
                     ));
-                }
             }
             // The chief rays of the panel's outermost pixels through the outermost lens centres.
             let (px, py) = sys.panel_size();

@@ -484,14 +484,15 @@ impl System {
                 (self.lens_count[0] as f64 - 1.0) * self.lens_pitch * 1e3
             ));
         }
-        if let DepthPlane::Finite { z } = self.central_depth_plane() {
-            if z > 0.0 && z >= self.eye_relief {
-                w.push(format!(
-                    "the real central depth plane (z = {:.2} mm) lies at or behind the eye (relief {:.2} mm): it cannot be viewed",
-                    z * 1e3,
-                    self.eye_relief * 1e3
-                ));
-            }
+        if let DepthPlane::Finite { z } = self.central_depth_plane()
+            && z > 0.0
+            && z >= self.eye_relief
+        {
+            w.push(format!(
+                "the real central depth plane (z = {:.2} mm) lies at or behind the eye (relief {:.2} mm): it cannot be viewed",
+                z * 1e3,
+                self.eye_relief * 1e3
+            ));
         }
         w
     }

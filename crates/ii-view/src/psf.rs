@@ -101,7 +101,7 @@ pub fn wave_beam(
     let margin = 0.1 * w + 4.0 * lambda * beam.z_e / w;
     let half_extent = (w / 2.0).max(uc + beam.footprint_width() / 2.0) + margin;
     let mut m = ((2.0 * half_extent * pitch / lambda).ceil() as usize).max(1);
-    if m % 2 == 0 {
+    if m.is_multiple_of(2) {
         m += 1;
     }
     let window = m as f64 * lambda / pitch;

@@ -45,7 +45,7 @@ pub fn ring_layer(sys: &System, z: f64, width: f64, pairs: usize) -> Result<Laye
             let (x, y) = ((c as f64 + 0.5 - n as f64 / 2.0) * pitch, (n as f64 / 2.0 - r as f64 - 0.5) * pitch);
             let rho = x.hypot(y);
             let k = (rho / width + 0.5).floor() as usize;
-            if rho <= radius && k % 2 == 0 { [0, 255, 0] } else { [0, 0, 0] }
+            if rho <= radius && k.is_multiple_of(2) { [0, 255, 0] } else { [0, 0, 0] }
         })
         .collect();
     Ok(Layer::new(z, pitch, n, n, rgb, "rings")?)

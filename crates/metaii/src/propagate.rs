@@ -172,16 +172,16 @@ pub fn run(a: Args) -> Result<()> {
     if !(3..=2001).contains(&a.samples) {
         return Err(bad_input(format!("--samples: expected 3 to 2001, got {}", a.samples)));
     }
-    if let Some(t) = a.accuracy {
-        if !(t.is_finite() && t > 0.0 && t < 1.0) {
-            return Err(bad_input(format!("--accuracy: expected a relative error in (0, 1), got {t}")));
-        }
+    if let Some(t) = a.accuracy
+        && !(t.is_finite() && t > 0.0 && t < 1.0)
+    {
+        return Err(bad_input(format!("--accuracy: expected a relative error in (0, 1), got {t}")));
     }
     let forced = a.pitch.as_deref().map(|p| quantity("--pitch", p, Dimension::Length)).transpose()?;
-    if let Some(p) = forced {
-        if !(p.is_finite() && p > 0.0) {
-            return Err(bad_input(format!("--pitch: expected a length > 0, got {p:e} m")));
-        }
+    if let Some(p) = forced
+        && !(p.is_finite() && p > 0.0)
+    {
+        return Err(bad_input(format!("--pitch: expected a length > 0, got {p:e} m")));
     }
     let xs: Vec<f64> = (0..a.samples).map(|i| -half + 2.0 * half * i as f64 / (a.samples - 1) as f64).collect();
     let base = Request { wavelength: lambda, aperture: lens.width, na: lens.na(lambda), z, output_half_width: half, pitch: forced };
@@ -204,13 +204,13 @@ pub fn run(a: Args) -> Result<()> {
         let n = (lens.width / dx).ceil() + 2.0;
         (dx, n)
     });
-    if let Some((dx, n)) = reference_grid {
-        if n * n > MAX_REFERENCE_SOURCES {
-            return Err(bad_input(format!(
-                "--reference: the direct sum would need {:.2e} source points at {dx:.3e} m (limit {MAX_REFERENCE_SOURCES:.0e}); drop --reference",
-                n * n
-            )));
-        }
+    if let Some((dx, n)) = reference_grid
+        && n * n > MAX_REFERENCE_SOURCES
+    {
+        return Err(bad_input(format!(
+            "--reference: the direct sum would need {:.2e} source points at {dx:.3e} m (limit {MAX_REFERENCE_SOURCES:.0e}); drop --reference",
+            n * n
+        )));
     }
     // The plan, then (for an accuracy target) the planner's refinement study.
     planner::plan(&base).map_err(|r| bad_input(format!("plan: {}", r.0)))?;

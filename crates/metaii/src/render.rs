@@ -3,7 +3,7 @@
 use crate::bad_input;
 use crate::inputs::{load_system, print_json, quantity};
 use anyhow::Result;
-use ii_render::lut::{Calibration, Lut, SeparableLut, render_viewpoint};
+use ii_render::lut::{Calibration, Lut, Parallelism, SeparableLut, render_viewpoint};
 use ii_render::scene::Scene;
 use ii_render::system::System;
 use optics_core::units::Dimension;
@@ -198,11 +198,22 @@ pub fn bench(a: BenchArgs) -> Result<()> {
     let mut out = vec![0u8; n];
     let lut_s = median_seconds(1, a.frames, || Ok(lut.render(&sc, &mut out)?))?;
     let lut_img = out.clone();
-    let sep_s = match &sep {
-        Some(s) => Some(median_seconds(1, a.frames, || Ok(s.render(&sc, &mut out)?))?),
-        None => None,
+    // The separable plan three ways: from a pool thread (a render loop run inside the pool, where the
+    // calling thread works while the other wakes: the headline), from outside the pool (each frame waits on
+    // pool wake-ups), and on one thread.
+    let mut sep_equal = true;
+    let (sep_s, outside_s, sequential_s) = match &sep {
+        Some(s) => {
+            let inside = rayon::scope(|_| median_seconds(1, a.frames, || Ok(s.render(&sc, &mut out)?)))?;
+            sep_equal &= out == lut_img;
+            let outside = median_seconds(1, a.frames, || Ok(s.render(&sc, &mut out)?))?;
+            sep_equal &= out == lut_img;
+            let seq = median_seconds(1, a.frames, || Ok(s.render_with(&sc, &mut out, Parallelism::Sequential)?))?;
+            sep_equal &= out == lut_img;
+            (Some(inside), Some(outside), Some(seq))
+        }
+        None => (None, None, None),
     };
-    let sep_equal = sep.is_none() || out == lut_img;
     let ref_frames = a.frames.clamp(1, 20);
     let reference_s = median_seconds(1, ref_frames, || Ok(render_viewpoint(&sys, &sc, &cal, &mut out)?))?;
     let ref_equal = out == lut_img;
@@ -219,10 +230,13 @@ pub fn bench(a: BenchArgs) -> Result<()> {
         "median_frame_s": best,
         "method": if sep_s.is_some() { "separable" } else { "lut" },
         "lut_median_frame_s": lut_s, "separable_median_frame_s": sep_s,
+        "separable_outside_pool_median_frame_s": outside_s, "separable_sequential_median_frame_s": sequential_s,
+        "kernel": SeparableLut::kernel(),
         "lut_build_s": lut_build_s, "lut_bytes": lut.bytes(),
         "separable_build_s": sep.as_ref().map(|_| sep_build_s), "separable_bytes": sep.as_ref().map(|s| s.bytes()),
         "reference_median_frame_s": reference_s, "reference_frames": ref_frames,
         "speedup_vs_reference": reference_s / best,
+        "speedup_vs_reference_one_thread": sequential_s.map(|t| reference_s / t),
         "output_copy_s": copy_s, "output_bytes": n,
         "identical_to_reference": ref_equal && sep_equal,
         "threads": rayon::current_num_threads(),
@@ -234,10 +248,13 @@ pub fn bench(a: BenchArgs) -> Result<()> {
         print_json(&v)
     } else {
         println!(
-            "{nx} x {ny} pixels, {} layers: {:.4} ms/frame ({}), full LUT {:.4} ms, viewpoint reference {:.3} ms ({:.0}x); output copy floor {:.4} ms",
+            "{nx} x {ny} pixels, {} layers: {:.4} ms/frame ({}, {} kernel; {:.4} ms from outside the pool, {:.4} ms on one thread), full LUT {:.4} ms, viewpoint reference {:.3} ms ({:.0}x); output copy floor {:.4} ms",
             sc.layers.len(),
             best * 1e3,
             v["method"].as_str().unwrap_or(""),
+            SeparableLut::kernel(),
+            outside_s.unwrap_or(f64::NAN) * 1e3,
+            sequential_s.unwrap_or(f64::NAN) * 1e3,
             lut_s * 1e3,
             reference_s * 1e3,
             reference_s / best,

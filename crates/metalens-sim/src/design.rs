@@ -153,10 +153,10 @@ impl LensDesign {
                 return Err(Error::Invalid { field: name.into(), expected: format!("a finite value > 0 m, got {v}") });
             }
         }
-        if let PhaseModel::Quantized { levels } = self.model {
-            if levels < 2 {
-                return Err(Error::Invalid { field: "levels".into(), expected: format!("at least 2 phase levels, got {levels}") });
-            }
+        if let PhaseModel::Quantized { levels } = self.model
+            && levels < 2
+        {
+            return Err(Error::Invalid { field: "levels".into(), expected: format!("at least 2 phase levels, got {levels}") });
         }
         if let PhaseModel::Pillars(set) = &self.model {
             set.validate()?;

@@ -117,7 +117,7 @@ mod tests {
             let (rows, w) = strip.dim();
             let stride = tile_stride(rows);
             // A power-of-two stride would alias in L1; the padded one must not be a multiple of 64 elements.
-            assert!(stride >= rows && stride % 64 != 0);
+            assert!(stride >= rows && !stride.is_multiple_of(64));
             let mut tile = vec![0; stride * w];
             gather_columns(&strip.view(), &mut tile);
             for b in 0..w {

@@ -175,7 +175,7 @@ pub fn characterise(lens: &LensDesign, wavelength: f64, phase_error: Option<&Cel
     if !(wavelength.is_finite() && wavelength > 0.0) {
         return Err(bad("wavelength", format!("a finite value > 0 m, got {wavelength}")));
     }
-    if s.nz < 3 || s.ny < 3 || s.ny % 2 == 0 || s.window_n < 5 || s.window_n % 2 == 0 {
+    if s.nz < 3 || s.ny < 3 || s.ny.is_multiple_of(2) || s.window_n < 5 || s.window_n.is_multiple_of(2) {
         return Err(bad("settings", format!("nz >= 3, odd ny >= 3 and odd window_n >= 5, got {}, {}, {}", s.nz, s.ny, s.window_n)));
     }
     for (name, v) in [("y half", s.y_half), ("window half", s.window_half), ("refine step", s.refine_step)] {

@@ -225,11 +225,12 @@ pub fn refine<T, E: From<Refusal>>(
     let mut stopped = None;
     let mut met = false;
     loop {
-        if let [.., prev, cur] = changes[..] {
-            if prev < target && cur <= 0.5 * prev {
-                met = true;
-                break;
-            }
+        if let [.., prev, cur] = changes[..]
+            && prev < target
+            && cur <= 0.5 * prev
+        {
+            met = true;
+            break;
         }
         if plans.len() > max_steps {
             stopped = Some(format!("not reached after {max_steps} refinements"));
