@@ -79,7 +79,7 @@ def main():
             t = time.perf_counter(); render(lut, voxels, shape); ts.append(time.perf_counter() - t)
         npy = float(np.median(ts))
         m = json.loads(subprocess.run(["./target/release/metaii", "bench", "render", "--system", system, "--scene", scene, "--frames", "200", "--json"], check=True, capture_output=True, text=True).stdout)
-        print(json.dumps({"round": k, "pixels": m["pixels"], "layers": m["layers"], "numpy_median_frame_s": npy, "metaii_median_frame_s": m["median_frame_s"], "metaii_lut_median_frame_s": m["lut_median_frame_s"], "reference_median_frame_s": m["reference_median_frame_s"], "numpy_over_metaii": npy / m["median_frame_s"], "numpy": np.__version__}))
+        print(json.dumps({"round": k, "pixels": m["pixels"], "layers": m["layers"], "numpy_median_frame_s": npy, "metaii_median_frame_s": m["median_frame_s"], "metaii_outside_pool_median_frame_s": m["separable_outside_pool_median_frame_s"], "metaii_sequential_median_frame_s": m["separable_sequential_median_frame_s"], "kernel": m["kernel"], "metaii_lut_median_frame_s": m["lut_median_frame_s"], "output_copy_s": m["output_copy_s"], "reference_median_frame_s": m["reference_median_frame_s"], "numpy_over_metaii": npy / m["median_frame_s"], "numpy": np.__version__}))
 
 if __name__ == "__main__":
     main()

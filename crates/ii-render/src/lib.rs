@@ -10,6 +10,8 @@
 //! - [`ply`]: point clouds from PLY files (ASCII and binary), resampled into layers.
 //! - [`raytrace`]: the exact reference for continuous-depth (RGB-D) scenes, against which layered
 //!   renders of resampled RGB-D images are scored (PSNR rises with the layer count).
+//! - [`thinlens`]: the thin-lens mapping (each pixel's beam footprint through its lens on every layer),
+//!   its front-to-back renderer and the ray-sampled reference.
 //! - [`system`]: load and validate a system file (display, lens array, gap, eye) and derive what an optics
 //!   engineer asks first: the central depth plane, magnification, field of view, angular resolution (pixel-
 //!   and diffraction-limited), eyebox, depth of field, and the memory of a look-up table.
@@ -49,5 +51,6 @@ pub mod ply;
 pub mod raytrace;
 pub mod scene;
 pub mod system;
+pub mod thinlens;
 
 pub use error::{Error, Result};

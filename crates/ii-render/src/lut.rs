@@ -22,7 +22,7 @@ pub use optics_core::fft::Parallelism;
 use rayon::prelude::*;
 
 /// No voxel: the ray misses the layer's image.
-const NONE: u32 = u32::MAX;
+pub(crate) const NONE: u32 = u32::MAX;
 
 /// The shortest mean contiguous piece (pixels) a (lens, layer) segment is split into before the plan looks
 /// its columns up one by one instead.
@@ -45,7 +45,7 @@ pub struct Calibration {
 
 /// The panel and array geometry under a calibration.
 #[derive(Clone, Debug)]
-struct Geometry {
+pub(crate) struct Geometry {
     nx: usize,
     ny: usize,
     d: f64,
@@ -59,7 +59,7 @@ struct Geometry {
 }
 
 impl Geometry {
-    fn new(sys: &System, cal: &Calibration) -> Result<Self> {
+    pub(crate) fn new(sys: &System, cal: &Calibration) -> Result<Self> {
         let [mx, my] = sys.lens_count;
         if !cal.lens_offsets.is_empty() && cal.lens_offsets.len() != mx * my {
             return Err(Error::Invalid {
@@ -92,12 +92,12 @@ impl Geometry {
     }
 
     #[inline]
-    fn pixel_x(&self, j: usize) -> f64 {
+    pub(crate) fn pixel_x(&self, j: usize) -> f64 {
         (j as f64 + 0.5 - self.nx as f64 / 2.0) * self.d
     }
 
     #[inline]
-    fn pixel_y(&self, r: usize) -> f64 {
+    pub(crate) fn pixel_y(&self, r: usize) -> f64 {
         (self.ny as f64 / 2.0 - r as f64 - 0.5) * self.d
     }
 
@@ -111,9 +111,22 @@ impl Geometry {
         (a >= 0.0 && b >= 0.0 && a < self.mx as f64 && b < self.my as f64).then_some((a as usize, b as usize))
     }
 
+    /// For an unrotated array: the lens column of each pixel column and the lens row of each pixel row
+    /// (`u32::MAX` outside the array), which then depend on x and y alone.
+    pub(crate) fn unrotated_cells(&self) -> (Vec<u32>, Vec<u32>) {
+        let cell = |t: f64, m: usize| {
+            let a = (t / self.p + m as f64 / 2.0).floor();
+            if a >= 0.0 && a < m as f64 { a as u32 } else { NONE }
+        };
+        (
+            (0..self.nx).map(|j| cell(self.pixel_x(j) - self.cal.shift.0, self.mx)).collect(),
+            (0..self.ny).map(|r| cell(self.pixel_y(r) - self.cal.shift.1, self.my)).collect(),
+        )
+    }
+
     /// Centre of lens (a, b) on the panel's axes.
     #[inline]
-    fn centre(&self, a: usize, b: usize) -> (f64, f64) {
+    pub(crate) fn centre(&self, a: usize, b: usize) -> (f64, f64) {
         let (u, v) = ((a as f64 + 0.5 - self.mx as f64 / 2.0) * self.p, (b as f64 + 0.5 - self.my as f64 / 2.0) * self.p);
         let (mut x, mut y) = (self.cos * u - self.sin * v + self.cal.shift.0, self.sin * u + self.cos * v + self.cal.shift.1);
         if let Some((ox, oy)) = self.cal.lens_offsets.get(b * self.mx + a) {
@@ -132,13 +145,13 @@ impl Geometry {
 }
 
 /// What a table was built for: each layer's depth, pitch and size, nearest first.
-type Signature = Vec<(f64, f64, usize, usize)>;
+pub(crate) type Signature = Vec<(f64, f64, usize, usize)>;
 
-fn signature(layers: &[Layer]) -> Signature {
+pub(crate) fn signature(layers: &[Layer]) -> Signature {
     layers.iter().map(|l| (l.z, l.pitch, l.width, l.height)).collect()
 }
 
-fn check(sig: &Signature, scene: &Scene, out: &[u8], pixels: usize) -> Result<()> {
+pub(crate) fn check(sig: &Signature, scene: &Scene, out: &[u8], pixels: usize) -> Result<()> {
     if *sig != signature(&scene.layers) {
         return Err(Error::Invalid {
             field: "scene".into(),
@@ -308,19 +321,7 @@ impl SeparableLut {
         }
         let geo = Geometry::new(sys, cal)?;
         let (nx, ny, nl, mx, my) = (geo.nx, geo.ny, layers.len(), geo.mx, geo.my);
-        // Unrotated: the lens column depends on x only and the lens row on y only.
-        let lens_col: Vec<u32> = (0..nx)
-            .map(|j| {
-                let a = ((geo.pixel_x(j) - cal.shift.0) / geo.p + mx as f64 / 2.0).floor();
-                if a >= 0.0 && a < mx as f64 { a as u32 } else { NONE }
-            })
-            .collect();
-        let lens_row: Vec<u32> = (0..ny)
-            .map(|r| {
-                let b = ((geo.pixel_y(r) - cal.shift.1) / geo.p + my as f64 / 2.0).floor();
-                if b >= 0.0 && b < my as f64 { b as u32 } else { NONE }
-            })
-            .collect();
+        let (lens_col, lens_row) = geo.unrotated_cells();
         let mut rows = vec![NONE; mx * ny * nl];
         let mut cols = vec![NONE; my * nx * nl];
         for a in 0..mx {

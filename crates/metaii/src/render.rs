@@ -6,6 +6,7 @@ use anyhow::Result;
 use ii_render::lut::{Calibration, Lut, Parallelism, SeparableLut, render_viewpoint};
 use ii_render::scene::Scene;
 use ii_render::system::System;
+use ii_render::thinlens::{self, ThinLensLut, ThinLensStats};
 use optics_core::units::Dimension;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -22,6 +23,12 @@ pub enum Method {
     Separable,
     /// The viewpoint-based reference (one pinhole camera per lens, geometry every frame).
     Viewpoint,
+    /// The thin-lens mapping: each pixel shows the mean of its beam's footprint through its lens on the
+    /// layers, composited front to back (square apertures, unrotated arrays; see docs/render.md).
+    ThinLens,
+    /// The thin-lens reference: `--rays` squared points on each pixel times as many on its aperture, per-ray
+    /// occlusion (slow).
+    ThinLensRays,
 }
 
 /// Calibration flags shared by both commands.
@@ -67,6 +74,9 @@ pub struct Args {
     /// Renderer.
     #[arg(long, value_enum, default_value_t = Method::Auto)]
     pub method: Method,
+    /// Rays per axis of the pixel and of the aperture for `--method thin-lens-rays` (rays^4 per pixel).
+    #[arg(long, default_value_t = 4)]
+    pub rays: usize,
     #[command(flatten)]
     pub cal: CalArgs,
     /// Print one JSON object on stdout.
@@ -99,11 +109,36 @@ fn load(system: &str, scene: &Path) -> Result<(System, Scene)> {
     Ok((sys, sc))
 }
 
-/// Render once with the chosen method; returns the method used, the table's bytes and build time.
-fn render_with(method: Method, sys: &System, sc: &Scene, cal: &Calibration, out: &mut [u8]) -> Result<(&'static str, usize, f64)> {
+/// The share of thin-lens pixels under the compositing assumption above which `metaii render` warns.
+const MIXED_WARNING: f64 = 0.05;
+
+/// What one render reports.
+struct Rendered {
+    method: &'static str,
+    bytes: usize,
+    build_s: f64,
+    /// The thin-lens renderer's count of pixels under its compositing assumption.
+    thin_lens: Option<ThinLensStats>,
+}
+
+/// Render once with the chosen method.
+fn render_with(method: Method, rays: usize, sys: &System, sc: &Scene, cal: &Calibration, out: &mut [u8]) -> Result<Rendered> {
     let t = Instant::now();
-    Ok(match method {
-        Method::Auto if cal.rotation == 0.0 => return render_with(Method::Separable, sys, sc, cal, out),
+    let (method, bytes, build_s) = match method {
+        Method::Auto if cal.rotation == 0.0 => return render_with(Method::Separable, rays, sys, sc, cal, out),
+        Method::ThinLens => {
+            let lut = ThinLensLut::build(sys, &sc.layers, cal).map_err(bad_input)?;
+            let build_s = t.elapsed().as_secs_f64();
+            let stats = lut.render(sc, out)?;
+            return Ok(Rendered { method: "thin-lens", bytes: lut.bytes(), build_s, thin_lens: Some(stats) });
+        }
+        Method::ThinLensRays => {
+            if !(1..=32).contains(&rays) {
+                return Err(bad_input(format!("--rays: expected 1 to 32 rays per axis, got {rays}")));
+            }
+            thinlens::render_rays(sys, sc, cal, rays, out).map_err(bad_input)?;
+            ("thin-lens-rays", 0, 0.0)
+        }
         Method::Auto | Method::Lut => {
             let lut = Lut::build(sys, &sc.layers, cal).map_err(bad_input)?;
             let build = t.elapsed().as_secs_f64();
@@ -120,7 +155,8 @@ fn render_with(method: Method, sys: &System, sc: &Scene, cal: &Calibration, out:
             render_viewpoint(sys, sc, cal, out).map_err(bad_input)?;
             ("viewpoint", 0, 0.0)
         }
-    })
+    };
+    Ok(Rendered { method, bytes, build_s, thin_lens: None })
 }
 
 /// Run `metaii render`.
@@ -137,15 +173,24 @@ pub fn run(a: Args) -> Result<()> {
     let [nx, ny] = sys.resolution;
     let mut out = vec![0u8; nx * ny * 3];
     let t = Instant::now();
-    let (method, bytes, build) = render_with(a.method, &sys, &sc, &cal, &mut out)?;
+    let Rendered { method, bytes, build_s: build, thin_lens } = render_with(a.method, a.rays, &sys, &sc, &cal, &mut out)?;
     let render_s = t.elapsed().as_secs_f64() - build;
     crate::inputs::out_parent(&a.out)?;
     optics_core::io::write_png_rgb8_bytes(&a.out, nx as u32, ny as u32, out)?;
     let mut warnings = sc.warnings.clone();
     warnings.extend(sys.warnings());
+    if let Some(st) = thin_lens
+        && st.mixed_fraction > MIXED_WARNING
+    {
+        warnings.push(format!(
+            "thin-lens: {:.1} % of the pixels see a partly covered layer in front of other content, where compositing assumes uncorrelated coverage (per-ray occlusion: --method thin-lens-rays)",
+            100.0 * st.mixed_fraction
+        ));
+    }
     let v = json!({
         "method": method, "pixels": nx * ny, "layers": sc.layers.len(), "lut_bytes": bytes, "lut_build_s": build,
         "render_s": render_s, "seconds": t0.elapsed().as_secs_f64(), "warnings": warnings, "files": [a.out],
+        "thin_lens_mixed_fraction": thin_lens.map(|s| s.mixed_fraction),
     });
     crate::inputs::finish(a.json, &v, &warnings, || {
         format!(

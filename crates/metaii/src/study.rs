@@ -330,6 +330,74 @@ fn charts(rows: &[Row], dir: &std::path::Path, p0: f64) -> Result<Vec<PathBuf>> 
     Ok(files)
 }
 
+/// Rays per axis of the thin-lens reference the study scores against (8^4 = 4096 rays per pixel).
+const THIN_LENS_REFERENCE_RAYS: usize = 8;
+
+/// The thin-lens mapping on the patches scene at 8 layers: the fast renderer and the ray-sampled reference at
+/// 1-4 rays per axis, scored against the reference at [`THIN_LENS_REFERENCE_RAYS`], with the pinhole table
+/// beside them (how far the chief-ray picture is from the beam the display really sends).
+fn thin_lens_study(sys: &ii_render::system::System, dir: &std::path::Path, files: &mut Vec<PathBuf>) -> Result<Value> {
+    use crate::render::median_seconds;
+    use ii_render::lut::{Calibration, SeparableLut};
+    use ii_render::metrics::{psnr, ssim};
+    use ii_render::scene::{Scene, synthetic};
+    use ii_render::thinlens::{ThinLensLut, render_rays};
+    let [nx, ny] = sys.resolution;
+    let n = nx * ny * 3;
+    let cal = Calibration::default();
+    let sc = Scene::new(synthetic::patches(sys).to_layers(8, sys)?, sys)?;
+    let t = Instant::now();
+    let mut truth = vec![0u8; n];
+    render_rays(sys, &sc, &cal, THIN_LENS_REFERENCE_RAYS, &mut truth)?;
+    let truth_s = t.elapsed().as_secs_f64();
+    let score = |img: &[u8]| -> Result<(f64, f64)> {
+        Ok((psnr(img, &truth), ssim(img, &truth, nx, ny).ok_or_else(|| anyhow::anyhow!("SSIM needs at least 11 x 11 pixels"))?))
+    };
+    let mut rows = Vec::new();
+    let mut ray_pts = Vec::new();
+    for s in [1usize, 2, 4] {
+        let mut out = vec![0u8; n];
+        let t = Instant::now();
+        render_rays(sys, &sc, &cal, s, &mut out)?;
+        let frame_s = t.elapsed().as_secs_f64();
+        let (q, sq) = score(&out)?;
+        ray_pts.push((frame_s, q));
+        rows.push(json!({"method": "thin-lens-rays", "rays_per_axis": s, "psnr_db": q, "ssim": sq, "frame_s": frame_s}));
+    }
+    let table = ThinLensLut::build(sys, &sc.layers, &cal)?;
+    let mut fast = vec![0u8; n];
+    let mut stats = table.render(&sc, &mut fast)?;
+    let fast_s = median_seconds(1, 5, || {
+        stats = table.render(&sc, &mut fast)?;
+        Ok(())
+    })?;
+    let (q, sq) = score(&fast)?;
+    rows.push(json!({"method": "thin-lens", "psnr_db": q, "ssim": sq, "frame_s": fast_s, "table_bytes": table.bytes(), "mixed_fraction": stats.mixed_fraction}));
+    let fast_pt = (fast_s, q);
+    let pinhole = SeparableLut::build(sys, &sc.layers, &cal)?;
+    let mut pin = vec![0u8; n];
+    let pin_s = median_seconds(3, 50, || Ok(pinhole.render(&sc, &mut pin)?))?;
+    let (qp, sqp) = score(&pin)?;
+    rows.push(json!({"method": "pinhole-lut", "psnr_db": qp, "ssim": sqp, "frame_s": pin_s}));
+    let chart = LineChart::new(
+        format!("Thin-lens EIA against the {0}^4-ray reference (patches, 8 layers, 400 x 400)", THIN_LENS_REFERENCE_RAYS),
+        "frame time (s)",
+        "PSNR against the ray-sampled thin-lens reference (dB)",
+    )
+    .log(true, false)
+    .ranges(None, {
+        let ys = ray_pts.iter().map(|p| p.1).chain([fast_pt.1, qp]);
+        let (lo, hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| (a.min(y), b.max(y)));
+        // Headroom above the data for the legend.
+        Some((lo - 2.0, hi + 8.0))
+    })
+    .with(Series::line_points("ray-sampled reference, 1, 2, 4 rays per axis", ray_pts))
+    .with(Series::points("thin-lens table (beam footprints, front-to-back)", vec![fast_pt]))
+    .with(Series::points("pinhole table (chief rays)", vec![(pin_s, qp)]));
+    files.extend(chart.save(&dir.join("thin-lens-psnr-vs-time"))?);
+    Ok(json!({"scene": "patches", "layers": 8, "reference_rays_per_axis": THIN_LENS_REFERENCE_RAYS, "reference_s": truth_s, "rows": rows}))
+}
+
 fn render(a: RenderArgs) -> Result<()> {
     use crate::render::median_seconds;
     use ii_render::lut::{Calibration, SeparableLut, render_viewpoint};
@@ -396,7 +464,8 @@ fn render(a: RenderArgs) -> Result<()> {
     files.extend(psnr_chart.save(&dir.join("psnr-vs-layers"))?);
     files.extend(time_chart.save(&dir.join("psnr-vs-time"))?);
     files.extend(ssim_chart.save(&dir.join("ssim-vs-layers"))?);
-    let v = json!({ "system": "paper-real", "pixels": nx * ny, "rows": rows, "files": files, "seconds": t0.elapsed().as_secs_f64() });
+    let thin_lens = thin_lens_study(&sys, &dir, &mut files)?;
+    let v = json!({ "system": "paper-real", "pixels": nx * ny, "rows": rows, "thin_lens": thin_lens, "files": files, "seconds": t0.elapsed().as_secs_f64() });
     write_json(&dir.join("study-render.json"), &v)?;
     if a.json {
         print_json(&v)
@@ -409,6 +478,16 @@ fn render(a: RenderArgs) -> Result<()> {
                 r["layers"].as_u64().map_or("-".into(), |k| k.to_string()),
                 r["psnr_db"].as_f64().map_or("exact".into(), |p| format!("{p:.2}")),
                 r["ssim"].as_f64().map_or("exact".into(), |p| format!("{p:.4}")),
+                r["frame_s"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
+        for r in v["thin_lens"]["rows"].as_array().into_iter().flatten() {
+            println!(
+                "thin lens, patches x 8 layers: {:14} rays {:>2}  PSNR {:>6.2}  SSIM {:.4}  frame {:.3e} s",
+                r["method"].as_str().unwrap_or(""),
+                r["rays_per_axis"].as_u64().map_or("-".into(), |k| k.to_string()),
+                r["psnr_db"].as_f64().unwrap_or(f64::NAN),
+                r["ssim"].as_f64().unwrap_or(f64::NAN),
                 r["frame_s"].as_f64().unwrap_or(f64::NAN)
             );
         }
