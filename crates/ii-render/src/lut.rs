@@ -447,8 +447,8 @@ impl SeparableLut {
     ///
     /// Painter's order per lens and pixel row: layers from the farthest to the nearest, each overwriting the
     /// row with its non-black voxels, which gives the nearest non-black voxel (the same pixels as the
-    /// front-to-back search). A contiguous run is a branch-free masked copy of one voxel row that the
-    /// compiler vectorises; other runs look up each column.
+    /// front-to-back search). A contiguous run is a masked store of the lit voxels of one voxel row (an
+    /// AVX-512 or AVX2 kernel where the CPU has one, chosen at run time); other runs look up each column.
     pub fn render(&self, scene: &Scene, out: &mut [u8]) -> Result<()> {
         self.render_with(scene, out, Parallelism::Rayon)
     }
@@ -527,12 +527,12 @@ impl SeparableLut {
     }
 }
 
-/// The row kernel for AVX2, chosen at run time: explicit 8-lane blends and copies (the portable build targets
-/// baseline x86-64, and the compiler's own vectorisation of short runs leaves a scalar tail per run and, for
-/// fixed-width blocks, shuffles). A run of n >= 8 voxels is ceil(n / 8) full-width steps, the last one
-/// overlapping the one before: blending or copying a voxel twice from the same source is idempotent, and no
-/// scalar tail means one predictable loop per run. The results are bit-identical to the portable kernel
-/// (integer selects only; tested).
+/// The block kernels for AVX-512 and AVX2, chosen at run time (the portable build targets baseline x86-64).
+/// Each paints a run in full-width steps (16 or 8 voxels) and a tail under a lane mask, storing only the lit
+/// lanes with a masked store. While tuning on the bench scene (one thread), AVX-512 was the fastest and AVX2
+/// next, both well ahead of the compiler's own vectorisation of the plain loop (a scalar tail per run) and
+/// of fixed-width blocks (shuffles). The results are bit-identical to the portable kernel (integer selects
+/// only; tested).
 mod kernel {
     #![allow(unsafe_code)]
     use super::{Paint, Portable, Run, Scene, SeparableLut};
@@ -655,7 +655,7 @@ mod kernel {
 
         /// Blend `src` into `dst` 8 lanes at a time, a shorter tail under a lane mask. Only lit lanes are
         /// stored (a masked store), so `dst` is never read: a read-blend-write would wait on recent stores
-        /// to the same lanes (failed store-to-load forwarding, measured at a quarter of the frame).
+        /// to the same lanes (failed store-to-load forwarding: the largest single cost in a profile).
         #[target_feature(enable = "avx2")]
         #[inline]
         pub(super) unsafe fn blend(dst: &mut [u32], src: &[u32]) {

@@ -260,15 +260,47 @@ fn render_writes_the_eia_and_the_methods_agree() {
 }
 
 #[test]
+fn render_by_the_thin_lens_mapping_and_its_reference() {
+    let dir = tempfile::tempdir().unwrap();
+    let (fast, rays, pin) = (dir.path().join("tl.png"), dir.path().join("rays.png"), dir.path().join("pin.png"));
+    let v = render_paper(&fast, "thin-lens", &[]);
+    assert_eq!(v["method"], "thin-lens");
+    let mixed = v["thin_lens_mixed_fraction"].as_f64().unwrap();
+    assert!((0.0..0.05).contains(&mixed), "two glyphs, little overlap: {mixed}");
+    render_paper(&rays, "thin-lens-rays", &["--rays", "3"]);
+    render_paper(&pin, "auto", &[]);
+    let read = |p: &Path| std::fs::read(p).unwrap();
+    // The "3" sits on the central depth plane, where the beam is one voxel wide: the images differ only
+    // where the "D" (10 mm behind) is averaged over its footprint.
+    assert!(read(&fast) != read(&pin), "the thin-lens render equals the pinhole one");
+    assert!(read(&rays).len() > 1000);
+    let o = dir.path().join("bad.png");
+    let o = o.to_str().unwrap();
+    let base = ["render", "--system", "paper-real", "--scene", "data/scenes/paper-real.toml", "--out", o];
+    refused(&[&base[..], &["--method", "thin-lens", "--rotation", "0.1deg"]].concat(), "calibration.rotation");
+    refused(&[&base[..], &["--method", "thin-lens-rays", "--rays", "0"]].concat(), "--rays");
+    assert!(!Path::new(o).exists(), "a refused run wrote its image");
+}
+
+#[test]
 fn bench_render_reports_its_keys() {
     let v = json(&["bench", "render", "--frames", "3", "--json"]);
-    for key in ["median_frame_s", "lut_build_s", "reference_median_frame_s", "speedup_vs_reference", "output_copy_s"] {
+    for key in [
+        "median_frame_s",
+        "lut_build_s",
+        "reference_median_frame_s",
+        "speedup_vs_reference",
+        "output_copy_s",
+        "separable_outside_pool_median_frame_s",
+        "separable_sequential_median_frame_s",
+    ] {
         assert!(v[key].as_f64().is_some_and(|x| x > 0.0), "{key}: {}", v[key]);
     }
     assert_eq!(v["lut_bytes"], 400 * 400 * 8 * 4);
     assert_eq!(v["pixels"], 160000);
     assert_eq!(v["layers"], 8);
     assert_eq!(v["identical_to_reference"], true);
+    assert!(["avx512", "avx2", "portable"].contains(&v["kernel"].as_str().unwrap()));
 }
 
 #[test]
@@ -357,6 +389,13 @@ fn study_render_writes_rows_for_every_method_and_layer_count() {
         }
     }
     assert!(out.join("psnr-vs-time.png").is_file() && out.join("study-render.json").is_file());
+    // The thin-lens section: rays at 1, 2, 4 per axis, the analytic table, the pinhole table; more rays
+    // score higher, and the analytic footprints beat 4^4 rays per pixel.
+    let tl = v["thin_lens"]["rows"].as_array().unwrap();
+    let q = |i: usize| tl[i]["psnr_db"].as_f64().unwrap();
+    assert_eq!(tl.len(), 5);
+    assert!(q(0) < q(1) && q(1) < q(2) && q(2) < q(3), "{tl:?}");
+    assert!(out.join("thin-lens-psnr-vs-time.png").is_file());
 }
 
 /// A little-endian f64 `.npy` file of shape (h, w).
