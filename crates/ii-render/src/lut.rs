@@ -203,7 +203,7 @@ fn unpack(src: &[u32], dst: &mut [u8]) {
 }
 
 /// How a kernel paints voxels: nearer lit voxels overwrite. The portable version is plain Rust; [`kernel`]
-/// has an AVX2 one. Results are bit-identical (integer selects only).
+/// has AVX-512 and AVX2 ones. Results are bit-identical (integer selects only).
 trait Paint {
     /// `dst[i] = src[i]` where `src[i]` is lit (non-zero); equal lengths.
     fn blend(dst: &mut [u32], src: &[u32]);
@@ -455,11 +455,7 @@ impl SeparableLut {
 
     /// The row kernel [`render`](Self::render) uses on this CPU: `"avx512"`, `"avx2"` or `"portable"`.
     pub fn kernel() -> &'static str {
-        match kernel::best() {
-            kernel::Isa::Avx512 => "avx512",
-            kernel::Isa::Avx2 => "avx2",
-            kernel::Isa::Baseline => "portable",
-        }
+        kernel::best().name()
     }
 
     /// [`render`](Self::render) on the caller's thread alone or on the rayon pool. A frame of the paper's
@@ -537,12 +533,29 @@ mod kernel {
     #![allow(unsafe_code)]
     use super::{Paint, Portable, Run, Scene, SeparableLut};
 
-    /// The instruction set a kernel is compiled for.
+    /// An instruction set this CPU runs: made only by [`best`] and [`supported`], which detect it, so that
+    /// holding one is the proof the `unsafe` dispatch below relies on.
     #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-    pub(super) enum Isa {
+    pub(super) struct Isa(Kind);
+
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    enum Kind {
         Baseline,
+        #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
         Avx2,
+        #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
         Avx512,
+    }
+
+    impl Isa {
+        /// The name `metaii bench render` reports.
+        pub(super) fn name(self) -> &'static str {
+            match self.0 {
+                Kind::Avx512 => "avx512",
+                Kind::Avx2 => "avx2",
+                Kind::Baseline => "portable",
+            }
+        }
     }
 
     /// The best kernel this CPU runs (checked by the standard library, cached).
@@ -550,13 +563,13 @@ mod kernel {
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx512f") {
-                return Isa::Avx512;
+                return Isa(Kind::Avx512);
             }
             if std::arch::is_x86_feature_detected!("avx2") {
-                return Isa::Avx2;
+                return Isa(Kind::Avx2);
             }
         }
-        Isa::Baseline
+        Isa(Kind::Baseline)
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -574,29 +587,29 @@ mod kernel {
     /// Every kernel this CPU runs, the portable one first (for tests that compare them).
     #[cfg(test)]
     pub(super) fn supported() -> Vec<Isa> {
-        let mut v = vec![Isa::Baseline];
+        let mut v = vec![Isa(Kind::Baseline)];
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx2") {
-                v.push(Isa::Avx2);
+                v.push(Isa(Kind::Avx2));
             }
             if std::arch::is_x86_feature_detected!("avx512f") {
-                v.push(Isa::Avx512);
+                v.push(Isa(Kind::Avx512));
             }
         }
         v
     }
 
-    /// One blend with `isa`'s kernel, which must come from [`supported`].
+    /// One blend with `isa`'s kernel (an [`Isa`] exists only for a detected instruction set).
     #[cfg(test)]
     pub(super) fn blend(isa: Isa, dst: &mut [u32], src: &[u32]) {
-        match isa {
+        match isa.0 {
             #[cfg(target_arch = "x86_64")]
-            // SAFETY: `isa` came from `supported()`, which detected the feature on this CPU.
-            Isa::Avx2 => unsafe { avx2::blend(dst, src) },
+            // SAFETY: an `Isa` of this kind is made only where AVX2 was detected on this CPU.
+            Kind::Avx2 => unsafe { avx2::blend(dst, src) },
             #[cfg(target_arch = "x86_64")]
             // SAFETY: as above.
-            Isa::Avx512 => unsafe { avx512::blend(dst, src) },
+            Kind::Avx512 => unsafe { avx512::blend(dst, src) },
             _ => Portable::blend(dst, src),
         }
     }
@@ -698,15 +711,15 @@ mod kernel {
         t.block::<Avx512>(scene, runs, acc, out);
     }
 
-    /// [`SeparableLut::block`] compiled for `isa`, which must come from [`best`].
+    /// [`SeparableLut::block`] compiled for `isa` (an [`Isa`] exists only for a detected instruction set).
     pub(super) fn block(isa: Isa, t: &SeparableLut, scene: &Scene, runs: &[Run], acc: &mut [u32], out: &mut [u8]) {
-        match isa {
+        match isa.0 {
             #[cfg(target_arch = "x86_64")]
-            // SAFETY: `isa` came from `best()`, which detected AVX2 on this CPU.
-            Isa::Avx2 => unsafe { block_avx2(t, scene, runs, acc, out) },
+            // SAFETY: an `Isa` of this kind is made only where AVX2 was detected on this CPU.
+            Kind::Avx2 => unsafe { block_avx2(t, scene, runs, acc, out) },
             #[cfg(target_arch = "x86_64")]
-            // SAFETY: `isa` came from `best()`, which detected AVX-512F on this CPU.
-            Isa::Avx512 => unsafe { block_avx512(t, scene, runs, acc, out) },
+            // SAFETY: an `Isa` of this kind is made only where AVX-512F was detected on this CPU.
+            Kind::Avx512 => unsafe { block_avx512(t, scene, runs, acc, out) },
             _ => t.block::<Portable>(scene, runs, acc, out),
         }
     }
@@ -864,6 +877,8 @@ mod tests {
         // Lengths around the 8- and 16-lane steps and their tails, voxels black about a third of the time.
         let mut rng = StdRng::seed_from_u64(7);
         let isas = kernel::supported();
+        // Kernels this CPU lacks are not tested here: say which were.
+        eprintln!("blend kernels tested: {:?}", isas.iter().map(|i| i.name()).collect::<Vec<_>>());
         for n in (0..70).chain([100, 255, 256, 257]) {
             for _ in 0..20 {
                 let src: Vec<u32> = (0..n).map(|_| if rng.gen_bool(0.35) { 0 } else { rng.gen_range(1..1 << 24) }).collect();

@@ -11,7 +11,9 @@
 //! Over the pixel (width d) and the square aperture (width w), `X` is the sum of two uniform variables:
 //! the footprint is a trapezoid of widths `B = d |z| / g` (one voxel at the automatic pitch) and
 //! `A = w |k|`, centred on the chief ray. `k` vanishes on the central depth plane, where the lens images the
-//! pixel onto one voxel and the two mappings agree; away from it the footprint grows as `|1 - z/z_cdp|`. The
+//! pixel onto a patch one voxel wide (which generally straddles two voxels of the layer's grid, so even
+//! there the thin-lens pixel mixes neighbours where the pinhole one takes the nearest); away from it the
+//! footprint grows as `|1 - z/z_cdp|`. The
 //! weight of each voxel is the trapezoid's probability over the voxel's cell (closed form), separable in x
 //! and y, so the table holds, per (pixel column, lens row, layer) and per (pixel row, lens column, layer),
 //! a short list of weights.
@@ -24,8 +26,8 @@
 //! ([`ThinLensStats::mixed_fraction`]); the reference ([`render_rays`]) traces `s^4` rays per pixel with
 //! per-ray occlusion.
 //!
-//! What this models and what it does not: geometric optics of an ideal thin lens with the lens cell as its
-//! aperture (no diffraction, no aberration, no light through neighbouring lenses), square apertures,
+//! What this models and what it does not: geometric optics of an ideal thin lens with a square aperture of
+//! the system's `aperture_width` centred on each lens (no diffraction, no aberration, no light through neighbouring lenses), square apertures,
 //! unrotated arrays (shifts and per-lens offsets are allowed). It is the depth-dependent prefilter of a
 //! light-field display: content off the central depth plane is averaged over the beam that will show it,
 //! instead of point-sampled along the chief ray.
@@ -37,6 +39,10 @@ use crate::system::{Aperture, System};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
+
+/// A layer covering all but this fraction of a beam counts as covering it (the f32 weights sum to 1 within
+/// about 1e-6 over a footprint of a hundred voxels).
+const FULL: f64 = 1e-4;
 
 /// One pixel's weights over a run of a layer's voxel columns (or rows): `weights[start .. start + len]` for
 /// voxels `first .. first + len`; `len = 0` when the footprint misses the layer.
@@ -232,7 +238,8 @@ impl ThinLensLut {
                             c[ch] += t * s[ch];
                         }
                         t *= (1.0 - alpha).max(0.0);
-                        partial |= alpha < 1.0 - 1e-6;
+                        // Fully covered within the weights' f32 rounding (1e-4 of a level's worth of light).
+                        partial |= alpha < 1.0 - FULL;
                         if t <= 1e-9 {
                             break;
                         }
@@ -255,32 +262,36 @@ impl ThinLensLut {
     fn beam(&self, layer: &Layer, sx: Span, sy: Span) -> ([f64; 3], f64) {
         let wx = &self.weights[sx.start as usize..][..sx.len as usize];
         let wy = &self.weights[sy.start as usize..][..sy.len as usize];
+        // Weights are stored as f32 (7 digits, ample for 8-bit colour); sums run in f64 so that a fully
+        // covering layer's alpha stays within ~1e-7 of 1 however wide the footprint.
         let (mut s, mut alpha) = ([0f64; 3], 0f64);
         for (i, &vy) in wy.iter().enumerate() {
             let row = (sy.first as usize + i) * layer.width + sx.first as usize;
-            let (mut rs, mut ra) = ([0f32; 3], 0f32);
+            let (mut rs, mut ra) = ([0f64; 3], 0f64);
             for (k, &vx) in wx.iter().enumerate() {
                 if layer.packed[row + k] != 0 {
-                    let [r, g, b] = layer.rgb[row + k];
-                    rs[0] += vx * r as f32;
-                    rs[1] += vx * g as f32;
-                    rs[2] += vx * b as f32;
+                    let (vx, [r, g, b]) = (vx as f64, layer.rgb[row + k]);
+                    rs[0] += vx * r as f64;
+                    rs[1] += vx * g as f64;
+                    rs[2] += vx * b as f64;
                     ra += vx;
                 }
             }
             for ch in 0..3 {
-                s[ch] += vy as f64 * rs[ch] as f64;
+                s[ch] += vy as f64 * rs[ch];
             }
-            alpha += vy as f64 * ra as f64;
+            alpha += vy as f64 * ra;
         }
         (s, alpha)
     }
 }
 
-/// The reference: `samples^2` points across each pixel times `samples^2` across its lens's square aperture
-/// (stratified: one uniformly jittered point per cell of a regular grid, seeded per pixel so a render is
-/// reproducible), each ray traced through the thin lens to every layer, the first lit voxel along it (nearest
-/// the eye) taken, and the colours averaged. Slow and obviously correct: an unbiased estimate of the beam's
+/// The reference: `samples^2` points across each pixel times `samples^2` across its lens's square aperture,
+/// each ray traced through the thin lens to every layer, the first lit voxel along it (nearest the eye)
+/// taken, and the colours averaged. The points are stratified per axis: for each pixel, each of the four
+/// coordinates (pixel x, y, aperture x, y) takes one uniformly jittered value in each of `samples` equal
+/// strata, and the rays are their Cartesian product (the random stream is seeded per pixel row, so a render
+/// is reproducible). Slow and obviously correct: an unbiased estimate of the beam's
 /// mean colour with per-ray occlusion and no compositing assumption. (Grid midpoints would not do: a
 /// footprint edge that falls between two midpoints is missed by every finer grid that shares them.)
 pub fn render_rays(sys: &System, scene: &Scene, cal: &Calibration, samples: usize, out: &mut [u8]) -> Result<()> {
@@ -462,19 +473,19 @@ mod tests {
         let sys = system(48, 2, "square");
         let mut rng = StdRng::seed_from_u64(11);
         // On the central depth plane (-36.25 mm), behind and in front of it, and in front of the array.
-        for z in [-36.25e-3, -46e-3, -100e-3, -20e-3, 8e-3] {
-            let sc = Scene::new(vec![blocks(&sys, z, 90, 0.5, &mut rng)], &sys).unwrap();
+        // The last case is a layer too small for the field: its edges cut the beams.
+        for (z, size) in [(-36.25e-3, 90), (-46e-3, 90), (-100e-3, 90), (-20e-3, 90), (8e-3, 90), (-60e-3, 20)] {
+            let sc = Scene::new(vec![blocks(&sys, z, size, 0.5, &mut rng)], &sys).unwrap();
             let errs: Vec<f64> = [2, 4, 8, 16]
                 .iter()
                 .map(|&s| {
-                    let (fast, rays, stats) = both(&sys, &sc, s);
-                    assert_eq!(stats.mixed, 0, "one layer needs no compositing assumption");
+                    let (fast, rays, _) = both(&sys, &sc, s);
                     mean_abs(&fast, &rays)
                 })
                 .collect();
             eprintln!("z {z}: {errs:?}");
-            // The reference's midpoint rule converges on the analytic footprint until both meet at the
-            // rounding of 8-bit output (mean |error| about 0.5 levels).
+            // The stratified reference converges on the analytic footprint; below 0.6 levels (the rounding
+            // of both 8-bit images) a further fall is not required.
             for k in 1..errs.len() {
                 assert!(errs[k] < (0.8 * errs[k - 1]).max(0.6), "z {z}: no convergence {errs:?}");
             }

@@ -366,17 +366,24 @@ fn thin_lens_study(sys: &ii_render::system::System, dir: &std::path::Path, files
     }
     let table = ThinLensLut::build(sys, &sc.layers, &cal)?;
     let mut fast = vec![0u8; n];
-    let mut stats = table.render(&sc, &mut fast)?;
-    let fast_s = median_seconds(1, 5, || {
-        stats = table.render(&sc, &mut fast)?;
-        Ok(())
-    })?;
+    let mut mask = vec![false; nx * ny];
+    let stats = table.render_with_mask(&sc, &mut fast, &mut mask)?;
+    let fast_s = median_seconds(1, 5, || Ok(table.render(&sc, &mut fast).map(|_| ())?))?;
     let (q, sq) = score(&fast)?;
-    rows.push(json!({"method": "thin-lens", "psnr_db": q, "ssim": sq, "frame_s": fast_s, "table_bytes": table.bytes(), "mixed_fraction": stats.mixed_fraction}));
+    // PSNR apart on the pixels under the compositing assumption and on the rest, which differ from the
+    // reference only by its own sampling noise.
+    let part = |flagged: bool| {
+        let pick =
+            |img: &[u8]| -> Vec<u8> { (0..nx * ny).filter(|&i| mask[i] == flagged).flat_map(|i| img[3 * i..3 * i + 3].to_vec()).collect() };
+        let (a, b) = (pick(&fast), pick(&truth));
+        (!a.is_empty()).then(|| psnr(&a, &b))
+    };
+    rows.push(json!({"method": "thin-lens", "psnr_db": q, "ssim": sq, "frame_s": fast_s, "table_bytes": table.bytes(),
+        "mixed_fraction": stats.mixed_fraction, "psnr_unflagged_db": part(false), "psnr_flagged_db": part(true)}));
     let fast_pt = (fast_s, q);
     let pinhole = SeparableLut::build(sys, &sc.layers, &cal)?;
     let mut pin = vec![0u8; n];
-    let pin_s = median_seconds(3, 50, || Ok(pinhole.render(&sc, &mut pin)?))?;
+    let pin_s = rayon::scope(|_| median_seconds(3, 50, || Ok(pinhole.render(&sc, &mut pin)?)))?;
     let (qp, sqp) = score(&pin)?;
     rows.push(json!({"method": "pinhole-lut", "psnr_db": qp, "ssim": sqp, "frame_s": pin_s}));
     let chart = LineChart::new(
@@ -395,7 +402,93 @@ fn thin_lens_study(sys: &ii_render::system::System, dir: &std::path::Path, files
     .with(Series::points("thin-lens table (beam footprints, front-to-back)", vec![fast_pt]))
     .with(Series::points("pinhole table (chief rays)", vec![(pin_s, qp)]));
     files.extend(chart.save(&dir.join("thin-lens-psnr-vs-time"))?);
-    Ok(json!({"scene": "patches", "layers": 8, "reference_rays_per_axis": THIN_LENS_REFERENCE_RAYS, "reference_s": truth_s, "rows": rows}))
+    let retina = prefilter_on_the_retina(sys, dir, files)?;
+    Ok(
+        json!({"scene": "patches", "layers": 8, "reference_rays_per_axis": THIN_LENS_REFERENCE_RAYS, "reference_s": truth_s, "rows": rows, "retina": retina}),
+    )
+}
+
+/// Depths of the prefilter experiment, relative to the central depth plane.
+const PREFILTER_OFFSETS: [f64; 4] = [0.0, -10e-3, -40e-3, -100e-3];
+
+/// Does the thin-lens prefilter change what the eye sees? The paper's "D" alone at depths from the central
+/// depth plane to 100 mm behind it, at the automatic pitch (the same angular size), rendered by the pinhole
+/// and the thin-lens tables and seen by the system's eye accommodated on it (`ii_view`'s fast method with the
+/// wave kernel). Each retinal image is scored against what a pinhole eye sees of the layer itself: the shape
+/// error (relative L2 after the best brightness scale, so the display's efficiency does not count) and the
+/// sharpness (gradient energy against the ideal's, as in the focus-cue experiment).
+fn prefilter_on_the_retina(sys: &ii_render::system::System, dir: &std::path::Path, files: &mut Vec<PathBuf>) -> Result<Value> {
+    use ii_render::lut::{Calibration, SeparableLut};
+    use ii_render::scene::{Layer, Scene};
+    use ii_render::system::DepthPlane;
+    use ii_render::thinlens::ThinLensLut;
+    use ii_view::eye::Eye;
+    use ii_view::focus::GLYPH_MARGIN;
+    use ii_view::image::{ViewOptions, Viewer};
+    use ii_view::metrics::{Window, gradient_energy, ideal_image};
+    use optics_core::plot::{Colormap, HeatmapGrid, Origin};
+    let DepthPlane::Finite { z: cdp } = sys.central_depth_plane() else {
+        anyhow::bail!("the prefilter study needs a finite central depth plane")
+    };
+    let glyphs = Scene::from_file(&crate::inputs::data_path("scenes/paper-real.toml"), sys)?.layers;
+    let d = glyphs.last().ok_or_else(|| anyhow::anyhow!("the paper's scene has no layers"))?;
+    let opts = ViewOptions::default_for(sys)?;
+    let n = sys.resolution[0] * sys.resolution[1] * 3;
+    // Relative L2 of `a` against `b` inside the glyph's window (the repeated images through neighbouring
+    // lenses lie outside it), after scaling `a` by the least-squares factor.
+    let shape_error = |a: &ndarray::Array2<f64>, b: &ndarray::Array2<f64>, w: Window| {
+        let (mut ab, mut aa, mut bb) = (0.0, 0.0, 0.0);
+        for r in w.r0..w.r1 {
+            for c in w.c0..w.c1 {
+                let (p, q) = (a[[r, c]], b[[r, c]]);
+                (ab, aa, bb) = (ab + p * q, aa + p * p, bb + q * q);
+            }
+        }
+        if aa > 0.0 && bb > 0.0 { (1.0 - ab * ab / (aa * bb)).max(0.0).sqrt() } else { 1.0 }
+    };
+    let (mut rows, mut panels) = (Vec::new(), Vec::new());
+    for dz in PREFILTER_OFFSETS {
+        let z = cdp + dz;
+        let layer = Layer::new(z, sys.pixel_pitch * z.abs() / sys.gap, d.width, d.height, d.rgb.clone(), "D")?;
+        let sc = Scene::new(vec![layer.clone()], sys)?;
+        let mut pin = vec![0u8; n];
+        SeparableLut::build(sys, &sc.layers, &Calibration::default())?.render(&sc, &mut pin)?;
+        let mut thin = vec![0u8; n];
+        ThinLensLut::build(sys, &sc.layers, &Calibration::default())?.render(&sc, &mut thin)?;
+        let eye = Eye::of_system(sys, z);
+        let mut viewer = Viewer::new(sys, &eye, &opts)?;
+        let ideal = ideal_image(&layer, &eye, &opts.retina);
+        let win = Window::around(&ideal, 0.0, GLYPH_MARGIN).unwrap_or_else(|| Window::all(&ideal));
+        let g_ideal = gradient_energy(&ideal, opts.retina.pitch, win);
+        // `0.0 - dz`, not `-dz`: no "-0 mm" in labels.
+        let behind = 0.0 - dz;
+        let mut row = json!({"z_m": z, "behind_cdp_m": behind});
+        for (name, eia) in [("pinhole", &pin), ("thin_lens", &thin)] {
+            let img = viewer.image(eia)?.luminance();
+            row[format!("{name}_shape_error")] = json!(shape_error(&img, &ideal, win));
+            row[format!("{name}_sharpness")] = json!(gradient_energy(&img, opts.retina.pitch, win) / g_ideal);
+            panels.push((format!("{} table, D {:.0} mm behind the CDP", name.replace('_', "-"), behind * 1e3), img));
+        }
+        rows.push(row);
+    }
+    let half = opts.retina.half_field().to_degrees();
+    let max = panels.iter().flat_map(|(_, p)| p.iter()).fold(0.0f64, |m, &v| m.max(v)).max(1e-12);
+    let sheet = HeatmapGrid {
+        title: format!("Retinal images of the \"D\", eye accommodated on it ({}, pupil {:.1} mm)", sys.name, sys.pupil_diameter * 1e3),
+        panels,
+        columns: 2,
+        x_extent: (-half, half),
+        y_extent: (-half, half),
+        origin: Origin::Upper,
+        x_label: "camera angle x (deg)".into(),
+        y_label: "camera angle y (deg)".into(),
+        value_label: "retinal irradiance, channels summed (white layer in focus = 3)".into(),
+        colormap: Colormap::Gray,
+        value_range: (0.0, max),
+        size: (1280, 500 * PREFILTER_OFFSETS.len() as u32 + 120),
+    };
+    files.extend(sheet.save(&dir.join("thin-lens-retina"))?);
+    Ok(json!(rows))
 }
 
 fn render(a: RenderArgs) -> Result<()> {
@@ -437,7 +530,8 @@ fn render(a: RenderArgs) -> Result<()> {
             let table = SeparableLut::build(&sys, &sc.layers, &Calibration::default())?;
             let prepare = tp.elapsed().as_secs_f64();
             let mut out = vec![0u8; n];
-            let lut_s = median_seconds(3, 50, || Ok(table.render(&sc, &mut out)?))?;
+            // From a pool thread, as `metaii bench render` times its headline.
+            let lut_s = rayon::scope(|_| median_seconds(3, 50, || Ok(table.render(&sc, &mut out)?)))?;
             let q = psnr(&out, &exact);
             let sq = ssim(&out, &exact, nx, ny).ok_or_else(|| anyhow::anyhow!("SSIM needs at least 11 x 11 pixels"))?;
             let mut view = vec![0u8; n];
@@ -481,14 +575,30 @@ fn render(a: RenderArgs) -> Result<()> {
                 r["frame_s"].as_f64().unwrap_or(f64::NAN)
             );
         }
+        for r in v["thin_lens"]["retina"].as_array().into_iter().flatten() {
+            println!(
+                "\"D\" {:5.1} mm behind the CDP, eye on it: shape error pinhole {:.4}, thin-lens {:.4}; sharpness pinhole {:.3}, thin-lens {:.3}",
+                r["behind_cdp_m"].as_f64().unwrap_or(f64::NAN) * 1e3,
+                r["pinhole_shape_error"].as_f64().unwrap_or(f64::NAN),
+                r["thin_lens_shape_error"].as_f64().unwrap_or(f64::NAN),
+                r["pinhole_sharpness"].as_f64().unwrap_or(f64::NAN),
+                r["thin_lens_sharpness"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
         for r in v["thin_lens"]["rows"].as_array().into_iter().flatten() {
             println!(
-                "thin lens, patches x 8 layers: {:14} rays {:>2}  PSNR {:>6.2}  SSIM {:.4}  frame {:.3e} s",
+                "thin lens, patches x 8 layers: {:14} rays {:>2}  PSNR {:>6.2}  SSIM {:.4}  frame {:.3e} s{}",
                 r["method"].as_str().unwrap_or(""),
                 r["rays_per_axis"].as_u64().map_or("-".into(), |k| k.to_string()),
                 r["psnr_db"].as_f64().unwrap_or(f64::NAN),
                 r["ssim"].as_f64().unwrap_or(f64::NAN),
-                r["frame_s"].as_f64().unwrap_or(f64::NAN)
+                r["frame_s"].as_f64().unwrap_or(f64::NAN),
+                r["mixed_fraction"].as_f64().map_or(String::new(), |m| format!(
+                    "  ({:.1} % flagged: PSNR {:.2} dB there, {:.2} dB elsewhere)",
+                    100.0 * m,
+                    r["psnr_flagged_db"].as_f64().unwrap_or(f64::NAN),
+                    r["psnr_unflagged_db"].as_f64().unwrap_or(f64::NAN)
+                ))
             );
         }
         println!("wrote {}", dir.display());

@@ -269,11 +269,13 @@ fn render_by_the_thin_lens_mapping_and_its_reference() {
     assert!((0.0..0.05).contains(&mixed), "two glyphs, little overlap: {mixed}");
     render_paper(&rays, "thin-lens-rays", &["--rays", "3"]);
     render_paper(&pin, "auto", &[]);
-    let read = |p: &Path| std::fs::read(p).unwrap();
-    // The "3" sits on the central depth plane, where the beam is one voxel wide: the images differ only
-    // where the "D" (10 mm behind) is averaged over its footprint.
-    assert!(read(&fast) != read(&pin), "the thin-lens render equals the pinhole one");
-    assert!(read(&rays).len() > 1000);
+    let read = |p: &Path| optics_core::io::read_png_rgb8(p).unwrap().2;
+    let (fast, rays, pin) = (read(&fast), read(&rays), read(&pin));
+    let mean_abs = |a: &[u8], b: &[u8]| a.iter().zip(b).map(|(&x, &y)| (x as f64 - y as f64).abs()).sum::<f64>() / a.len() as f64;
+    // The table and its 3^4-ray reference agree to within the reference's noise; the pinhole render, which
+    // point-samples what the beams average, is further from both.
+    let (fr, fp) = (mean_abs(&fast, &rays), mean_abs(&fast, &pin));
+    assert!(fr < 1.0 && fr < fp, "thin-lens vs rays {fr}, vs pinhole {fp}");
     let o = dir.path().join("bad.png");
     let o = o.to_str().unwrap();
     let base = ["render", "--system", "paper-real", "--scene", "data/scenes/paper-real.toml", "--out", o];
