@@ -202,6 +202,33 @@ fn unpack(src: &[u32], dst: &mut [u8]) {
     }
 }
 
+/// The paint kernels of [`SeparableLut`]: plain Rust, and explicit SIMD for x86-64 chosen at run time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kernel {
+    /// Plain Rust, vectorised by the compiler for the build's target.
+    Portable,
+    /// 8 voxels per step (x86-64 with AVX2).
+    Avx2,
+    /// 16 voxels per step (x86-64 with AVX-512F).
+    Avx512,
+}
+
+impl Kernel {
+    /// `"portable"`, `"avx2"` or `"avx512"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::Portable => "portable",
+            Kernel::Avx2 => "avx2",
+            Kernel::Avx512 => "avx512",
+        }
+    }
+
+    /// The kernels this CPU runs, the portable one first.
+    pub fn available() -> Vec<Kernel> {
+        [Kernel::Portable, Kernel::Avx2, Kernel::Avx512].into_iter().filter(|&k| kernel::of(k).is_some()).collect()
+    }
+}
+
 /// How a kernel paints voxels: nearer lit voxels overwrite. The portable version is plain Rust; [`kernel`]
 /// has AVX-512 and AVX2 ones. Results are bit-identical (integer selects only).
 trait Paint {
@@ -453,9 +480,20 @@ impl SeparableLut {
         self.render_with(scene, out, Parallelism::Rayon)
     }
 
-    /// The row kernel [`render`](Self::render) uses on this CPU: `"avx512"`, `"avx2"` or `"portable"`.
-    pub fn kernel() -> &'static str {
-        kernel::best().name()
+    /// The paint kernel [`render`](Self::render) uses on this CPU (the fastest it runs).
+    pub fn kernel() -> Kernel {
+        kernel::best().public()
+    }
+
+    /// [`render_with`](Self::render_with) by a chosen kernel (for comparing them); refused for a kernel this
+    /// CPU does not run. All kernels give the same bytes.
+    pub fn render_kernel(&self, scene: &Scene, out: &mut [u8], par: Parallelism, k: Kernel) -> Result<()> {
+        let isa = kernel::of(k).ok_or_else(|| Error::Invalid {
+            field: "kernel".into(),
+            expected: format!("one this CPU runs ({})", Kernel::available().iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")),
+            got: k.name().into(),
+        })?;
+        self.render_isa(scene, out, isa, par)
     }
 
     /// [`render`](Self::render) on the caller's thread alone or on the rayon pool. A frame of the paper's
@@ -525,13 +563,13 @@ impl SeparableLut {
 
 /// The block kernels for AVX-512 and AVX2, chosen at run time (the portable build targets baseline x86-64).
 /// Each paints a run in full-width steps (16 or 8 voxels) and a tail under a lane mask, storing only the lit
-/// lanes with a masked store. While tuning on the bench scene (one thread), AVX-512 was the fastest and AVX2
-/// next, both well ahead of the compiler's own vectorisation of the plain loop (a scalar tail per run) and
-/// of fixed-width blocks (shuffles). The results are bit-identical to the portable kernel (integer selects
+/// lanes with a masked store. `metaii bench render` times every kernel the CPU runs on one thread
+/// (`kernel_sequential_median_frame_s`): on the bench scene AVX-512 is the fastest and AVX2 next, both
+/// ahead of the portable loop as the compiler vectorises it (a scalar tail per run). The results are bit-identical to the portable kernel (integer selects
 /// only; tested).
 mod kernel {
     #![allow(unsafe_code)]
-    use super::{Paint, Portable, Run, Scene, SeparableLut};
+    use super::{Kernel, Paint, Portable, Run, Scene, SeparableLut};
 
     /// An instruction set this CPU runs: made only by [`best`] and [`supported`], which detect it, so that
     /// holding one is the proof the `unsafe` dispatch below relies on.
@@ -548,28 +586,43 @@ mod kernel {
     }
 
     impl Isa {
-        /// The name `metaii bench render` reports.
-        pub(super) fn name(self) -> &'static str {
+        /// The public name of this kernel.
+        pub(super) fn public(self) -> Kernel {
             match self.0 {
-                Kind::Avx512 => "avx512",
-                Kind::Avx2 => "avx2",
-                Kind::Baseline => "portable",
+                Kind::Avx512 => Kernel::Avx512,
+                Kind::Avx2 => Kernel::Avx2,
+                Kind::Baseline => Kernel::Portable,
             }
+        }
+
+        #[cfg(test)]
+        pub(super) fn name(self) -> &'static str {
+            self.public().name()
         }
     }
 
-    /// The best kernel this CPU runs (checked by the standard library, cached).
-    pub(super) fn best() -> Isa {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                return Isa(Kind::Avx512);
-            }
-            if std::arch::is_x86_feature_detected!("avx2") {
-                return Isa(Kind::Avx2);
-            }
+    /// The kernel `k` if this CPU runs it (checked by the standard library, cached).
+    pub(super) fn of(k: Kernel) -> Option<Isa> {
+        match k {
+            Kernel::Portable => Some(Isa(Kind::Baseline)),
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => std::arch::is_x86_feature_detected!("avx2").then_some(Isa(Kind::Avx2)),
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => std::arch::is_x86_feature_detected!("avx512f").then_some(Isa(Kind::Avx512)),
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => None,
         }
-        Isa(Kind::Baseline)
+    }
+
+    /// The best kernel this CPU runs.
+    pub(super) fn best() -> Isa {
+        [Kernel::Avx512, Kernel::Avx2].into_iter().find_map(of).unwrap_or(Isa(Kind::Baseline))
+    }
+
+    /// Every kernel this CPU runs, the portable one first (for tests that compare them).
+    #[cfg(test)]
+    pub(super) fn supported() -> Vec<Isa> {
+        Kernel::available().into_iter().filter_map(of).collect()
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -579,25 +632,10 @@ mod kernel {
     impl Paint for Avx2 {
         #[inline(always)]
         fn blend(dst: &mut [u32], src: &[u32]) {
-            // SAFETY: only reached through `block_avx2`, which runs only where `best()` detected AVX2.
+            // SAFETY: only reached through `block_avx2`, which runs only for an `Isa` made where AVX2 was
+            // detected.
             unsafe { avx2::blend(dst, src) }
         }
-    }
-
-    /// Every kernel this CPU runs, the portable one first (for tests that compare them).
-    #[cfg(test)]
-    pub(super) fn supported() -> Vec<Isa> {
-        let mut v = vec![Isa(Kind::Baseline)];
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                v.push(Isa(Kind::Avx2));
-            }
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                v.push(Isa(Kind::Avx512));
-            }
-        }
-        v
     }
 
     /// One blend with `isa`'s kernel (an [`Isa`] exists only for a detected instruction set).
@@ -860,11 +898,11 @@ mod tests {
                 }
                 // Every kernel this CPU runs, on the pool or the caller's thread, gives the same bytes.
                 if let Ok(t) = SeparableLut::build(sys, &sc.layers, &cal) {
-                    for isa in kernel::supported() {
+                    for kern in Kernel::available() {
                         for par in [Parallelism::Rayon, Parallelism::Sequential] {
                             let mut other = vec![3u8; full.len()];
-                            t.render_isa(&sc, &mut other, isa, par).unwrap();
-                            assert!(other == full, "case {k}: the {isa:?} kernel ({par:?}) differs");
+                            t.render_kernel(&sc, &mut other, par, kern).unwrap();
+                            assert!(other == full, "case {k}: the {kern:?} kernel ({par:?}) differs");
                         }
                     }
                 }

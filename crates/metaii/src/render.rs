@@ -3,7 +3,7 @@
 use crate::bad_input;
 use crate::inputs::{load_system, print_json, quantity};
 use anyhow::Result;
-use ii_render::lut::{Calibration, Lut, Parallelism, SeparableLut, render_viewpoint};
+use ii_render::lut::{Calibration, Kernel, Lut, Parallelism, SeparableLut, render_viewpoint};
 use ii_render::scene::Scene;
 use ii_render::system::System;
 use ii_render::thinlens::{self, ThinLensLut, ThinLensStats};
@@ -259,6 +259,15 @@ pub fn bench(a: BenchArgs) -> Result<()> {
         }
         None => (None, None, None),
     };
+    // Every paint kernel this CPU runs, on one thread (where the kernel, not waking threads, is the cost).
+    let mut kernels = serde_json::Map::new();
+    if let Some(s) = &sep {
+        for k in Kernel::available() {
+            let t = median_seconds(1, a.frames, || Ok(s.render_kernel(&sc, &mut out, Parallelism::Sequential, k)?))?;
+            sep_equal &= out == lut_img;
+            kernels.insert(k.name().into(), json!(t));
+        }
+    }
     let ref_frames = a.frames.clamp(1, 20);
     let reference_s = median_seconds(1, ref_frames, || Ok(render_viewpoint(&sys, &sc, &cal, &mut out)?))?;
     let ref_equal = out == lut_img;
@@ -276,7 +285,7 @@ pub fn bench(a: BenchArgs) -> Result<()> {
         "method": if sep_s.is_some() { "separable" } else { "lut" },
         "lut_median_frame_s": lut_s, "separable_median_frame_s": sep_s,
         "separable_outside_pool_median_frame_s": outside_s, "separable_sequential_median_frame_s": sequential_s,
-        "kernel": SeparableLut::kernel(),
+        "kernel": SeparableLut::kernel().name(), "kernel_sequential_median_frame_s": kernels,
         "lut_build_s": lut_build_s, "lut_bytes": lut.bytes(),
         "separable_build_s": sep.as_ref().map(|_| sep_build_s), "separable_bytes": sep.as_ref().map(|s| s.bytes()),
         "reference_median_frame_s": reference_s, "reference_frames": ref_frames,
@@ -297,7 +306,7 @@ pub fn bench(a: BenchArgs) -> Result<()> {
             sc.layers.len(),
             best * 1e3,
             v["method"].as_str().unwrap_or(""),
-            SeparableLut::kernel(),
+            SeparableLut::kernel().name(),
             outside_s.unwrap_or(f64::NAN) * 1e3,
             sequential_s.unwrap_or(f64::NAN) * 1e3,
             lut_s * 1e3,
