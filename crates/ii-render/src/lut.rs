@@ -124,6 +124,39 @@ impl Geometry {
         )
     }
 
+    /// For an unrotated array: `f(b, j, l, x)` for every lens row b, pixel column j inside the array
+    /// (`lens_col` from [`unrotated_cells`](Self::unrotated_cells)) and layer l, with x where the chief ray
+    /// from the column's pixels through lens (column of j, row b) meets layer l. The separable tables are
+    /// built from these.
+    pub(crate) fn each_column(&self, lens_col: &[u32], layers: &[Layer], mut f: impl FnMut(usize, usize, usize, f64)) {
+        for b in 0..self.my {
+            for (j, &a) in lens_col.iter().enumerate() {
+                if a == NONE {
+                    continue;
+                }
+                let (cx, x) = (self.centre(a as usize, b).0, self.pixel_x(j));
+                for (l, layer) in layers.iter().enumerate() {
+                    f(b, j, l, cx + (x - cx) * (-layer.z / self.g));
+                }
+            }
+        }
+    }
+
+    /// The same along y: `f(a, r, l, y)` for every lens column a, pixel row r inside the array and layer l.
+    pub(crate) fn each_row(&self, lens_row: &[u32], layers: &[Layer], mut f: impl FnMut(usize, usize, usize, f64)) {
+        for a in 0..self.mx {
+            for (r, &b) in lens_row.iter().enumerate() {
+                if b == NONE {
+                    continue;
+                }
+                let (cy, y) = (self.centre(a, b as usize).1, self.pixel_y(r));
+                for (l, layer) in layers.iter().enumerate() {
+                    f(a, r, l, cy + (y - cy) * (-layer.z / self.g));
+                }
+            }
+        }
+    }
+
     /// Centre of lens (a, b) on the panel's axes.
     #[inline]
     pub(crate) fn centre(&self, a: usize, b: usize) -> (f64, f64) {
@@ -351,40 +384,20 @@ impl SeparableLut {
         let (lens_col, lens_row) = geo.unrotated_cells();
         let mut rows = vec![NONE; mx * ny * nl];
         let mut cols = vec![NONE; my * nx * nl];
-        for a in 0..mx {
-            for r in 0..ny {
-                let b = lens_row[r];
-                if b == NONE {
-                    continue;
-                }
-                let (_, cy) = geo.centre(a, b as usize);
-                let y = geo.pixel_y(r);
-                for (l, layer) in layers.iter().enumerate() {
-                    let m = -layer.z / geo.g;
-                    let row = (layer.height as f64 / 2.0 - (cy + (y - cy) * m) / layer.pitch).floor();
-                    if row >= 0.0 && row < layer.height as f64 {
-                        rows[(a * ny + r) * nl + l] = row as u32;
-                    }
-                }
+        geo.each_row(&lens_row, layers, |a, r, l, y| {
+            let layer = &layers[l];
+            let row = (layer.height as f64 / 2.0 - y / layer.pitch).floor();
+            if row >= 0.0 && row < layer.height as f64 {
+                rows[(a * ny + r) * nl + l] = row as u32;
             }
-        }
-        for b in 0..my {
-            for j in 0..nx {
-                let a = lens_col[j];
-                if a == NONE {
-                    continue;
-                }
-                let (cx, _) = geo.centre(a as usize, b);
-                let x = geo.pixel_x(j);
-                for (l, layer) in layers.iter().enumerate() {
-                    let m = -layer.z / geo.g;
-                    let col = ((cx + (x - cx) * m) / layer.pitch + layer.width as f64 / 2.0).floor();
-                    if col >= 0.0 && col < layer.width as f64 {
-                        cols[(b * nx + j) * nl + l] = col as u32;
-                    }
-                }
+        });
+        geo.each_column(&lens_col, layers, |b, j, l, x| {
+            let layer = &layers[l];
+            let col = (x / layer.pitch + layer.width as f64 / 2.0).floor();
+            if col >= 0.0 && col < layer.width as f64 {
+                cols[(b * nx + j) * nl + l] = col as u32;
             }
-        }
+        });
         // The pixel columns of each lens column (pixel rows outside the array get no runs and render black).
         let lens_span: Vec<(usize, usize)> = (0..mx)
             .map(|a| {

@@ -143,39 +143,22 @@ impl ThinLensLut {
         let mut weights = Vec::new();
         let mut xs = vec![Span::default(); my * nx * nl];
         let mut ys = vec![Span::default(); mx * ny * nl];
-        for b in 0..my {
-            for j in 0..nx {
-                let a = lens_col[j];
-                if a == NONE {
-                    continue;
-                }
-                let (cx, _) = geo.centre(a as usize, b);
-                let x = geo.pixel_x(j);
-                for (l, layer) in layers.iter().enumerate() {
-                    let (m, k) = (-layer.z / g, 1.0 + layer.z / g - layer.z / f);
-                    let origin = -(layer.width as f64) / 2.0 * layer.pitch;
-                    xs[(b * nx + j) * nl + l] =
-                        footprint(cx + (x - cx) * m, w * k.abs(), d * m.abs(), layer.pitch, origin, layer.width, &mut weights);
-                }
-            }
-        }
-        for a in 0..mx {
-            for r in 0..ny {
-                let b = lens_row[r];
-                if b == NONE {
-                    continue;
-                }
-                let (_, cy) = geo.centre(a, b as usize);
-                let y = geo.pixel_y(r);
-                for (l, layer) in layers.iter().enumerate() {
-                    let (m, k) = (-layer.z / g, 1.0 + layer.z / g - layer.z / f);
-                    // Rows run downwards: row i spans y in [(H/2 - i - 1) v, (H/2 - i) v]; flip the axis.
-                    let origin = -(layer.height as f64) / 2.0 * layer.pitch;
-                    ys[(a * ny + r) * nl + l] =
-                        footprint(-(cy + (y - cy) * m), w * k.abs(), d * m.abs(), layer.pitch, origin, layer.height, &mut weights);
-                }
-            }
-        }
+        // The aperture term of the footprint, `w |k|`, and the pixel term, `d |z| / g`, on layer l.
+        let widths = |l: usize| {
+            let z = layers[l].z;
+            (w * (1.0 + z / g - z / f).abs(), d * (z / g).abs())
+        };
+        geo.each_column(&lens_col, layers, |b, j, l, x| {
+            let (layer, (aw, pw)) = (&layers[l], widths(l));
+            let origin = -(layer.width as f64) / 2.0 * layer.pitch;
+            xs[(b * nx + j) * nl + l] = footprint(x, aw, pw, layer.pitch, origin, layer.width, &mut weights);
+        });
+        geo.each_row(&lens_row, layers, |a, r, l, y| {
+            // Rows run downwards: row i spans y in [(H/2 - i - 1) v, (H/2 - i) v]; flip the axis.
+            let (layer, (aw, pw)) = (&layers[l], widths(l));
+            let origin = -(layer.height as f64) / 2.0 * layer.pitch;
+            ys[(a * ny + r) * nl + l] = footprint(-y, aw, pw, layer.pitch, origin, layer.height, &mut weights);
+        });
         Ok(ThinLensLut { nx, ny, layers: nl, lens_col, lens_row, xs, ys, weights, sig: signature(layers) })
     }
 
