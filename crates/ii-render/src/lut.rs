@@ -28,7 +28,8 @@ pub(crate) const NONE: u32 = u32::MAX;
 /// its columns up one by one instead.
 const MIN_PIECE: usize = 8;
 
-/// Pixel rows per block of the separable plan: one rayon task and one accumulator of `BLOCK Nx` voxels.
+/// Pixel rows per block of the separable plan: the unit rayon splits a frame into, with one accumulator of
+/// `BLOCK Nx` voxels.
 const BLOCK: usize = 8;
 
 /// Where the lens array really sits against the panel (real hardware is never aligned exactly).
@@ -430,9 +431,8 @@ impl SeparableLut {
             }
         }
         // The plan: per block of BLOCK pixel rows, every (row, lens, layer) run, farthest layer first, and
-        // within a layer by column and then row, so that consecutive runs repeat one length (a loop trip count
-        // the branch predictor learns) and read neighbouring voxel rows. Only a pixel's own runs need the
-        // far-to-near order.
+        // within a layer by column and then row (consecutive runs read neighbouring voxel rows). Only a
+        // pixel's own runs need the far-to-near order.
         let mut runs = Vec::new();
         let mut block_start = Vec::with_capacity(ny.div_ceil(BLOCK) + 1);
         for r0 in (0..ny).step_by(BLOCK) {
