@@ -193,6 +193,11 @@ pub(crate) fn check(sig: &Signature, scene: &Scene, out: &[u8], pixels: usize) -
             got: format!("{} layers that differ", scene.layers.len()),
         });
     }
+    check_output(out, pixels)
+}
+
+/// An RGB output buffer must hold `3 pixels` bytes.
+pub(crate) fn check_output(out: &[u8], pixels: usize) -> Result<()> {
     if out.len() != pixels * 3 {
         return Err(Error::Invalid {
             field: "output".into(),
@@ -578,14 +583,14 @@ impl SeparableLut {
 /// Each paints a run in full-width steps (16 or 8 voxels) and a tail under a lane mask, storing only the lit
 /// lanes with a masked store. `metaii bench render` times every kernel the CPU runs on one thread
 /// (`kernel_sequential_median_frame_s`): on the bench scene AVX-512 is the fastest and AVX2 next, both
-/// ahead of the portable loop as the compiler vectorises it (a scalar tail per run). The results are bit-identical to the portable kernel (integer selects
-/// only; tested).
+/// ahead of the portable loop as the compiler vectorises it (a scalar tail per run). The results are
+/// bit-identical to the portable kernel (integer selects only; tested).
 mod kernel {
     #![allow(unsafe_code)]
     use super::{Kernel, Paint, Portable, Run, Scene, SeparableLut};
 
-    /// An instruction set this CPU runs: made only by [`best`] and [`supported`], which detect it, so that
-    /// holding one is the proof the `unsafe` dispatch below relies on.
+    /// An instruction set this CPU runs: made only by [`of`], which detects it (and by [`best`] for the
+    /// portable fallback), so that holding one is the proof the `unsafe` dispatch below relies on.
     #[derive(Clone, Copy, Debug, PartialEq, Eq)]
     pub(super) struct Isa(Kind);
 
@@ -645,23 +650,9 @@ mod kernel {
     impl Paint for Avx2 {
         #[inline(always)]
         fn blend(dst: &mut [u32], src: &[u32]) {
-            // SAFETY: only reached through `block_avx2`, which runs only for an `Isa` made where AVX2 was
-            // detected.
+            // SAFETY: only reached through `block_avx2` (or the test `blend`), which run only for an `Isa`
+            // made where AVX2 was detected.
             unsafe { avx2::blend(dst, src) }
-        }
-    }
-
-    /// One blend with `isa`'s kernel (an [`Isa`] exists only for a detected instruction set).
-    #[cfg(test)]
-    pub(super) fn blend(isa: Isa, dst: &mut [u32], src: &[u32]) {
-        match isa.0 {
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: an `Isa` of this kind is made only where AVX2 was detected on this CPU.
-            Kind::Avx2 => unsafe { avx2::blend(dst, src) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: as above.
-            Kind::Avx512 => unsafe { avx512::blend(dst, src) },
-            _ => Portable::blend(dst, src),
         }
     }
 
@@ -672,8 +663,21 @@ mod kernel {
     impl Paint for Avx512 {
         #[inline(always)]
         fn blend(dst: &mut [u32], src: &[u32]) {
-            // SAFETY: only reached through `block_avx512`, which runs only where `best()` detected AVX-512F.
+            // SAFETY: only reached through `block_avx512` (or the test `blend`), which run only for an `Isa`
+            // made where AVX-512F was detected.
             unsafe { avx512::blend(dst, src) }
+        }
+    }
+
+    /// One blend with `isa`'s kernel, through the same `Paint` impls the block kernels use.
+    #[cfg(test)]
+    pub(super) fn blend(isa: Isa, dst: &mut [u32], src: &[u32]) {
+        match isa.0 {
+            #[cfg(target_arch = "x86_64")]
+            Kind::Avx2 => Avx2::blend(dst, src),
+            #[cfg(target_arch = "x86_64")]
+            Kind::Avx512 => Avx512::blend(dst, src),
+            _ => Portable::blend(dst, src),
         }
     }
 
@@ -783,13 +787,7 @@ mod kernel {
 pub fn render_viewpoint(sys: &System, scene: &Scene, cal: &Calibration, out: &mut [u8]) -> Result<()> {
     let geo = Geometry::new(sys, cal)?;
     let (nx, ny) = (geo.nx, geo.ny);
-    if out.len() != nx * ny * 3 {
-        return Err(Error::Invalid {
-            field: "output".into(),
-            expected: format!("{} bytes (RGB)", nx * ny * 3),
-            got: format!("{}", out.len()),
-        });
-    }
+    check_output(out, nx * ny)?;
     out.fill(0);
     for b in 0..geo.my {
         for a in 0..geo.mx {

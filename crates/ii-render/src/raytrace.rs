@@ -1,7 +1,8 @@
 //! The reference for continuous-depth scenes: each RGB-D sample is a small square at its own depth, and the
 //! pixel sees the nearest square its chief ray passes through (exact within the pinhole model, no layers).
 
-use crate::error::{Error, Result};
+use crate::error::Result;
+use crate::lut::check_output;
 use crate::scene::Rgbd;
 use crate::system::System;
 
@@ -11,13 +12,7 @@ use crate::system::System;
 pub fn render_rgbd(sys: &System, scene: &Rgbd, out: &mut [u8]) -> Result<()> {
     let [nx, ny] = sys.resolution;
     let [mx, my] = sys.lens_count;
-    if out.len() != nx * ny * 3 {
-        return Err(Error::Invalid {
-            field: "output".into(),
-            expected: format!("{} bytes (RGB)", nx * ny * 3),
-            got: format!("{}", out.len()),
-        });
-    }
+    check_output(out, nx * ny)?;
     let (d, p, g) = (sys.pixel_pitch, sys.lens_pitch, sys.gap);
     let mut zbuf = vec![f64::NEG_INFINITY; nx * ny];
     out.fill(0);

@@ -13,10 +13,9 @@
 //! `A = w |k|`, centred on the chief ray. `k` vanishes on the central depth plane, where the lens images the
 //! pixel onto a patch one voxel wide (which generally straddles two voxels of the layer's grid, so even
 //! there the thin-lens pixel mixes neighbours where the pinhole one takes the nearest); away from it the
-//! footprint grows as `|1 - z/z_cdp|`. The
-//! weight of each voxel is the trapezoid's probability over the voxel's cell (closed form), separable in x
-//! and y, so the table holds, per (pixel column, lens row, layer) and per (pixel row, lens column, layer),
-//! a short list of weights.
+//! footprint grows as `|1 - z/z_cdp|`. The weight of each voxel is the trapezoid's probability over the
+//! voxel's cell (closed form), separable in x and y, so the table holds, per (pixel column, lens row, layer)
+//! and per (pixel row, lens column, layer), a short list of weights.
 //!
 //! A frame then composites the layers front to back: layer l covers a fraction `alpha_l` of the beam (the
 //! weight of its lit voxels) with mean colour `s_l / alpha_l`, and `C = sum_l T_l s_l`,
@@ -27,13 +26,13 @@
 //! per-ray occlusion.
 //!
 //! What this models and what it does not: geometric optics of an ideal thin lens with a square aperture of
-//! the system's `aperture_width` centred on each lens (no diffraction, no aberration, no light through neighbouring lenses), square apertures,
-//! unrotated arrays (shifts and per-lens offsets are allowed). It is the depth-dependent prefilter of a
+//! the system's `aperture_width` centred on each lens (no diffraction, no aberration, no light through
+//! neighbouring lenses, no circular apertures), unrotated arrays (shifts and per-lens offsets are allowed). It is the depth-dependent prefilter of a
 //! light-field display: content off the central depth plane is averaged over the beam that will show it,
 //! instead of point-sampled along the chief ray.
 
 use crate::error::{Error, Result};
-use crate::lut::{Calibration, Geometry, NONE, Signature, check, signature};
+use crate::lut::{Calibration, Geometry, NONE, Signature, check, check_output, signature};
 use crate::scene::{Layer, Scene};
 use crate::system::{Aperture, System};
 use rand::rngs::StdRng;
@@ -274,20 +273,14 @@ impl ThinLensLut {
 /// taken, and the colours averaged. The points are stratified per axis: for each pixel, each of the four
 /// coordinates (pixel x, y, aperture x, y) takes one uniformly jittered value in each of `samples` equal
 /// strata, and the rays are their Cartesian product (the random stream is seeded per pixel row, so a render
-/// is reproducible). Slow and obviously correct: an unbiased estimate of the beam's
-/// mean colour with per-ray occlusion and no compositing assumption. (Grid midpoints would not do: a
+/// is reproducible). Slow and obviously correct: an unbiased estimate of the beam's mean colour with per-ray
+/// occlusion and no compositing assumption. (Grid midpoints would not do: a
 /// footprint edge that falls between two midpoints is missed by every finer grid that shares them.)
 pub fn render_rays(sys: &System, scene: &Scene, cal: &Calibration, samples: usize, out: &mut [u8]) -> Result<()> {
     refuse(sys, cal)?;
     let geo = Geometry::new(sys, cal)?;
     let (nx, ny) = (sys.resolution[0], sys.resolution[1]);
-    if out.len() != nx * ny * 3 {
-        return Err(Error::Invalid {
-            field: "output".into(),
-            expected: format!("{} bytes (RGB)", nx * ny * 3),
-            got: format!("{}", out.len()),
-        });
-    }
+    check_output(out, nx * ny)?;
     if samples == 0 {
         return Err(Error::Invalid { field: "samples".into(), expected: "at least 1 ray per axis".into(), got: "0".into() });
     }

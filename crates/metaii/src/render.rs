@@ -245,29 +245,29 @@ pub fn bench(a: BenchArgs) -> Result<()> {
     let lut_img = out.clone();
     // The separable plan three ways: from a pool thread (a render loop run inside the pool, where the
     // calling thread works while the other wakes: the headline), from outside the pool (each frame waits on
-    // pool wake-ups), and on one thread.
+    // pool wake-ups), and on one thread, by every paint kernel this CPU runs (there the kernel, not waking
+    // threads, is the cost); the one-thread figure is the default kernel's.
     let mut sep_equal = true;
+    let mut kernels = serde_json::Map::new();
     let (sep_s, outside_s, sequential_s) = match &sep {
         Some(s) => {
             let inside = rayon::scope(|_| median_seconds(1, a.frames, || Ok(s.render(&sc, &mut out)?)))?;
             sep_equal &= out == lut_img;
             let outside = median_seconds(1, a.frames, || Ok(s.render(&sc, &mut out)?))?;
             sep_equal &= out == lut_img;
-            let seq = median_seconds(1, a.frames, || Ok(s.render_with(&sc, &mut out, Parallelism::Sequential)?))?;
-            sep_equal &= out == lut_img;
-            (Some(inside), Some(outside), Some(seq))
+            let mut seq = None;
+            for k in Kernel::available() {
+                let t = median_seconds(1, a.frames, || Ok(s.render_kernel(&sc, &mut out, Parallelism::Sequential, k)?))?;
+                sep_equal &= out == lut_img;
+                kernels.insert(k.name().into(), json!(t));
+                if k == SeparableLut::kernel() {
+                    seq = Some(t);
+                }
+            }
+            (Some(inside), Some(outside), seq)
         }
         None => (None, None, None),
     };
-    // Every paint kernel this CPU runs, on one thread (where the kernel, not waking threads, is the cost).
-    let mut kernels = serde_json::Map::new();
-    if let Some(s) = &sep {
-        for k in Kernel::available() {
-            let t = median_seconds(1, a.frames, || Ok(s.render_kernel(&sc, &mut out, Parallelism::Sequential, k)?))?;
-            sep_equal &= out == lut_img;
-            kernels.insert(k.name().into(), json!(t));
-        }
-    }
     let ref_frames = a.frames.clamp(1, 20);
     let reference_s = median_seconds(1, ref_frames, || Ok(render_viewpoint(&sys, &sc, &cal, &mut out)?))?;
     let ref_equal = out == lut_img;

@@ -333,22 +333,34 @@ fn charts(rows: &[Row], dir: &std::path::Path, p0: f64) -> Result<Vec<PathBuf>> 
 /// Rays per axis of the thin-lens reference the study scores against (8^4 = 4096 rays per pixel).
 const THIN_LENS_REFERENCE_RAYS: usize = 8;
 
+/// Layers of the patches scene the thin-lens section studies.
+const THIN_LENS_LAYERS: usize = 8;
+
+/// The pinhole table's render of the patches scene at [`THIN_LENS_LAYERS`] layers, from the layer sweep: the
+/// scene, the image and its frame time.
+type PinholeRender = (ii_render::scene::Scene, Vec<u8>, f64);
+
 /// The thin-lens mapping on the patches scene at 8 layers: the fast renderer and the ray-sampled reference at
 /// 1-4 rays per axis, scored against the reference at [`THIN_LENS_REFERENCE_RAYS`], with the pinhole table
-/// beside them (how far the chief-ray picture is from the beam the display really sends).
-fn thin_lens_study(sys: &ii_render::system::System, dir: &std::path::Path, files: &mut Vec<PathBuf>) -> Result<Value> {
+/// (`pinhole`, the layer sweep's render of the same scene) beside them: how far the chief-ray picture is from
+/// the beam the display really sends.
+fn thin_lens_study(
+    sys: &ii_render::system::System,
+    pinhole: &PinholeRender,
+    dir: &std::path::Path,
+    files: &mut Vec<PathBuf>,
+) -> Result<Value> {
     use crate::render::median_seconds;
-    use ii_render::lut::{Calibration, SeparableLut};
+    use ii_render::lut::Calibration;
     use ii_render::metrics::{psnr, ssim};
-    use ii_render::scene::{Scene, synthetic};
     use ii_render::thinlens::{ThinLensLut, render_rays};
     let [nx, ny] = sys.resolution;
     let n = nx * ny * 3;
     let cal = Calibration::default();
-    let sc = Scene::new(synthetic::patches(sys).to_layers(8, sys)?, sys)?;
+    let (sc, pin, pin_s) = (&pinhole.0, &pinhole.1, pinhole.2);
     let t = Instant::now();
     let mut truth = vec![0u8; n];
-    render_rays(sys, &sc, &cal, THIN_LENS_REFERENCE_RAYS, &mut truth)?;
+    render_rays(sys, sc, &cal, THIN_LENS_REFERENCE_RAYS, &mut truth)?;
     let truth_s = t.elapsed().as_secs_f64();
     let score = |img: &[u8]| -> Result<(f64, f64)> {
         Ok((psnr(img, &truth), ssim(img, &truth, nx, ny).ok_or_else(|| anyhow::anyhow!("SSIM needs at least 11 x 11 pixels"))?))
@@ -358,7 +370,7 @@ fn thin_lens_study(sys: &ii_render::system::System, dir: &std::path::Path, files
     for s in [1usize, 2, 4] {
         let mut out = vec![0u8; n];
         let t = Instant::now();
-        render_rays(sys, &sc, &cal, s, &mut out)?;
+        render_rays(sys, sc, &cal, s, &mut out)?;
         let frame_s = t.elapsed().as_secs_f64();
         let (q, sq) = score(&out)?;
         ray_pts.push((frame_s, q));
@@ -367,8 +379,8 @@ fn thin_lens_study(sys: &ii_render::system::System, dir: &std::path::Path, files
     let table = ThinLensLut::build(sys, &sc.layers, &cal)?;
     let mut fast = vec![0u8; n];
     let mut mask = vec![false; nx * ny];
-    let stats = table.render_with_mask(&sc, &mut fast, &mut mask)?;
-    let fast_s = median_seconds(1, 5, || Ok(table.render(&sc, &mut fast).map(|_| ())?))?;
+    let stats = table.render_with_mask(sc, &mut fast, &mut mask)?;
+    let fast_s = median_seconds(1, 5, || Ok(table.render(sc, &mut fast).map(|_| ())?))?;
     let (q, sq) = score(&fast)?;
     // PSNR apart on the pixels under the compositing assumption and on the rest, which differ from the
     // reference only by its own sampling noise.
@@ -381,13 +393,10 @@ fn thin_lens_study(sys: &ii_render::system::System, dir: &std::path::Path, files
     rows.push(json!({"method": "thin-lens", "psnr_db": q, "ssim": sq, "frame_s": fast_s, "table_bytes": table.bytes(),
         "mixed_fraction": stats.mixed_fraction, "psnr_unflagged_db": part(false), "psnr_flagged_db": part(true)}));
     let fast_pt = (fast_s, q);
-    let pinhole = SeparableLut::build(sys, &sc.layers, &cal)?;
-    let mut pin = vec![0u8; n];
-    let pin_s = rayon::scope(|_| median_seconds(3, 50, || Ok(pinhole.render(&sc, &mut pin)?)))?;
-    let (qp, sqp) = score(&pin)?;
+    let (qp, sqp) = score(pin)?;
     rows.push(json!({"method": "pinhole-lut", "psnr_db": qp, "ssim": sqp, "frame_s": pin_s}));
     let chart = LineChart::new(
-        format!("Thin-lens EIA against the {0}^4-ray reference (patches, 8 layers, 400 x 400)", THIN_LENS_REFERENCE_RAYS),
+        format!("Thin-lens EIA against the {THIN_LENS_REFERENCE_RAYS}^4-ray reference (patches, {THIN_LENS_LAYERS} layers, 400 x 400)"),
         "frame time (s)",
         "PSNR against the ray-sampled thin-lens reference (dB)",
     )
@@ -517,6 +526,7 @@ fn render(a: RenderArgs) -> Result<()> {
         "SSIM against ray tracing (Wang et al. 2004; 1 = identical)",
     )
     .log(true, false);
+    let mut pinhole: Option<PinholeRender> = None;
     for (name, scene) in [("patches", synthetic::patches(&sys)), ("tilted", synthetic::tilted(&sys))] {
         let mut exact = vec![0u8; n];
         let rt = median_seconds(3, 3, || Ok(render_rgbd(&sys, &scene, &mut exact)?))?;
@@ -547,6 +557,9 @@ fn render(a: RenderArgs) -> Result<()> {
             lut_pts.push((lut_s, q));
             view_pts.push((view_s, q));
             by_layers.push((k as f64, q));
+            if name == "patches" && k == THIN_LENS_LAYERS {
+                pinhole = Some((sc, out, lut_s));
+            }
         }
         psnr_chart = psnr_chart.with(Series::line_points(format!("{name} (LUT = viewpoint, identical pixels)"), by_layers));
         ssim_chart = ssim_chart.with(Series::line_points(format!("{name} (LUT = viewpoint, identical pixels)"), ssim_pts));
@@ -558,7 +571,8 @@ fn render(a: RenderArgs) -> Result<()> {
     files.extend(psnr_chart.save(&dir.join("psnr-vs-layers"))?);
     files.extend(time_chart.save(&dir.join("psnr-vs-time"))?);
     files.extend(ssim_chart.save(&dir.join("ssim-vs-layers"))?);
-    let thin_lens = thin_lens_study(&sys, &dir, &mut files)?;
+    let pinhole = pinhole.ok_or_else(|| anyhow::anyhow!("the layer sweep has no {THIN_LENS_LAYERS}-layer patches render"))?;
+    let thin_lens = thin_lens_study(&sys, &pinhole, &dir, &mut files)?;
     let v = json!({ "system": "paper-real", "pixels": nx * ny, "rows": rows, "thin_lens": thin_lens, "files": files, "seconds": t0.elapsed().as_secs_f64() });
     write_json(&dir.join("study-render.json"), &v)?;
     if a.json {
