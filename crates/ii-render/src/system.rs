@@ -126,7 +126,7 @@ pub enum DepthPlane {
 }
 
 /// Which effect limits the angular resolution.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Limit {
     /// The magnified pixel.
@@ -136,7 +136,7 @@ pub enum Limit {
 }
 
 /// Angular resolution as seen by the eye, radians.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AngularResolution {
     /// One voxel of the central depth plane, seen from the pupil (pixel-limited), radians.
     pub geometric_rad: f64,
@@ -151,7 +151,7 @@ pub struct AngularResolution {
 }
 
 /// Field of view seen from the pupil centre, radians (full angles, along x and y).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FieldOfView {
     /// The full FOV along x: the smaller of the two limits below.
     pub x_rad: f64,

@@ -1,9 +1,9 @@
 //! `metaii demo`: the toolkit's main job on the built-in paper systems.
 
 use crate::inputs::{BUILTIN, load_system, out_dir, write_json};
-use crate::system::{summary, text};
 use anyhow::Result;
 use ii_render::system::DepthPlane;
+use metaii_api::system::summary;
 use ndarray::Array2;
 use optics_core::plot::{Colormap, Heatmap, LineChart, Series};
 use serde_json::json;
@@ -62,7 +62,7 @@ pub fn run(a: Args) -> Result<()> {
         let path = dir.join(format!("system-{name}.json"));
         write_json(&path, &s)?;
         files.push(path);
-        report += &text(&s);
+        report += &s.text();
         systems.push(s);
         if let DepthPlane::Finite { z } = sys.central_depth_plane() {
             marks.push((sys.gap * 1e3, 1.0 / -z));

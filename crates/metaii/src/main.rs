@@ -8,6 +8,7 @@ mod bench;
 mod demo;
 mod fig2;
 mod inputs;
+mod progress;
 mod propagate;
 mod rcwa;
 mod rcwa_study;
@@ -128,7 +129,10 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(e) => {
-            let code = if e.chain().any(|c| c.is::<BadInput>()) { 2 } else { 1 };
+            let input = |c: &(dyn std::error::Error + 'static)| {
+                c.is::<BadInput>() || c.downcast_ref::<metaii_api::Error>().is_some_and(|e| e.is_input())
+            };
+            let code = if e.chain().any(input) { 2 } else { 1 };
             eprintln!("metaii: {}", format!("{e:#}").replace('\n', " "));
             ExitCode::from(code)
         }

@@ -1,0 +1,1 @@
+//! `metaii bench render`.

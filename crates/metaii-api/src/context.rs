@@ -1,0 +1,52 @@
+//! The explicit context of a run: parallelism and progress, never process-wide settings.
+
+use optics_core::fft::Parallelism;
+
+/// Reports progress of a long experiment (a CLI draws a bar; the default draws nothing).
+pub trait Progress: Sync {
+    /// A stage of `total` steps begins.
+    fn begin(&self, _label: &str, _total: u64) {}
+    /// `n` more steps are done.
+    fn advance(&self, _n: u64) {}
+    /// The stage is over.
+    fn end(&self) {}
+}
+
+/// No progress output.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Silent;
+impl Progress for Silent {}
+
+/// What every experiment is given besides its request: how to use threads and where to report progress.
+/// Results do not depend on `parallelism` (tested for 1 and 2 threads).
+#[derive(Clone, Copy)]
+pub struct Context<'a> {
+    /// Parallelism of the experiment's outer loops (lenses, sweep points, pixel blocks): `Rayon` runs on the
+    /// current rayon pool, `Sequential` on the caller's thread alone.
+    pub parallelism: Parallelism,
+    /// Progress of long stages.
+    pub progress: &'a dyn Progress,
+}
+
+impl Context<'static> {
+    /// The current rayon pool, no progress output.
+    pub fn new() -> Self {
+        Context { parallelism: Parallelism::Rayon, progress: &Silent }
+    }
+    /// The caller's thread only, no progress output.
+    pub fn sequential() -> Self {
+        Context { parallelism: Parallelism::Sequential, progress: &Silent }
+    }
+}
+
+impl Default for Context<'static> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl std::fmt::Debug for Context<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Context").field("parallelism", &self.parallelism).finish_non_exhaustive()
+    }
+}

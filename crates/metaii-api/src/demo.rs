@@ -1,0 +1,1 @@
+//! `metaii demo`: everything on the built-in paper systems.

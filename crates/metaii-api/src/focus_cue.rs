@@ -1,0 +1,1 @@
+//! `metaii focus-cue`: the paper's focus-cue and motion-parallax experiment.

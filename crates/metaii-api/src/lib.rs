@@ -1,0 +1,40 @@
+//! The metaii library API: every experiment of the toolkit as a typed function, `Request -> Report`.
+//!
+//! The `metaii` program, the Python package, the sweep engine and the live viewer all call this crate. Each
+//! module holds one experiment: a request (what to compute, SI units, `Default` = the command's defaults), a
+//! `run` function taking the request and a [`Context`] (parallelism and progress, never a process-wide
+//! setting), and a report that carries its arrays. Reports derive `Serialize`/`Deserialize`; their JSON is what
+//! `metaii ... --json` prints (arrays that are too large for it are skipped there but kept in the report).
+//! Writing files is a separate step, `report.write(dir)`, so a caller gets data without touching the disk.
+//!
+//! ```
+//! use metaii_api::{Context, system};
+//! let report = system::run(&system::Request::default(), &Context::new()).unwrap();
+//! assert!((report.cdp_z_m.unwrap() + 36.25e-3).abs() < 1e-6);
+//! ```
+//!
+//! Errors are one [`Error`]: [`Error::Input`] when the request, a system or a scene file is at fault (the CLI
+//! exits with code 2), [`Error::Failed`] when the work failed. Conventions (units, coordinates, the command-line
+//! contract) are in docs/conventions.md.
+
+pub mod context;
+pub mod error;
+pub mod input;
+pub mod output;
+pub mod timing;
+
+pub mod bench;
+pub mod demo;
+pub mod fig2;
+pub mod focus_cue;
+pub mod library;
+pub mod propagate;
+pub mod rcwa;
+pub mod render;
+pub mod resolution;
+pub mod study;
+pub mod system;
+pub mod view;
+
+pub use context::{Context, Progress, Silent};
+pub use error::{Error, Result, bad_input, failed};

@@ -1,0 +1,1 @@
+//! `metaii library`: the nanopillar phase/amplitude library.

@@ -1,0 +1,1 @@
+//! `metaii propagate`: one lens to a distance by the planner's method.

@@ -1,0 +1,1 @@
+//! `metaii rcwa`: one nanopillar cell by RCWA.

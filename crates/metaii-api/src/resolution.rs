@@ -1,0 +1,1 @@
+//! `metaii resolution`: resolution as the eye sees it.

@@ -1,0 +1,1 @@
+//! `metaii view`: the retinal image of a scene shown on the display.
