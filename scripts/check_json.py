@@ -4,7 +4,8 @@
     python3 scripts/check_json.py save    BIN DIR   # run BIN, write DIR/<case>.json
     python3 scripts/check_json.py compare BIN DIR   # run BIN, compare with DIR/<case>.json; exit 1 on a change
 
-Run from the repository root. Timing keys (`seconds`, `*_s`, `*_seconds`) are dropped; the output folder and the
+The saved outputs of the binary before the library move are in tests/golden/cli-json/ (written by `save` with the
+binary of commit 2d3b62c). Run from the repository root. Timing keys (`seconds`, `*_s`, `*_seconds`) are dropped; the output folder and the
 repository's path are replaced by `<OUT>` and `<REPO>`. Numbers must be equal (`--rtol` relaxes that).
 """
 import json, os, subprocess, sys, tempfile
@@ -15,7 +16,8 @@ CASES = {
     "fig2-ideal": ["fig2", "--out", "{out}/fig2", "--json"],
     "fig2-quantized": ["fig2", "--lens", "quantized", "--out", "{out}/fig2q", "--json"],
     "propagate": ["propagate", "--json"],
-    "rcwa": ["rcwa", "--json"],
+    "rcwa": ["rcwa", "--width", "200nm", "--json"],
+    "rcwa-circle": ["rcwa", "--width", "250nm", "--shape", "circle", "--wavelength", "460nm", "--json"],
     "library": ["library", "--out", "{out}/library", "--json"],
     "render": ["render", "--system", "paper-real", "--scene", "data/scenes/paper-real.toml", "--out", "{out}/eia.png", "--json"],
     "view": ["view", "--system", "paper-real", "--scene", "data/scenes/paper-real.toml", "--focus", "-36.25mm", "--angle", "0",
