@@ -24,7 +24,7 @@ use crate::eye::{Beam, disc_rect_area};
 use crate::{Error, Result};
 use ii_render::system::Aperture;
 use metalens_sim::design::{ApertureShape, LensDesign, PhaseModel};
-use metalens_sim::propagation::{AngularSpectrum, Propagator};
+use metalens_sim::propagation::{AngularSpectrum, Plans, Propagator};
 use ndarray::Array2;
 use num_complex::Complex64;
 use optics_core::Field;
@@ -120,7 +120,7 @@ pub fn wave_beam(
     let grid = field.grid;
     let (xs, ys) = (grid.xs(), grid.ys());
     let p0 = field.power();
-    let mut u = AngularSpectrum::new(1).propagate(&field, beam.z_e)?;
+    let mut u = AngularSpectrum::new(1).propagate(&field, beam.z_e, &Plans::new(par))?;
     let a = beam.vergence;
     let (ex, ey) = pupil.map_or((0.0, 0.0), |p| p.centre);
     for (r, &y) in ys.iter().enumerate() {

@@ -83,9 +83,10 @@ fn quantized_psf(sys: &System, levels: usize) -> Result<FocalPsf> {
     use metalens_sim::design::PhaseModel;
     let lens = |model| crate::inputs::lens_of(sys, model);
     let settings = Settings::default();
-    let q = characterise(&lens(PhaseModel::Quantized { levels }), sys.design_wavelength, None, &settings)
+    let plans = metalens_sim::propagation::Plans::new(optics_core::fft::Parallelism::Rayon);
+    let q = characterise(&lens(PhaseModel::Quantized { levels }), sys.design_wavelength, None, &settings, &plans)
         .map_err(|e| crate::bad_input(format!("--levels: {e}")))?;
-    let ideal = characterise(&lens(PhaseModel::Ideal), sys.design_wavelength, None, &settings)?;
+    let ideal = characterise(&lens(PhaseModel::Ideal), sys.design_wavelength, None, &settings, &plans)?;
     let pitch = q.window[1] - q.window[0];
     // The report's rows run up in y; a FocalPsf is in image order.
     let data = q.focal_plane.slice(ndarray::s![..;-1, ..]).to_owned();

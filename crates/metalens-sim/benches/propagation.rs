@@ -3,7 +3,8 @@
 #![allow(missing_docs)] // criterion_group! generates undocumented items
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use metalens_sim::propagation::{AngularSpectrum, AngularSpectrumPlane, BandLimitedAngularSpectrum, Propagator};
+use metalens_sim::propagation::{AngularSpectrum, AngularSpectrumPlane, BandLimitedAngularSpectrum, Plans, Propagator};
+use optics_core::fft::Parallelism;
 use num_complex::Complex64;
 use optics_core::{Field, Grid};
 
@@ -16,11 +17,12 @@ fn lens_like() -> Field {
 
 fn propagation(c: &mut Criterion) {
     let field = lens_like();
+    let plans = Plans::new(Parallelism::Rayon);
     let xs: Vec<f64> = (0..=200).map(|i| -25e-6 + 50e-6 * i as f64 / 200.0).collect();
-    c.bench_function("asm_plane_118_pad2", |b| b.iter(|| AngularSpectrum::new(2).propagate(&field, 5.8e-3).unwrap()));
-    c.bench_function("blasm_plane_118_pad2", |b| b.iter(|| BandLimitedAngularSpectrum::new(2).propagate(&field, 5.8e-3).unwrap()));
+    c.bench_function("asm_plane_118_pad2", |b| b.iter(|| AngularSpectrum::new(2).propagate(&field, 5.8e-3, &plans).unwrap()));
+    c.bench_function("blasm_plane_118_pad2", |b| b.iter(|| BandLimitedAngularSpectrum::new(2).propagate(&field, 5.8e-3, &plans).unwrap()));
     c.bench_function("spectrum_line_cut_201", |b| {
-        b.iter(|| AngularSpectrumPlane::new(&field, 2, false).unwrap().line_x(5.8e-3, 0.0, &xs).unwrap())
+        b.iter(|| AngularSpectrumPlane::new(&field, 2, false, &plans).unwrap().line_x(5.8e-3, 0.0, &xs).unwrap())
     });
 }
 

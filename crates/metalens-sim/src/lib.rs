@@ -18,9 +18,12 @@
 //! ```no_run
 //! use metalens_sim::analysis::lens::{Settings, characterise};
 //! use metalens_sim::design::LensDesign;
+//! use metalens_sim::propagation::Plans;
+//! use optics_core::fft::Parallelism;
 //!
 //! let lens = LensDesign::paper();
-//! let r = characterise(&lens, 547e-9, None, &Settings::default()).unwrap();
+//! let plans = Plans::new(Parallelism::Rayon);
+//! let r = characterise(&lens, 547e-9, None, &Settings::default(), &plans).unwrap();
 //! println!("focus {:.4} mm, FWHM {:.3} um", r.focal_length * 1e3, r.fwhm_x * 1e6);
 //! ```
 //!

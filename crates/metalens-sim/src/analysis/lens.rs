@@ -11,7 +11,7 @@
 use super::{AiryFit, fit_airy, fwhm, mtf_circle, mtf_square, mtf_x_from_spectrum, parabolic_peak};
 use crate::Error;
 use crate::design::{ApertureShape, CellPhaseError, LensDesign};
-use crate::propagation::AngularSpectrumPlane;
+use crate::propagation::{AngularSpectrumPlane, Plans};
 use crate::propagation::planner::{self, Method, Request};
 use ndarray::Array2;
 use std::time::Instant;
@@ -165,12 +165,19 @@ fn bad(field: &str, expected: String) -> Error {
 }
 
 /// Characterise `lens` at `wavelength` (see the module docs). `phase_error` is the lens's per-cell
-/// fabrication error, if any.
+/// fabrication error, if any. The FFTs are planned by `plans` (reuse one across calls: lenses of one array
+/// share their grid) and every sum runs with its parallelism; the report does not depend on it.
 ///
 /// Errors, each naming the field: an invalid design or setting; an axial range that does not contain the
 /// focus (the peak at its edge is not reported as a focus); a depth of focus whose half-maximum points lie
 /// outside the range; a request no propagation method can serve; an Airy fit that does not converge.
-pub fn characterise(lens: &LensDesign, wavelength: f64, phase_error: Option<&CellPhaseError>, s: &Settings) -> Result<LensReport, Error> {
+pub fn characterise(
+    lens: &LensDesign,
+    wavelength: f64,
+    phase_error: Option<&CellPhaseError>,
+    s: &Settings,
+    plans: &Plans,
+) -> Result<LensReport, Error> {
     lens.validate()?;
     if !(wavelength.is_finite() && wavelength > 0.0) {
         return Err(bad("wavelength", format!("a finite value > 0 m, got {wavelength}")));
@@ -235,7 +242,7 @@ pub fn characterise(lens: &LensDesign, wavelength: f64, phase_error: Option<&Cel
 
     let field = lens.field(wavelength, n, dx, phase_error)?;
     lap("lens field", &mut t);
-    let mut plane = AngularSpectrumPlane::new(&field, 1, false)?;
+    let mut plane = AngularSpectrumPlane::new(&field, 1, false, plans)?;
     let transmitted = plane.power();
     // Only directions that can reach the output region from the aperture matter (the planner's s_edge); the
     // rest (wide-angle orders of a quantised or wrapped phase) is dropped and counted. The margin is wide
@@ -307,7 +314,7 @@ pub fn characterise(lens: &LensDesign, wavelength: f64, phase_error: Option<&Cel
         ApertureShape::Circle => cutoff,
     };
     let count = (cutoff_diag / spec.dfx).ceil() as usize + 2;
-    let mtf_x = mtf_x_from_spectrum(&spec, count);
+    let mtf_x = mtf_x_from_spectrum(&spec, count, plans.parallelism());
     let mtf_freq: Vec<f64> = (0..count).map(|m| m as f64 * spec.dfx).collect();
     let limit_square: Vec<f64> = mtf_freq
         .iter()
@@ -356,7 +363,7 @@ pub fn characterise(lens: &LensDesign, wavelength: f64, phase_error: Option<&Cel
         let k = s.reference_points;
         let picks: Vec<usize> = if k == 1 { vec![ipk] } else { (0..k).map(|i| i * (s.nz - 1) / (k - 1)).collect() };
         for i in picks {
-            let v = crate::propagation::RayleighSommerfeld.at_points(&rfield, zs[i], &[(0.0, 0.0)])?[0].norm_sqr();
+            let v = crate::propagation::RayleighSommerfeld.at_points(&rfield, zs[i], &[(0.0, 0.0)], plans.parallelism())?[0].norm_sqr();
             reference.push((zs[i], axis[i], v));
         }
         lap("reference check", &mut t);
@@ -414,13 +421,13 @@ mod tests {
     fn the_paper_lens_matches_the_rayleigh_sommerfeld_reference() {
         let lens = LensDesign::paper();
         let lambda = lens.design_wavelength;
-        let r = characterise(&lens, lambda, None, &Settings::default()).unwrap();
+        let r = characterise(&lens, lambda, None, &Settings::default(), &Plans::new(optics_core::fft::Parallelism::Rayon)).unwrap();
         let reference = lens.field(lambda, 924, 0.5e-6, None).unwrap();
         let rs = RayleighSommerfeld;
         // On-axis intensity over the scan, absolute. Within the depth of focus the planner's sampling is good to
         // 1e-3; at the ends of the scan (2 DOF away) the hard edge's aliased tail costs ~1.5e-2 (docs/fig2.md).
         let fast = |i: usize| r.on_axis[i] * r.on_axis_peak;
-        let err = |i: usize| (fast(i) / rs.at_points(&reference, r.zs[i], &[(0.0, 0.0)]).unwrap()[0].norm_sqr() - 1.0).abs();
+        let err = |i: usize| (fast(i) / rs.at_points(&reference, r.zs[i], &[(0.0, 0.0)], optics_core::fft::Parallelism::Rayon).unwrap()[0].norm_sqr() - 1.0).abs();
         for i in [160, 180, 200, 220, 240] {
             assert!(err(i) < 1.5e-3, "z = {:.4e}: {:e}", r.zs[i], err(i));
         }
@@ -433,14 +440,14 @@ mod tests {
         // The focal length: the vertex of the reference's parabola through z_f - 20 um, z_f, z_f + 20 um.
         let h = 20e-6;
         let zs = [r.focal_length - h, r.focal_length, r.focal_length + h];
-        let is: Vec<f64> = zs.iter().map(|&z| rs.at_points(&reference, z, &[(0.0, 0.0)]).unwrap()[0].norm_sqr()).collect();
+        let is: Vec<f64> = zs.iter().map(|&z| rs.at_points(&reference, z, &[(0.0, 0.0)], optics_core::fft::Parallelism::Rayon).unwrap()[0].norm_sqr()).collect();
         let (z_ref, _) = parabolic_peak(&zs, &is).unwrap();
         assert!((z_ref - r.focal_length).abs() < 1.5e-6, "focus {:.7e} vs reference {z_ref:.7e}", r.focal_length);
         // It lies in front of the design focus (the focal shift of a lens of Fresnel number ~17), by < 0.5 %.
         assert!(r.focal_length < r.design_focal_length && r.focal_length > 0.995 * r.design_focal_length, "{}", r.focal_length);
         // The focal-plane x cut, every 4th window sample.
         let xs: Vec<f64> = r.window.iter().step_by(4).copied().collect();
-        let want: Vec<f64> = rs.line_x(&reference, r.focal_length, 0.0, &xs).unwrap().iter().map(|v| v.norm_sqr()).collect();
+        let want: Vec<f64> = rs.line_x(&reference, r.focal_length, 0.0, &xs, optics_core::fft::Parallelism::Rayon).unwrap().iter().map(|v| v.norm_sqr()).collect();
         let peak = want.iter().copied().fold(0.0, f64::max);
         let got: Vec<f64> = r.x_cut.iter().step_by(4).copied().collect();
         let num: f64 = got.iter().zip(&want).map(|(g, w)| (g - w / peak).powi(2)).sum();
@@ -453,14 +460,14 @@ mod tests {
         let lens = LensDesign::paper();
         let lambda = lens.design_wavelength;
         let s = Settings { z_range: Some((4.0e-3, 5.0e-3)), nz: 51, ..Settings::default() };
-        let e = characterise(&lens, lambda, None, &s).unwrap_err().to_string();
+        let e = characterise(&lens, lambda, None, &s, &Plans::new(optics_core::fft::Parallelism::Rayon)).unwrap_err().to_string();
         assert!(e.starts_with("axial range:") && e.contains("peaks at its edge"), "{e}");
         let s = Settings { window_half: 2e-6, window_n: 21, ..Settings::default() };
-        let e = characterise(&lens, lambda, None, &s).unwrap_err().to_string();
+        let e = characterise(&lens, lambda, None, &s, &Plans::new(optics_core::fft::Parallelism::Rayon)).unwrap_err().to_string();
         assert!(e.starts_with("window half:"), "{e}");
-        let e = characterise(&lens, -1.0, None, &Settings::default()).unwrap_err().to_string();
+        let e = characterise(&lens, -1.0, None, &Settings::default(), &Plans::new(optics_core::fft::Parallelism::Rayon)).unwrap_err().to_string();
         assert!(e.starts_with("wavelength:"), "{e}");
         let s = Settings { ny: 120, ..Settings::default() };
-        assert!(characterise(&lens, lambda, None, &s).is_err(), "even ny has no y = 0 sample");
+        assert!(characterise(&lens, lambda, None, &s, &Plans::new(optics_core::fft::Parallelism::Rayon)).is_err(), "even ny has no y = 0 sample");
     }
 }

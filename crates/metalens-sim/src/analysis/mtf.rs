@@ -3,35 +3,33 @@
 
 use crate::propagation::SpectrumAt;
 use num_complex::Complex64;
-use rayon::prelude::*;
+use optics_core::fft::Parallelism;
 
 /// MTF along x at the frequencies `m dfx`, m = 0 .. count, from the spectrum `P = A H(z)` of the field at the
 /// PSF plane. The incoherent OTF is the autocorrelation of the coherent spectrum (Goodman, *Introduction to
 /// Fourier Optics*, 3rd ed., eq. 6-28): `OTF(nu, 0) = sum_f P(f + nu) conj(P(f)) / sum_f |P(f)|^2`. The shift
 /// is by whole bins of the natural-order spectrum without wrap-around, so this is the MTF of the continuous
-/// intensity of the band-limited field: exact, with no sampling of the PSF and no window truncation.
-pub fn mtf_x_from_spectrum(s: &SpectrumAt, count: usize) -> Vec<f64> {
+/// intensity of the band-limited field: exact, with no sampling of the PSF and no window truncation. The
+/// frequencies are computed in parallel when `parallelism` asks (the same values either way).
+pub fn mtf_x_from_spectrum(s: &SpectrumAt, count: usize, parallelism: Parallelism) -> Vec<f64> {
     let p = &s.values;
     let (ny, nx) = p.dim();
     let norm: f64 = p.iter().map(|v| v.norm_sqr()).sum();
     if norm == 0.0 {
         return vec![0.0; count];
     }
-    (0..count)
-        .into_par_iter()
-        .map(|m| {
-            if m >= nx {
-                return 0.0;
+    crate::propagation::par_map(parallelism, count, |m| {
+        if m >= nx {
+            return 0.0;
+        }
+        let mut acc = Complex64::new(0.0, 0.0);
+        for r in 0..ny {
+            for c in 0..nx - m {
+                acc += p[[r, c + m]] * p[[r, c]].conj();
             }
-            let mut acc = Complex64::new(0.0, 0.0);
-            for r in 0..ny {
-                for c in 0..nx - m {
-                    acc += p[[r, c + m]] * p[[r, c]].conj();
-                }
-            }
-            acc.norm() / norm
-        })
-        .collect()
+        }
+        acc.norm() / norm
+    })
 }
 
 /// MTF along x at `freqs` (cycles per metre) of an intensity image `psf` (row i, column j at `xs[j]`): the
@@ -82,7 +80,7 @@ mod tests {
             dfx: df,
             dfy: df,
         };
-        let m = mtf_x_from_spectrum(&s, 50);
+        let m = mtf_x_from_spectrum(&s, 50, Parallelism::Sequential);
         for (k, v) in m.iter().enumerate() {
             let want = mtf_square(k as f64, n as f64);
             assert!((v - want).abs() < 1e-12, "{k}: {v} vs {want}");

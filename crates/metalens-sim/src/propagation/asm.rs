@@ -1,6 +1,6 @@
 //! The angular-spectrum method, exact and band-limited.
 
-use super::{Propagator, Validity, padded, start, transfer_propagate};
+use super::{Plans, Propagator, Validity, padded, start, transfer_propagate};
 use crate::Error;
 use num_complex::Complex64;
 use optics_core::Field;
@@ -38,16 +38,12 @@ pub fn band_limit(lambda: f64, du: f64, z: f64) -> f64 {
 }
 
 /// The highest spatial frequency (cycles per metre) that carries more than `1e-10` of the field's peak
-/// spectral power: the field's effective bandwidth, by its DFT.
-pub fn bandwidth(field: &Field) -> f64 {
+/// spectral power: the field's effective bandwidth, by its DFT (planned by `plans`).
+pub fn bandwidth(field: &Field, plans: &Plans) -> f64 {
     let g = field.grid;
     let mut spec = optics_core::fft::ifftshift(&field.data);
     let (ny, nx) = g.shape();
-    if optics_core::fft::Fft2Planner::new()
-        .plan(ny, nx)
-        .process(&mut spec, optics_core::fft::Direction::Forward, optics_core::fft::Parallelism::Rayon)
-        .is_err()
-    {
+    if plans.transform(&mut spec, optics_core::fft::Direction::Forward).is_err() {
         return 1.0 / (2.0 * g.dx.min(g.dy));
     }
     let peak = spec.iter().map(|c| c.norm_sqr()).fold(0.0, f64::max);
@@ -61,11 +57,11 @@ pub fn bandwidth(field: &Field) -> f64 {
     b
 }
 
-fn asm_validity(name: &str, field: &Field, z: f64, pad: usize, band_limited: bool) -> Validity {
+fn asm_validity(name: &str, field: &Field, z: f64, pad: usize, band_limited: bool, plans: &Plans) -> Validity {
     let g = padded(&field.grid, pad);
     let du = 1.0 / (g.nx as f64 * g.dx).max(g.ny as f64 * g.dy);
     let limit = band_limit(field.wavelength, du, z);
-    let b = bandwidth(field).min(1.0 / field.wavelength);
+    let b = bandwidth(field, plans).min(1.0 / field.wavelength);
     let valid = b <= limit;
     // Both forms have the same limit; they differ in what happens beyond it: the band-limited form
     // discards that content, the exact form aliases it.
@@ -90,16 +86,16 @@ impl Propagator for AngularSpectrum {
         "angular-spectrum"
     }
 
-    fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error> {
+    fn propagate(&self, field: &Field, z: f64, plans: &Plans) -> Result<Field, Error> {
         if let Some(same) = start(field, z)? {
             return Ok(same);
         }
         let k = field.k();
-        transfer_propagate(field, self.pad, |fx, fy| (Complex64::i() * kz(k, fx, fy) * z).exp())
+        transfer_propagate(field, self.pad, plans, |fx, fy| (Complex64::i() * kz(k, fx, fy) * z).exp())
     }
 
-    fn validity(&self, field: &Field, z: f64) -> Validity {
-        asm_validity(self.name(), field, z, self.pad, false)
+    fn validity(&self, field: &Field, z: f64, plans: &Plans) -> Validity {
+        asm_validity(self.name(), field, z, self.pad, false, plans)
     }
 }
 
@@ -124,7 +120,7 @@ impl Propagator for BandLimitedAngularSpectrum {
         "band-limited-asm"
     }
 
-    fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error> {
+    fn propagate(&self, field: &Field, z: f64, plans: &Plans) -> Result<Field, Error> {
         if let Some(same) = start(field, z)? {
             return Ok(same);
         }
@@ -132,12 +128,12 @@ impl Propagator for BandLimitedAngularSpectrum {
         let g = padded(&field.grid, self.pad);
         let (ux, uy) =
             (band_limit(field.wavelength, 1.0 / (g.nx as f64 * g.dx), z), band_limit(field.wavelength, 1.0 / (g.ny as f64 * g.dy), z));
-        transfer_propagate(field, self.pad, |fx, fy| {
+        transfer_propagate(field, self.pad, plans, |fx, fy| {
             if fx.abs() <= ux && fy.abs() <= uy { (Complex64::i() * kz(k, fx, fy) * z).exp() } else { Complex64::new(0.0, 0.0) }
         })
     }
 
-    fn validity(&self, field: &Field, z: f64) -> Validity {
-        asm_validity(self.name(), field, z, self.pad, true)
+    fn validity(&self, field: &Field, z: f64, plans: &Plans) -> Validity {
+        asm_validity(self.name(), field, z, self.pad, true, plans)
     }
 }

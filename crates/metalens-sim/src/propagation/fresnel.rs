@@ -1,6 +1,6 @@
 //! The Fresnel (paraxial) transfer function.
 
-use super::{Propagator, Validity, start, transfer_propagate};
+use super::{Plans, Propagator, Validity, start, transfer_propagate};
 use crate::Error;
 use num_complex::Complex64;
 use optics_core::Field;
@@ -28,16 +28,12 @@ pub const MAX_FRESNEL_ERROR: f64 = 0.01;
 /// The relative L2 error of the Fresnel transfer function against the exact one for this field at `z`:
 /// `sqrt(sum |A|^2 |H_exact - H_fresnel|^2 / sum |A|^2)` over the field's angular spectrum A. By Parseval
 /// this *is* the relative L2 difference between the Fresnel and the exact angular-spectrum results (before
-/// windowing), so it is a measured, not a rule-of-thumb, criterion.
-pub fn fresnel_error(field: &Field, z: f64) -> f64 {
+/// windowing), so it is a measured, not a rule-of-thumb, criterion. The spectrum's FFT is planned by `plans`.
+pub fn fresnel_error(field: &Field, z: f64, plans: &Plans) -> f64 {
     let g = field.grid;
     let (ny, nx) = g.shape();
     let mut a = optics_core::fft::ifftshift(&field.data);
-    if optics_core::fft::Fft2Planner::new()
-        .plan(ny, nx)
-        .process(&mut a, optics_core::fft::Direction::Forward, optics_core::fft::Parallelism::Rayon)
-        .is_err()
-    {
+    if plans.transform(&mut a, optics_core::fft::Direction::Forward).is_err() {
         return f64::INFINITY;
     }
     let (k, lambda) = (field.k(), field.wavelength);
@@ -58,8 +54,18 @@ pub fn fresnel_error(field: &Field, z: f64) -> f64 {
 
 /// The verdict shared by the Fresnel methods: the approximation's own error ([`fresnel_error`]) against
 /// [`MAX_FRESNEL_ERROR`], and a chirp-sampling limit on z, which holds below it (`z_is_max`) or above it.
-fn fresnel_validity(name: &str, field: &Field, z: f64, z_limit: f64, limit: &str, z_is_max: bool, extra: &str) -> Validity {
-    let err = fresnel_error(field, z);
+#[allow(clippy::too_many_arguments)] // the verdict's parts, each named at the call
+fn fresnel_validity(
+    name: &str,
+    field: &Field,
+    z: f64,
+    z_limit: f64,
+    limit: &str,
+    z_is_max: bool,
+    extra: &str,
+    plans: &Plans,
+) -> Validity {
+    let err = fresnel_error(field, z, plans);
     let para = err <= MAX_FRESNEL_ERROR;
     let samp = if z_is_max { z <= z_limit } else { z >= z_limit };
     let cmp = match (z_is_max, samp) {
@@ -82,13 +88,13 @@ impl Propagator for FresnelTransfer {
         "fresnel-transfer"
     }
 
-    fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error> {
+    fn propagate(&self, field: &Field, z: f64, plans: &Plans) -> Result<Field, Error> {
         if let Some(same) = start(field, z)? {
             return Ok(same);
         }
         let (k, lambda) = (field.k(), field.wavelength);
         let carrier = Complex64::from_polar(1.0, k * z);
-        transfer_propagate(field, self.pad, |fx, fy| {
+        transfer_propagate(field, self.pad, plans, |fx, fy| {
             carrier * Complex64::from_polar(1.0, -std::f64::consts::PI * lambda * z * (fx * fx + fy * fy))
         })
     }
@@ -98,10 +104,10 @@ impl Propagator for FresnelTransfer {
     ///   function) is at most [`MAX_FRESNEL_ERROR`];
     /// - sampling (Voelz & Roggemann 2009, eq. 20): the transfer-function chirp is sampled without aliasing
     ///   when `z <= L dx / lambda` on the padded window L; beyond it the impulse-response form is the right one.
-    fn validity(&self, field: &Field, z: f64) -> Validity {
+    fn validity(&self, field: &Field, z: f64, plans: &Plans) -> Validity {
         let g = field.grid;
         let l = (g.nx * self.pad) as f64 * g.dx;
-        fresnel_validity(self.name(), field, z, l * g.dx / field.wavelength, "chirp-sampling limit L dx / lambda", true, "")
+        fresnel_validity(self.name(), field, z, l * g.dx / field.wavelength, "chirp-sampling limit L dx / lambda", true, "", plans)
     }
 }
 
@@ -127,7 +133,7 @@ impl Propagator for FresnelImpulse {
         "fresnel-impulse"
     }
 
-    fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error> {
+    fn propagate(&self, field: &Field, z: f64, plans: &Plans) -> Result<Field, Error> {
         if let Some(same) = start(field, z)? {
             return Ok(same);
         }
@@ -140,23 +146,19 @@ impl Propagator for FresnelImpulse {
             amp * Complex64::from_polar(g.dx * g.dy, std::f64::consts::PI * (x * x + y * y) / (lambda * z))
         });
         let mut hs = optics_core::fft::ifftshift(&h);
-        optics_core::fft::Fft2Planner::new().plan(g.ny, g.nx).process(
-            &mut hs,
-            optics_core::fft::Direction::Forward,
-            optics_core::fft::Parallelism::Rayon,
-        )?;
+        plans.transform(&mut hs, optics_core::fft::Direction::Forward)?;
         let (fx0, fy0) = (1.0 / (g.nx as f64 * g.dx), 1.0 / (g.ny as f64 * g.dy));
         // transfer_propagate hands us frequencies; map each back to its FFT-order index.
         let idx = |f: f64, d: f64, n: usize| ((f / d).round() as i64).rem_euclid(n as i64) as usize;
-        transfer_propagate(field, self.pad, |fx, fy| hs[[idx(fy, fy0, g.ny), idx(fx, fx0, g.nx)]])
+        transfer_propagate(field, self.pad, plans, |fx, fy| hs[[idx(fy, fy0, g.ny), idx(fx, fx0, g.nx)]])
     }
 
     /// Valid when the impulse-response chirp is sampled (`z >= L dx / lambda`, Voelz & Roggemann 2009) and
     /// the Fresnel approximation holds (the same [`fresnel_error`] criterion as [`FresnelTransfer`]).
-    fn validity(&self, field: &Field, z: f64) -> Validity {
+    fn validity(&self, field: &Field, z: f64, plans: &Plans) -> Validity {
         let g = field.grid;
         let z_ir = (g.nx * self.pad) as f64 * g.dx * g.dx / field.wavelength;
-        fresnel_validity(self.name(), field, z, z_ir, "chirp-sampling limit L dx / lambda", false, "")
+        fresnel_validity(self.name(), field, z, z_ir, "chirp-sampling limit L dx / lambda", false, "", plans)
     }
 }
 
@@ -181,7 +183,7 @@ impl Propagator for FresnelSingleFft {
         "fresnel-single-fft"
     }
 
-    fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error> {
+    fn propagate(&self, field: &Field, z: f64, plans: &Plans) -> Result<Field, Error> {
         if let Some(same) = start(field, z)? {
             return Ok(same);
         }
@@ -193,11 +195,7 @@ impl Propagator for FresnelSingleFft {
             field.data[[r, c]] * Complex64::from_polar(1.0, pi_lz * (x * x + y * y))
         });
         let mut a = optics_core::fft::ifftshift(&chirped);
-        optics_core::fft::Fft2Planner::new().plan(g.ny, g.nx).process(
-            &mut a,
-            optics_core::fft::Direction::Forward,
-            optics_core::fft::Parallelism::Rayon,
-        )?;
+        plans.transform(&mut a, optics_core::fft::Direction::Forward)?;
         let a = optics_core::fft::fftshift(&a);
         let og = Self::output_grid(field, z);
         let amp = Complex64::from_polar(g.dx * g.dy, k * z) / Complex64::new(0.0, lambda * z);
@@ -208,10 +206,10 @@ impl Propagator for FresnelSingleFft {
         Ok(Field::new(out, og, lambda)?)
     }
 
-    fn validity(&self, field: &Field, z: f64) -> Validity {
+    fn validity(&self, field: &Field, z: f64, plans: &Plans) -> Validity {
         let g = field.grid;
         let z_min = g.nx as f64 * g.dx * g.dx / field.wavelength;
         let pitch = format!("; output pitch {:.4e} m", field.wavelength * z / (g.nx as f64 * g.dx));
-        fresnel_validity(self.name(), field, z, z_min, "input-chirp sampling limit N dx^2 / lambda", false, &pitch)
+        fresnel_validity(self.name(), field, z, z_min, "input-chirp sampling limit N dx^2 / lambda", false, &pitch, plans)
     }
 }

@@ -6,10 +6,15 @@
 //! is Matsushima & Shimobaba's band-limited form of it, [`FresnelTransfer`] is the paraxial transfer function.
 //!
 //! Every method says where it is valid ([`Propagator::validity`]), with the criterion cited, so callers and
-//! the planner (to come) can warn or refuse.
+//! the planner can warn or refuse.
+//!
+//! No state is hidden: every call takes a [`Plans`], the FFT planner and the parallelism the caller holds
+//! (RustFFT's planner pattern: made once, passed to every call, one plan per array shape reused across calls;
+//! results are identical for `Parallelism::Sequential` and `Parallelism::Rayon`).
 //!
 //! ```
-//! use metalens_sim::propagation::{AngularSpectrum, Propagator};
+//! use metalens_sim::propagation::{AngularSpectrum, Plans, Propagator};
+//! use optics_core::fft::Parallelism;
 //! use optics_core::{Field, Grid};
 //! use num_complex::Complex64;
 //!
@@ -17,7 +22,8 @@
 //! let grid = Grid::square(64, lambda / 2.0).unwrap();
 //! let w0 = 3e-6;
 //! let field = Field::from_fn(grid, lambda, |x, y| Complex64::new((-(x * x + y * y) / (w0 * w0)).exp(), 0.0)).unwrap();
-//! let out = AngularSpectrum::new(2).propagate(&field, 5e-6).unwrap();
+//! let plans = Plans::new(Parallelism::Rayon);
+//! let out = AngularSpectrum::new(2).propagate(&field, 5e-6, &plans).unwrap();
 //! // Lossless propagation of a beam well inside the window conserves power.
 //! assert!((out.power() / field.power() - 1.0).abs() < 1e-6);
 //! ```
@@ -36,8 +42,74 @@ pub use spectrum::{AngularSpectrumPlane, SpectrumAt};
 use crate::Error;
 use ndarray::{Array2, s};
 use num_complex::Complex64;
-use optics_core::fft::{Direction, Fft2Planner, Parallelism, fftshift};
+use optics_core::fft::{Direction, Fft2, Fft2Planner, Parallelism, fftshift};
 use optics_core::{Field, Grid};
+use rayon::prelude::*;
+use std::sync::{Arc, Mutex};
+
+/// The FFT planner and the parallelism propagation runs with, held by the caller and passed to every call:
+/// each array shape is planned once (rustfft's 1-D plans included) and its plan reused by later calls, as
+/// with RustFFT's `FftPlanner`. Thread-safe (`&self`; the planner is locked only while a plan is looked up,
+/// not while it transforms), so parallel callers can share one. Nothing is process-wide: two `Plans` with
+/// different parallelism can be used side by side, and the results are identical for either setting (the
+/// same floating-point operations in the same order per output value).
+pub struct Plans {
+    parallelism: Parallelism,
+    inner: Mutex<PlansInner>,
+}
+
+struct PlansInner {
+    planner: Fft2Planner<f64>,
+    shapes: Vec<(usize, usize)>,
+}
+
+impl Plans {
+    /// Empty plans that run with `parallelism` (the FFT passes and the spectral and direct sums).
+    pub fn new(parallelism: Parallelism) -> Self {
+        Plans { parallelism, inner: Mutex::new(PlansInner { planner: Fft2Planner::new(), shapes: Vec::new() }) }
+    }
+
+    /// The parallelism every computation given these plans uses.
+    pub fn parallelism(&self) -> Parallelism {
+        self.parallelism
+    }
+
+    /// The plan for `(rows, cols)` arrays: made on first use, then reused.
+    pub fn plan(&self, rows: usize, cols: usize) -> Arc<Fft2<f64>> {
+        // A poisoned lock only means another thread panicked while planning; the cache is still valid.
+        let mut g = self.inner.lock().unwrap_or_else(|e| e.into_inner());
+        if !g.shapes.contains(&(rows, cols)) {
+            g.shapes.push((rows, cols));
+        }
+        g.planner.plan(rows, cols)
+    }
+
+    /// The array shapes planned so far, in the order first asked for.
+    pub fn shapes(&self) -> Vec<(usize, usize)> {
+        self.inner.lock().unwrap_or_else(|e| e.into_inner()).shapes.clone()
+    }
+
+    /// Transform `data` in place (see [`optics_core::fft`] for the convention) with this parallelism.
+    pub fn transform(&self, data: &mut Array2<Complex64>, dir: Direction) -> Result<(), Error> {
+        let (r, c) = data.dim();
+        Ok(self.plan(r, c).process(data, dir, self.parallelism)?)
+    }
+}
+
+/// `f(0), ... f(n - 1)` in order, on the rayon pool or the caller's thread: each value is computed alone, so
+/// the result does not depend on the parallelism.
+pub(crate) fn par_map<T: Send>(par: Parallelism, n: usize, f: impl Fn(usize) -> T + Sync + Send) -> Vec<T> {
+    match par {
+        Parallelism::Sequential => (0..n).map(f).collect(),
+        Parallelism::Rayon => (0..n).into_par_iter().map(f).collect(),
+    }
+}
+
+impl std::fmt::Debug for Plans {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Plans").field("parallelism", &self.parallelism).field("shapes", &self.shapes()).finish()
+    }
+}
 
 /// Whether a method is trustworthy for a request, and why.
 #[derive(Clone, Debug, PartialEq)]
@@ -53,10 +125,11 @@ pub struct Validity {
 pub trait Propagator: Send + Sync {
     /// Short name (`angular-spectrum`, `band-limited-asm`, ...).
     fn name(&self) -> &'static str;
-    /// The field at distance `z` (z = 0 returns the input unchanged).
-    fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error>;
-    /// Whether the method is valid for this field and distance, with the criterion.
-    fn validity(&self, field: &Field, z: f64) -> Validity;
+    /// The field at distance `z` (z = 0 returns the input unchanged), its FFTs planned by and run with `plans`.
+    fn propagate(&self, field: &Field, z: f64, plans: &Plans) -> Result<Field, Error>;
+    /// Whether the method is valid for this field and distance, with the criterion (the field's bandwidth is
+    /// measured by an FFT planned by `plans`).
+    fn validity(&self, field: &Field, z: f64, plans: &Plans) -> Validity;
 }
 
 /// Relative L2 difference `|got - want| / |want|` of two sampled fields (infinite when `want` is zero): the
@@ -100,26 +173,31 @@ pub(crate) fn fft_freq(k: usize, n: usize, d: f64) -> f64 {
 /// Propagate by multiplying the spectrum of the zero-padded field by a transfer function `h(fx, fy)`,
 /// then crop back to the input grid. Padding `pad` >= 1 multiplies each dimension; 2 makes the circular
 /// convolution linear for outputs that stay within the input window.
-pub(crate) fn transfer_propagate(field: &Field, pad: usize, h: impl Fn(f64, f64) -> Complex64 + Sync) -> Result<Field, Error> {
+pub(crate) fn transfer_propagate(
+    field: &Field,
+    pad: usize,
+    plans: &Plans,
+    h: impl Fn(f64, f64) -> Complex64 + Sync,
+) -> Result<Field, Error> {
     let g = field.grid;
     let (ny, nx) = g.shape();
-    let (mut spec, (oy, ox), plan) = padded_spectrum(field, pad)?;
+    let (mut spec, (oy, ox), plan) = padded_spectrum(field, pad, plans)?;
     let (py, px) = spec.dim();
     let fxs: Vec<f64> = (0..px).map(|k| fft_freq(k, px, g.dx)).collect();
     let fys: Vec<f64> = (0..py).map(|k| fft_freq(k, py, g.dy)).collect();
     spec.indexed_iter_mut().for_each(|((r, c), v)| *v *= h(fxs[c], fys[r]));
-    plan.process(&mut spec, Direction::Inverse, Parallelism::Rayon)?;
+    plan.process(&mut spec, Direction::Inverse, plans.parallelism())?;
     let out = fftshift(&spec).slice(s![oy..oy + ny, ox..ox + nx]).to_owned();
     Ok(Field::new(out, g, field.wavelength)?)
 }
 
 /// A padded spectrum, the input's offset in the padded array, and the plan that made it.
-pub(crate) type PaddedSpectrum = (Array2<Complex64>, (usize, usize), std::sync::Arc<optics_core::fft::Fft2<f64>>);
+pub(crate) type PaddedSpectrum = (Array2<Complex64>, (usize, usize), Arc<Fft2<f64>>);
 
 /// The field zero-padded by `pad` (>= 1) per dimension with its origin kept at the padded array's n/2,
 /// in FFT order and forward-transformed (unscaled). Returns the spectrum, the offset of the input in the
 /// padded array, and the plan (for the inverse).
-pub(crate) fn padded_spectrum(field: &Field, pad: usize) -> Result<PaddedSpectrum, Error> {
+pub(crate) fn padded_spectrum(field: &Field, pad: usize, plans: &Plans) -> Result<PaddedSpectrum, Error> {
     let pad = pad.max(1);
     let (ny, nx) = field.grid.shape();
     let (py, px) = (ny * pad, nx * pad);
@@ -134,8 +212,8 @@ pub(crate) fn padded_spectrum(field: &Field, pad: usize) -> Result<PaddedSpectru
             out[c] = *v;
         }
     }
-    let plan = Fft2Planner::new().plan(py, px);
-    plan.process(&mut spec, Direction::Forward, Parallelism::Rayon)?;
+    let plan = plans.plan(py, px);
+    plan.process(&mut spec, Direction::Forward, plans.parallelism())?;
     Ok((spec, (oy, ox), plan))
 }
 

@@ -1,10 +1,11 @@
 //! The reference: the direct Rayleigh-Sommerfeld sum.
 
-use super::{Propagator, Validity, start};
+use super::{Plans, Propagator, Validity, start};
 use crate::Error;
 use ndarray::Array2;
 use num_complex::Complex64;
 use optics_core::Field;
+use optics_core::fft::Parallelism;
 use rayon::prelude::*;
 
 /// The first Rayleigh-Sommerfeld diffraction integral evaluated by direct summation over the samples:
@@ -18,9 +19,10 @@ use rayon::prelude::*;
 pub struct RayleighSommerfeld;
 
 impl RayleighSommerfeld {
-    /// The field at distance `z` at arbitrary points `(x, y)` (metres).
+    /// The field at distance `z` at arbitrary points `(x, y)` (metres), each point's sum split over
+    /// `parallelism` (the same bits either way).
     /// z = 0 is refused: the kernel is singular on the source plane (use the field itself there).
-    pub fn at_points(&self, field: &Field, z: f64, points: &[(f64, f64)]) -> Result<Vec<Complex64>, Error> {
+    pub fn at_points(&self, field: &Field, z: f64, points: &[(f64, f64)], parallelism: Parallelism) -> Result<Vec<Complex64>, Error> {
         start(field, z)?;
         if z == 0.0 {
             return Err(Error::Invalid {
@@ -52,16 +54,19 @@ impl RayleighSommerfeld {
         Ok(points
             .iter()
             .map(|&(x, y)| {
-                let parts: Vec<Complex64> = src.par_chunks(CHUNK).map(|part| kernel_sum(x, y, part)).collect();
+                let parts: Vec<Complex64> = match parallelism {
+                    Parallelism::Sequential => src.chunks(CHUNK).map(|part| kernel_sum(x, y, part)).collect(),
+                    Parallelism::Rayon => src.par_chunks(CHUNK).map(|part| kernel_sum(x, y, part)).collect(),
+                };
                 parts.iter().sum::<Complex64>() * area
             })
             .collect())
     }
 
     /// The field at distance `z` along the x line at height `y`, at the given x positions.
-    pub fn line_x(&self, field: &Field, z: f64, y: f64, xs: &[f64]) -> Result<Vec<Complex64>, Error> {
+    pub fn line_x(&self, field: &Field, z: f64, y: f64, xs: &[f64], parallelism: Parallelism) -> Result<Vec<Complex64>, Error> {
         let pts: Vec<(f64, f64)> = xs.iter().map(|&x| (x, y)).collect();
-        self.at_points(field, z, &pts)
+        self.at_points(field, z, &pts, parallelism)
     }
 }
 
@@ -70,13 +75,13 @@ impl Propagator for RayleighSommerfeld {
         "rayleigh-sommerfeld"
     }
 
-    fn propagate(&self, field: &Field, z: f64) -> Result<Field, Error> {
+    fn propagate(&self, field: &Field, z: f64, plans: &Plans) -> Result<Field, Error> {
         if let Some(same) = start(field, z)? {
             return Ok(same);
         }
         let g = field.grid;
         let pts: Vec<(f64, f64)> = (0..g.ny).flat_map(|r| (0..g.nx).map(move |c| (g.x(c), g.y(r)))).collect();
-        let v = self.at_points(field, z, &pts)?;
+        let v = self.at_points(field, z, &pts, plans.parallelism())?;
         let data = Array2::from_shape_vec(g.shape(), v).map_err(|e| Error::Invalid { field: "grid".into(), expected: e.to_string() })?;
         Ok(Field::new(data, g, field.wavelength)?)
     }
@@ -86,8 +91,8 @@ impl Propagator for RayleighSommerfeld {
     /// reaches the propagating band `|f| < 1 / lambda`: `1 / dx - B >= 1 / lambda`, with B the field's
     /// bandwidth (the sampling theorem applied to the angular spectrum; replicas in the evanescent band decay
     /// within about a wavelength of the source plane).
-    fn validity(&self, field: &Field, _z: f64) -> Validity {
-        let b = super::asm::bandwidth(field);
+    fn validity(&self, field: &Field, _z: f64, plans: &Plans) -> Validity {
+        let b = super::asm::bandwidth(field, plans);
         let d = field.grid.dx.max(field.grid.dy);
         let need = 1.0 / (1.0 / field.wavelength + b);
         Validity {

@@ -2,12 +2,12 @@
 //! evaluated directly from one angular spectrum.
 
 use super::asm::{band_limit, kz};
-use super::{check_z, fft_freq};
+use super::{Plans, check_z, fft_freq, par_map};
 use crate::Error;
 use ndarray::Array2;
 use num_complex::Complex64;
 use optics_core::Field;
-use rayon::prelude::*;
+use optics_core::fft::Parallelism;
 
 /// The angular spectrum of a (zero-padded) field, kept so that any number of distances and output points
 /// can be evaluated from it without another FFT.
@@ -20,8 +20,12 @@ use rayon::prelude::*;
 /// Soummer et al., Opt. Express 15, 15935 (2007), done here as direct matrix sums over the spectrum).
 /// The same validity criteria as the FFT form apply: the output repeats with the padded window's period
 /// and the sampled transfer function aliases beyond the band limit.
+///
+/// The spectrum is transformed with the [`Plans`] given to [`Self::new`], and every evaluation runs with
+/// their parallelism (each output value is one sum in a fixed order, so the result does not depend on it).
 #[derive(Clone, Debug)]
 pub struct AngularSpectrumPlane {
+    parallelism: Parallelism,
     spectrum: Array2<Complex64>,
     fx: Vec<f64>,
     fy: Vec<f64>,
@@ -33,15 +37,17 @@ pub struct AngularSpectrumPlane {
 }
 
 impl AngularSpectrumPlane {
-    /// Transform `field`, zero-padded by `pad` (>= 1) in each dimension.
-    pub fn new(field: &Field, pad: usize, band_limited: bool) -> Result<Self, Error> {
+    /// Transform `field`, zero-padded by `pad` (>= 1) in each dimension, by the plans' FFT; the plane keeps
+    /// the plans' parallelism for its evaluations.
+    pub fn new(field: &Field, pad: usize, band_limited: bool, plans: &Plans) -> Result<Self, Error> {
         super::check_finite(field)?;
         let g = field.grid;
-        let (mut spec, _, _) = super::padded_spectrum(field, pad)?;
+        let (mut spec, _, _) = super::padded_spectrum(field, pad, plans)?;
         let (py, px) = spec.dim();
         let area = g.dx * g.dy;
         spec.mapv_inplace(|v| v * area);
         Ok(AngularSpectrumPlane {
+            parallelism: plans.parallelism(),
             spectrum: spec,
             fx: (0..px).map(|k| fft_freq(k, px, g.dx)).collect(),
             fy: (0..py).map(|k| fft_freq(k, py, g.dy)).collect(),
@@ -51,6 +57,17 @@ impl AngularSpectrumPlane {
             wavelength: field.wavelength,
             band_limited,
         })
+    }
+
+    /// The parallelism of this plane's evaluations.
+    pub fn parallelism(&self) -> Parallelism {
+        self.parallelism
+    }
+
+    /// The same plane, evaluated with another parallelism.
+    pub fn with_parallelism(mut self, parallelism: Parallelism) -> Self {
+        self.parallelism = parallelism;
+        self
     }
 
     /// The transfer function at `(fx, fy)` for distance `z`, zero beyond the band limit when band-limited.
@@ -70,20 +87,17 @@ impl AngularSpectrumPlane {
         let lim = self.limits(z);
         let two_pi = 2.0 * std::f64::consts::PI;
         let ey: Vec<Complex64> = self.fy.iter().map(|&fy| Complex64::from_polar(1.0, two_pi * fy * y)).collect();
-        (0..self.fx.len())
-            .into_par_iter()
-            .map(|c| {
-                let fx = self.fx[c];
-                let mut acc = Complex64::new(0.0, 0.0);
-                for (r, &fy) in self.fy.iter().enumerate() {
-                    let a = self.spectrum[[r, c]];
-                    if a.norm_sqr() > 0.0 {
-                        acc += a * self.h(fx, fy, z, lim) * ey[r];
-                    }
+        par_map(self.parallelism, self.fx.len(), |c| {
+            let fx = self.fx[c];
+            let mut acc = Complex64::new(0.0, 0.0);
+            for (r, &fy) in self.fy.iter().enumerate() {
+                let a = self.spectrum[[r, c]];
+                if a.norm_sqr() > 0.0 {
+                    acc += a * self.h(fx, fy, z, lim) * ey[r];
                 }
-                acc
-            })
-            .collect()
+            }
+            acc
+        })
     }
 
     /// Refuse output points outside the padded window: the spectral sums are periodic with the window's
@@ -112,10 +126,10 @@ impl AngularSpectrumPlane {
         let b = self.column_sums(z, y);
         let two_pi = 2.0 * std::f64::consts::PI;
         let scale = self.dfx * self.dfy;
-        Ok(xs
-            .par_iter()
-            .map(|&x| b.iter().zip(&self.fx).map(|(bv, &fx)| bv * Complex64::from_polar(1.0, two_pi * fx * x)).sum::<Complex64>() * scale)
-            .collect())
+        Ok(par_map(self.parallelism, xs.len(), |j| {
+            let x = xs[j];
+            b.iter().zip(&self.fx).map(|(bv, &fx)| bv * Complex64::from_polar(1.0, two_pi * fx * x)).sum::<Complex64>() * scale
+        }))
     }
 
     /// The field at `(x, y, z)` for every y in `ys`: a line cut along y at abscissa x.
@@ -126,27 +140,22 @@ impl AngularSpectrumPlane {
         let two_pi = 2.0 * std::f64::consts::PI;
         let ex: Vec<Complex64> = self.fx.iter().map(|&fx| Complex64::from_polar(1.0, two_pi * fx * x)).collect();
         // Row sums over fx first, then the y sum per output point.
-        let rows: Vec<Complex64> = (0..self.fy.len())
-            .into_par_iter()
-            .map(|r| {
-                let fy = self.fy[r];
-                let mut acc = Complex64::new(0.0, 0.0);
-                for (c, &fx) in self.fx.iter().enumerate() {
-                    let a = self.spectrum[[r, c]];
-                    if a.norm_sqr() > 0.0 {
-                        acc += a * self.h(fx, fy, z, lim) * ex[c];
-                    }
+        let rows: Vec<Complex64> = par_map(self.parallelism, self.fy.len(), |r| {
+            let fy = self.fy[r];
+            let mut acc = Complex64::new(0.0, 0.0);
+            for (c, &fx) in self.fx.iter().enumerate() {
+                let a = self.spectrum[[r, c]];
+                if a.norm_sqr() > 0.0 {
+                    acc += a * self.h(fx, fy, z, lim) * ex[c];
                 }
-                acc
-            })
-            .collect();
+            }
+            acc
+        });
         let scale = self.dfx * self.dfy;
-        Ok(ys
-            .par_iter()
-            .map(|&y| {
-                rows.iter().zip(&self.fy).map(|(rv, &fy)| rv * Complex64::from_polar(1.0, two_pi * fy * y)).sum::<Complex64>() * scale
-            })
-            .collect())
+        Ok(par_map(self.parallelism, ys.len(), |i| {
+            let y = ys[i];
+            rows.iter().zip(&self.fy).map(|(rv, &fy)| rv * Complex64::from_polar(1.0, two_pi * fy * y)).sum::<Complex64>() * scale
+        }))
     }
 
     /// The on-axis field `U(0, 0, z)` for every z in `zs`.
@@ -168,9 +177,7 @@ impl AngularSpectrumPlane {
         let ex: Vec<Complex64> =
             self.fx.iter().flat_map(|&fx| xs.iter().map(move |&x| Complex64::from_polar(1.0, two_pi * fx * x))).collect();
         // T[r][j] = sum_c A[r, c] H exp(2 pi i fx_c x_j): rows of the spectrum taken to the output xs.
-        let t: Vec<Vec<Complex64>> = (0..nfy)
-            .into_par_iter()
-            .map(|r| {
+        let t: Vec<Vec<Complex64>> = par_map(self.parallelism, nfy, |r| {
                 let fy = self.fy[r];
                 let mut row = vec![Complex64::new(0.0, 0.0); nx];
                 for c in 0..nfx {
@@ -184,12 +191,10 @@ impl AngularSpectrumPlane {
                     }
                 }
                 row
-            })
-            .collect();
+            });
         let scale = self.dfx * self.dfy;
-        let rows: Vec<Vec<Complex64>> = ys
-            .par_iter()
-            .map(|&y| {
+        let rows: Vec<Vec<Complex64>> = par_map(self.parallelism, ys.len(), |i| {
+                let y = ys[i];
                 let mut out = vec![Complex64::new(0.0, 0.0); nx];
                 for (r, &fy) in self.fy.iter().enumerate() {
                     let e = Complex64::from_polar(scale, two_pi * fy * y);
@@ -198,8 +203,7 @@ impl AngularSpectrumPlane {
                     }
                 }
                 out
-            })
-            .collect();
+            });
         Array2::from_shape_vec((ys.len(), nx), rows.into_iter().flatten().collect())
             .map_err(|e| Error::Invalid { field: "window".into(), expected: e.to_string() })
     }
@@ -222,9 +226,7 @@ impl AngularSpectrumPlane {
         let zs: Vec<f64> = (0..nz).map(|i| z0 + dz * i as f64).collect();
         let lims: Vec<(f64, f64)> = zs.iter().map(|&z| self.limits(z)).collect();
         // R[r][i] = sum_c A[r, c] exp(2 pi i fx_c x) H(fx_c, fy_r, z_i), one spectrum row per task.
-        let rsum: Vec<Vec<Complex64>> = (0..nfy)
-            .into_par_iter()
-            .map(|r| {
+        let rsum: Vec<Vec<Complex64>> = par_map(self.parallelism, nfy, |r| {
                 let fy = self.fy[r];
                 let cols: Vec<usize> = (0..nfx).filter(|&c| self.spectrum[[r, c]].norm_sqr() > 0.0).collect();
                 let base: Vec<Complex64> =
@@ -254,14 +256,11 @@ impl AngularSpectrumPlane {
                     };
                 }
                 out
-            })
-            .collect();
+            });
         let scale = self.dfx * self.dfy;
         let ey: Vec<Vec<Complex64>> =
             self.fy.iter().map(|&fy| ys.iter().map(|&y| Complex64::from_polar(scale, two_pi * fy * y)).collect()).collect();
-        let rows: Vec<Vec<Complex64>> = (0..nz)
-            .into_par_iter()
-            .map(|i| {
+        let rows: Vec<Vec<Complex64>> = par_map(self.parallelism, nz, |i| {
                 let mut out = vec![Complex64::new(0.0, 0.0); ys.len()];
                 for r in 0..nfy {
                     let v = rsum[r][i];
@@ -270,8 +269,7 @@ impl AngularSpectrumPlane {
                     }
                 }
                 out
-            })
-            .collect();
+            });
         Array2::from_shape_vec((nz, ys.len()), rows.into_iter().flatten().collect())
             .map_err(|e| Error::Invalid { field: "yz_field".into(), expected: e.to_string() })
     }

@@ -2,6 +2,10 @@
 //! region of validity (the hcipy habit).
 
 use super::*;
+use optics_core::fft::Parallelism;
+
+/// One planner for every test, as a caller would hold it.
+static PLANS: std::sync::LazyLock<Plans> = std::sync::LazyLock::new(|| Plans::new(Parallelism::Rayon));
 
 const LAMBDA: f64 = 0.5e-6;
 
@@ -22,7 +26,7 @@ fn row_error(f: &Field, reference: &[Complex64]) -> f64 {
 }
 
 fn reference_row(f: &Field, z: f64) -> Vec<Complex64> {
-    RayleighSommerfeld.line_x(f, z, 0.0, &f.grid.xs()).unwrap()
+    RayleighSommerfeld.line_x(f, z, 0.0, &f.grid.xs(), Parallelism::Rayon).unwrap()
 }
 
 #[test]
@@ -32,8 +36,8 @@ fn exact_asm_matches_rayleigh_sommerfeld_on_a_well_sampled_beam() {
     let f = gaussian(128, LAMBDA / 4.0, 4.0 * LAMBDA);
     for z in [2.0 * LAMBDA, 10.0 * LAMBDA, 40.0 * LAMBDA] {
         let asm = AngularSpectrum::new(2);
-        assert!(asm.validity(&f, z).valid, "{}", asm.validity(&f, z).reason);
-        let err = row_error(&asm.propagate(&f, z).unwrap(), &reference_row(&f, z));
+        assert!(asm.validity(&f, z, &PLANS).valid, "{}", asm.validity(&f, z, &PLANS).reason);
+        let err = row_error(&asm.propagate(&f, z, &PLANS).unwrap(), &reference_row(&f, z));
         assert!(err < 1e-6, "z = {z}: relative L2 error {err:e}");
     }
 }
@@ -41,7 +45,7 @@ fn exact_asm_matches_rayleigh_sommerfeld_on_a_well_sampled_beam() {
 #[test]
 fn exact_asm_conserves_power() {
     let f = gaussian(128, LAMBDA / 4.0, 4.0 * LAMBDA);
-    let out = AngularSpectrum::new(2).propagate(&f, 20.0 * LAMBDA).unwrap();
+    let out = AngularSpectrum::new(2).propagate(&f, 20.0 * LAMBDA, &PLANS).unwrap();
     let ratio = out.power() / f.power();
     assert!((ratio - 1.0).abs() < 1e-10, "power ratio {ratio}");
 }
@@ -50,8 +54,8 @@ fn exact_asm_conserves_power() {
 fn band_limited_asm_equals_exact_asm_inside_the_band_limit() {
     let f = gaussian(64, LAMBDA / 2.0, 3.0 * LAMBDA);
     let z = 8.0 * LAMBDA;
-    let a = AngularSpectrum::new(2).propagate(&f, z).unwrap();
-    let b = BandLimitedAngularSpectrum::new(2).propagate(&f, z).unwrap();
+    let a = AngularSpectrum::new(2).propagate(&f, z, &PLANS).unwrap();
+    let b = BandLimitedAngularSpectrum::new(2).propagate(&f, z, &PLANS).unwrap();
     let diff = a.data.iter().zip(b.data.iter()).map(|(x, y)| (x - y).norm()).fold(0.0, f64::max);
     let peak = a.data.iter().map(|x| x.norm()).fold(0.0, f64::max);
     assert!(diff < 1e-9 * peak, "{diff:e}");
@@ -64,15 +68,15 @@ fn plain_asm_fails_far_beyond_its_band_limit_and_is_flagged() {
     let f = gaussian(128, LAMBDA / 2.0, 6.0 * LAMBDA);
     let (near, far) = (100.0 * LAMBDA, 3000.0 * LAMBDA);
     let asm = AngularSpectrum::new(2);
-    assert!(RayleighSommerfeld.validity(&f, far).valid, "{}", RayleighSommerfeld.validity(&f, far).reason);
-    assert!(asm.validity(&f, near).valid, "{}", asm.validity(&f, near).reason);
-    assert!(!asm.validity(&f, far).valid, "{}", asm.validity(&f, far).reason);
-    let e_near = row_error(&asm.propagate(&f, near).unwrap(), &reference_row(&f, near));
-    let e_far = row_error(&asm.propagate(&f, far).unwrap(), &reference_row(&f, far));
+    assert!(RayleighSommerfeld.validity(&f, far, &PLANS).valid, "{}", RayleighSommerfeld.validity(&f, far, &PLANS).reason);
+    assert!(asm.validity(&f, near, &PLANS).valid, "{}", asm.validity(&f, near, &PLANS).reason);
+    assert!(!asm.validity(&f, far, &PLANS).valid, "{}", asm.validity(&f, far, &PLANS).reason);
+    let e_near = row_error(&asm.propagate(&f, near, &PLANS).unwrap(), &reference_row(&f, near));
+    let e_far = row_error(&asm.propagate(&f, far, &PLANS).unwrap(), &reference_row(&f, far));
     assert!(e_near < 1e-6, "inside its limit ASM is exact: {e_near:e}");
     assert!(e_far > 0.3, "far beyond its limit ASM is badly wrong: {e_far:e}");
     // The band-limited form knows it is out of its depth too (the beam's own bandwidth exceeds the limit).
-    assert!(!BandLimitedAngularSpectrum::new(2).validity(&f, far).valid);
+    assert!(!BandLimitedAngularSpectrum::new(2).validity(&f, far, &PLANS).valid);
 }
 
 #[test]
@@ -80,8 +84,8 @@ fn coarse_samples_are_not_a_valid_reference() {
     // A sharp-edged square sampled at 2 lambda: the replicas of its spectrum fall in the propagating band,
     // so point sources at the samples are not the continuous aperture.
     let f = square_aperture(64, 2.0 * LAMBDA, 8.0 * LAMBDA);
-    assert!(!RayleighSommerfeld.validity(&f, 100.0 * LAMBDA).valid);
-    assert!(RayleighSommerfeld.validity(&gaussian(64, LAMBDA / 2.0, 4.0 * LAMBDA), 10.0 * LAMBDA).valid);
+    assert!(!RayleighSommerfeld.validity(&f, 100.0 * LAMBDA, &PLANS).valid);
+    assert!(RayleighSommerfeld.validity(&gaussian(64, LAMBDA / 2.0, 4.0 * LAMBDA), 10.0 * LAMBDA, &PLANS).valid);
 }
 
 #[test]
@@ -90,19 +94,19 @@ fn fresnel_transfer_is_accurate_for_paraxial_fields_and_fails_for_wide_angles() 
     let wide = gaussian(128, LAMBDA, 20.0 * LAMBDA);
     let z = 100.0 * LAMBDA;
     let fr = FresnelTransfer::new(2);
-    assert!(fr.validity(&wide, z).valid, "{}", fr.validity(&wide, z).reason);
-    let e = row_error(&fr.propagate(&wide, z).unwrap(), &reference_row(&wide, z));
+    assert!(fr.validity(&wide, z, &PLANS).valid, "{}", fr.validity(&wide, z, &PLANS).reason);
+    let e = row_error(&fr.propagate(&wide, z, &PLANS).unwrap(), &reference_row(&wide, z));
     assert!(e < 1e-3, "{e:e}");
     // The criterion is the Fresnel result's own error against the exact transfer function: it predicts it.
-    let predicted = fresnel_error(&wide, z);
+    let predicted = fresnel_error(&wide, z, &PLANS);
     assert!(predicted < MAX_FRESNEL_ERROR && (e - predicted).abs() < 0.5 * predicted.max(1e-6), "measured {e:e}, predicted {predicted:e}");
     // Non-paraxial: w0 = lambda/2 spreads over +-40 deg; the dropped fourth-order term is large.
     let narrow = gaussian(128, LAMBDA / 4.0, 0.5 * LAMBDA);
     let z = 10.0 * LAMBDA;
-    assert!(!fr.validity(&narrow, z).valid, "{}", fr.validity(&narrow, z).reason);
-    let e = row_error(&fr.propagate(&narrow, z).unwrap(), &reference_row(&narrow, z));
+    assert!(!fr.validity(&narrow, z, &PLANS).valid, "{}", fr.validity(&narrow, z, &PLANS).reason);
+    let e = row_error(&fr.propagate(&narrow, z, &PLANS).unwrap(), &reference_row(&narrow, z));
     // Light this wide leaves even a 2x-padded window within 10 lambda and wraps round: pad 4 for the check.
-    let e_asm = row_error(&AngularSpectrum::new(4).propagate(&narrow, z).unwrap(), &reference_row(&narrow, z));
+    let e_asm = row_error(&AngularSpectrum::new(4).propagate(&narrow, z, &PLANS).unwrap(), &reference_row(&narrow, z));
     // The exact method's residual (a few 1e-3) is light beyond ~80 deg leaving even the 4x window; the
     // Fresnel error is two orders of magnitude larger and is the approximation itself.
     assert!(e > 0.2 && e_asm < 1e-2 && e > 50.0 * e_asm, "fresnel {e:e}, asm {e_asm:e}");
@@ -119,7 +123,7 @@ fn reference_sum_reproduces_the_on_axis_field_of_a_circular_aperture() {
     .unwrap();
     let k = f.k();
     for z in [20.0 * LAMBDA, 60.0 * LAMBDA] {
-        let got = RayleighSommerfeld.at_points(&f, z, &[(0.0, 0.0)]).unwrap()[0];
+        let got = RayleighSommerfeld.at_points(&f, z, &[(0.0, 0.0)], Parallelism::Rayon).unwrap()[0];
         let r = (z * z + a * a).sqrt();
         let want = Complex64::from_polar(1.0, k * z) - Complex64::from_polar(z / r, k * r);
         // The pixelated circle's area and rim differ from the disc by O(dx / a) = 1.7 %.
@@ -142,19 +146,19 @@ fn bad_distances_and_fields_are_refused_and_zero_distance_is_the_identity() {
     bad.data[[3, 4]] = Complex64::new(f64::NAN, 0.0);
     for m in &methods {
         for z in [-1e-6, f64::NAN, f64::INFINITY] {
-            assert!(m.propagate(&f, z).is_err(), "{} accepted z = {z}", m.name());
+            assert!(m.propagate(&f, z, &PLANS).is_err(), "{} accepted z = {z}", m.name());
         }
-        let same = m.propagate(&f, 0.0).unwrap();
+        let same = m.propagate(&f, 0.0, &PLANS).unwrap();
         assert_eq!(same.data, f.data, "{}: z = 0 is not the identity", m.name());
-        let e = m.propagate(&bad, 1e-6).unwrap_err().to_string();
+        let e = m.propagate(&bad, 1e-6, &PLANS).unwrap_err().to_string();
         assert!(e.contains("row 3, column 4"), "{}: {e}", m.name());
     }
-    assert!(RayleighSommerfeld.at_points(&f, 0.0, &[(0.0, 0.0)]).is_err());
-    let plane = AngularSpectrumPlane::new(&f, 2, false).unwrap();
+    assert!(RayleighSommerfeld.at_points(&f, 0.0, &[(0.0, 0.0)], Parallelism::Rayon).is_err());
+    let plane = AngularSpectrumPlane::new(&f, 2, false, &PLANS).unwrap();
     let at0 = plane.line_x(0.0, 0.0, &f.grid.xs()).unwrap();
     let err = at0.iter().zip(f.data.row(8).iter()).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
     assert!(err < 1e-12, "spectrum at z = 0 reproduces the input: {err:e}");
-    assert!(AngularSpectrumPlane::new(&bad, 2, false).is_err());
+    assert!(AngularSpectrumPlane::new(&bad, 2, false, &PLANS).is_err());
     // 16 samples x pad 2 at lambda: the padded window is 32 lambda; 20 lambda off axis is out of reach.
     let e = plane.line_x(1e-6, 0.0, &[20.0 * LAMBDA]).unwrap_err().to_string();
     assert!(e.contains("output x") && e.contains("pad more"), "{e}");
@@ -165,8 +169,8 @@ fn bad_distances_and_fields_are_refused_and_zero_distance_is_the_identity() {
 fn spectrum_outputs_equal_the_fft_method_on_its_samples() {
     let f = gaussian(64, LAMBDA / 2.0, 3.0 * LAMBDA);
     let z = 12.0 * LAMBDA;
-    let full = AngularSpectrum::new(2).propagate(&f, z).unwrap();
-    let plane = AngularSpectrumPlane::new(&f, 2, false).unwrap();
+    let full = AngularSpectrum::new(2).propagate(&f, z, &PLANS).unwrap();
+    let plane = AngularSpectrumPlane::new(&f, 2, false, &PLANS).unwrap();
     let g = f.grid;
     let peak = full.data.iter().map(|v| v.norm()).fold(0.0, f64::max);
     // Same operations in another order: agreement to rounding, scaled by the number of terms summed.
@@ -187,15 +191,15 @@ fn spectrum_outputs_equal_the_fft_method_on_its_samples() {
 fn zoomed_outputs_match_rayleigh_sommerfeld_between_samples() {
     // A focal-spot-like task: sample a beam at lambda/4 but evaluate the output every lambda/20.
     let f = gaussian(128, LAMBDA / 4.0, 4.0 * LAMBDA);
-    let plane = AngularSpectrumPlane::new(&f, 2, false).unwrap();
+    let plane = AngularSpectrumPlane::new(&f, 2, false, &PLANS).unwrap();
     let xs: Vec<f64> = (0..41).map(|i| (i as f64 - 20.0) * LAMBDA / 20.0).collect();
     for z in [5.0 * LAMBDA, 30.0 * LAMBDA] {
         let got = plane.line_x(z, 0.3 * LAMBDA, &xs).unwrap();
-        let want = RayleighSommerfeld.line_x(&f, z, 0.3 * LAMBDA, &xs).unwrap();
+        let want = RayleighSommerfeld.line_x(&f, z, 0.3 * LAMBDA, &xs, Parallelism::Rayon).unwrap();
         let err = relative_l2(&got, &want);
         assert!(err < 1e-6, "z = {z}: {err:e}");
         let axis = plane.on_axis(&[z]).unwrap()[0];
-        let rs = RayleighSommerfeld.at_points(&f, z, &[(0.0, 0.0)]).unwrap()[0];
+        let rs = RayleighSommerfeld.at_points(&f, z, &[(0.0, 0.0)], Parallelism::Rayon).unwrap()[0];
         assert!((axis - rs).norm() < 1e-6 * rs.norm(), "on axis {axis} vs {rs}");
     }
     let m = plane.yz_intensity(&[5.0 * LAMBDA, 10.0 * LAMBDA], 0.0, &xs).unwrap();
@@ -210,20 +214,20 @@ fn fresnel_impulse_and_single_fft_match_the_reference_at_long_distance() {
     let f = gaussian(64, LAMBDA, 5.0 * LAMBDA);
     let z = 300.0 * LAMBDA;
     let ir = FresnelImpulse::new(2);
-    assert!(ir.validity(&f, z).valid, "{}", ir.validity(&f, z).reason);
-    let e_ir = row_error(&ir.propagate(&f, z).unwrap(), &reference_row(&f, z));
+    assert!(ir.validity(&f, z, &PLANS).valid, "{}", ir.validity(&f, z, &PLANS).reason);
+    let e_ir = row_error(&ir.propagate(&f, z, &PLANS).unwrap(), &reference_row(&f, z));
     assert!(e_ir < 5e-3, "impulse response {e_ir:e}");
     let one = FresnelSingleFft;
-    assert!(one.validity(&f, z).valid, "{}", one.validity(&f, z).reason);
-    let out = one.propagate(&f, z).unwrap();
+    assert!(one.validity(&f, z, &PLANS).valid, "{}", one.validity(&f, z, &PLANS).reason);
+    let out = one.propagate(&f, z, &PLANS).unwrap();
     assert!((out.grid.dx - LAMBDA * z / (64.0 * LAMBDA)).abs() < 1e-18);
-    let want = RayleighSommerfeld.line_x(&f, z, 0.0, &out.grid.xs()).unwrap();
+    let want = RayleighSommerfeld.line_x(&f, z, 0.0, &out.grid.xs(), Parallelism::Rayon).unwrap();
     let e_one = row_error(&out, &want);
     assert!(e_one < 5e-3, "single FFT {e_one:e}");
     // Short distance: the impulse-response chirp aliases, flagged, and the result is wrong.
     let near = 10.0 * LAMBDA;
-    assert!(!ir.validity(&f, near).valid);
-    let e_near = row_error(&ir.propagate(&f, near).unwrap(), &reference_row(&f, near));
+    assert!(!ir.validity(&f, near, &PLANS).valid);
+    let e_near = row_error(&ir.propagate(&f, near, &PLANS).unwrap(), &reference_row(&f, near));
     assert!(e_near > 0.1, "impulse response at short z {e_near:e}");
 }
 
@@ -238,7 +242,7 @@ fn ideal_circular_lens_focuses_to_the_airy_pattern() {
         if r2 <= a * a { Complex64::from_polar(1.0, -k * ((r2 + f * f).sqrt() - f)) } else { Complex64::new(0.0, 0.0) }
     })
     .unwrap();
-    let plane = AngularSpectrumPlane::new(&field, 2, false).unwrap();
+    let plane = AngularSpectrumPlane::new(&field, 2, false, &PLANS).unwrap();
     let na = a / (a * a + f * f).sqrt();
     let zero = 3.831_705_970_207_512 / (k * na);
     let rs: Vec<f64> = (0..=60).map(|i| i as f64 * 1.5 * zero / 60.0).collect();
@@ -285,9 +289,9 @@ fn square_aperture_matches_the_fresnel_integrals() {
     let ir = FresnelImpulse::new(2);
     // (Both report the Fresnel approximation itself as 16 % off the exact field for this sharp edge; here
     // the comparison is with the Fresnel integrals, i.e. within the approximation.)
-    assert!(FresnelTransfer::new(2).validity(&field, z).reason.contains("exceeds the chirp-sampling limit"));
-    assert!(ir.validity(&field, z).reason.contains(">= the chirp-sampling limit"));
-    let out = ir.propagate(&field, z).unwrap();
+    assert!(FresnelTransfer::new(2).validity(&field, z, &PLANS).reason.contains("exceeds the chirp-sampling limit"));
+    assert!(ir.validity(&field, z, &PLANS).reason.contains(">= the chirp-sampling limit"));
+    let out = ir.propagate(&field, z, &PLANS).unwrap();
     let g = out.grid;
     let idx: Vec<usize> = (0..g.nx).filter(|&i| g.x(i).abs() <= 1.5 * a).collect();
     let xs: Vec<f64> = idx.iter().map(|&i| g.x(i)).collect();
@@ -307,7 +311,7 @@ fn stepped_yz_field_equals_the_direct_line_cuts() {
     let f = square_aperture(48, LAMBDA / 2.0, 6.0 * LAMBDA);
     let ys: Vec<f64> = (0..15).map(|i| (i as f64 - 7.0) * LAMBDA * 0.7).collect();
     for band_limited in [false, true] {
-        let plane = AngularSpectrumPlane::new(&f, 2, band_limited).unwrap();
+        let plane = AngularSpectrumPlane::new(&f, 2, band_limited, &PLANS).unwrap();
         let (z0, dz, nz) = (3.0 * LAMBDA, 0.37 * LAMBDA, 70);
         let m = plane.yz_field(z0, dz, nz, 0.4 * LAMBDA, &ys).unwrap();
         let peak = m.iter().map(|v| v.norm()).fold(0.0, f64::max);
@@ -319,7 +323,7 @@ fn stepped_yz_field_equals_the_direct_line_cuts() {
             assert!(err < tol, "band_limited {band_limited}, step {i}: {err:e} > {tol:e}");
         }
     }
-    let plane = AngularSpectrumPlane::new(&f, 2, false).unwrap();
+    let plane = AngularSpectrumPlane::new(&f, 2, false, &PLANS).unwrap();
     assert!(plane.yz_field(LAMBDA, f64::NAN, 3, 0.0, &[0.0]).is_err());
     assert!(plane.yz_field(LAMBDA, 1e-6, 3, 0.0, &[1.0]).is_err(), "y beyond the padded window");
 }
@@ -341,7 +345,7 @@ fn cropping_the_spectrum_keeps_the_light_that_reaches_the_window() {
     })
     .unwrap();
     // Pad 2 (a 128 lambda window): the wide beam, 60 lambda off axis at z, must not wrap onto the first.
-    let full = AngularSpectrumPlane::new(&f, 2, false).unwrap();
+    let full = AngularSpectrumPlane::new(&f, 2, false, &PLANS).unwrap();
     let mut cropped = full.clone();
     let dropped = cropped.crop(0.3 / LAMBDA);
     assert!((dropped - 0.5).abs() < 1e-6, "{dropped}");
@@ -354,4 +358,35 @@ fn cropping_the_spectrum_keeps_the_light_that_reaches_the_window() {
     let den: f64 = a.iter().map(|p| p.norm_sqr()).sum();
     assert!((num / den).sqrt() < 1e-6, "{:e}", (num / den).sqrt());
     assert!((cropped.power() / full.power() - 0.5).abs() < 1e-6);
+}
+
+#[test]
+fn one_plans_object_plans_each_shape_once_and_the_parallelism_does_not_change_the_bits() {
+    let f = gaussian(64, LAMBDA / 2.0, 3.0 * LAMBDA);
+    let z = 8.0 * LAMBDA;
+    let (seq, par) = (Plans::new(Parallelism::Sequential), Plans::new(Parallelism::Rayon));
+    let methods: Vec<Box<dyn Propagator>> = vec![
+        Box::new(AngularSpectrum::new(2)),
+        Box::new(BandLimitedAngularSpectrum::new(2)),
+        Box::new(FresnelTransfer::new(2)),
+        Box::new(FresnelImpulse::new(2)),
+        Box::new(FresnelSingleFft),
+    ];
+    for m in &methods {
+        let (a, b) = (m.propagate(&f, z, &seq).unwrap(), m.propagate(&f, z, &par).unwrap());
+        assert_eq!(a.data, b.data, "{}", m.name());
+        assert_eq!(m.validity(&f, z, &seq), m.validity(&f, z, &par), "{}", m.name());
+    }
+    // Every padded method shares the 128 x 128 plan; the single-FFT form and the validity checks the 64 x 64.
+    assert_eq!(seq.shapes(), vec![(128, 128), (64, 64)], "{seq:?}");
+    let xs: Vec<f64> = (0..21).map(|i| (i as f64 - 10.0) * 0.2 * LAMBDA).collect();
+    let (ps, pp) = (AngularSpectrumPlane::new(&f, 2, false, &seq).unwrap(), AngularSpectrumPlane::new(&f, 2, false, &par).unwrap());
+    assert_eq!(ps.parallelism(), Parallelism::Sequential);
+    assert_eq!(ps.line_x(z, 0.0, &xs).unwrap(), pp.line_x(z, 0.0, &xs).unwrap());
+    assert_eq!(ps.line_y(z, 0.0, &xs).unwrap(), pp.line_y(z, 0.0, &xs).unwrap());
+    assert_eq!(ps.window(z, &xs, &xs).unwrap(), pp.window(z, &xs, &xs).unwrap());
+    assert_eq!(ps.yz_field(z, LAMBDA, 5, 0.0, &xs).unwrap(), pp.yz_field(z, LAMBDA, 5, 0.0, &xs).unwrap());
+    let rs = |p| RayleighSommerfeld.line_x(&f, z, 0.0, &xs, p).unwrap();
+    assert_eq!(rs(Parallelism::Sequential), rs(Parallelism::Rayon));
+    assert_eq!(seq.shapes().len(), 2, "the planes reused the padded plan");
 }
