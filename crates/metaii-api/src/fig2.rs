@@ -1,1 +1,812 @@
-//! `metaii fig2`: the metalens array simulated end to end (the paper's Fig. 2e-h).
+//! `metaii fig2`: the metalens array simulated end to end (the paper's Fig. 2e-h): focal length, depth of
+//! focus, y-z maps of every lens, the focal plane, the x cross-section with its Airy fit, the MTF with both
+//! diffraction limits, and the same at the display's three colours (the dispersion `f lambda_d / lambda` of
+//! a diffractive lens, docs/fig2.md).
+//!
+//! Identical lenses are simulated once (every lens of a nominal array has the same design); with a
+//! fabrication variation each lens is simulated. Every propagation goes through one
+//! [`metalens_sim::propagation::Plans`], so the FFT plans are made once per grid shape for the whole run.
+
+use crate::context::Context;
+use crate::error::{Result, bad_input};
+use crate::input::{lens_of, load_system};
+use crate::output::{write_csv, write_json};
+use metalens_sim::analysis::lens::{LensReport, Settings, characterise};
+use metalens_sim::design::{ApertureShape, ArrayDesign, PhaseModel, PillarSet, Variation};
+use metalens_sim::propagation::Plans;
+use ndarray::Array3;
+use optics_core::plot::{Colormap, Heatmap, HeatmapGrid, LineChart, Origin, Series};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The lens model.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum LensKind {
+    /// The continuous hyperbolic phase.
+    #[default]
+    Ideal,
+    /// The wrapped phase quantised to `levels` values per 416 nm cell.
+    Quantized,
+    /// Realised per 416 nm cell by the `levels` pillars of the RCWA library (or `library`), each
+    /// transmitting its own amplitude and phase at each wavelength.
+    Library,
+}
+
+/// What to simulate (SI units; `Default` is the command's defaults).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Request {
+    /// System file (TOML) or built-in name (`paper-real`, `paper-ar`); `None` is `paper-real`. Only the lens
+    /// array is used.
+    pub system: Option<String>,
+    /// Lens model.
+    pub lens: LensKind,
+    /// Phase levels of the quantised and library models.
+    pub levels: usize,
+    /// A pillar library CSV (width, wavelength, amplitude, phase columns; `metaii library` writes one) for
+    /// [`LensKind::Library`]; `None`: the paper's cell solved by RCWA at the wavelengths asked.
+    pub library: Option<PathBuf>,
+    /// Wavelengths of the dispersion study, metres (the design wavelength is always included).
+    pub wavelengths: Vec<f64>,
+    /// Fabrication variation: standard deviation of each lens's focal length, relative (0.005 = 0.5 %).
+    pub focal_sigma: f64,
+    /// Fabrication variation: standard deviation of each 416 nm cell's delay, radians.
+    pub phase_sigma: f64,
+    /// Seed of the fabrication variation.
+    pub seed: u64,
+    /// Start of the axial range, metres (`None`: first-order focus minus twice the paraxial depth of focus).
+    pub z_min: Option<f64>,
+    /// End of the axial range, metres (give both ends or neither).
+    pub z_max: Option<f64>,
+    /// Samples along z of the on-axis scan and the y-z maps (>= 3).
+    pub z_samples: usize,
+    /// Accurate settings (half the planner's pitch, four times its window; ~10x the time): docs/fig2.md.
+    pub fine: bool,
+}
+
+impl Default for Request {
+    fn default() -> Self {
+        Request {
+            system: None,
+            lens: LensKind::Ideal,
+            levels: 8,
+            library: None,
+            wavelengths: vec![460e-9, 547e-9, 630e-9],
+            focal_sigma: 0.0,
+            phase_sigma: 0.0,
+            seed: 1,
+            z_min: None,
+            z_max: None,
+            z_samples: 401,
+            fine: false,
+        }
+    }
+}
+
+/// The paper's measured focal length (Fig. 2 and its text).
+pub const PAPER_F: f64 = 5.8e-3;
+/// The paper's measured focal-spot FWHM (Airy fit, Fig. 2g).
+pub const PAPER_FWHM: f64 = 6.6e-6;
+/// The paper's measured depth of focus (Fig. 2e).
+pub const PAPER_DOF: f64 = 392e-6;
+/// Transmission a pillar must keep at the design wavelength to be chosen (zero-order power).
+pub const MIN_PILLAR_POWER: f64 = 0.3;
+
+/// The pillar set of [`LensKind::Library`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Pillars {
+    /// Where the library came from (the CSV's path or the RCWA sweep).
+    pub source: String,
+    /// Phase levels.
+    pub levels: usize,
+    /// Smallest zero-order power a chosen pillar keeps.
+    pub min_t00_power: f64,
+    /// Width of each level's pillar.
+    pub width_m: Vec<f64>,
+    /// Each level's phase error at the design wavelength.
+    pub phase_error_rad: Vec<f64>,
+    /// Each level's zero-order power at the design wavelength.
+    pub t00_power: Vec<f64>,
+}
+
+/// One lens at one wavelength.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LensSummary {
+    /// Wavelength.
+    pub wavelength_m: f64,
+    /// First-order focal length at this wavelength, `f lambda_d / lambda`.
+    pub design_focal_length_m: f64,
+    /// Distance of the on-axis intensity peak.
+    pub focal_length_m: f64,
+    /// `focal_length_m - design_focal_length_m`.
+    pub focal_shift_m: f64,
+    /// Axial FWHM of the on-axis intensity.
+    pub dof_m: f64,
+    /// Half-maximum width of the focal x cross-section.
+    pub fwhm_x_m: f64,
+    /// FWHM of the Airy fit.
+    pub fwhm_airy_m: f64,
+    /// Focusing efficiency (power within 3 FWHM; `None` when the window is smaller).
+    pub efficiency: Option<f64>,
+    /// Strehl ratio.
+    pub strehl: f64,
+}
+
+impl LensSummary {
+    fn of(r: &LensReport) -> Self {
+        LensSummary {
+            wavelength_m: r.wavelength,
+            design_focal_length_m: r.design_focal_length,
+            focal_length_m: r.focal_length,
+            focal_shift_m: r.focal_length - r.design_focal_length,
+            dof_m: r.dof,
+            fwhm_x_m: r.fwhm_x,
+            fwhm_airy_m: r.airy.fwhm,
+            efficiency: r.efficiency,
+            strehl: r.strehl,
+        }
+    }
+}
+
+/// One simulated lens of the array at the design wavelength.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PerLens {
+    /// Its values.
+    #[serde(flatten)]
+    pub lens: LensSummary,
+    /// Its `(column, row)` in the array.
+    pub index: [usize; 2],
+    /// Its centre.
+    pub centre_m: [f64; 2],
+}
+
+/// The Airy fit of the first lens's x cross-section.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AiryFitSummary {
+    /// Peak of the fit (of the normalised cross-section).
+    pub amplitude: f64,
+    /// Its centre.
+    pub centre_m: f64,
+    /// RMS of the fit's residuals.
+    pub rms_residual: f64,
+    /// Samples fitted.
+    pub points: usize,
+}
+
+/// The first lens's MTF along x and the diffraction limits.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Mtf {
+    /// Frequencies, cycles per metre.
+    pub freq_per_m: Vec<f64>,
+    /// Simulated MTF.
+    pub mtf_x: Vec<f64>,
+    /// Limit of the modelled aperture (square: the triangle).
+    pub limit_square: Vec<f64>,
+    /// The paper's convention: the circle of the square's diagonal.
+    pub limit_diagonal: Vec<f64>,
+}
+
+/// The first lens's encircled-energy curve.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EncircledEnergy {
+    /// Radii.
+    pub radius_m: Vec<f64>,
+    /// Fraction of the transmitted power within each.
+    pub fraction: Vec<f64>,
+}
+
+/// The fabrication variation simulated.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct VariationSummary {
+    /// Relative focal-length spread.
+    pub focal_sigma: f64,
+    /// Per-cell delay spread.
+    pub phase_sigma_rad: f64,
+    /// Seed.
+    pub seed: u64,
+}
+
+/// How the first lens was sampled.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SamplingSummary {
+    /// Input pitch.
+    pub pitch_m: f64,
+    /// Grid edge.
+    pub n: usize,
+    /// Sampled at the metasurface lattice.
+    pub lattice: bool,
+    /// Power in directions that miss the output region.
+    pub dropped_power: f64,
+    /// The planner's reasons.
+    pub explanation: Vec<String>,
+    /// Samples along z.
+    pub z_samples: usize,
+    /// Samples along y of the y-z maps.
+    pub y_samples: usize,
+    /// Samples per side of the focal-plane window.
+    pub window_samples: usize,
+    /// The fine settings were used.
+    pub fine: bool,
+}
+
+/// One point of the reference check.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReferencePoint {
+    /// Distance.
+    pub z_m: f64,
+    /// The fast on-axis intensity.
+    pub fast: f64,
+    /// The Rayleigh-Sommerfeld intensity.
+    pub reference: f64,
+}
+
+/// The on-axis check against the direct Rayleigh-Sommerfeld sum.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReferenceCheck {
+    /// The reference method.
+    pub method: String,
+    /// The points checked.
+    pub points: Vec<ReferencePoint>,
+    /// Largest relative error, each point against its own reference.
+    pub max_rel_error: f64,
+    /// Largest error relative to the on-axis peak.
+    pub max_error_of_peak: f64,
+}
+
+/// The paper's measured values.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PaperValues {
+    /// Focal length.
+    pub focal_length_m: f64,
+    /// Airy-fit FWHM.
+    pub fwhm_airy_m: f64,
+    /// Depth of focus.
+    pub dof_m: f64,
+}
+
+/// What the figures and data files are made of (not in the JSON).
+#[derive(Clone, Debug, Default)]
+pub struct Arrays {
+    /// The distinct lenses simulated at the design wavelength (one for a nominal array).
+    pub lenses: Vec<LensReport>,
+    /// The nominal lens at each wavelength of the dispersion study, increasing (the design wavelength's is
+    /// the first lens's when the array is nominal).
+    pub dispersion: Vec<LensReport>,
+    /// Every lens's normalised y-z intensity map, `(lens, z, y)`, lenses row by row from `(0, 0)`.
+    pub yz_maps: Array3<f64>,
+    /// Lenses per row and per column of the array.
+    pub count: (usize, usize),
+    /// The aperture shape.
+    pub square: bool,
+}
+
+/// The result of `metaii fig2`; serialises to the JSON it prints (`fig2.json`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Report {
+    /// The system's source (`built-in:NAME` or its path).
+    pub system: String,
+    /// The lens model, described.
+    pub lens_model: String,
+    /// The pillar set (library model only).
+    pub pillars: Option<Pillars>,
+    /// Design wavelength.
+    pub wavelength_m: f64,
+    /// The design's focal length.
+    pub design_focal_length_m: f64,
+    /// Mean simulated focal length over the lenses.
+    pub focal_length_m: f64,
+    /// `focal_length_m - design_focal_length_m`.
+    pub focal_shift_m: f64,
+    /// First lens: half-maximum width of the x cross-section.
+    pub fwhm_x_m: f64,
+    /// First lens: FWHM of the Airy fit.
+    pub fwhm_airy_m: f64,
+    /// The aperture's diffraction-limited FWHM (0.886 or 1.029 `lambda f / D`).
+    pub fwhm_theory_m: f64,
+    /// Mean depth of focus over the lenses.
+    pub dof_m: f64,
+    /// First lens: the Airy fit.
+    pub airy_fit: AiryFitSummary,
+    /// First lens: MTF along x.
+    pub mtf: Mtf,
+    /// First lens: focusing efficiency.
+    pub efficiency: Option<f64>,
+    /// First lens: Strehl ratio.
+    pub strehl: f64,
+    /// First lens: encircled energy.
+    pub encircled_energy: EncircledEnergy,
+    /// Lenses in the array.
+    pub lens_count: usize,
+    /// Lenses simulated (1 for a nominal array).
+    pub lenses_simulated: usize,
+    /// The fabrication variation.
+    pub variation: VariationSummary,
+    /// Each simulated lens.
+    pub per_lens: Vec<PerLens>,
+    /// The nominal lens at each wavelength.
+    pub dispersion: Vec<LensSummary>,
+    /// First lens: its sampling.
+    pub sampling: SamplingSummary,
+    /// First lens: the on-axis reference check.
+    pub reference_check: ReferenceCheck,
+    /// The paper's values.
+    pub paper: PaperValues,
+    /// Conditions that make a result doubtful (sorted, distinct).
+    pub warnings: Vec<String>,
+    /// Seconds of the whole command (computing and, after [`Report::write`], writing).
+    pub seconds: f64,
+    /// Seconds per stage.
+    pub stages_s: BTreeMap<String, f64>,
+    /// First lens: seconds per stage of its characterisation.
+    pub first_lens_stages_s: BTreeMap<String, f64>,
+    /// Dispersion lenses: seconds per stage, by wavelength (`460nm`).
+    pub dispersion_stages_s: BTreeMap<String, BTreeMap<String, f64>>,
+    /// Files written by [`Report::write`] (empty before).
+    pub files: Vec<PathBuf>,
+    /// The arrays behind the figures.
+    #[serde(skip)]
+    pub arrays: Arrays,
+}
+
+/// The `levels` pillar set for [`LensKind::Library`]: from `req.library`, or the paper's cell (416 nm lattice,
+/// 500 nm of n = 1.9 on glass, square pillars 0-386 nm, 64 widths, 197 orders, Li's rule) solved at every
+/// wavelength of the run.
+fn pillar_set(req: &Request, design_wavelength: f64, wavelengths: &[f64]) -> Result<(PillarSet, Pillars)> {
+    use metalens_sim::library::{LibrarySpec, import_csv, pillar_set, sweep};
+    let (curves, from) = match &req.library {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|e| bad_input(format!("--library {}: {e}", path.display())))?;
+            (import_csv(&text, &format!("--library {}", path.display())).map_err(bad_input)?, path.display().to_string())
+        }
+        None => {
+            let spec = LibrarySpec { wavelengths: wavelengths.to_vec(), ..LibrarySpec::paper() };
+            (sweep(&spec).map_err(bad_input)?, "RCWA: the paper's cell, square pillars, 64 widths, 197 orders, Li's rule".into())
+        }
+    };
+    let (set, choices) = pillar_set(&curves, design_wavelength, req.levels, MIN_PILLAR_POWER).map_err(bad_input)?;
+    for &w in wavelengths {
+        set.at(w).map_err(bad_input)?;
+    }
+    let info = Pillars {
+        source: from,
+        levels: req.levels,
+        min_t00_power: MIN_PILLAR_POWER,
+        width_m: set.widths.clone(),
+        phase_error_rad: choices.iter().map(|c| c.error).collect(),
+        t00_power: choices.iter().map(|c| c.t00_power).collect(),
+    };
+    Ok((set, info))
+}
+
+fn settings(req: &Request) -> Result<Settings> {
+    let mut s = if req.fine { Settings::fine() } else { Settings::default() };
+    if req.z_samples < 3 {
+        return Err(bad_input(format!("--z-samples: expected at least 3, got {}", req.z_samples)));
+    }
+    s.nz = req.z_samples;
+    s.z_range = match (req.z_min, req.z_max) {
+        (None, None) => None,
+        (Some(lo), Some(hi)) => {
+            if !(lo > 0.0 && hi > lo) {
+                return Err(bad_input(format!("--z-min/--z-max: expected 0 < z-min < z-max, got {lo:e} and {hi:e} m")));
+            }
+            Some((lo, hi))
+        }
+        _ => return Err(bad_input("--z-min/--z-max: give both ends of the axial range, or neither")),
+    };
+    Ok(s)
+}
+
+fn stage_map(st: &[(&str, f64)]) -> BTreeMap<String, f64> {
+    st.iter().map(|(k, v)| (k.to_string(), *v)).collect()
+}
+
+/// Simulate the array (see the module docs); writes no file.
+pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
+    let t0 = Instant::now();
+    let settings = settings(req)?;
+    for (flag, v) in [("--focal-sigma", req.focal_sigma), ("--phase-sigma", req.phase_sigma)] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(bad_input(format!("{flag}: expected a finite spread >= 0, got {v}")));
+        }
+    }
+    let variation = Variation { focal_sigma: req.focal_sigma, phase_sigma: req.phase_sigma, seed: req.seed };
+    let mut wavelengths = Vec::new();
+    for &l in &req.wavelengths {
+        if !(300e-9..=2e-6).contains(&l) {
+            return Err(bad_input(format!("--wavelengths: expected optical wavelengths (300 nm to 2 um), got {l:e} m")));
+        }
+        wavelengths.push(l);
+    }
+    let (sys, source) = load_system(req.system.as_deref(), "paper-real")?;
+    let lambda = sys.design_wavelength;
+    if !wavelengths.iter().any(|w| (w / lambda - 1.0).abs() < 1e-9) {
+        wavelengths.push(lambda);
+    }
+    wavelengths.sort_by(f64::total_cmp);
+    let mut pillars = None;
+    let model = match req.lens {
+        LensKind::Ideal => PhaseModel::Ideal,
+        LensKind::Quantized => PhaseModel::Quantized { levels: req.levels },
+        LensKind::Library => {
+            let (set, info) = pillar_set(req, lambda, &wavelengths)?;
+            pillars = Some(info);
+            PhaseModel::Pillars(std::sync::Arc::new(set))
+        }
+    };
+    let array = ArrayDesign { lens: lens_of(&sys, model), pitch: sys.lens_pitch, count: (sys.lens_count[0], sys.lens_count[1]) };
+    array.validate().map_err(bad_input)?;
+    let lenses = array.lenses(&variation).map_err(bad_input)?;
+    let plans = Plans::new(ctx.parallelism);
+    let mut stages: BTreeMap<String, f64> = BTreeMap::new();
+
+    // The lenses: identical ones are simulated once.
+    let t = Instant::now();
+    let distinct = if variation.is_some() { lenses.len() } else { 1 };
+    ctx.progress.begin("fig2 lenses", distinct as u64);
+    let mut reports = Vec::with_capacity(distinct);
+    for l in &lenses[..distinct] {
+        reports.push(characterise(&l.design, lambda, l.phase_error.as_ref(), &settings, &plans).map_err(bad_input)?);
+        ctx.progress.advance(1);
+    }
+    ctx.progress.end();
+    stages.insert("lenses".into(), t.elapsed().as_secs_f64());
+    let report_of = |i: usize| &reports[if distinct == 1 { 0 } else { i }];
+
+    // Dispersion: the nominal lens at each wavelength (the design wavelength's result is the first lens's
+    // when the lenses are nominal). Only the on-axis scan (at half the samples), the focal plane and a reference
+    // check at the focus are needed.
+    let t = Instant::now();
+    let disp_settings =
+        Settings { ny: 3, y_half: settings.window_half, nz: settings.nz.div_ceil(2).max(3), reference_points: 1, ..settings };
+    let mut dispersion = Vec::new();
+    for &w in &wavelengths {
+        if (w / lambda - 1.0).abs() < 1e-9 && !variation.is_some() {
+            dispersion.push(None);
+        } else {
+            dispersion.push(Some(characterise(&array.lens, w, None, &disp_settings, &plans).map_err(bad_input)?));
+        }
+    }
+    stages.insert("dispersion".into(), t.elapsed().as_secs_f64());
+    // The paper reports one lens's focal plane, cross-section and MTF as representative: the first lens.
+    let one = &reports[0];
+    let disp: Vec<&LensReport> = dispersion.iter().map(|d| d.as_ref().unwrap_or(one)).collect();
+
+    let (nz, ny) = one.yz.dim();
+    let mut cube = Array3::<f64>::zeros((lenses.len(), nz, ny));
+    for i in 0..lenses.len() {
+        cube.index_axis_mut(ndarray::Axis(0), i).assign(&report_of(i).yz);
+    }
+    let n_l = lenses.len() as f64;
+    let mean = |f: &dyn Fn(&LensReport) -> f64| (0..lenses.len()).map(|i| f(report_of(i))).sum::<f64>() / n_l;
+    let focal_length = mean(&|r| r.focal_length);
+    let dof = mean(&|r| r.dof);
+    let per_lens = lenses
+        .iter()
+        .take(distinct)
+        .zip(&reports)
+        .map(|(l, r)| PerLens { lens: LensSummary::of(r), index: [l.index.0, l.index.1], centre_m: [l.centre.0, l.centre.1] })
+        .collect();
+    let mut warnings: Vec<String> = reports.iter().chain(dispersion.iter().flatten()).flat_map(|r| r.sampling.warnings.clone()).collect();
+    warnings.sort();
+    warnings.dedup();
+    let square = array.lens.shape == ApertureShape::Square;
+    let seconds = t0.elapsed().as_secs_f64();
+    stages.insert("total".into(), seconds);
+    Ok(Report {
+        system: source,
+        lens_model: array.lens.model.describe(),
+        pillars,
+        wavelength_m: lambda,
+        design_focal_length_m: array.lens.focal_length,
+        focal_length_m: focal_length,
+        focal_shift_m: focal_length - array.lens.focal_length,
+        fwhm_x_m: one.fwhm_x,
+        fwhm_airy_m: one.airy.fwhm,
+        // The diffraction-limited FWHM of a square (sinc^2) or circular (Airy) aperture of width D.
+        fwhm_theory_m: if square { 0.886 } else { 1.029 } * lambda * one.focal_length / array.lens.width,
+        dof_m: dof,
+        airy_fit: AiryFitSummary {
+            amplitude: one.airy.amplitude,
+            centre_m: one.airy.centre,
+            rms_residual: one.airy.rms_residual,
+            points: one.airy.points,
+        },
+        mtf: Mtf {
+            freq_per_m: one.mtf_freq.clone(),
+            mtf_x: one.mtf_x.clone(),
+            limit_square: one.limit_square.clone(),
+            limit_diagonal: one.limit_diagonal.clone(),
+        },
+        efficiency: one.efficiency,
+        strehl: one.strehl,
+        encircled_energy: EncircledEnergy { radius_m: one.ee_radius.clone(), fraction: one.encircled_energy.clone() },
+        lens_count: lenses.len(),
+        lenses_simulated: distinct,
+        variation: VariationSummary { focal_sigma: variation.focal_sigma, phase_sigma_rad: variation.phase_sigma, seed: variation.seed },
+        per_lens,
+        dispersion: disp.iter().map(|r| LensSummary::of(r)).collect(),
+        sampling: SamplingSummary {
+            pitch_m: one.sampling.pitch,
+            n: one.sampling.n,
+            lattice: one.sampling.lattice,
+            dropped_power: one.sampling.dropped_power,
+            explanation: one.sampling.explanation.clone(),
+            z_samples: one.zs.len(),
+            y_samples: one.ys.len(),
+            window_samples: one.window.len(),
+            fine: req.fine,
+        },
+        reference_check: ReferenceCheck {
+            method: "direct Rayleigh-Sommerfeld sum on axis".into(),
+            points: one.reference.iter().map(|&(z_m, fast, reference)| ReferencePoint { z_m, fast, reference }).collect(),
+            max_rel_error: one.reference_error,
+            max_error_of_peak: one.reference_error_peak,
+        },
+        paper: PaperValues { focal_length_m: PAPER_F, fwhm_airy_m: PAPER_FWHM, dof_m: PAPER_DOF },
+        warnings,
+        seconds,
+        stages_s: stages,
+        first_lens_stages_s: stage_map(&one.stages),
+        dispersion_stages_s: dispersion
+            .iter()
+            .flatten()
+            .map(|r| (format!("{:.0}nm", r.wavelength * 1e9), stage_map(&r.stages)))
+            .collect(),
+        files: Vec::new(),
+        arrays: Arrays {
+            dispersion: disp.into_iter().cloned().collect(),
+            lenses: reports,
+            yz_maps: cube,
+            count: array.count,
+            square,
+        },
+    })
+}
+
+impl Report {
+    /// Write the figures (Fig. 2e-h and the dispersion chart, PNG and SVG), the data (CSV, NPY) and
+    /// `fig2.json` into `dir`; the paths are added to `files` (`fig2.json` last) and returned.
+    pub fn write(&mut self, dir: &Path) -> Result<Vec<PathBuf>> {
+        let a = &self.arrays;
+        let one = a.lenses.first().ok_or_else(|| crate::error::failed("fig2: the report holds no simulated lens"))?;
+        let lambda = self.wavelength_m;
+        let t = Instant::now();
+        let mut files: Vec<PathBuf> = Vec::new();
+        let um = 1e6;
+        let mm = 1e3;
+        let (zs, ys) = (&one.zs, &one.ys);
+        let z_ext = (zs[0] * mm, zs[zs.len() - 1] * mm);
+        let y_ext = (ys[0] * um, ys[ys.len() - 1] * um);
+        let (mx, my) = a.count;
+        let distinct = a.lenses.len();
+        let report_of = |i: usize| &a.lenses[if distinct == 1 { 0 } else { i }];
+        let mut panels = Vec::with_capacity(self.lens_count);
+        // Top-left first: the top row of the array (largest b) first.
+        for b in (0..my).rev() {
+            for aa in 0..mx {
+                let i = b * mx + aa;
+                panels.push((format!("lens ({aa},{b}): f {:.3} mm", report_of(i).focal_length * mm), a.yz_maps.index_axis(ndarray::Axis(0), i).t().to_owned()));
+            }
+        }
+        let title = if distinct == 1 {
+            format!("Fig. 2e: y-z intensity of all {} lenses (identical design, simulated once), {:.0} nm", self.lens_count, lambda * 1e9)
+        } else {
+            format!("Fig. 2e: y-z intensity of all {} lenses (seeded fabrication variation), {:.0} nm", self.lens_count, lambda * 1e9)
+        };
+        let grid = HeatmapGrid {
+            title,
+            panels,
+            columns: mx,
+            x_extent: z_ext,
+            y_extent: y_ext,
+            origin: Origin::Lower,
+            x_label: "z (mm)".into(),
+            y_label: "y (um)".into(),
+            value_label: "normalised intensity".into(),
+            colormap: Colormap::Inferno,
+            value_range: (0.0, 1.0),
+            size: (1600, 1240),
+        };
+        files.extend(grid.save(&dir.join("fig2e_yz_maps"))?);
+        let w = &one.window;
+        let w_ext = (w[0] * um, w[w.len() - 1] * um);
+        let mut fp = Heatmap::new(
+            format!("Fig. 2f: focal-plane intensity at z = {:.4} mm, {:.0} nm", one.focal_length * mm, lambda * 1e9),
+            one.focal_plane.clone(),
+            w_ext,
+            w_ext,
+        )
+        .labels("x (um)", "y (um)", "normalised intensity");
+        fp.value_range = Some((0.0, 1.0));
+        files.extend(fp.save(&dir.join("fig2f_focal_plane"))?);
+        let samples: Vec<(f64, f64)> = w.iter().zip(&one.x_cut).step_by(2).map(|(x, v)| (x * um, *v)).collect();
+        let fit: Vec<(f64, f64)> = w.iter().map(|&x| (x * um, one.airy.eval(x))).collect();
+        let cut = LineChart::new(
+            format!("Fig. 2g: x cross-section at z = {:.4} mm; FWHM {:.2} um (half maximum)", one.focal_length * mm, one.fwhm_x * um,),
+            "x (um)",
+            "normalised intensity",
+        )
+        .with(Series::points("simulated (every 2nd sample)", samples))
+        .with(Series::line(format!("Airy fit, FWHM {:.2} um (paper, measured: 6.6 um)", one.airy.fwhm * um), fit));
+        files.extend(cut.save(&dir.join("fig2g_x_section"))?);
+        let per_mm = |v: f64| v / 1e3;
+        let curve = |ys: &[f64]| -> Vec<(f64, f64)> { one.mtf_freq.iter().zip(ys).map(|(f, v)| (per_mm(*f), *v)).collect() };
+        let shape = if a.square { "square aperture (triangle)" } else { "circular aperture" };
+        let mtf = LineChart::new(
+            format!("Fig. 2h: MTF along x at the focal plane, {:.0} nm", lambda * 1e9),
+            "spatial frequency (cycles/mm)",
+            "MTF",
+        )
+        .with(Series::line("simulated", curve(&one.mtf_x)))
+        .with(Series::dashed(format!("diffraction limit, {shape}"), curve(&one.limit_square)))
+        .with(Series::dashed("diffraction limit, circle of the diagonal (paper's convention)", curve(&one.limit_diagonal)))
+        .ranges(None, Some((0.0, 1.02)));
+        files.extend(mtf.save(&dir.join("fig2h_mtf"))?);
+        let mut chart = LineChart::new(
+            "Dispersion: on-axis intensity of the nominal lens (each normalised to its peak)",
+            "z (mm)",
+            "normalised on-axis intensity",
+        );
+        for r in &a.dispersion {
+            let pts: Vec<(f64, f64)> = r.zs.iter().zip(&r.on_axis).map(|(z, v)| (z * mm, *v)).collect();
+            chart = chart.with(Series::line(format!("{:.0} nm: focus {:.3} mm", r.wavelength * 1e9, r.focal_length * mm), pts));
+        }
+        files.extend(chart.save(&dir.join("fig2_dispersion"))?);
+        self.stages_s.insert("figures".into(), t.elapsed().as_secs_f64());
+
+        let t = Instant::now();
+        files.push(write_csv(
+            &dir.join("fig2_on_axis.csv"),
+            "z_m,intensity_normalised",
+            one.zs.iter().zip(&one.on_axis).map(|(z, v)| vec![*z, *v]),
+        )?);
+        files.push(write_csv(
+            &dir.join("fig2_x_section.csv"),
+            "x_m,intensity_normalised,airy_fit",
+            w.iter().zip(&one.x_cut).map(|(x, v)| vec![*x, *v, one.airy.eval(*x)]),
+        )?);
+        files.push(write_csv(
+            &dir.join("fig2_mtf.csv"),
+            "freq_per_m,mtf_x,limit_square,limit_diagonal",
+            (0..one.mtf_freq.len()).map(|i| vec![one.mtf_freq[i], one.mtf_x[i], one.limit_square[i], one.limit_diagonal[i]]),
+        )?);
+        files.push(write_csv(
+            &dir.join("fig2_dispersion.csv"),
+            "wavelength_m,design_focal_length_m,focal_length_m,dof_m,fwhm_x_m,fwhm_airy_m,strehl",
+            a.dispersion.iter().map(|r| vec![r.wavelength, r.design_focal_length, r.focal_length, r.dof, r.fwhm_x, r.airy.fwhm, r.strehl]),
+        )?);
+        let p = dir.join("fig2_yz_maps.npy");
+        optics_core::io::write_npy(&p, &a.yz_maps)?;
+        files.push(p);
+        let p = dir.join("fig2_focal_plane.npy");
+        optics_core::io::write_npy(&p, &one.focal_plane)?;
+        files.push(p);
+        let written = t.elapsed().as_secs_f64();
+        self.stages_s.insert("data files".into(), written);
+        let writing: f64 = self.stages_s.get("figures").copied().unwrap_or(0.0) + written;
+        self.seconds += writing;
+        self.stages_s.insert("total".into(), self.seconds);
+        let p = dir.join("fig2.json");
+        files.push(p.clone());
+        self.files = files.clone();
+        write_json(&p, self)?;
+        Ok(files)
+    }
+
+    /// One-screen summary (what `metaii fig2` prints).
+    pub fn text(&self) -> String {
+        let mut s = format!("fig2 ({}, {}): {} lenses, {} simulated\n", self.system, self.lens_model, self.lens_count, self.lenses_simulated);
+        s += &format!(
+            "  focal length   {:.4} mm (design {:.4} mm, shift {:+.1} um; paper 5.8 mm)\n",
+            self.focal_length_m * 1e3,
+            self.design_focal_length_m * 1e3,
+            self.focal_shift_m * 1e6
+        );
+        s += &format!("  depth of focus {:.1} um (axial FWHM; paper 392 um)\n", self.dof_m * 1e6);
+        s += &format!(
+            "  FWHM x         {:.3} um half-maximum, {:.3} um Airy fit (theory {:.3} um; paper 6.6 um)\n",
+            self.fwhm_x_m * 1e6,
+            self.fwhm_airy_m * 1e6,
+            self.fwhm_theory_m * 1e6
+        );
+        s += &format!("  efficiency     {:.3} (within 3 FWHM), Strehl {:.3}\n", self.efficiency.unwrap_or(f64::NAN), self.strehl);
+        for d in &self.dispersion {
+            s += &format!(
+                "  {:.0} nm: focus {:.4} mm, DOF {:.1} um, FWHM {:.3} um\n",
+                d.wavelength_m * 1e9,
+                d.focal_length_m * 1e3,
+                d.dof_m * 1e6,
+                d.fwhm_x_m * 1e6
+            );
+        }
+        s += &format!(
+            "  reference check: on-axis intensity within {:.2e} (relative), {:.2e} of the peak, of the Rayleigh-Sommerfeld sum\n",
+            self.reference_check.max_rel_error, self.reference_check.max_error_of_peak
+        );
+        for w in &self.warnings {
+            s += &format!("  warning: {w}\n");
+        }
+        s += &format!("  {:.2} s\n", self.seconds);
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Small settings: a short scan around the focus (the paper's lens, f = 5.8 mm at 547 nm).
+    fn small() -> Request {
+        Request { wavelengths: vec![547e-9], z_min: Some(5.5e-3), z_max: Some(6.1e-3), z_samples: 61, ..Request::default() }
+    }
+
+    #[test]
+    fn the_paper_lens_focuses_near_its_design_focal_length_with_the_diffraction_limited_spot() {
+        let r = run(&small(), &Context::new()).unwrap();
+        assert_eq!(r.lenses_simulated, 1);
+        assert_eq!(r.per_lens.len(), 1);
+        assert_eq!(r.dispersion.len(), 1, "the design wavelength only");
+        // The focal shift of a lens of Fresnel number ~17: in front of the design focus, by < 0.5 %.
+        assert!(r.focal_length_m < PAPER_F && r.focal_length_m > 0.995 * PAPER_F, "{}", r.focal_length_m);
+        // The square aperture's FWHM 0.886 lambda f / D = 6.1 um (the paper measured 6.6 um).
+        assert!((r.fwhm_x_m / r.fwhm_theory_m - 1.0).abs() < 0.02, "{} vs {}", r.fwhm_x_m, r.fwhm_theory_m);
+        assert!(r.strehl > 0.95 && r.strehl <= 1.01, "{}", r.strehl);
+        assert_eq!(r.arrays.yz_maps.dim().0, r.lens_count);
+        assert!(r.files.is_empty(), "run writes nothing");
+    }
+
+    #[test]
+    fn the_dispersion_follows_f_lambda_d_over_lambda() {
+        let req = Request { wavelengths: vec![460e-9, 547e-9], z_min: None, z_max: None, z_samples: 41, ..small() };
+        let r = run(&req, &Context::new()).unwrap();
+        let blue = &r.dispersion[0];
+        assert!((blue.wavelength_m - 460e-9).abs() < 1e-15);
+        assert!((blue.design_focal_length_m - 5.8e-3 * 547.0 / 460.0).abs() < 1e-9, "{}", blue.design_focal_length_m);
+        assert!((blue.focal_length_m / blue.design_focal_length_m - 1.0).abs() < 0.01, "{}", blue.focal_length_m);
+    }
+
+    #[test]
+    fn bad_requests_are_refused_as_input_with_their_messages() {
+        let ctx = Context::sequential();
+        let e = run(&Request { z_samples: 2, ..Request::default() }, &ctx).unwrap_err();
+        assert!(e.is_input() && e.to_string() == "--z-samples: expected at least 3, got 2", "{e}");
+        let e = run(&Request { z_min: Some(5e-3), ..Request::default() }, &ctx).unwrap_err();
+        assert!(e.is_input() && e.to_string().starts_with("--z-min/--z-max: give both ends"), "{e}");
+        let e = run(&Request { wavelengths: vec![10e-6], ..Request::default() }, &ctx).unwrap_err();
+        assert!(e.is_input() && e.to_string().starts_with("--wavelengths: expected optical wavelengths"), "{e}");
+        let e = run(&Request { focal_sigma: -1.0, ..Request::default() }, &ctx).unwrap_err();
+        assert!(e.is_input() && e.to_string().starts_with("--focal-sigma:"), "{e}");
+    }
+
+    #[test]
+    fn the_report_round_trips_through_json_and_is_the_same_on_one_thread() {
+        let a = run(&small(), &Context::new()).unwrap();
+        let b = run(&small(), &Context::sequential()).unwrap();
+        let strip = |r: &Report| {
+            let mut v = serde_json::to_value(r).unwrap();
+            for k in ["seconds", "stages_s", "first_lens_stages_s", "dispersion_stages_s"] {
+                v.as_object_mut().unwrap().remove(k);
+            }
+            v
+        };
+        assert_eq!(strip(&a), strip(&b));
+        assert_eq!(a.arrays.yz_maps, b.arrays.yz_maps);
+        let back: Report = serde_json::from_str(&serde_json::to_string(&a).unwrap()).unwrap();
+        assert_eq!(serde_json::to_value(&back).unwrap(), serde_json::to_value(&a).unwrap());
+    }
+
+    #[test]
+    fn write_puts_the_figures_data_and_json_in_the_folder() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut r = run(&Request { z_samples: 21, ..small() }, &Context::new()).unwrap();
+        let files = r.write(dir.path()).unwrap();
+        assert_eq!(files.last().unwrap(), &dir.path().join("fig2.json"));
+        assert!(files.iter().all(|f| f.starts_with(dir.path()) && f.exists()), "{files:?}");
+        assert_eq!(r.files, files);
+        assert!(r.text().contains("focal length"));
+    }
+}

@@ -118,11 +118,9 @@ pub fn run(a: Args) -> Result<()> {
         json: true,
     };
     let fig2 = crate::fig2::compute(&fig2_args)?;
-    for f in fig2["files"].as_array().into_iter().flatten() {
-        files.push(PathBuf::from(f.as_str().unwrap_or_default()));
-    }
+    files.extend(fig2.files.iter().cloned());
     report += "\n## The metalens array (`metaii fig2`, the paper's Fig. 2e-h)\n\n```\n";
-    report += &crate::fig2::text(&fig2);
+    report += &fig2.text();
     report += "```\n\nFigures in `fig2/`: `fig2e_yz_maps.png` (y-z intensity of all 16 lenses), `fig2f_focal_plane.png`, \
                `fig2g_x_section.png` (with the Airy fit), `fig2h_mtf.png` (with both diffraction limits), \
                `fig2_dispersion.png` (460, 547, 630 nm).\n";
@@ -212,13 +210,11 @@ pub fn run(a: Args) -> Result<()> {
         ..fig2_args
     };
     let fig2_lib = crate::fig2::compute(&pillar_args)?;
-    for f in fig2_lib["files"].as_array().into_iter().flatten() {
-        files.push(PathBuf::from(f.as_str().unwrap_or_default()));
-    }
+    files.extend(fig2_lib.files.iter().cloned());
     report += "\n## The pillar-realised lens (`metaii fig2 --lens library`)\n\nEach 416 nm cell holds the pillar of the 8-level set \
                whose delay is nearest the hyperbolic phase, transmitting its own RCWA amplitude and phase at each wavelength; \
                compare the efficiency and Strehl ratio with the ideal lens above.\n\n```\n";
-    report += &crate::fig2::text(&fig2_lib);
+    report += &fig2_lib.text();
     report += "```\n\nFigures in `fig2-library/`.\n";
     let rpath = dir.join("summary.md");
     optics_core::io::write_bytes(&rpath, report.as_bytes())?;
