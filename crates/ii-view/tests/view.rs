@@ -88,7 +88,8 @@ fn wave_kernel_matches_rayleigh_sommerfeld() {
         let n = (sys.aperture_width / dx) as usize + 8;
         let mut field = source_field(&beam, 416e-9, n, dx, (0.0, 0.0)).unwrap();
         field.data.mapv_inplace(|v| v.conj());
-        let direct: Vec<f64> = RayleighSommerfeld.line_x(&field, -z_acc, 0.0, &xs, Parallelism::Rayon).unwrap().iter().map(|v| v.norm_sqr()).collect();
+        let direct: Vec<f64> =
+            RayleighSommerfeld.line_x(&field, -z_acc, 0.0, &xs, Parallelism::Rayon).unwrap().iter().map(|v| v.norm_sqr()).collect();
         let (sk, sd): (f64, f64) = (kernel.iter().sum(), direct.iter().sum());
         let num: f64 = kernel.iter().zip(&direct).map(|(a, b)| (a / sk - b / sd).powi(2)).sum();
         let den: f64 = direct.iter().map(|b| (b / sd).powi(2)).sum();

@@ -551,19 +551,9 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         seconds,
         stages_s: stages,
         first_lens_stages_s: stage_map(&one.stages),
-        dispersion_stages_s: dispersion
-            .iter()
-            .flatten()
-            .map(|r| (format!("{:.0}nm", r.wavelength * 1e9), stage_map(&r.stages)))
-            .collect(),
+        dispersion_stages_s: dispersion.iter().flatten().map(|r| (format!("{:.0}nm", r.wavelength * 1e9), stage_map(&r.stages))).collect(),
         files: Vec::new(),
-        arrays: Arrays {
-            dispersion: disp.into_iter().cloned().collect(),
-            lenses: reports,
-            yz_maps: cube,
-            count: array.count,
-            square,
-        },
+        arrays: Arrays { dispersion: disp.into_iter().cloned().collect(), lenses: reports, yz_maps: cube, count: array.count, square },
     })
 }
 
@@ -589,7 +579,10 @@ impl Report {
         for b in (0..my).rev() {
             for aa in 0..mx {
                 let i = b * mx + aa;
-                panels.push((format!("lens ({aa},{b}): f {:.3} mm", report_of(i).focal_length * mm), a.yz_maps.index_axis(ndarray::Axis(0), i).t().to_owned()));
+                panels.push((
+                    format!("lens ({aa},{b}): f {:.3} mm", report_of(i).focal_length * mm),
+                    a.yz_maps.index_axis(ndarray::Axis(0), i).t().to_owned(),
+                ));
             }
         }
         let title = if distinct == 1 {
@@ -699,7 +692,8 @@ impl Report {
 
     /// One-screen summary (what `metaii fig2` prints).
     pub fn text(&self) -> String {
-        let mut s = format!("fig2 ({}, {}): {} lenses, {} simulated\n", self.system, self.lens_model, self.lens_count, self.lenses_simulated);
+        let mut s =
+            format!("fig2 ({}, {}): {} lenses, {} simulated\n", self.system, self.lens_model, self.lens_count, self.lenses_simulated);
         s += &format!(
             "  focal length   {:.4} mm (design {:.4} mm, shift {:+.1} um; paper 5.8 mm)\n",
             self.focal_length_m * 1e3,

@@ -280,7 +280,8 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         return Err(bad_input(format!("--pitch: expected a length > 0, got {p:e} m")));
     }
     let xs: Vec<f64> = (0..req.samples).map(|i| -half + 2.0 * half * i as f64 / (req.samples - 1) as f64).collect();
-    let base = planner::Request { wavelength: lambda, aperture: lens.width, na: lens.na(lambda), z, output_half_width: half, pitch: forced };
+    let base =
+        planner::Request { wavelength: lambda, aperture: lens.width, na: lens.na(lambda), z, output_half_width: half, pitch: forced };
     let mut warnings = Vec::new();
     if lens.needs_lattice(lambda) && forced.is_none() {
         warnings.push(format!(
@@ -320,14 +321,19 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
             (s, Vec::new(), false)
         }
         Some(target) => {
-            let r = planner::refine(&base, target, MAX_STEPS, |p: &planner::Plan| -> std::result::Result<(Solve, Vec<Complex64>), RefineError> {
-                // The first plan is the caller's request (pitch forced or not); later ones force the finer pitch.
-                let req = if log.is_empty() { base } else { planner::Request { pitch: Some(p.pitch), ..base } };
-                let s = solve(&lens, lambda, z, &xs, &req, &plans).map_err(RefineError::Solve)?;
-                log.push((s.plan.pitch, s.plan.n * s.plan.pad, s.seconds));
-                let cut = s.cut.clone();
-                Ok((s, cut))
-            })
+            let r = planner::refine(
+                &base,
+                target,
+                MAX_STEPS,
+                |p: &planner::Plan| -> std::result::Result<(Solve, Vec<Complex64>), RefineError> {
+                    // The first plan is the caller's request (pitch forced or not); later ones force the finer pitch.
+                    let req = if log.is_empty() { base } else { planner::Request { pitch: Some(p.pitch), ..base } };
+                    let s = solve(&lens, lambda, z, &xs, &req, &plans).map_err(RefineError::Solve)?;
+                    log.push((s.plan.pitch, s.plan.n * s.plan.pad, s.seconds));
+                    let cut = s.cut.clone();
+                    Ok((s, cut))
+                },
+            )
             .map_err(|e| match e {
                 RefineError::Refused(r) => failed(r),
                 RefineError::Solve(e) => e,

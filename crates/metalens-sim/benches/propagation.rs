@@ -4,8 +4,8 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use metalens_sim::propagation::{AngularSpectrum, AngularSpectrumPlane, BandLimitedAngularSpectrum, Plans, Propagator};
-use optics_core::fft::Parallelism;
 use num_complex::Complex64;
+use optics_core::fft::Parallelism;
 use optics_core::{Field, Grid};
 
 fn lens_like() -> Field {

@@ -280,7 +280,8 @@ impl Report {
         files.push(jpath);
         let mut csv = String::from("method,sampling,z_m,pitch_m,n,rel_error,seconds,valid\n");
         for r in &self.rows {
-            csv += &format!("{},{},{:e},{:e},{},{:e},{:e},{}\n", r.method, r.sampling, r.z_m, r.pitch_m, r.n, r.rel_error, r.seconds, r.valid);
+            csv +=
+                &format!("{},{},{:e},{:e},{},{:e},{:e},{}\n", r.method, r.sampling, r.z_m, r.pitch_m, r.n, r.rel_error, r.seconds, r.valid);
         }
         let cpath = dir.join("propagation.csv");
         optics_core::io::write_bytes(&cpath, csv.as_bytes())?;
@@ -369,7 +370,8 @@ fn charts(rows: &[Row], dir: &Path, p0: f64) -> Result<Vec<PathBuf>> {
             rows.iter().filter(|r| r.method == m && r.sampling == "planner").map(|r| (r.z_m * 1e3, r.rel_error.max(floor))).collect();
         chart = chart.with(Series::line_points(m, pts));
     }
-    let fl: Vec<(f64, f64)> = rows.iter().filter(|r| r.method == "reference-floor").map(|r| (r.z_m * 1e3, r.rel_error.max(floor))).collect();
+    let fl: Vec<(f64, f64)> =
+        rows.iter().filter(|r| r.method == "reference-floor").map(|r| (r.z_m * 1e3, r.rel_error.max(floor))).collect();
     chart = chart.with(Series::dashed("reference floor", fl));
     files.extend(chart.save(&dir.join("error-vs-z"))?);
     Ok(files)

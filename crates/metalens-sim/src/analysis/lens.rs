@@ -11,8 +11,8 @@
 use super::{AiryFit, fit_airy, fwhm, mtf_circle, mtf_square, mtf_x_from_spectrum, parabolic_peak};
 use crate::Error;
 use crate::design::{ApertureShape, CellPhaseError, LensDesign};
-use crate::propagation::{AngularSpectrumPlane, Plans};
 use crate::propagation::planner::{self, Method, Request};
+use crate::propagation::{AngularSpectrumPlane, Plans};
 use ndarray::Array2;
 use std::time::Instant;
 
@@ -427,7 +427,10 @@ mod tests {
         // On-axis intensity over the scan, absolute. Within the depth of focus the planner's sampling is good to
         // 1e-3; at the ends of the scan (2 DOF away) the hard edge's aliased tail costs ~1.5e-2 (docs/fig2.md).
         let fast = |i: usize| r.on_axis[i] * r.on_axis_peak;
-        let err = |i: usize| (fast(i) / rs.at_points(&reference, r.zs[i], &[(0.0, 0.0)], optics_core::fft::Parallelism::Rayon).unwrap()[0].norm_sqr() - 1.0).abs();
+        let err = |i: usize| {
+            (fast(i) / rs.at_points(&reference, r.zs[i], &[(0.0, 0.0)], optics_core::fft::Parallelism::Rayon).unwrap()[0].norm_sqr() - 1.0)
+                .abs()
+        };
         for i in [160, 180, 200, 220, 240] {
             assert!(err(i) < 1.5e-3, "z = {:.4e}: {:e}", r.zs[i], err(i));
         }
@@ -440,14 +443,22 @@ mod tests {
         // The focal length: the vertex of the reference's parabola through z_f - 20 um, z_f, z_f + 20 um.
         let h = 20e-6;
         let zs = [r.focal_length - h, r.focal_length, r.focal_length + h];
-        let is: Vec<f64> = zs.iter().map(|&z| rs.at_points(&reference, z, &[(0.0, 0.0)], optics_core::fft::Parallelism::Rayon).unwrap()[0].norm_sqr()).collect();
+        let is: Vec<f64> = zs
+            .iter()
+            .map(|&z| rs.at_points(&reference, z, &[(0.0, 0.0)], optics_core::fft::Parallelism::Rayon).unwrap()[0].norm_sqr())
+            .collect();
         let (z_ref, _) = parabolic_peak(&zs, &is).unwrap();
         assert!((z_ref - r.focal_length).abs() < 1.5e-6, "focus {:.7e} vs reference {z_ref:.7e}", r.focal_length);
         // It lies in front of the design focus (the focal shift of a lens of Fresnel number ~17), by < 0.5 %.
         assert!(r.focal_length < r.design_focal_length && r.focal_length > 0.995 * r.design_focal_length, "{}", r.focal_length);
         // The focal-plane x cut, every 4th window sample.
         let xs: Vec<f64> = r.window.iter().step_by(4).copied().collect();
-        let want: Vec<f64> = rs.line_x(&reference, r.focal_length, 0.0, &xs, optics_core::fft::Parallelism::Rayon).unwrap().iter().map(|v| v.norm_sqr()).collect();
+        let want: Vec<f64> = rs
+            .line_x(&reference, r.focal_length, 0.0, &xs, optics_core::fft::Parallelism::Rayon)
+            .unwrap()
+            .iter()
+            .map(|v| v.norm_sqr())
+            .collect();
         let peak = want.iter().copied().fold(0.0, f64::max);
         let got: Vec<f64> = r.x_cut.iter().step_by(4).copied().collect();
         let num: f64 = got.iter().zip(&want).map(|(g, w)| (g - w / peak).powi(2)).sum();
@@ -465,9 +476,14 @@ mod tests {
         let s = Settings { window_half: 2e-6, window_n: 21, ..Settings::default() };
         let e = characterise(&lens, lambda, None, &s, &Plans::new(optics_core::fft::Parallelism::Rayon)).unwrap_err().to_string();
         assert!(e.starts_with("window half:"), "{e}");
-        let e = characterise(&lens, -1.0, None, &Settings::default(), &Plans::new(optics_core::fft::Parallelism::Rayon)).unwrap_err().to_string();
+        let e = characterise(&lens, -1.0, None, &Settings::default(), &Plans::new(optics_core::fft::Parallelism::Rayon))
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("wavelength:"), "{e}");
         let s = Settings { ny: 120, ..Settings::default() };
-        assert!(characterise(&lens, lambda, None, &s, &Plans::new(optics_core::fft::Parallelism::Rayon)).is_err(), "even ny has no y = 0 sample");
+        assert!(
+            characterise(&lens, lambda, None, &s, &Plans::new(optics_core::fft::Parallelism::Rayon)).is_err(),
+            "even ny has no y = 0 sample"
+        );
     }
 }

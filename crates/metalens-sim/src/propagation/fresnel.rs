@@ -55,16 +55,7 @@ pub fn fresnel_error(field: &Field, z: f64, plans: &Plans) -> f64 {
 /// The verdict shared by the Fresnel methods: the approximation's own error ([`fresnel_error`]) against
 /// [`MAX_FRESNEL_ERROR`], and a chirp-sampling limit on z, which holds below it (`z_is_max`) or above it.
 #[allow(clippy::too_many_arguments)] // the verdict's parts, each named at the call
-fn fresnel_validity(
-    name: &str,
-    field: &Field,
-    z: f64,
-    z_limit: f64,
-    limit: &str,
-    z_is_max: bool,
-    extra: &str,
-    plans: &Plans,
-) -> Validity {
+fn fresnel_validity(name: &str, field: &Field, z: f64, z_limit: f64, limit: &str, z_is_max: bool, extra: &str, plans: &Plans) -> Validity {
     let err = fresnel_error(field, z, plans);
     let para = err <= MAX_FRESNEL_ERROR;
     let samp = if z_is_max { z <= z_limit } else { z >= z_limit };

@@ -329,7 +329,11 @@ mod tests {
                 Request { wavelength: 547e-9, aperture: width, na: lens.na(547e-9), z: 5.8e-3, output_half_width: 25e-6, pitch: None };
             refine(&req, target, steps, |p: &Plan| -> Result<((), Cut), crate::Error> {
                 let field = lens.field(547e-9, p.n + 2, p.pitch, None)?;
-                Ok(((), AngularSpectrumPlane::new(&field, p.pad, true, &super::super::Plans::new(optics_core::fft::Parallelism::Rayon))?.line_x(5.8e-3, 0.0, &xs)?))
+                Ok((
+                    (),
+                    AngularSpectrumPlane::new(&field, p.pad, true, &super::super::Plans::new(optics_core::fft::Parallelism::Rayon))?
+                        .line_x(5.8e-3, 0.0, &xs)?,
+                ))
             })
             .unwrap()
         };

@@ -178,32 +178,32 @@ impl AngularSpectrumPlane {
             self.fx.iter().flat_map(|&fx| xs.iter().map(move |&x| Complex64::from_polar(1.0, two_pi * fx * x))).collect();
         // T[r][j] = sum_c A[r, c] H exp(2 pi i fx_c x_j): rows of the spectrum taken to the output xs.
         let t: Vec<Vec<Complex64>> = par_map(self.parallelism, nfy, |r| {
-                let fy = self.fy[r];
-                let mut row = vec![Complex64::new(0.0, 0.0); nx];
-                for c in 0..nfx {
-                    let a = self.spectrum[[r, c]];
-                    if a.norm_sqr() == 0.0 {
-                        continue;
-                    }
-                    let v = a * self.h(self.fx[c], fy, z, lim);
-                    for (o, e) in row.iter_mut().zip(&ex[c * nx..(c + 1) * nx]) {
-                        *o += v * e;
-                    }
+            let fy = self.fy[r];
+            let mut row = vec![Complex64::new(0.0, 0.0); nx];
+            for c in 0..nfx {
+                let a = self.spectrum[[r, c]];
+                if a.norm_sqr() == 0.0 {
+                    continue;
                 }
-                row
-            });
+                let v = a * self.h(self.fx[c], fy, z, lim);
+                for (o, e) in row.iter_mut().zip(&ex[c * nx..(c + 1) * nx]) {
+                    *o += v * e;
+                }
+            }
+            row
+        });
         let scale = self.dfx * self.dfy;
         let rows: Vec<Vec<Complex64>> = par_map(self.parallelism, ys.len(), |i| {
-                let y = ys[i];
-                let mut out = vec![Complex64::new(0.0, 0.0); nx];
-                for (r, &fy) in self.fy.iter().enumerate() {
-                    let e = Complex64::from_polar(scale, two_pi * fy * y);
-                    for (o, tv) in out.iter_mut().zip(&t[r]) {
-                        *o += tv * e;
-                    }
+            let y = ys[i];
+            let mut out = vec![Complex64::new(0.0, 0.0); nx];
+            for (r, &fy) in self.fy.iter().enumerate() {
+                let e = Complex64::from_polar(scale, two_pi * fy * y);
+                for (o, tv) in out.iter_mut().zip(&t[r]) {
+                    *o += tv * e;
                 }
-                out
-            });
+            }
+            out
+        });
         Array2::from_shape_vec((ys.len(), nx), rows.into_iter().flatten().collect())
             .map_err(|e| Error::Invalid { field: "window".into(), expected: e.to_string() })
     }
@@ -227,49 +227,49 @@ impl AngularSpectrumPlane {
         let lims: Vec<(f64, f64)> = zs.iter().map(|&z| self.limits(z)).collect();
         // R[r][i] = sum_c A[r, c] exp(2 pi i fx_c x) H(fx_c, fy_r, z_i), one spectrum row per task.
         let rsum: Vec<Vec<Complex64>> = par_map(self.parallelism, nfy, |r| {
-                let fy = self.fy[r];
-                let cols: Vec<usize> = (0..nfx).filter(|&c| self.spectrum[[r, c]].norm_sqr() > 0.0).collect();
-                let base: Vec<Complex64> =
-                    cols.iter().map(|&c| self.spectrum[[r, c]] * Complex64::from_polar(1.0, two_pi * self.fx[c] * x)).collect();
-                let kzs: Vec<Complex64> = cols.iter().map(|&c| kz(self.k, self.fx[c], fy)).collect();
-                let step: Vec<Complex64> = kzs.iter().map(|k| (Complex64::i() * k * dz).exp()).collect();
-                let mut p = vec![Complex64::new(0.0, 0.0); cols.len()];
-                let mut out = vec![Complex64::new(0.0, 0.0); nz];
-                for (i, &z) in zs.iter().enumerate() {
-                    if i % RESYNC == 0 {
-                        for ((pv, b), k) in p.iter_mut().zip(&base).zip(&kzs) {
-                            *pv = b * (Complex64::i() * k * z).exp();
-                        }
-                    } else {
-                        for (pv, s) in p.iter_mut().zip(&step) {
-                            *pv *= s;
-                        }
+            let fy = self.fy[r];
+            let cols: Vec<usize> = (0..nfx).filter(|&c| self.spectrum[[r, c]].norm_sqr() > 0.0).collect();
+            let base: Vec<Complex64> =
+                cols.iter().map(|&c| self.spectrum[[r, c]] * Complex64::from_polar(1.0, two_pi * self.fx[c] * x)).collect();
+            let kzs: Vec<Complex64> = cols.iter().map(|&c| kz(self.k, self.fx[c], fy)).collect();
+            let step: Vec<Complex64> = kzs.iter().map(|k| (Complex64::i() * k * dz).exp()).collect();
+            let mut p = vec![Complex64::new(0.0, 0.0); cols.len()];
+            let mut out = vec![Complex64::new(0.0, 0.0); nz];
+            for (i, &z) in zs.iter().enumerate() {
+                if i % RESYNC == 0 {
+                    for ((pv, b), k) in p.iter_mut().zip(&base).zip(&kzs) {
+                        *pv = b * (Complex64::i() * k * z).exp();
                     }
-                    let (lx, ly) = lims[i];
-                    if self.band_limited && fy.abs() > ly {
-                        continue;
+                } else {
+                    for (pv, s) in p.iter_mut().zip(&step) {
+                        *pv *= s;
                     }
-                    out[i] = if self.band_limited {
-                        cols.iter().zip(&p).filter(|(c, _)| self.fx[**c].abs() <= lx).map(|(_, v)| v).sum()
-                    } else {
-                        p.iter().sum()
-                    };
                 }
-                out
-            });
+                let (lx, ly) = lims[i];
+                if self.band_limited && fy.abs() > ly {
+                    continue;
+                }
+                out[i] = if self.band_limited {
+                    cols.iter().zip(&p).filter(|(c, _)| self.fx[**c].abs() <= lx).map(|(_, v)| v).sum()
+                } else {
+                    p.iter().sum()
+                };
+            }
+            out
+        });
         let scale = self.dfx * self.dfy;
         let ey: Vec<Vec<Complex64>> =
             self.fy.iter().map(|&fy| ys.iter().map(|&y| Complex64::from_polar(scale, two_pi * fy * y)).collect()).collect();
         let rows: Vec<Vec<Complex64>> = par_map(self.parallelism, nz, |i| {
-                let mut out = vec![Complex64::new(0.0, 0.0); ys.len()];
-                for r in 0..nfy {
-                    let v = rsum[r][i];
-                    for (o, e) in out.iter_mut().zip(&ey[r]) {
-                        *o += v * e;
-                    }
+            let mut out = vec![Complex64::new(0.0, 0.0); ys.len()];
+            for r in 0..nfy {
+                let v = rsum[r][i];
+                for (o, e) in out.iter_mut().zip(&ey[r]) {
+                    *o += v * e;
                 }
-                out
-            });
+            }
+            out
+        });
         Array2::from_shape_vec((nz, ys.len()), rows.into_iter().flatten().collect())
             .map_err(|e| Error::Invalid { field: "yz_field".into(), expected: e.to_string() })
     }
