@@ -71,7 +71,8 @@ use metalens_sim::design::LensDesign;
 
 fn paper_lens() -> LensReport {
     let lens = LensDesign::paper();
-    characterise(&lens, lens.design_wavelength, None, &Settings::default()).unwrap()
+    let plans = metalens_sim::propagation::Plans::new(Parallelism::Rayon);
+    characterise(&lens, lens.design_wavelength, None, &Settings::default(), &plans).unwrap()
 }
 
 const GOLDEN: &str = "tests/golden/fig2.json";
