@@ -84,13 +84,23 @@ impl FftArgs {
 
 fn propagation(a: PropArgs) -> Result<()> {
     let r = propagation::run(&a.request(), &Context::new())?;
-    if a.json { print_json(&r) } else { Ok(println!("{}", r.text())) }
+    if a.json {
+        print_json(&r)
+    } else {
+        println!("{}", r.text());
+        Ok(())
+    }
 }
 
 fn fft(a: FftArgs) -> Result<()> {
     let bar = crate::progress::Bar::new(!a.json);
     let r = fft::run(&a.request()?, &Context { parallelism: Parallelism::Rayon, progress: &bar })?;
-    if a.json { print_json(&r) } else { Ok(println!("{}", r.text())) }
+    if a.json {
+        print_json(&r)
+    } else {
+        println!("{}", r.text());
+        Ok(())
+    }
 }
 
 #[cfg(test)]

@@ -72,7 +72,12 @@ fn propagation(a: PropArgs) -> Result<()> {
     let bar = crate::progress::Bar::new(!a.json);
     let mut r = prop_study::run(&a.request(), &Context { parallelism: optics_core::fft::Parallelism::Rayon, progress: &bar })?;
     r.write(&dir)?;
-    if a.json { print_json(&r) } else { Ok(print!("{}", r.text_explained(a.explain))) }
+    if a.json {
+        print_json(&r)
+    } else {
+        print!("{}", r.text_explained(a.explain));
+        Ok(())
+    }
 }
 
 /// Rays per axis of the thin-lens reference the study scores against (8^4 = 4096 rays per pixel).
