@@ -91,8 +91,6 @@ fn main() -> ExitCode {
         let at = info.location().map(|l| format!(" at {}:{}", l.file(), l.line())).unwrap_or_default();
         eprintln!("metaii: internal error{at}: {} (please report this)", msg.unwrap_or_default().replace('\n', " "));
     }));
-    // RCWA parallelises over sweep points; its small dense solves run fastest sequential.
-    metalens_sim::rcwa::set_dense_parallelism(optics_core::fft::Parallelism::Sequential);
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {

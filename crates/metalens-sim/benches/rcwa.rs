@@ -5,16 +5,16 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use metalens_sim::library::LibrarySpec;
-use metalens_sim::rcwa::{Factorization, Incidence, Settings, solve};
-use optics_core::fft::Parallelism;
+use metalens_sim::rcwa::{Factorization, Incidence, Settings, Solver};
 
 fn cell(circular: bool) -> metalens_sim::rcwa::Stack {
     LibrarySpec { circular, ..LibrarySpec::paper() }.cell(Some(300e-9))
 }
 
 fn rcwa(c: &mut Criterion) {
-    // As metaii runs it: the small reduced matrices are fastest without threads.
-    metalens_sim::rcwa::set_dense_parallelism(Parallelism::Sequential);
+    // As metaii runs it: one solver, its small reduced matrices solved without threads (the default).
+    let solver = Solver::new();
+    let solve = |s: &metalens_sim::rcwa::Stack, i: &Incidence, o: &Settings| solver.solve(s, i, o);
     let inc = Incidence::normal_x(547e-9);
     for (name, circular) in [("square", false), ("circle", true)] {
         let stack = cell(circular);

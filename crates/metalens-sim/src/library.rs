@@ -9,8 +9,9 @@
 
 use crate::Error;
 use crate::design::PillarSet;
-use crate::rcwa::{Factorization, Incidence, Layer, Settings, Shape, Stack, solve};
+use crate::rcwa::{Factorization, Incidence, Layer, Settings, Shape, Solver, Stack};
 use num_complex::Complex64;
+use optics_core::fft::Parallelism;
 use rayon::prelude::*;
 
 /// What to sweep.
@@ -134,8 +135,16 @@ impl LibrarySpec {
     }
 }
 
-/// Solve every width at every wavelength (widths in parallel).
+/// Solve every width at every wavelength: widths in parallel on the current rayon pool, one [`Solver`] with
+/// sequential dense algebra shared by all solves ([`sweep_with`] with those choices).
 pub fn sweep(spec: &LibrarySpec) -> Result<Vec<Curve>, Error> {
+    sweep_with(spec, &Solver::new(), Parallelism::Rayon)
+}
+
+/// Solve every width at every wavelength with the caller's `solver` (its dense parallelism and its cache),
+/// the widths of each wavelength run under `par`. The curves do not depend on `par` (each width is solved
+/// alone; tested for 1 and 2 threads).
+pub fn sweep_with(spec: &LibrarySpec, solver: &Solver, par: Parallelism) -> Result<Vec<Curve>, Error> {
     if spec.widths.is_empty() || spec.wavelengths.is_empty() {
         return Err(Error::Invalid { field: "library".into(), expected: "at least one width and one wavelength".into() });
     }
@@ -147,25 +156,24 @@ pub fn sweep(spec: &LibrarySpec) -> Result<Vec<Curve>, Error> {
         .map(|&lambda| {
             let inc = Incidence::normal_x(lambda);
             let settings = Settings::new(spec.harmonics).with(spec.factorization);
-            let empty = solve(&spec.cell(None), &inc, &settings)?;
-            let solved: Vec<Point> = spec
-                .widths
-                .par_iter()
-                .map(|&w| {
-                    let s = solve(&spec.cell(Some(w)), &inc, &settings)?;
-                    let t_rel = s.t00[0] / empty.t00[0];
-                    Ok(Point {
-                        width: w,
-                        t00: s.t00[0],
-                        t_rel,
-                        phase: t_rel.arg(),
-                        t00_power: s.t00_power,
-                        t_total: s.t_total,
-                        r_total: s.r_total,
-                    })
+            let empty = solver.solve(&spec.cell(None), &inc, &settings)?;
+            let point = |&w: &f64| {
+                let s = solver.solve(&spec.cell(Some(w)), &inc, &settings)?;
+                let t_rel = s.t00[0] / empty.t00[0];
+                Ok(Point {
+                    width: w,
+                    t00: s.t00[0],
+                    t_rel,
+                    phase: t_rel.arg(),
+                    t00_power: s.t00_power,
+                    t_total: s.t_total,
+                    r_total: s.r_total,
                 })
-                .collect::<Result<_, Error>>()?;
-            let mut points = solved;
+            };
+            let mut points: Vec<Point> = match par {
+                Parallelism::Sequential => spec.widths.iter().map(point).collect::<Result<_, Error>>()?,
+                Parallelism::Rayon => spec.widths.par_iter().map(point).collect::<Result<_, Error>>()?,
+            };
             unwrap_along_width(&mut points);
             Ok(Curve { wavelength: lambda, points })
         })
@@ -327,6 +335,23 @@ mod tests {
         let set = choose(c, 8, 0.3);
         assert_eq!(set.len(), 8);
         assert!(set[0].width == 0.0 && set[0].error.abs() < 1e-12);
+    }
+
+    /// The sweep's curves are the same bits on one thread and on a two-thread pool.
+    #[test]
+    fn the_sweep_is_the_same_on_one_and_two_threads() {
+        let spec = LibrarySpec {
+            circular: true,
+            widths: (0..=6).map(|i| i as f64 * 60e-9).collect(),
+            wavelengths: vec![547e-9, 630e-9],
+            harmonics: 21,
+            ..LibrarySpec::paper()
+        };
+        let one = sweep_with(&spec, &Solver::new(), Parallelism::Sequential).unwrap();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let two = pool.install(|| sweep_with(&spec, &Solver::new(), Parallelism::Rayon).unwrap());
+        assert_eq!(one, two);
+        assert_eq!(one, sweep(&spec).unwrap());
     }
 
     /// A library written as CSV (this toolkit's columns, in nm and degrees, rows shuffled) reads back as the

@@ -27,7 +27,9 @@ use faer::c64;
 use num_complex::Complex64;
 use std::f64::consts::PI;
 
-use super::{Layer, Shape, inv, scaled};
+use super::dense::Dense;
+use super::{Layer, Shape, scaled};
+use std::sync::{Arc, Mutex};
 
 /// How the permittivity's Fourier series is factorised against the fields.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -119,9 +121,16 @@ fn toeplitz(ords: &[(i32, i32)], f: impl Fn(i32, i32) -> Complex64) -> Mat<c64> 
 }
 
 /// Build the tensor of a patterned layer under `rule`.
-pub(crate) fn tensor(layer: &Layer, period: (f64, f64), ords: &[(i32, i32)], rule: Factorization) -> EpsTensor {
+pub(crate) fn tensor(
+    layer: &Layer,
+    period: (f64, f64),
+    ords: &[(i32, i32)],
+    rule: Factorization,
+    la: &Dense,
+    normals: &NormalCache,
+) -> EpsTensor {
     let laurent = toeplitz(ords, |p, q| coefficient(layer, period, p, q, |e| e));
-    let zz_inv = conj(inv(&laurent));
+    let zz_inv = conj(la.inv(&laurent));
     let Some((shape, ip)) = layer.pillar else {
         let l = conj(laurent);
         return EpsTensor { xx: l.clone(), xy: None, yx: None, yy: l, zz_inv };
@@ -140,17 +149,17 @@ pub(crate) fn tensor(layer: &Layer, period: (f64, f64), ords: &[(i32, i32)], rul
         (Factorization::Li, Shape::Rectangle { wx, wy } | Shape::Checkerboard { wx, wy }) => {
             let (eb, ep) = (layer.index * layer.index, ip * ip);
             let corner = matches!(shape, Shape::Checkerboard { .. });
-            let xx = zigzag(ords, eb, ep, wx / period.0, wy / period.1, false, corner);
-            let yy = zigzag(ords, eb, ep, wy / period.1, wx / period.0, true, corner);
+            let xx = zigzag(ords, eb, ep, wx / period.0, wy / period.1, false, corner, la);
+            let yy = zigzag(ords, eb, ep, wy / period.1, wx / period.0, true, corner, la);
             EpsTensor { xx: conj(xx), xy: None, yx: None, yy: conj(yy), zz_inv }
         }
         (Factorization::Li, Shape::Ellipse { dx, dy }) => {
             let inverse = toeplitz(ords, |p, q| coefficient(layer, period, p, q, |e| 1.0 / e));
-            let delta = &laurent - inv(&inverse);
-            let (nxx, nxy, nyy) = normal_field(ords, dx, dy, period);
+            let delta = &laurent - la.inv(&inverse);
+            let (nxx, nxy, nyy) = normal_field(ords, dx, dy, period, normals);
             // The symmetrised product (Delta N + N Delta) / 2 keeps the tensor Hermitian for lossless
             // media, so energy is conserved at every truncation (Delta N alone loses a few 1e-3).
-            let sym = |n: &Mat<c64>| scaled(&(&delta * n + n * &delta), 0.5);
+            let sym = |n: &Mat<c64>| scaled(&(la.mul(&delta, n) + la.mul(n, &delta)), 0.5);
             let xx = &laurent - sym(&nxx);
             let xy = -sym(&nxy);
             let yy = &laurent - sym(&nyy);
@@ -167,7 +176,7 @@ pub(crate) fn tensor(layer: &Layer, period: (f64, f64), ords: &[(i32, i32)], rul
 /// corner one (the same profile shifted by half the period, coefficients times `(-1)^p`), and background
 /// (`eps_b I`). `swap` says `a` is y.
 #[allow(clippy::too_many_arguments)]
-fn zigzag(ords: &[(i32, i32)], eb: Complex64, ep: Complex64, fa: f64, fb: f64, swap: bool, corner: bool) -> Mat<c64> {
+fn zigzag(ords: &[(i32, i32)], eb: Complex64, ep: Complex64, fa: f64, fb: f64, swap: bool, corner: bool, la: &Dense) -> Mat<c64> {
     let a_idx = |o: (i32, i32)| if swap { o.1 } else { o.0 };
     let b_idx = |o: (i32, i32)| if swap { o.0 } else { o.1 };
     let ma = ords.iter().map(|&o| a_idx(o).abs()).max().unwrap_or(0);
@@ -178,7 +187,7 @@ fn zigzag(ords: &[(i32, i32)], eb: Complex64, ep: Complex64, fa: f64, fb: f64, s
             let sign = if shift && p.rem_euclid(2) == 1 { -1.0 } else { 1.0 };
             d + (1.0 / ep - 1.0 / eb) * fa * sinc(PI * p as f64 * fa) * sign
         };
-        inv(&Mat::from_fn(size, size, |i, j| g(j as i32 - i as i32)))
+        la.inv(&Mat::from_fn(size, size, |i, j| g(j as i32 - i as i32)))
     };
     let centred = line(false);
     let shifted = if corner { Some(line(true)) } else { None };
@@ -205,37 +214,78 @@ fn zigzag(ords: &[(i32, i32)], eb: Complex64, ep: Complex64, fa: f64, fb: f64, s
 /// cell-centred points (the field is smooth except at the centre, which no sample hits, and the cell edge,
 /// where `n_x n_y` changes sign in the background; an inexact normal field only slows convergence, it does
 /// not change the limit).
-fn normal_field(ords: &[(i32, i32)], dx: f64, dy: f64, period: (f64, f64)) -> (Mat<c64>, Mat<c64>, Mat<c64>) {
+fn normal_field(ords: &[(i32, i32)], dx: f64, dy: f64, period: (f64, f64), cache: &NormalCache) -> (Mat<c64>, Mat<c64>, Mat<c64>) {
     let mp = 2 * ords.iter().map(|o| o.0.abs()).max().unwrap_or(0);
     let mq = 2 * ords.iter().map(|o| o.1.abs()).max().unwrap_or(0);
     // In cell fractions u = x / Lx, v = y / Ly the normal is along (u Lx / a^2, v Ly / b^2): its direction
     // depends only on beta = (b^2 Lx) / (a^2 Ly), so every circle on a square lattice shares one field. The
-    // coefficients are computed from the key alone (deterministic whichever width asks first) and cached.
+    // coefficients are computed from the key alone (deterministic whichever width asks first) and cached by
+    // the solver.
     let beta = (dy * dy * period.0) / (dx * dx * period.1);
-    let key = (beta.to_bits(), mp, mq);
-    let cached = NORMAL_CACHE.lock().ok().and_then(|c| c.get(&key).cloned());
-    let coef = match cached {
-        Some(c) => c,
-        None => {
-            let c = std::sync::Arc::new(normal_coefficients(mp, mq, beta));
-            if let Ok(mut cache) = NORMAL_CACHE.lock() {
-                if cache.len() > 64 {
-                    cache.clear();
-                }
-                cache.insert(key, c.clone());
-            }
-            c
-        }
-    };
+    let coef = cache.get_or_insert((beta.to_bits(), mp, mq), || normal_coefficients(mp, mq, beta));
     let np = (2 * mp + 1) as usize;
     let at = |c: usize, p: i32, q: i32| coef[c][((q + mq) as usize) * np + (p + mp) as usize];
     (toeplitz(ords, |p, q| at(0, p, q)), toeplitz(ords, |p, q| at(1, p, q)), toeplitz(ords, |p, q| at(2, p, q)))
 }
 
-type NormalCoefficients = std::sync::Arc<Vec<Vec<Complex64>>>;
-type NormalCache = std::sync::Mutex<std::collections::HashMap<(u64, i32, i32), NormalCoefficients>>;
+type NormalCoefficients = Arc<Vec<Vec<Complex64>>>;
+/// `(beta bits, mp, mq)`: what the coefficients depend on.
+type NormalKey = (u64, i32, i32);
 
-static NORMAL_CACHE: std::sync::LazyLock<NormalCache> = std::sync::LazyLock::new(Default::default);
+/// A bounded cache of normal-field coefficients, owned by a [`super::Solver`]: at most `capacity` entries, the
+/// least recently used evicted when a new one arrives at a full cache. Thread-safe; a poisoned lock only turns
+/// caching off (every value is computed from its key alone, so the cache never changes a result).
+pub(crate) struct NormalCache {
+    capacity: usize,
+    /// Entries with the tick of their last use.
+    entries: Mutex<(u64, Vec<(NormalKey, NormalCoefficients, u64)>)>,
+}
+
+impl NormalCache {
+    pub(crate) fn new(capacity: usize) -> Self {
+        NormalCache { capacity, entries: Mutex::new((0, Vec::new())) }
+    }
+
+    pub(crate) fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    pub(crate) fn len(&self) -> usize {
+        self.entries.lock().map_or(0, |g| g.1.len())
+    }
+
+    /// The coefficients of `key`, computed by `make` (outside the lock) when not cached.
+    fn get_or_insert(&self, key: NormalKey, make: impl FnOnce() -> Vec<Vec<Complex64>>) -> NormalCoefficients {
+        if let Ok(mut g) = self.entries.lock() {
+            g.0 += 1;
+            let tick = g.0;
+            if let Some(e) = g.1.iter_mut().find(|e| e.0 == key) {
+                e.2 = tick;
+                return e.1.clone();
+            }
+        }
+        let c = Arc::new(make());
+        if self.capacity == 0 {
+            return c;
+        }
+        if let Ok(mut g) = self.entries.lock() {
+            g.0 += 1;
+            let tick = g.0;
+            // Another thread may have computed the same key meanwhile: keep one copy.
+            if let Some(e) = g.1.iter_mut().find(|e| e.0 == key) {
+                e.2 = tick;
+                return e.1.clone();
+            }
+            if g.1.len() >= self.capacity
+                && let Some(oldest) = g.1.iter().enumerate().min_by_key(|(_, e)| e.2).map(|(i, _)| i)
+            {
+                g.1.swap_remove(oldest);
+            }
+            g.1.push((key, c.clone(), tick));
+        }
+        c
+    }
+}
 
 /// Fourier coefficients `(p, q)`, `|p| <= mp`, `|q| <= mq`, of `n_x^2`, `n_x n_y`, `n_y^2` (row-major in `q`)
 /// of the field `n ~ (u, v / beta)` in cell fractions.

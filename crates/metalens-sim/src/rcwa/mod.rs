@@ -37,13 +37,15 @@
 //! ```
 
 use crate::Error;
-use faer::linalg::solvers::{DenseSolveCore, Solve};
 use faer::{Mat, c64};
 use num_complex::Complex64;
+use optics_core::fft::Parallelism;
 
+mod dense;
 mod fourier;
 mod symmetry;
 
+use dense::Dense;
 pub use fourier::{Factorization, eps_coefficient, indicator_coefficient};
 use symmetry::Basis;
 
@@ -281,15 +283,6 @@ pub(super) fn scaled(a: &Mat<c64>, k: f64) -> Mat<c64> {
     Mat::from_fn(a.nrows(), a.ncols(), |i, j| a[(i, j)] * k)
 }
 
-pub(super) fn inv(a: &Mat<c64>) -> Mat<c64> {
-    a.partial_piv_lu().inverse()
-}
-
-/// `a^-1 b`.
-fn solve_with(a: &Mat<c64>, b: &Mat<c64>) -> Mat<c64> {
-    a.partial_piv_lu().solve(b)
-}
-
 /// A scattering matrix.
 struct SMatrix {
     s11: Mat<c64>,
@@ -300,12 +293,17 @@ struct SMatrix {
 
 impl SMatrix {
     /// The Redheffer star product `self (x) b` (Rumpf's eq. 22).
-    fn star(&self, b: &SMatrix) -> SMatrix {
+    fn star(&self, b: &SMatrix, la: &Dense) -> SMatrix {
         let n = self.s11.nrows();
         let i = Mat::<c64>::identity(n, n);
-        let d = &self.s12 * inv(&(&i - &b.s11 * &self.s22));
-        let f = &b.s21 * inv(&(&i - &self.s22 * &b.s11));
-        SMatrix { s11: &self.s11 + &d * &b.s11 * &self.s21, s12: &d * &b.s12, s21: &f * &self.s21, s22: &b.s22 + &f * &self.s22 * &b.s12 }
+        let d = la.mul(&self.s12, &la.inv(&(&i - la.mul(&b.s11, &self.s22))));
+        let f = la.mul(&b.s21, &la.inv(&(&i - la.mul(&self.s22, &b.s11))));
+        SMatrix {
+            s11: &self.s11 + la.mul(&la.mul(&d, &b.s11), &self.s21),
+            s12: la.mul(&d, &b.s12),
+            s21: la.mul(&f, &self.s21),
+            s22: &b.s22 + la.mul(&la.mul(&f, &self.s22), &b.s12),
+        }
     }
 }
 
@@ -343,17 +341,19 @@ struct Gap {
 
 /// The S-matrix of one layer referred to the gap (Rumpf's eqs. 40-41), from its modes `W`, `V` and
 /// eigenvalues `lam` (forward branch: positive real part, or positive imaginary part when propagating).
-fn layer_s(gap: &Gap, w: &Mat<c64>, v: &Mat<c64>, lam: &[c64], k0l: f64) -> SMatrix {
-    let wi_w0 = inv(w);
-    let vi_v0 = solve_with(v, &gap.v0);
+fn layer_s(gap: &Gap, w: &Mat<c64>, v: &Mat<c64>, lam: &[c64], k0l: f64, la: &Dense) -> SMatrix {
+    let wi_w0 = la.inv(w);
+    let vi_v0 = la.solve(v, &gap.v0);
     let a = &wi_w0 + &vi_v0;
     let b = &wi_w0 - &vi_v0;
     let x = diag(&lam.iter().map(|l| (-l * k0l).exp()).collect::<Vec<_>>());
-    let ai = inv(&a);
-    let xbaixb = &x * &b * &ai * &x * &b;
+    let ai = la.inv(&a);
+    let m = |p: &Mat<c64>, q: &Mat<c64>| la.mul(p, q);
+    let xbai = m(&m(&x, &b), &ai);
+    let xbaixb = m(&m(&xbai, &x), &b);
     let lhs = &a - &xbaixb;
-    let s11 = solve_with(&lhs, &(&x * &b * &ai * &x * &a - &b));
-    let s12 = solve_with(&lhs, &(&x * (&a - &b * &ai * &b)));
+    let s11 = la.solve(&lhs, &(m(&m(&xbai, &x), &a) - &b));
+    let s12 = la.solve(&lhs, &m(&x, &(&a - m(&m(&b, &ai), &b))));
     SMatrix { s11: s11.clone(), s12: s12.clone(), s21: s12, s22: s11 }
 }
 
@@ -365,14 +365,14 @@ enum LayerModes {
     Patterned { p: Mat<c64>, q: Mat<c64> },
 }
 
-fn layer_modes(layer: &Layer, period: (f64, f64), ords: &[(i32, i32)], kx: &[f64], ky: &[f64], rule: Factorization) -> LayerModes {
+fn layer_modes(layer: &Layer, period: (f64, f64), ords: &[(i32, i32)], kx: &[f64], ky: &[f64], rule: Factorization, solver: &Solver) -> LayerModes {
     if layer.pillar.is_none() || ords.len() == 1 {
         // Uniform (or a single order, where only the mean permittivity enters): analytic modes.
         let eps = if layer.pillar.is_some() { eps_coefficient(layer, period, 0, 0) } else { layer.index * layer.index };
         let (v, lam) = v_uniform(eps, kx, ky);
         return LayerModes::Uniform { v, lam };
     }
-    let t = fourier::tensor(layer, period, ords, rule);
+    let t = fourier::tensor(layer, period, ords, rule, &solver.dense(), &solver.normals);
     let ei = &t.zz_inv;
     let zero = c64::new(0.0, 0.0);
     let one = c64::new(1.0, 0.0);
@@ -400,23 +400,20 @@ fn layer_modes(layer: &Layer, period: (f64, f64), ords: &[(i32, i32)], kx: &[f64
 }
 
 /// The layer's S-matrix in one sector.
-fn sector_layer_s(gap: &Gap, modes: &LayerModes, e: &Basis, h: &Basis, k0l: f64) -> Result<SMatrix, Error> {
+fn sector_layer_s(gap: &Gap, modes: &LayerModes, e: &Basis, h: &Basis, k0l: f64, la: &Dense) -> Result<SMatrix, Error> {
     match modes {
         LayerModes::Uniform { v, lam } => {
             let r = e.len();
             let lam_r: Vec<c64> = e.cols.iter().map(|c| lam[c[0].0]).collect();
-            Ok(layer_s(gap, &Mat::identity(r, r), &Basis::project(v, h, e), &lam_r, k0l))
+            Ok(layer_s(gap, &Mat::identity(r, r), &Basis::project(v, h, e), &lam_r, k0l, la))
         }
         LayerModes::Patterned { p, q } => {
             let p = Basis::project(p, e, h);
             let q = Basis::project(q, h, e);
-            let omega2 = &p * &q;
-            let evd =
-                omega2.eigen().map_err(|e| bad("rcwa", format!("a converged eigendecomposition of the layer's mode matrix ({e:?})")))?;
-            let w = evd.U().to_owned();
-            let lam: Vec<c64> = evd
-                .S()
-                .column_vector()
+            let omega2 = la.mul(&p, &q);
+            let (w, s) =
+                la.eigen(&omega2).map_err(|e| bad("rcwa", format!("a converged eigendecomposition of the layer's mode matrix ({e:?})")))?;
+            let lam: Vec<c64> = s
                 .iter()
                 .map(|&l2| {
                     let l = l2.sqrt();
@@ -425,26 +422,97 @@ fn sector_layer_s(gap: &Gap, modes: &LayerModes, e: &Basis, h: &Basis, k0l: f64)
                     if l.re < -1e-8 * l.norm() || (l.re.abs() <= 1e-8 * l.norm() && l.im < 0.0) { -l } else { l }
                 })
                 .collect();
-            let qw = &q * &w;
+            let qw = la.mul(&q, &w);
             let v = Mat::from_fn(qw.nrows(), qw.ncols(), |i, j| qw[(i, j)] / lam[j]);
-            Ok(layer_s(gap, &w, &v, &lam, k0l))
+            Ok(layer_s(gap, &w, &v, &lam, k0l, la))
         }
     }
 }
 
-/// Set the parallelism of the dense linear algebra inside every solve (faer's process-wide setting; faer
-/// starts parallel). The parity-reduced matrices are small (about 100 x 100 at 200 orders), where threads
-/// cost more than they give: sequential algebra solves one cell about 2x faster on two cores, and a sweep
-/// is parallel over its points anyway ([`crate::library::sweep`]). `metaii` sets sequential at start-up.
-pub fn set_dense_parallelism(p: optics_core::fft::Parallelism) {
-    faer::set_global_parallelism(match p {
-        optics_core::fft::Parallelism::Sequential => faer::Par::Seq,
-        optics_core::fft::Parallelism::Rayon => faer::Par::rayon(0),
-    });
+/// The RCWA solver the caller holds: how its dense linear algebra uses threads, and the cache of the
+/// normal-vector fields that Li's rule for ellipses needs (one per pillar aspect and truncation; every circle
+/// on a square lattice shares one), bounded in size. Share one solver across the solves of a sweep (it is
+/// `Sync`); results do not depend on the cache's state or on the parallelism chosen (tested).
+///
+/// The parity-reduced matrices are small (about 100 x 100 at 200 orders), where threads cost more than they
+/// give: sequential algebra (the default) solves one cell about 2x faster on two cores, and a sweep is
+/// parallel over its points anyway ([`crate::library::sweep_with`]).
+pub struct Solver {
+    dense: Parallelism,
+    normals: fourier::NormalCache,
 }
 
-/// Solve the stack for one incident wave.
+impl Solver {
+    /// The default bound of the normal-field cache (entries; one is about 50 kB at 200 orders).
+    pub const CACHE_CAPACITY: usize = 64;
+
+    /// Sequential dense algebra, a cache of [`Solver::CACHE_CAPACITY`] normal fields.
+    pub fn new() -> Self {
+        Solver { dense: Parallelism::Sequential, normals: fourier::NormalCache::new(Self::CACHE_CAPACITY) }
+    }
+
+    /// The same solver with the dense algebra inside each solve run by `p` (`Rayon`: faer's kernels on the
+    /// current rayon pool).
+    pub fn with_dense_parallelism(mut self, p: Parallelism) -> Self {
+        self.dense = p;
+        self
+    }
+
+    /// The same solver keeping at most `entries` normal fields (the least recently used is evicted when full;
+    /// 0 keeps none).
+    pub fn with_cache_capacity(self, entries: usize) -> Self {
+        Solver { normals: fourier::NormalCache::new(entries), ..self }
+    }
+
+    /// The parallelism of the dense algebra.
+    pub fn dense_parallelism(&self) -> Parallelism {
+        self.dense
+    }
+
+    /// Normal fields held in the cache now (at most the capacity).
+    pub fn cached_normal_fields(&self) -> usize {
+        self.normals.len()
+    }
+
+    fn dense(&self) -> Dense {
+        Dense {
+            par: match self.dense {
+                Parallelism::Sequential => faer::Par::Seq,
+                Parallelism::Rayon => faer::Par::rayon(0),
+            },
+        }
+    }
+
+    /// Solve the stack for one incident wave.
+    pub fn solve(&self, stack: &Stack, inc: &Incidence, settings: &Settings) -> Result<Solution, Error> {
+        solve_on(self, stack, inc, settings)
+    }
+}
+
+impl Default for Solver {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl std::fmt::Debug for Solver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Solver")
+            .field("dense", &self.dense)
+            .field("cached_normal_fields", &self.normals.len())
+            .field("cache_capacity", &self.normals.capacity())
+            .finish()
+    }
+}
+
+/// Solve the stack for one incident wave with a fresh [`Solver::new`] (sequential dense algebra; nothing is
+/// cached across calls: hold a [`Solver`] for a sweep).
 pub fn solve(stack: &Stack, inc: &Incidence, settings: &Settings) -> Result<Solution, Error> {
+    Solver::new().solve(stack, inc, settings)
+}
+
+fn solve_on(solver: &Solver, stack: &Stack, inc: &Incidence, settings: &Settings) -> Result<Solution, Error> {
+    let la = solver.dense();
     check(stack, inc, settings.harmonics)?;
     let ords = orders(stack.period, settings.harmonics);
     let nh = ords.len();
@@ -478,7 +546,7 @@ pub fn solve(stack: &Stack, inc: &Incidence, settings: &Settings) -> Result<Solu
     let (v_trn, _) = v_uniform(eps2, &kx, &ky);
     let kz_trn = kz(eps2, &kx, &ky);
     let layers: Vec<LayerModes> =
-        stack.layers.iter().map(|l| layer_modes(l, stack.period, &ords, &kx, &ky, settings.factorization)).collect();
+        stack.layers.iter().map(|l| layer_modes(l, stack.period, &ords, &kx, &ky, settings.factorization, solver)).collect();
     // Source: the incident polarisation in the zero order.
     let (ate, atm) = if inc.theta.abs() < 1e-12 {
         ([-sp, cp, 0.0], [cp, sp, 0.0])
@@ -525,22 +593,22 @@ pub fn solve(stack: &Stack, inc: &Incidence, settings: &Settings) -> Result<Solu
         let gap = Gap { v0: Basis::project(&v0, h, e) };
         let id = Mat::<c64>::identity(r, r);
         let half_space = |v: &Mat<c64>| {
-            let vi = solve_with(&gap.v0, &Basis::project(v, h, e));
+            let vi = la.solve(&gap.v0, &Basis::project(v, h, e));
             let (a, b) = (&id + &vi, &id - &vi);
-            let ai = inv(&a);
-            let mid = scaled(&(&a - &b * &ai * &b), 0.5);
+            let ai = la.inv(&a);
+            let mid = scaled(&(&a - la.mul(&la.mul(&b, &ai), &b)), 0.5);
             (ai, b, mid)
         };
         let (ai, b, mid) = half_space(&v_ref);
-        let mut global = SMatrix { s11: -(&ai * &b), s12: scaled(&ai, 2.0), s21: mid, s22: &b * &ai };
+        let mut global = SMatrix { s11: -la.mul(&ai, &b), s12: scaled(&ai, 2.0), s21: mid, s22: la.mul(&b, &ai) };
         for (layer, modes) in stack.layers.iter().zip(&layers) {
-            global = global.star(&sector_layer_s(&gap, modes, e, h, k0 * layer.thickness)?);
+            global = global.star(&sector_layer_s(&gap, modes, e, h, k0 * layer.thickness, &la)?, &la);
         }
         let (ai, b, mid) = half_space(&v_trn);
-        let global = global.star(&SMatrix { s11: &b * &ai, s12: mid, s21: scaled(&ai, 2.0), s22: -(&ai * &b) });
+        let global = global.star(&SMatrix { s11: la.mul(&b, &ai), s12: mid, s21: scaled(&ai, 2.0), s22: -la.mul(&ai, &b) }, &la);
         let s = e.restrict(src);
-        c_ref += e.expand(&(&global.s11 * &s), 2 * nh);
-        c_trn += e.expand(&(&global.s21 * &s), 2 * nh);
+        c_ref += e.expand(&la.mul(&global.s11, &s), 2 * nh);
+        c_trn += e.expand(&la.mul(&global.s21, &s), 2 * nh);
     }
     let field = |c: &Mat<c64>, kz: &[c64], i: usize| -> [Complex64; 3] {
         let (x, y) = (c[(i, 0)], c[(nh + i, 0)]);
@@ -897,17 +965,57 @@ mod tests {
     }
 
     /// The cached normal field depends only on its key: a circle solved before and after another circle (which
-    /// shares the field) gives the same bits; an ellipse on a stretched lattice conserves energy.
+    /// shares the field) gives the same bits as a solver that caches nothing; an ellipse on a stretched lattice
+    /// conserves energy.
     #[test]
     fn normal_field_cache_is_deterministic() {
         let inc = Incidence::normal_x(547e-9);
-        let circle = |d: f64| solve(&paper_cell(Shape::Ellipse { dx: d, dy: d }), &inc, &Settings::new(49)).unwrap();
+        let solver = Solver::new();
+        let circle = |d: f64| solver.solve(&paper_cell(Shape::Ellipse { dx: d, dy: d }), &inc, &Settings::new(49)).unwrap();
         let a = circle(210e-9);
         let _ = circle(330e-9);
+        assert_eq!(solver.cached_normal_fields(), 1, "every circle on a square lattice shares one field");
         assert_eq!(a.t00, circle(210e-9).t00);
+        let uncached = Solver::new().with_cache_capacity(0);
+        assert_eq!(a.t00, uncached.solve(&paper_cell(Shape::Ellipse { dx: 210e-9, dy: 210e-9 }), &inc, &Settings::new(49)).unwrap().t00);
+        assert_eq!(uncached.cached_normal_fields(), 0);
         let stretched = Stack { period: (416e-9, 300e-9), ..paper_cell(Shape::Ellipse { dx: 300e-9, dy: 200e-9 }) };
         let s = solve(&stretched, &inc, &Settings::new(49)).unwrap();
         assert!((s.r_total + s.t_total - 1.0).abs() < 1e-9, "R + T = {}", s.r_total + s.t_total);
+    }
+
+    /// The cache is bounded: ellipses of four aspects through a two-entry cache leave two entries, the least
+    /// recently used evicted, and the answers are those of a fresh solver.
+    #[test]
+    fn normal_field_cache_is_bounded() {
+        let inc = Incidence::normal_x(547e-9);
+        let solver = Solver::new().with_cache_capacity(2);
+        let cell = |dy: f64| paper_cell(Shape::Ellipse { dx: 300e-9, dy });
+        for dy in [150e-9, 200e-9, 250e-9, 300e-9, 150e-9] {
+            let s = solver.solve(&cell(dy), &inc, &Settings::new(21)).unwrap();
+            assert!(solver.cached_normal_fields() <= 2);
+            assert_eq!(s.t00, solve(&cell(dy), &inc, &Settings::new(21)).unwrap().t00);
+        }
+        assert_eq!(solver.cached_normal_fields(), 2);
+    }
+
+    /// The dense algebra's parallelism is the solver's, not a process-wide setting: faer's kernels on a
+    /// two-thread pool give the sequential answer (to rounding), and sequential algebra gives the same bits
+    /// on any pool.
+    #[test]
+    fn dense_parallelism_is_a_solver_setting() {
+        use optics_core::fft::Parallelism;
+        let inc = Incidence::normal_x(547e-9);
+        let cell = paper_cell(Shape::Ellipse { dx: 260e-9, dy: 260e-9 });
+        let seq = Solver::new().solve(&cell, &inc, &Settings::new(97)).unwrap();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let (par, seq2) = pool.install(|| {
+            let par = Solver::new().with_dense_parallelism(Parallelism::Rayon).solve(&cell, &inc, &Settings::new(97)).unwrap();
+            (par, Solver::new().solve(&cell, &inc, &Settings::new(97)).unwrap())
+        });
+        assert_eq!(seq, seq2);
+        assert!((par.t00[0] - seq.t00[0]).norm() < 1e-12 && (par.r_total - seq.r_total).abs() < 1e-12, "{:?} vs {:?}", par.t00, seq.t00);
+        assert_eq!(Solver::new().with_dense_parallelism(Parallelism::Rayon).dense_parallelism(), Parallelism::Rayon);
     }
 
     /// Bad input is refused by name, before any allocation.
