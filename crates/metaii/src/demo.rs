@@ -182,7 +182,7 @@ pub fn run(a: Args) -> Result<()> {
         crate::view_study::resolution_text(&res)
     );
     // The nanopillar library by RCWA (the paper's Fig. S1).
-    let (lib, lib_text) = crate::rcwa::library_compute(&crate::rcwa::LibraryArgs {
+    let lib_report = crate::rcwa::library_compute(&crate::rcwa::LibraryArgs {
         out: dir.join("library"),
         config: None,
         period: None,
@@ -198,6 +198,7 @@ pub fn run(a: Args) -> Result<()> {
         factorization: None,
         json: true,
     })?;
+    let (lib, lib_text) = (metaii_api::output::to_value(&lib_report)?, lib_report.text());
     for f in lib["files"].as_array().into_iter().flatten() {
         files.push(PathBuf::from(f.as_str().unwrap_or_default()));
     }
