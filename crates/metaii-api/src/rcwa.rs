@@ -239,7 +239,7 @@ mod tests {
         let r = run(&small(200e-9), &ctx).unwrap();
         assert!((r.r_total + r.t_total - 1.0).abs() < 1e-9, "R + T = {}", r.r_total + r.t_total);
         assert!((r.phase_rad - 2.07).abs() < 0.15, "phase {}", r.phase_rad);
-        assert_eq!(r.orders, 21, "25 orders cut back to whole shells");
+        assert_eq!(r.orders, 25, "25 orders: whole shells 1 + 4 + 4 + 4 + 8 + 4");
         let e = run(&Request { width: 0.0, harmonics: 9, ..Request::default() }, &ctx).unwrap();
         assert!(e.phase_rad.abs() < 1e-12, "{}", e.phase_rad);
         assert!(r.text().starts_with("Square pillar 200.0 nm wide"), "{}", r.text());
