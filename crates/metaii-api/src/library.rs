@@ -353,18 +353,15 @@ impl Report {
             "pillar width (nm)",
             "phase against the empty cell (rad)",
         );
-        let mut power_chart = LineChart::new("Zero-order transmission against width", "pillar width (nm)", "T00 (fraction of incident power)");
+        let mut power_chart =
+            LineChart::new("Zero-order transmission against width", "pillar width (nm)", "T00 (fraction of incident power)");
         for c in &self.library {
             let label = format!("{:.0} nm", c.wavelength * 1e9);
             phase_chart = phase_chart.with(Series::line(label.clone(), c.points.iter().map(|p| (p.width * 1e9, p.phase)).collect()));
             power_chart = power_chart.with(Series::line(label, c.points.iter().map(|p| (p.width * 1e9, p.t00_power)).collect()));
         }
-        let design_phase0 = self
-            .library
-            .iter()
-            .find(|c| c.wavelength == self.set.wavelength_m)
-            .and_then(|c| c.points.first())
-            .map_or(0.0, |p| p.phase);
+        let design_phase0 =
+            self.library.iter().find(|c| c.wavelength == self.set.wavelength_m).and_then(|c| c.points.first()).map_or(0.0, |p| p.phase);
         phase_chart = phase_chart.with(Series::points(
             format!("{}-level set at {:.0} nm", self.set.levels, self.set.wavelength_m * 1e9),
             self.set.pillars.iter().map(|s| (s.width_m * 1e9, s.target_rad + design_phase0)).collect(),
@@ -388,7 +385,12 @@ impl Report {
             .map(|(c, w)| format!("{:.0} nm: {:.3} rad ({:.2} x 2 pi)", w * 1e9, c, c / std::f64::consts::TAU))
             .collect();
         let mut s = format!("phase coverage {}\n", cov.join(", "));
-        s += &format!("{}-level set at {:.0} nm (rms phase error {:.3} rad):\n", self.set.levels, self.set.wavelength_m * 1e9, self.set.rms_phase_error_rad);
+        s += &format!(
+            "{}-level set at {:.0} nm (rms phase error {:.3} rad):\n",
+            self.set.levels,
+            self.set.wavelength_m * 1e9,
+            self.set.rms_phase_error_rad
+        );
         for c in &self.set.pillars {
             s += &format!(
                 "  target {:.3} rad: width {:.1} nm, error {:+.3} rad, T00 {:.3}\n",

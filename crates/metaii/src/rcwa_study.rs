@@ -61,7 +61,12 @@ pub fn study(a: StudyArgs) -> Result<()> {
 pub fn bench(a: BenchArgs) -> Result<()> {
     let bar = Bar::new(!a.json);
     let report = bench_rcwa::run(&a.request(), &Context { parallelism: Parallelism::Rayon, progress: &bar })?;
-    if a.json { print_json(&report) } else { Ok(println!("{}", report.text())) }
+    if a.json {
+        print_json(&report)
+    } else {
+        println!("{}", report.text());
+        Ok(())
+    }
 }
 
 #[cfg(test)]

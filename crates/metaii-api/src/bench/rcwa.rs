@@ -90,7 +90,8 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     ctx.progress.begin("bench rcwa", 4);
     let mut cases = Vec::new();
     for shape in [PillarShape::Square, PillarShape::Circle] {
-        let sp = LibrarySpec { circular: shape == PillarShape::Circle, widths: vec![300e-9], wavelengths: vec![LAMBDA], ..LibrarySpec::paper() };
+        let sp =
+            LibrarySpec { circular: shape == PillarShape::Circle, widths: vec![300e-9], wavelengths: vec![LAMBDA], ..LibrarySpec::paper() };
         let cell = sp.cell(Some(300e-9));
         let time = |solver: &Solver, settings: Settings, runs: usize| -> Result<(f64, Solution)> {
             let mut t = Vec::with_capacity(runs);

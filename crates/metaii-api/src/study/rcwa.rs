@@ -341,12 +341,21 @@ mod tests {
     /// truncation is the smaller), the rows cover every solve, and the report round-trips through JSON.
     #[test]
     fn li_converges_faster_than_laurent() {
-        let req = Request { cases: vec![Case { shape: PillarShape::Circle, width: 200e-9 }], harmonics: vec![9, 21, 37, 49], ..Request::default() };
+        let req = Request {
+            cases: vec![Case { shape: PillarShape::Circle, width: 200e-9 }],
+            harmonics: vec![9, 21, 37, 49],
+            ..Request::default()
+        };
         let mut r = run(&req, &Context::sequential()).unwrap();
         assert_eq!(r.rows.len(), 8);
         assert_eq!(r.cases[0].rules[1].factorization, Factorization::Li);
-        let last = |f: Factorization| r.rows.iter().filter(|x| x.factorization == f).next_back().unwrap().phase_error_rad;
-        assert!(last(Factorization::Li) < last(Factorization::Laurent), "Li {} Laurent {}", last(Factorization::Li), last(Factorization::Laurent));
+        let last = |f: Factorization| r.rows.iter().rfind(|x| x.factorization == f).unwrap().phase_error_rad;
+        assert!(
+            last(Factorization::Li) < last(Factorization::Laurent),
+            "Li {} Laurent {}",
+            last(Factorization::Li),
+            last(Factorization::Laurent)
+        );
         assert!(r.cases[0].converged_phase_rad.is_finite() && r.cases[0].converged_t00_power > 0.3);
         let dir = tempfile::tempdir().unwrap();
         let files = r.write(dir.path()).unwrap();

@@ -93,7 +93,8 @@ impl Dense {
         let n = a.nrows();
         let mut u = Mat::zeros(n, n);
         let mut s = faer::diag::Diag::<c64>::zeros(n);
-        let mut mem = MemBuffer::new(evd_scratch::<c64>(n, ComputeEigenvectors::No, ComputeEigenvectors::Yes, self.par, Default::default()));
+        let mut mem =
+            MemBuffer::new(evd_scratch::<c64>(n, ComputeEigenvectors::No, ComputeEigenvectors::Yes, self.par, Default::default()));
         evd_cplx(a.as_ref(), s.as_mut(), None, Some(u.as_mut()), self.par, MemStack::new(&mut mem), Default::default())?;
         Ok((u, s.column_vector().iter().copied().collect()))
     }

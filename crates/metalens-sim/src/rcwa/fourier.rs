@@ -237,9 +237,12 @@ type NormalKey = (u64, i32, i32);
 /// caching off (every value is computed from its key alone, so the cache never changes a result).
 pub(crate) struct NormalCache {
     capacity: usize,
-    /// Entries with the tick of their last use.
-    entries: Mutex<(u64, Vec<(NormalKey, NormalCoefficients, u64)>)>,
+    /// The use counter and the entries.
+    entries: Mutex<(u64, Vec<CacheEntry>)>,
 }
+
+/// A cached field: its key, coefficients and the tick of its last use.
+type CacheEntry = (NormalKey, NormalCoefficients, u64);
 
 impl NormalCache {
     pub(crate) fn new(capacity: usize) -> Self {

@@ -365,7 +365,15 @@ enum LayerModes {
     Patterned { p: Mat<c64>, q: Mat<c64> },
 }
 
-fn layer_modes(layer: &Layer, period: (f64, f64), ords: &[(i32, i32)], kx: &[f64], ky: &[f64], rule: Factorization, solver: &Solver) -> LayerModes {
+fn layer_modes(
+    layer: &Layer,
+    period: (f64, f64),
+    ords: &[(i32, i32)],
+    kx: &[f64],
+    ky: &[f64],
+    rule: Factorization,
+    solver: &Solver,
+) -> LayerModes {
     if layer.pillar.is_none() || ords.len() == 1 {
         // Uniform (or a single order, where only the mean permittivity enters): analytic modes.
         let eps = if layer.pillar.is_some() { eps_coefficient(layer, period, 0, 0) } else { layer.index * layer.index };
