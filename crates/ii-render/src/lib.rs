@@ -45,6 +45,7 @@
 #![deny(missing_docs)]
 
 pub mod error;
+mod layer;
 pub mod lut;
 pub mod metrics;
 pub mod ply;

@@ -4,7 +4,7 @@
 //! `green`, `blue` (uchar; white when absent). Other properties and elements after the vertices are ignored.
 
 use crate::error::{Error, Result};
-use crate::scene::{DiopterBins, Layer, MAX_LAYERS, voxel_index};
+use crate::layer::{DiopterBins, Layer, MAX_LAYERS, voxel_index};
 use crate::system::System;
 use std::path::Path;
 

@@ -32,7 +32,7 @@
 //! instead of point-sampled along the chief ray.
 
 use crate::error::{Error, Result};
-use crate::lut::{Calibration, Geometry, NONE, Signature, check, check_output, signature};
+use crate::lut::{Calibration, Geometry, NONE, Parallelism, Signature, check, check_output, signature};
 use crate::scene::{Layer, Scene};
 use crate::system::{Aperture, System};
 use rand::rngs::StdRng;
@@ -171,13 +171,18 @@ impl ThinLensLut {
     /// Render `scene` into `out` (RGB, row-major from the top row), compositing each pixel's beam front to
     /// back; returns how many pixels needed the uncorrelated-coverage assumption.
     pub fn render(&self, scene: &Scene, out: &mut [u8]) -> Result<ThinLensStats> {
-        let mut mask = vec![false; self.nx * self.ny];
-        self.render_with_mask(scene, out, &mut mask)
+        self.render_with(scene, out, Parallelism::Rayon)
     }
 
-    /// [`render`](Self::render), also marking in `mask` (one entry per pixel, row-major) the pixels counted
-    /// in [`ThinLensStats::mixed`].
-    pub fn render_with_mask(&self, scene: &Scene, out: &mut [u8], mask: &mut [bool]) -> Result<ThinLensStats> {
+    /// [`render`](Self::render) on the rayon pool or the caller's thread alone (the same bytes either way).
+    pub fn render_with(&self, scene: &Scene, out: &mut [u8], par: Parallelism) -> Result<ThinLensStats> {
+        let mut mask = vec![false; self.nx * self.ny];
+        self.render_with_mask(scene, out, &mut mask, par)
+    }
+
+    /// [`render_with`](Self::render_with), also marking in `mask` (one entry per pixel, row-major) the pixels
+    /// counted in [`ThinLensStats::mixed`].
+    pub fn render_with_mask(&self, scene: &Scene, out: &mut [u8], mask: &mut [bool], par: Parallelism) -> Result<ThinLensStats> {
         check(&self.sig, scene, out, self.nx * self.ny)?;
         if mask.len() != self.nx * self.ny {
             return Err(Error::Invalid {
@@ -187,54 +192,53 @@ impl ThinLensLut {
             });
         }
         let (nx, nl) = (self.nx, self.layers);
-        let counts: Vec<(usize, usize)> = out
-            .par_chunks_mut(nx * 3)
-            .zip(mask.par_chunks_mut(nx))
-            .enumerate()
-            .map(|(r, (row, flags))| {
-                row.fill(0);
-                flags.fill(false);
-                let b = self.lens_row[r];
-                if b == NONE {
-                    return (0, 0);
+        let pixel_row = |(r, (row, flags)): (usize, (&mut [u8], &mut [bool]))| {
+            row.fill(0);
+            flags.fill(false);
+            let b = self.lens_row[r];
+            if b == NONE {
+                return (0, 0);
+            }
+            let (mut inside, mut mixed) = (0, 0);
+            for (j, px) in row.chunks_exact_mut(3).enumerate() {
+                let a = self.lens_col[j];
+                if a == NONE {
+                    continue;
                 }
-                let (mut inside, mut mixed) = (0, 0);
-                for (j, px) in row.chunks_exact_mut(3).enumerate() {
-                    let a = self.lens_col[j];
-                    if a == NONE {
+                inside += 1;
+                let (mut c, mut t, mut partial, mut mix) = ([0f64; 3], 1f64, false, false);
+                for (l, layer) in scene.layers.iter().enumerate() {
+                    let (sx, sy) = (self.xs[(b as usize * nx + j) * nl + l], self.ys[(a as usize * self.ny + r) * nl + l]);
+                    if sx.len == 0 || sy.len == 0 {
                         continue;
                     }
-                    inside += 1;
-                    let (mut c, mut t, mut partial, mut mix) = ([0f64; 3], 1f64, false, false);
-                    for (l, layer) in scene.layers.iter().enumerate() {
-                        let (sx, sy) = (self.xs[(b as usize * nx + j) * nl + l], self.ys[(a as usize * self.ny + r) * nl + l]);
-                        if sx.len == 0 || sy.len == 0 {
-                            continue;
-                        }
-                        let (s, alpha) = self.beam(layer, sx, sy);
-                        if alpha <= 0.0 {
-                            continue;
-                        }
-                        mix |= partial;
-                        for ch in 0..3 {
-                            c[ch] += t * s[ch];
-                        }
-                        t *= (1.0 - alpha).max(0.0);
-                        // Fully covered within the weights' f32 rounding (1e-4 of a level's worth of light).
-                        partial |= alpha < 1.0 - FULL;
-                        if t <= 1e-9 {
-                            break;
-                        }
+                    let (s, alpha) = self.beam(layer, sx, sy);
+                    if alpha <= 0.0 {
+                        continue;
                     }
-                    mixed += mix as usize;
-                    flags[j] = mix;
+                    mix |= partial;
                     for ch in 0..3 {
-                        px[ch] = c[ch].round().clamp(0.0, 255.0) as u8;
+                        c[ch] += t * s[ch];
+                    }
+                    t *= (1.0 - alpha).max(0.0);
+                    // Fully covered within the weights' f32 rounding (1e-4 of a level's worth of light).
+                    partial |= alpha < 1.0 - FULL;
+                    if t <= 1e-9 {
+                        break;
                     }
                 }
-                (inside, mixed)
-            })
-            .collect();
+                mixed += mix as usize;
+                flags[j] = mix;
+                for ch in 0..3 {
+                    px[ch] = c[ch].round().clamp(0.0, 255.0) as u8;
+                }
+            }
+            (inside, mixed)
+        };
+        let counts: Vec<(usize, usize)> = match par {
+            Parallelism::Rayon => out.par_chunks_mut(nx * 3).zip(mask.par_chunks_mut(nx)).enumerate().map(pixel_row).collect(),
+            Parallelism::Sequential => out.chunks_mut(nx * 3).zip(mask.chunks_mut(nx)).enumerate().map(pixel_row).collect(),
+        };
         let (pixels, mixed) = counts.iter().fold((0, 0), |(p, m), &(a, b)| (p + a, m + b));
         Ok(ThinLensStats { pixels, mixed, mixed_fraction: if pixels > 0 { mixed as f64 / pixels as f64 } else { 0.0 } })
     }
@@ -277,6 +281,12 @@ impl ThinLensLut {
 /// occlusion and no compositing assumption. (Grid midpoints would not do: a
 /// footprint edge that falls between two midpoints is missed by every finer grid that shares them.)
 pub fn render_rays(sys: &System, scene: &Scene, cal: &Calibration, samples: usize, out: &mut [u8]) -> Result<()> {
+    render_rays_with(sys, scene, cal, samples, out, Parallelism::Rayon)
+}
+
+/// [`render_rays`] on the rayon pool or the caller's thread alone (the same bytes either way: the random
+/// stream is seeded per pixel row).
+pub fn render_rays_with(sys: &System, scene: &Scene, cal: &Calibration, samples: usize, out: &mut [u8], par: Parallelism) -> Result<()> {
     refuse(sys, cal)?;
     let geo = Geometry::new(sys, cal)?;
     let (nx, ny) = (sys.resolution[0], sys.resolution[1]);
@@ -287,7 +297,7 @@ pub fn render_rays(sys: &System, scene: &Scene, cal: &Calibration, samples: usiz
     let (g, f, d, w) = (sys.gap, sys.focal_length, sys.pixel_pitch, sys.aperture_width);
     let (lens_col, lens_row) = geo.unrotated_cells();
     let n = samples as f64;
-    out.par_chunks_mut(nx * 3).enumerate().for_each(|(r, row)| {
+    let pixel_row = |(r, row): (usize, &mut [u8])| {
         row.fill(0);
         let mut rng = StdRng::seed_from_u64(r as u64);
         let mut strata = |v: &mut Vec<f64>| {
@@ -331,7 +341,11 @@ pub fn render_rays(sys: &System, scene: &Scene, cal: &Calibration, samples: usiz
                 *p = (s / n.powi(4)).round().clamp(0.0, 255.0) as u8;
             }
         }
-    });
+    };
+    match par {
+        Parallelism::Rayon => out.par_chunks_mut(nx * 3).enumerate().for_each(pixel_row),
+        Parallelism::Sequential => out.chunks_mut(nx * 3).enumerate().for_each(pixel_row),
+    }
     Ok(())
 }
 
@@ -381,9 +395,14 @@ mod tests {
         let n = 48 * 48;
         let (mut fast, mut rays, mut mask) = (vec![0u8; 3 * n], vec![0u8; 3 * n], vec![false; n]);
         let t = ThinLensLut::build(&sys, &sc.layers, &Calibration::default()).unwrap();
-        let stats = t.render_with_mask(&sc, &mut fast, &mut mask).unwrap();
+        let stats = t.render_with_mask(&sc, &mut fast, &mut mask, Parallelism::Sequential).unwrap();
         render_rays(&sys, &sc, &Calibration::default(), 8, &mut rays).unwrap();
         assert_eq!(stats.mixed, mask.iter().filter(|&&m| m).count());
+        // The pool and the caller's thread alone give the same bytes, for the table and the reference.
+        let (mut pooled, mut rays_seq) = (vec![0u8; 3 * n], vec![0u8; 3 * n]);
+        assert_eq!(t.render_with(&sc, &mut pooled, Parallelism::Rayon).unwrap(), stats);
+        render_rays_with(&sys, &sc, &Calibration::default(), 8, &mut rays_seq, Parallelism::Sequential).unwrap();
+        assert!(pooled == fast && rays_seq == rays, "the renders depend on the parallelism");
         let err = |flagged: bool| {
             let px: Vec<usize> = (0..n).filter(|&i| mask[i] == flagged).collect();
             let e = px.iter().map(|&i| mean_abs(&fast[3 * i..3 * i + 3], &rays[3 * i..3 * i + 3])).sum::<f64>() / px.len() as f64;

@@ -1,0 +1,382 @@
+//! The two look-up tables: the full one (one voxel index per pixel per layer, any calibration) and the compact
+//! separable one of an unrotated array with its render plan, and the checks they share.
+
+use super::geometry::Geometry;
+use super::kernel::{self, Kernel, Paint};
+use super::{Calibration, NONE, Parallelism};
+use crate::error::{Error, Result};
+use crate::scene::{Layer, Scene};
+use crate::system::System;
+use rayon::prelude::*;
+
+/// The shortest mean contiguous piece (pixels) a (lens, layer) segment is split into before the plan looks
+/// its columns up one by one instead.
+const MIN_PIECE: usize = 8;
+
+/// Pixel rows per block of the separable plan: the unit rayon splits a frame into, with one accumulator of
+/// `BLOCK Nx` voxels.
+const BLOCK: usize = 8;
+
+/// What a table was built for: each layer's depth, pitch and size, nearest first.
+pub(crate) type Signature = Vec<(f64, f64, usize, usize)>;
+
+pub(crate) fn signature(layers: &[Layer]) -> Signature {
+    layers.iter().map(|l| (l.z, l.pitch, l.width, l.height)).collect()
+}
+
+pub(crate) fn check(sig: &Signature, scene: &Scene, out: &[u8], pixels: usize) -> Result<()> {
+    if *sig != signature(&scene.layers) {
+        return Err(Error::Invalid {
+            field: "scene".into(),
+            expected: "the layers (depth, pitch, size) the look-up table was built for".into(),
+            got: format!("{} layers that differ", scene.layers.len()),
+        });
+    }
+    check_output(out, pixels)
+}
+
+/// An RGB output buffer must hold `3 pixels` bytes.
+pub(crate) fn check_output(out: &[u8], pixels: usize) -> Result<()> {
+    if out.len() != pixels * 3 {
+        return Err(Error::Invalid {
+            field: "output".into(),
+            expected: format!("{} bytes (RGB)", pixels * 3),
+            got: format!("{}", out.len()),
+        });
+    }
+    Ok(())
+}
+
+/// The first non-black voxel along a pixel's layer indices (nearest the eye first), packed, or 0 (black).
+#[inline]
+fn first_visible(layers: &[Layer], index: impl Iterator<Item = (usize, u32)>) -> u32 {
+    for (l, i) in index {
+        if i != NONE {
+            let v = layers[l].packed[i as usize];
+            if v != 0 {
+                return v;
+            }
+        }
+    }
+    0
+}
+
+/// Write packed voxels (little-endian R, G, B, 0) as RGB bytes: four pixels become three little-endian
+/// words (shifts and ors the compiler vectorises), the remainder byte by byte.
+#[inline(always)]
+fn unpack(src: &[u32], dst: &mut [u8]) {
+    let n = src.len().min(dst.len() / 3);
+    let (src, dst) = (&src[..n], &mut dst[..3 * n]);
+    let mut s4 = src.chunks_exact(4);
+    let mut d12 = dst.chunks_exact_mut(12);
+    for (p, d) in (&mut s4).zip(&mut d12) {
+        let w = [p[0] | p[1] << 24, p[1] >> 8 | p[2] << 16, p[2] >> 16 | p[3] << 8];
+        d[0..4].copy_from_slice(&w[0].to_le_bytes());
+        d[4..8].copy_from_slice(&w[1].to_le_bytes());
+        d[8..12].copy_from_slice(&w[2].to_le_bytes());
+    }
+    for (p, d) in s4.remainder().iter().zip(d12.into_remainder().chunks_exact_mut(3)) {
+        d.copy_from_slice(&p.to_le_bytes()[..3]);
+    }
+}
+
+/// The full voxel-pixel look-up table.
+#[derive(Clone, Debug)]
+pub struct Lut {
+    nx: usize,
+    ny: usize,
+    layers: usize,
+    index: Vec<u32>,
+    sig: Signature,
+}
+
+impl Lut {
+    /// Build the table for `layers` (nearest the eye first, as in a [`Scene`]) under `cal`.
+    pub fn build(sys: &System, layers: &[Layer], cal: &Calibration) -> Result<Self> {
+        let geo = Geometry::new(sys, cal)?;
+        let (nx, ny, nl) = (geo.nx, geo.ny, layers.len());
+        let mut index = vec![NONE; nx * ny * nl];
+        index.par_chunks_mut(nx * nl).enumerate().for_each(|(r, row)| {
+            let y = geo.pixel_y(r);
+            for j in 0..nx {
+                let x = geo.pixel_x(j);
+                if let Some((a, b)) = geo.lens_of(x, y) {
+                    let c = geo.centre(a, b);
+                    for (l, layer) in layers.iter().enumerate() {
+                        row[j * nl + l] = geo.voxel(layer, (x, y), c);
+                    }
+                }
+            }
+        });
+        Ok(Lut { nx, ny, layers: nl, index, sig: signature(layers) })
+    }
+
+    /// Bytes of the table.
+    pub fn bytes(&self) -> usize {
+        self.index.len() * std::mem::size_of::<u32>()
+    }
+
+    /// Render `scene` into `out` (RGB, row-major from the top row, `3 Nx Ny` bytes).
+    pub fn render(&self, scene: &Scene, out: &mut [u8]) -> Result<()> {
+        self.render_with(scene, out, Parallelism::Rayon)
+    }
+
+    /// [`render`](Self::render) on the rayon pool or the caller's thread alone (the same bytes either way).
+    pub fn render_with(&self, scene: &Scene, out: &mut [u8], par: Parallelism) -> Result<()> {
+        check(&self.sig, scene, out, self.nx * self.ny)?;
+        let (nx, nl) = (self.nx, self.layers);
+        let pixel_row = |(row, idx): (&mut [u8], &[u32])| {
+            for (px, ix) in row.chunks_exact_mut(3).zip(idx.chunks_exact(nl)) {
+                let v = first_visible(&scene.layers, ix.iter().copied().enumerate());
+                unpack(&[v], px);
+            }
+        };
+        match par {
+            Parallelism::Rayon => out.par_chunks_mut(nx * 3).zip(self.index.par_chunks(nx * nl)).for_each(pixel_row),
+            Parallelism::Sequential => out.chunks_mut(nx * 3).zip(self.index.chunks(nx * nl)).for_each(pixel_row),
+        }
+        Ok(())
+    }
+}
+
+/// The compact table of an unrotated array: voxel rows per (lens column, pixel row, layer) and voxel columns
+/// per (lens row, pixel column, layer).
+#[derive(Clone, Debug)]
+pub struct SeparableLut {
+    nx: usize,
+    ny: usize,
+    layers: usize,
+    /// Lens column of each pixel column, `u32::MAX` outside the array.
+    lens_col: Vec<u32>,
+    /// Lens row of each pixel row.
+    lens_row: Vec<u32>,
+    /// `rows[(a Ny + r) L + l]`: voxel row, `NONE` outside the layer.
+    rows: Vec<u32>,
+    /// `cols[(b Nx + j) L + l]`: voxel column.
+    cols: Vec<u32>,
+    /// The render plan: per block of [`BLOCK`] pixel rows, the runs to paint, farthest layer first
+    /// (`block_start[i]..block_start[i + 1]`).
+    runs: Vec<Run>,
+    block_start: Vec<usize>,
+    sig: Signature,
+}
+
+/// Pixels `[dst, dst + len)` of one pixel row that see layer `layer` through one lens. When `src` is set the
+/// voxels are the contiguous run `packed[src..src + len]` of that layer (always so at the automatic voxel
+/// pitch, where a pixel step is a voxel step); otherwise each column is looked up in `cols` (with the voxel
+/// row `row`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) struct Run {
+    layer: u16,
+    /// Pixel row within the block.
+    k: u16,
+    dst: u32,
+    len: u32,
+    src: u32,
+    row: u32,
+    lens_row: u32,
+}
+
+impl SeparableLut {
+    /// Build the compact table; refused for a rotated array (use [`Lut`]).
+    pub fn build(sys: &System, layers: &[Layer], cal: &Calibration) -> Result<Self> {
+        if cal.rotation != 0.0 {
+            return Err(Error::Invalid {
+                field: "calibration.rotation".into(),
+                expected: "0 for the separable table (a rotated array needs the full table)".into(),
+                got: format!("{}", cal.rotation),
+            });
+        }
+        let geo = Geometry::new(sys, cal)?;
+        let (nx, ny, nl, mx, my) = (geo.nx, geo.ny, layers.len(), geo.mx, geo.my);
+        let (lens_col, lens_row) = geo.unrotated_cells();
+        let mut rows = vec![NONE; mx * ny * nl];
+        let mut cols = vec![NONE; my * nx * nl];
+        geo.each_row(&lens_row, layers, |a, r, l, y| {
+            let layer = &layers[l];
+            let row = (layer.height as f64 / 2.0 - y / layer.pitch).floor();
+            if row >= 0.0 && row < layer.height as f64 {
+                rows[(a * ny + r) * nl + l] = row as u32;
+            }
+        });
+        geo.each_column(&lens_col, layers, |b, j, l, x| {
+            let layer = &layers[l];
+            let col = (x / layer.pitch + layer.width as f64 / 2.0).floor();
+            if col >= 0.0 && col < layer.width as f64 {
+                cols[(b * nx + j) * nl + l] = col as u32;
+            }
+        });
+        // The pixel columns of each lens column (pixel rows outside the array get no runs and render black).
+        let lens_span: Vec<(usize, usize)> = (0..mx)
+            .map(|a| {
+                let js: Vec<usize> = (0..nx).filter(|&j| lens_col[j] == a as u32).collect();
+                js.first().zip(js.last()).map_or((0, 0), |(&f, &l)| (f, l + 1))
+            })
+            .collect();
+        // Per (lens row b, lens column a, layer l): the pixel columns that meet the layer, as contiguous
+        // pieces (pixel step = voxel step). At the automatic pitch floor() rounding can repeat or skip one
+        // column inside a lens, which splits a piece rather than forcing look-ups; a pattern of short pieces
+        // (another pitch) becomes one looked-up segment.
+        let mut segs: Vec<Vec<(usize, usize, Option<u32>)>> = Vec::with_capacity(my * mx * nl);
+        for b in 0..my {
+            for &(s0, s1) in &lens_span {
+                for l in 0..nl {
+                    let col = |j: usize| cols[(b * nx + j) * nl + l];
+                    let valid: Vec<usize> = (s0..s1).filter(|&j| col(j) != NONE).collect();
+                    let mut pieces: Vec<(usize, usize, Option<u32>)> = Vec::new();
+                    for &j in &valid {
+                        match pieces.last_mut() {
+                            Some((j0, j1, Some(c0))) if *j1 == j && col(j) == *c0 + (j - *j0) as u32 => *j1 = j + 1,
+                            _ => pieces.push((j, j + 1, Some(col(j)))),
+                        }
+                    }
+                    if pieces.len() * MIN_PIECE > valid.len() {
+                        pieces = vec![(valid[0], valid[valid.len() - 1] + 1, None)];
+                    }
+                    segs.push(pieces);
+                }
+            }
+        }
+        // The plan: per block of BLOCK pixel rows, every (row, lens, layer) run, farthest layer first, and
+        // within a layer by column and then row (consecutive runs read neighbouring voxel rows). Only a
+        // pixel's own runs need the far-to-near order.
+        let mut runs = Vec::new();
+        let mut block_start = Vec::with_capacity(ny.div_ceil(BLOCK) + 1);
+        for r0 in (0..ny).step_by(BLOCK) {
+            block_start.push(runs.len());
+            let first = runs.len();
+            for r in r0..(r0 + BLOCK).min(ny) {
+                let b = lens_row[r];
+                if b == NONE {
+                    continue;
+                }
+                for l in (0..nl).rev() {
+                    for a in 0..mx {
+                        let vr = rows[(a * ny + r) * nl + l];
+                        if vr == NONE {
+                            continue;
+                        }
+                        let w = layers[l].width as u32;
+                        for &(j0, j1, c0) in &segs[(b as usize * mx + a) * nl + l] {
+                            runs.push(Run {
+                                layer: l as u16,
+                                dst: j0 as u32,
+                                len: (j1 - j0) as u32,
+                                src: c0.map_or(NONE, |c| vr * w + c),
+                                row: vr,
+                                lens_row: b,
+                                k: (r - r0) as u16,
+                            });
+                        }
+                    }
+                }
+            }
+            runs[first..].sort_by_key(|run| (std::cmp::Reverse(run.layer), run.dst, run.k));
+        }
+        block_start.push(runs.len());
+        Ok(SeparableLut { nx, ny, layers: nl, lens_col, lens_row, rows, cols, runs, block_start, sig: signature(layers) })
+    }
+
+    /// Whether `scene` has the layer geometry (depths, pitches, sizes) this plan was built for, so that a
+    /// sequence of frames can reuse it.
+    pub fn matches(&self, scene: &Scene) -> bool {
+        self.sig == signature(&scene.layers)
+    }
+
+    /// Bytes of the tables.
+    pub fn bytes(&self) -> usize {
+        (self.rows.len() + self.cols.len() + self.lens_col.len() + self.lens_row.len()) * std::mem::size_of::<u32>()
+            + self.runs.len() * std::mem::size_of::<Run>()
+            + self.block_start.len() * std::mem::size_of::<usize>()
+    }
+
+    /// Render `scene` into `out` (RGB, row-major from the top row).
+    ///
+    /// Painter's order per lens and pixel row: layers from the farthest to the nearest, each overwriting the
+    /// row with its non-black voxels, which gives the nearest non-black voxel (the same pixels as the
+    /// front-to-back search). A contiguous run is a masked store of the lit voxels of one voxel row (an
+    /// AVX-512 or AVX2 kernel where the CPU has one, chosen at run time); other runs look up each column.
+    pub fn render(&self, scene: &Scene, out: &mut [u8]) -> Result<()> {
+        self.render_with(scene, out, Parallelism::Rayon)
+    }
+
+    /// The paint kernel [`render`](Self::render) uses on this CPU (the fastest it runs).
+    pub fn kernel() -> Kernel {
+        kernel::best().public()
+    }
+
+    /// [`render_with`](Self::render_with) by a chosen kernel (for comparing them); refused for a kernel this
+    /// CPU does not run. All kernels give the same bytes.
+    pub fn render_kernel(&self, scene: &Scene, out: &mut [u8], par: Parallelism, k: Kernel) -> Result<()> {
+        let isa = kernel::of(k).ok_or_else(|| Error::Invalid {
+            field: "kernel".into(),
+            expected: format!("one this CPU runs ({})", Kernel::available().iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")),
+            got: k.name().into(),
+        })?;
+        self.render_isa(scene, out, isa, par)
+    }
+
+    /// [`render`](Self::render) on the caller's thread alone or on the rayon pool. A frame of the paper's
+    /// panel takes a fraction of a millisecond, comparable to waking pool threads, so a caller rendering
+    /// many small frames may do better sequentially, or better still from a pool thread (inside
+    /// `rayon::scope` or `ThreadPool::install`), where the caller works while the other threads wake
+    /// (`metaii bench render` reports all three).
+    pub fn render_with(&self, scene: &Scene, out: &mut [u8], par: Parallelism) -> Result<()> {
+        self.render_isa(scene, out, kernel::best(), par)
+    }
+
+    fn render_isa(&self, scene: &Scene, out: &mut [u8], simd: kernel::Isa, par: Parallelism) -> Result<()> {
+        check(&self.sig, scene, out, self.nx * self.ny)?;
+        let nx = self.nx;
+        let paint = |(i, rows_out): (usize, &mut [u8]), acc: &mut Vec<u32>| {
+            let runs = &self.runs[self.block_start[i]..self.block_start[i + 1]];
+            kernel::block(simd, self, scene, runs, acc, rows_out);
+        };
+        match par {
+            Parallelism::Sequential => {
+                let mut acc = vec![0u32; nx * BLOCK];
+                out.chunks_mut(nx * 3 * BLOCK).enumerate().for_each(|b| paint(b, &mut acc));
+            }
+            Parallelism::Rayon => {
+                out.par_chunks_mut(nx * 3 * BLOCK).enumerate().for_each_init(|| vec![0u32; nx * BLOCK], |acc, b| paint(b, acc))
+            }
+        }
+        Ok(())
+    }
+
+    /// One block of pixel rows: clear, paint every run (farthest layer first), write RGB. Inlined into each
+    /// kernel so that it is compiled for that kernel's instruction set.
+    #[inline(always)]
+    pub(super) fn block<P: Paint>(&self, scene: &Scene, runs: &[Run], acc: &mut [u32], rows_out: &mut [u8]) {
+        let (nx, nl) = (self.nx, self.layers);
+        acc.fill(0);
+        for run in runs {
+            let layer = &scene.layers[run.layer as usize];
+            let (d0, len) = (run.dst as usize, run.len as usize);
+            let acc = &mut acc[run.k as usize * nx..][..nx];
+            if run.src != NONE {
+                // Only the lit part of the voxel row: black voxels change nothing (sparse scenes are faster).
+                let (lo, hi) = layer.lit_span[run.row as usize];
+                let c0 = run.src - run.row * layer.width as u32;
+                let (a, b) = (lo.max(c0), hi.min(c0 + run.len));
+                if a < b {
+                    let (off, n) = ((a - c0) as usize, (b - a) as usize);
+                    let src = &layer.packed[(run.src + a - c0) as usize..][..n];
+                    P::blend(&mut acc[d0 + off..d0 + off + n], src);
+                }
+            } else {
+                let src = &layer.packed[run.row as usize * layer.width..][..layer.width];
+                let l = run.layer as usize;
+                for (j, d) in acc.iter_mut().enumerate().skip(d0).take(len) {
+                    let c = self.cols[(run.lens_row as usize * nx + j) * nl + l];
+                    if c != NONE && src[c as usize] != 0 {
+                        *d = src[c as usize];
+                    }
+                }
+            }
+        }
+        for (row, row_out) in acc.chunks_exact(nx).zip(rows_out.chunks_exact_mut(nx * 3)) {
+            unpack(row, row_out);
+        }
+    }
+}

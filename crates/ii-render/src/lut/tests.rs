@@ -1,0 +1,165 @@
+//! The tables, the kernels and the reference against each other.
+
+use super::*;
+use crate::scene::{Layer, Scene};
+use crate::system::System;
+use rand::{Rng, SeedableRng, rngs::StdRng};
+
+fn system(nx: usize, ny: usize, d: &str, p: &str, m: [usize; 2], gap: &str) -> System {
+    let text = format!(
+        "[display]\npixel_pitch = \"{d}\"\nresolution = [{nx}, {ny}]\n[lens_array]\npitch = \"{p}\"\ncount = [{}, {}]\nfocal_length = \"5.8mm\"\ndesign_wavelength = \"547nm\"\naperture = \"square\"\n[layout]\ngap = \"{gap}\"\n[eye]\nrelief = \"20mm\"\npupil_diameter = \"4mm\"\n",
+        m[0], m[1]
+    );
+    System::from_toml(&text, "t.toml".as_ref()).unwrap()
+}
+
+/// Random sparse layers (about a third of the voxels lit) at random depths on both sides of the array.
+fn scene(sys: &System, n: usize, rng: &mut StdRng) -> Scene {
+    let layers = (0..n)
+        .map(|i| {
+            let z: f64 = if rng.r#gen::<f64>() < 0.8 { -rng.gen_range(5e-3..300e-3) } else { rng.gen_range(2e-3..15e-3) };
+            let (w, h) = (rng.gen_range(40..160), rng.gen_range(40..160));
+            // Half the layers at the automatic pitch (a pixel step is a voxel step: contiguous runs).
+            let scale = if rng.r#gen::<bool>() { 1.0 } else { rng.gen_range(0.7..1.4) };
+            let pitch = sys.pixel_pitch * z.abs() / sys.gap * scale;
+            let rgb = (0..w * h)
+                .map(|_| if rng.r#gen::<f64>() < 0.35 { [rng.r#gen(), rng.r#gen(), 1 + rng.r#gen::<u8>() / 2] } else { [0, 0, 0] })
+                .collect();
+            Layer::new(z, pitch, w, h, rgb, format!("layer{i}")).unwrap()
+        })
+        .collect();
+    Scene::new(layers, sys).unwrap()
+}
+
+fn render3(sys: &System, sc: &Scene, cal: &Calibration) -> (Vec<u8>, Vec<u8>, Option<Vec<u8>>) {
+    let n = sys.resolution[0] * sys.resolution[1] * 3;
+    let (mut a, mut b) = (vec![7u8; n], vec![9u8; n]);
+    let lut = Lut::build(sys, &sc.layers, cal).unwrap();
+    lut.render(sc, &mut a).unwrap();
+    let mut seq = vec![3u8; n];
+    lut.render_with(sc, &mut seq, Parallelism::Sequential).unwrap();
+    assert!(seq == a, "the full table on one thread differs from the pool's render");
+    render_viewpoint(sys, sc, cal, &mut b).unwrap();
+    let c = SeparableLut::build(sys, &sc.layers, cal).ok().map(|t| {
+        let mut c = vec![5u8; n];
+        t.render(sc, &mut c).unwrap();
+        c
+    });
+    (a, b, c)
+}
+
+#[test]
+fn look_up_tables_equal_the_viewpoint_reference_pixel_for_pixel() {
+    let mut rng = StdRng::seed_from_u64(2024);
+    // The paper's panel; odd sizes with a fractional lens/pixel ratio; an array smaller than the panel
+    // (pixels outside stay black); one lens; a panel smaller than the array.
+    let cases = [
+        system(400, 400, "4.6um", "460um", [4, 4], "5mm"),
+        system(123, 77, "4.6um", "61.3um", [5, 3], "5.74mm"),
+        system(101, 99, "5um", "100um", [3, 2], "5mm"),
+        system(64, 48, "4.6um", "460um", [1, 1], "5mm"),
+        system(90, 90, "4.6um", "230um", [3, 3], "5mm"),
+    ];
+    for (k, sys) in cases.iter().enumerate() {
+        for cal in [
+            Calibration::default(),
+            Calibration { shift: (3.3e-6, -7.1e-6), ..Calibration::default() },
+            Calibration {
+                shift: (-2e-6, 1e-6),
+                lens_offsets: (0..sys.lens_count[0] * sys.lens_count[1]).map(|i| (i as f64 * 1e-7, -(i as f64) * 2e-7)).collect(),
+                ..Calibration::default()
+            },
+            Calibration { rotation: 0.01, shift: (1e-6, 0.0), ..Calibration::default() },
+        ] {
+            let sc = scene(sys, rng.gen_range(1..9), &mut rng);
+            let (full, reference, sep) = render3(sys, &sc, &cal);
+            let diff = full.chunks(3).zip(reference.chunks(3)).filter(|(a, b)| a != b).count();
+            assert_eq!(diff, 0, "case {k}, {cal:?}: {diff} pixels differ from the reference");
+            assert!(full.iter().any(|&v| v != 0), "case {k}: nothing lit, the test would be vacuous");
+            match sep {
+                Some(s) => assert!(s == full, "case {k}, {cal:?}: the separable table differs"),
+                None => assert!(cal.rotation != 0.0, "the separable table refused an unrotated array"),
+            }
+            // Every kernel this CPU runs, on the pool or the caller's thread, gives the same bytes.
+            if let Ok(t) = SeparableLut::build(sys, &sc.layers, &cal) {
+                for kern in Kernel::available() {
+                    for par in [Parallelism::Rayon, Parallelism::Sequential] {
+                        let mut other = vec![3u8; full.len()];
+                        t.render_kernel(&sc, &mut other, par, kern).unwrap();
+                        assert!(other == full, "case {k}: the {kern:?} kernel ({par:?}) differs");
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn every_blend_kernel_equals_the_plain_loop_on_seeded_runs() {
+    // Lengths around the 8- and 16-lane steps and their tails, voxels black about a third of the time.
+    let mut rng = StdRng::seed_from_u64(7);
+    let isas = kernel::supported();
+    // Kernels this CPU lacks are not tested here: say which were.
+    eprintln!("blend kernels tested: {:?}", isas.iter().map(|i| i.name()).collect::<Vec<_>>());
+    for n in (0..70).chain([100, 255, 256, 257]) {
+        for _ in 0..20 {
+            let src: Vec<u32> = (0..n).map(|_| if rng.gen_bool(0.35) { 0 } else { rng.gen_range(1..1 << 24) }).collect();
+            let start: Vec<u32> = (0..n).map(|_| rng.gen_range(0..1 << 24)).collect();
+            let mut want = start.clone();
+            for (d, &v) in want.iter_mut().zip(&src) {
+                if v != 0 {
+                    *d = v;
+                }
+            }
+            for &isa in &isas {
+                // A guard voxel either side must survive: no lane outside the run is written.
+                let mut dst = [vec![u32::MAX], start.clone(), vec![u32::MAX]].concat();
+                kernel::blend(isa, &mut dst[1..n + 1], &src);
+                assert_eq!(dst[1..n + 1], want[..], "{isa:?}, n = {n}");
+                assert_eq!((dst[0], dst[n + 1]), (u32::MAX, u32::MAX), "{isa:?}, n = {n}: wrote outside the run");
+            }
+        }
+    }
+}
+
+#[test]
+fn near_layers_hide_far_ones_black_is_transparent_and_empty_is_black() {
+    let sys = system(40, 40, "4.6um", "92um", [2, 2], "5mm");
+    let lit = |z: f64, colour: [u8; 3], name: &str| Layer::new(z, 20e-6, 200, 200, vec![colour; 200 * 200], name).unwrap();
+    let black = |z: f64| Layer::new(z, 20e-6, 200, 200, vec![[0, 0, 0]; 200 * 200], "black").unwrap();
+    let n = 40 * 40 * 3;
+    let run = |layers: Vec<Layer>| {
+        let sc = Scene::new(layers, &sys).unwrap();
+        let mut out = vec![1u8; n];
+        Lut::build(&sys, &sc.layers, &Calibration::default()).unwrap().render(&sc, &mut out).unwrap();
+        out
+    };
+    // The layer nearer the eye (z = -10 mm) wins over the farther one (z = -40 mm), in either file order.
+    for layers in [
+        vec![lit(-10e-3, [200, 0, 0], "near"), lit(-40e-3, [0, 0, 200], "far")],
+        vec![lit(-40e-3, [0, 0, 200], "far"), lit(-10e-3, [200, 0, 0], "near")],
+    ] {
+        assert!(run(layers).chunks(3).all(|p| p == [200, 0, 0]));
+    }
+    // A black near layer is transparent.
+    assert!(run(vec![black(-10e-3), lit(-40e-3, [0, 0, 200], "far")]).chunks(3).all(|p| p == [0, 0, 200]));
+    // An all-black scene renders black.
+    assert!(run(vec![black(-10e-3), black(-40e-3)]).iter().all(|&v| v == 0));
+}
+
+#[test]
+fn tables_refuse_a_scene_they_were_not_built_for_and_report_their_size() {
+    let sys = system(400, 400, "4.6um", "460um", [4, 4], "5mm");
+    let mut rng = StdRng::seed_from_u64(1);
+    let sc = scene(&sys, 8, &mut rng);
+    let lut = Lut::build(&sys, &sc.layers, &Calibration::default()).unwrap();
+    assert_eq!(lut.bytes() as u64, sys.lut_bytes(8));
+    let sep = SeparableLut::build(&sys, &sc.layers, &Calibration::default()).unwrap();
+    assert!(sep.bytes() * 10 < lut.bytes(), "{} vs {}", sep.bytes(), lut.bytes());
+    let other = scene(&sys, 8, &mut rng);
+    let mut out = vec![0u8; 400 * 400 * 3];
+    assert!(lut.render(&other, &mut out).unwrap_err().to_string().starts_with("scene:"));
+    assert!(sep.render(&sc, &mut out[..10]).unwrap_err().to_string().starts_with("output:"));
+    let bad = Calibration { lens_offsets: vec![(0.0, 0.0); 3], ..Calibration::default() };
+    assert!(Lut::build(&sys, &sc.layers, &bad).unwrap_err().to_string().starts_with("calibration.lens_offsets:"));
+}
