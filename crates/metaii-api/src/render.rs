@@ -411,6 +411,31 @@ impl SequenceReport {
     }
 }
 
+/// Whether two JSON values are equal, numbers within 1e-12 relative (serde_json's default float parser may
+/// read a printed `f64` back one unit in the last place off).
+#[cfg(test)]
+pub(crate) fn json_close(a: &serde_json::Value, b: &serde_json::Value) -> bool {
+    use serde_json::Value::{Array, Number, Object};
+    match (a, b) {
+        (Number(x), Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap_or(f64::NAN), y.as_f64().unwrap_or(f64::NAN));
+            x == y || (x - y).abs() <= 1e-12 * x.abs().max(y.abs())
+        }
+        (Array(x), Array(y)) => x.len() == y.len() && x.iter().zip(y).all(|(x, y)| json_close(x, y)),
+        (Object(x), Object(y)) => x.len() == y.len() && x.iter().all(|(k, v)| y.get(k).is_some_and(|w| json_close(v, w))),
+        _ => a == b,
+    }
+}
+
+/// A report serialised, read back and serialised again gives the same JSON.
+#[cfg(test)]
+pub(crate) fn assert_round_trip<T: Serialize + serde::de::DeserializeOwned>(r: &T) {
+    let v = serde_json::to_value(r).unwrap();
+    let back: T = serde_json::from_str(&serde_json::to_string(r).unwrap()).unwrap();
+    let w = serde_json::to_value(&back).unwrap();
+    assert!(json_close(&v, &w), "the JSON round trip changed the report:\n{v}\n{w}");
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -477,8 +502,7 @@ mod tests {
         let v = serde_json::to_value(&r).unwrap();
         assert_eq!(v["method"], "thin-lens");
         assert!(v["thin_lens_mixed_fraction"].as_f64().is_some() && v.get("image").is_none());
-        let back: Report = serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();
-        assert_eq!(serde_json::to_value(&back).unwrap(), v);
+        assert_round_trip(&r);
         // A sequence of two frames of the same geometry builds one table.
         let frames = dir.path().join("frames");
         std::fs::create_dir(&frames).unwrap();
@@ -494,7 +518,6 @@ mod tests {
         assert!(s.images.iter().all(|(_, img)| *img == sep.image), "a sequence frame differs from the single render");
         s.write(&dir.path().join("seq")).unwrap();
         assert!(dir.path().join("seq/f1.png").is_file() && s.files.len() == 2);
-        let back: SequenceReport = serde_json::from_str(&serde_json::to_string(&s).unwrap()).unwrap();
-        assert_eq!(serde_json::to_value(&back).unwrap(), serde_json::to_value(&s).unwrap());
+        assert_round_trip(&s);
     }
 }

@@ -222,8 +222,7 @@ mod tests {
         // The bench scene has 8 layers; the full table one u32 per pixel per layer.
         assert_eq!((r.pixels, r.layers, r.lut_bytes, r.scene.as_str()), (160_000, 8, 400 * 400 * 8 * 4, "built-in:bench8"));
         assert!(r.kernel_sequential_median_frame_s.contains_key("portable") && r.kernel_sequential_median_frame_s.contains_key(&r.kernel));
-        let back: Report = serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();
-        assert_eq!(serde_json::to_value(&back).unwrap(), serde_json::to_value(&r).unwrap());
+        crate::render::assert_round_trip(&r);
         assert!(r.text().starts_with("400 x 400 pixels, 8 layers"), "{}", r.text());
         let e = run(&Request { frames: 0, ..Request::default() }, &Context::new()).unwrap_err();
         assert!(e.is_input() && e.to_string() == "--frames: expected at least 1", "{e}");

@@ -613,9 +613,7 @@ mod tests {
         let at_cdp = &r.thin_lens.retina[0];
         assert!(at_cdp.behind_cdp_m == 0.0 && at_cdp.pinhole_shape_error < 0.5 && at_cdp.thin_lens_shape_error < 0.5, "{at_cdp:?}");
         assert_eq!(r.retina_images.len(), 4);
-        let text = serde_json::to_string(&r).unwrap();
-        let back: Report = serde_json::from_str(&text).unwrap();
-        assert_eq!(serde_json::to_value(&back).unwrap(), serde_json::to_value(&r).unwrap());
+        crate::render::assert_round_trip(&r);
         let v = serde_json::to_value(&r).unwrap();
         assert_eq!(v["rows"][0]["method"], "ray-tracing");
         assert!(v["rows"][0]["layers"].is_null() && v["thin_lens"]["rows"][2]["method"] == "thin-lens");
