@@ -469,7 +469,10 @@ mod tests {
             let a = run(&paper(method), &Context::sequential()).unwrap();
             let b = run(&paper(method), &Context::new()).unwrap();
             assert!(a.image == b.image, "{method:?}: the image depends on the parallelism");
-            assert_eq!((a.method, a.lut_bytes, a.thin_lens_mixed_fraction, &a.warnings), (b.method, b.lut_bytes, b.thin_lens_mixed_fraction, &b.warnings));
+            assert_eq!(
+                (a.method, a.lut_bytes, a.thin_lens_mixed_fraction, &a.warnings),
+                (b.method, b.lut_bytes, b.thin_lens_mixed_fraction, &b.warnings)
+            );
         }
         let rays = Request { rays: 1, ..paper(Method::ThinLensRays) };
         assert_eq!(run(&rays, &Context::sequential()).unwrap().image, run(&rays, &Context::new()).unwrap().image);

@@ -1,7 +1,7 @@
 //! `metaii render` and `metaii bench render`: flags to [`metaii_api::render`] and
 //! [`metaii_api::bench::render`] requests, the reports written and printed.
 
-use crate::inputs::{finish, print_json, quantity};
+use crate::inputs::{finish, quantity};
 use crate::progress::Bar;
 use anyhow::Result;
 use metaii_api::render::{Calibration, Request, SequenceRequest};
@@ -154,7 +154,7 @@ pub fn run(a: Args) -> Result<()> {
     if a.scene.is_dir() {
         let mut report = render::run_sequence(&a.sequence_request()?, &ctx)?;
         report.write(&a.out)?;
-        return if a.json { print_json(&report) } else { Ok(println!("{}", report.text())) };
+        return finish(a.json, &report, &[], || report.text());
     }
     let t0 = Instant::now();
     render::check_out(&a.out)?;
@@ -167,7 +167,7 @@ pub fn run(a: Args) -> Result<()> {
 /// Run `metaii bench render`.
 pub fn bench(a: BenchArgs) -> Result<()> {
     let report = metaii_api::bench::render::run(&a.request()?, &Context::new())?;
-    if a.json { print_json(&report) } else { Ok(println!("{}", report.text())) }
+    finish(a.json, &report, &[], || report.text())
 }
 
 /// Median of seconds (the middle value, or the mean of the two middle ones).

@@ -332,6 +332,8 @@ fn charts(rows: &[Row], dir: &std::path::Path, p0: f64) -> Result<Vec<PathBuf>> 
 
 /// Run `metaii study render`.
 fn render(a: RenderArgs) -> Result<()> {
+    // The folder first: a bad --out is refused before minutes of work.
+    out_dir(&a.out)?;
     let bar = crate::progress::Bar::new(!a.json);
     let ctx = metaii_api::Context { parallelism: optics_core::fft::Parallelism::Rayon, progress: &bar };
     let mut report = metaii_api::study::render::run(&metaii_api::study::render::Request::default(), &ctx)?;

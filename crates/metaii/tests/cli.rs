@@ -378,28 +378,16 @@ fn render_bad_input_is_refused_without_output() {
     refused(&["render", "--system", "paper-real", "--scene", &scene(&many), "--out", o], "at most 64 layers");
 }
 
+/// The study's rows, thin-lens section and charts are tested in the library (`metaii_api::study::render`, at
+/// small settings); here the command-line contract: a bad `--out` is refused before the minutes of work.
 #[test]
-fn study_render_writes_rows_for_every_method_and_layer_count() {
+fn study_render_refuses_a_bad_out_before_working() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("sr");
-    let v = json(&["study", "render", "--out", out.to_str().unwrap(), "--json"]);
-    let rows = v["rows"].as_array().unwrap();
-    // Two scenes x (ray tracing + 7 layer counts x 2 methods).
-    assert_eq!(rows.len(), 2 * (1 + 7 * 2));
-    for r in rows {
-        assert!(r["frame_s"].as_f64().is_some_and(|t| t > 0.0), "{r}");
-        if r["method"] != "ray-tracing" {
-            assert!(r["psnr_db"].as_f64().is_some_and(|p| p.is_finite() && p > 5.0), "{r}");
-        }
-    }
-    assert!(out.join("psnr-vs-time.png").is_file() && out.join("study-render.json").is_file());
-    // The thin-lens section: rays at 1, 2, 4 per axis, the analytic table, the pinhole table; more rays
-    // score higher, and the analytic footprints beat 4^4 rays per pixel.
-    let tl = v["thin_lens"]["rows"].as_array().unwrap();
-    let q = |i: usize| tl[i]["psnr_db"].as_f64().unwrap();
-    assert_eq!(tl.len(), 5);
-    assert!(q(0) < q(1) && q(1) < q(2) && q(2) < q(3), "{tl:?}");
-    assert!(out.join("thin-lens-psnr-vs-time.png").is_file());
+    let blocker = dir.path().join("file");
+    std::fs::write(&blocker, "x").unwrap();
+    let t = std::time::Instant::now();
+    refused(&["study", "render", "--out", blocker.to_str().unwrap()], "--out");
+    assert!(t.elapsed().as_secs_f64() < 10.0, "the study ran before its output folder was checked");
 }
 
 /// A little-endian f64 `.npy` file of shape (h, w).

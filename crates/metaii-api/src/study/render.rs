@@ -173,6 +173,9 @@ pub struct ThinLens {
     pub retina: Vec<RetinaRow>,
 }
 
+/// A labelled retinal image (rows from the top, channels summed).
+pub type Panel = (String, Array2<f64>);
+
 /// The study's results; serialises to the JSON of `metaii study render --json` (also `study-render.json`).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Report {
@@ -190,7 +193,7 @@ pub struct Report {
     pub seconds: f64,
     /// The retinal images of the prefilter experiment, labelled (not in the JSON).
     #[serde(skip)]
-    pub retina_images: Vec<(String, Array2<f64>)>,
+    pub retina_images: Vec<Panel>,
     /// Title of the retinal-image sheet.
     #[serde(skip)]
     pub retina_title: String,
@@ -225,7 +228,10 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         return Err(bad_input(format!("layer_counts: expected counts of 1 to 64, got {:?}", req.layer_counts)));
     }
     if !req.layer_counts.contains(&req.thin_lens_layers) {
-        return Err(bad_input(format!("thin_lens_layers: expected one of layer_counts {:?}, got {}", req.layer_counts, req.thin_lens_layers)));
+        return Err(bad_input(format!(
+            "thin_lens_layers: expected one of layer_counts {:?}, got {}",
+            req.layer_counts, req.thin_lens_layers
+        )));
     }
     if !(1..=32).contains(&req.reference_rays) || req.ray_counts.iter().any(|&s| s == 0 || s > 32) {
         return Err(bad_input("reference_rays, ray_counts: expected 1 to 32 rays per axis"));
@@ -244,7 +250,15 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     for (name, scene) in [("patches", synthetic::patches(&sys)), ("tilted", synthetic::tilted(&sys))] {
         let mut exact = vec![0u8; n];
         let rt = median_seconds(runs, runs, || render_rgbd(&sys, &scene, &mut exact).map_err(failed))?;
-        rows.push(Row { scene: name.into(), method: Method::RayTracing, layers: None, psnr_db: None, ssim: None, frame_s: rt, prepare_s: 0.0 });
+        rows.push(Row {
+            scene: name.into(),
+            method: Method::RayTracing,
+            layers: None,
+            psnr_db: None,
+            ssim: None,
+            frame_s: rt,
+            prepare_s: 0.0,
+        });
         for &k in &req.layer_counts {
             let tp = Instant::now();
             let sc = Scene::new(scene.to_layers(k, &sys).map_err(failed)?, &sys).map_err(failed)?;
@@ -364,7 +378,7 @@ fn thin_lens_study(req: &Request, sys: &System, pinhole: &PinholeRender, par: Pa
 /// wave kernel). Each retinal image is scored against what a pinhole eye sees of the layer itself: the shape
 /// error (relative L2 after the best brightness scale, so the display's efficiency does not count) and the
 /// sharpness (gradient energy against the ideal's, as in the focus-cue experiment).
-fn prefilter_on_the_retina(sys: &System, offsets: &[f64], par: Parallelism) -> Result<(Vec<RetinaRow>, Vec<(String, Array2<f64>)>)> {
+fn prefilter_on_the_retina(sys: &System, offsets: &[f64], par: Parallelism) -> Result<(Vec<RetinaRow>, Vec<Panel>)> {
     use ii_view::eye::Eye;
     use ii_view::focus::GLYPH_MARGIN;
     use ii_view::image::{ViewOptions, Viewer};
