@@ -1,1 +1,403 @@
-//! `metaii view`: the retinal image of a scene shown on the display.
+//! `metaii view`: the retinal image of a scene shown on the display, for an eye at an accommodation and view
+//! angle (ii-view's fast method, or its ray-sampled reference; the paper's Fig. 3b-g images come from this).
+//!
+//! Also the retina and kernel options shared with [`crate::focus_cue`] ([`Optics`], [`Kernel`]), the
+//! per-channel diagnostics as printed ([`Diagnostics`]) and the retinal-image PNG writer.
+
+use crate::context::Context;
+use crate::error::{Error, Result, bad_input};
+use crate::input::{lens_of, load_system};
+use ii_render::scene::Scene;
+use ii_render::system::System;
+use ii_view::eye::{Eye, Retina};
+use ii_view::focus::render_eia;
+use ii_view::image::{PsfModel, RetinalImage, ViewOptions, retinal_image};
+use ii_view::psf::FocalPsf;
+use ii_view::reference::ray_sampled;
+use ndarray::{Array2, Array3};
+use optics_core::io::BitDepth;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The beam kernel that spreads each lens's beams on the retina (`--psf`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Kernel {
+    /// Wave optics from the ideal lens design (defocus and diffraction together).
+    Wave,
+    /// The footprint's geometric defocus blur only.
+    Geometric,
+    /// The focal-plane PSF metalens-sim computes for the system's lens with `levels` phase levels per 416 nm
+    /// cell, dimmed by its focusing efficiency against the ideal lens's.
+    Quantized {
+        /// Phase levels (`--levels`).
+        levels: usize,
+    },
+    /// A measured focal-plane PSF image (a 2-D .npy array or a grey .png; collimated light at the design
+    /// wavelength) with its sample pitch in the focal plane (`--psf-pitch`, metres; required).
+    Measured {
+        /// The image file.
+        path: PathBuf,
+        /// Sample pitch in the focal plane, metres.
+        pitch: Option<f64>,
+    },
+}
+
+/// Retina and kernel options shared by `view` and `focus-cue` (SI units).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Optics {
+    /// Pupil diameter override (m); `None` keeps the system file's.
+    pub pupil: Option<f64>,
+    /// Retinal samples per side.
+    pub retina: usize,
+    /// Angular field the retina spans (rad); `None` is 1.4 times the system's field of view.
+    pub field: Option<f64>,
+    /// The beam kernel.
+    pub psf: Kernel,
+}
+
+impl Default for Optics {
+    fn default() -> Self {
+        Optics { pupil: None, retina: 512, field: None, psf: Kernel::Wave }
+    }
+}
+
+impl Optics {
+    /// The system with the pupil override applied, and the view options (parallelism from `ctx`; results do
+    /// not depend on it).
+    pub fn apply(&self, sys: System, ctx: &Context) -> Result<(System, ViewOptions)> {
+        let sys = match self.pupil {
+            Some(p) => sys.with_pupil(p).map_err(|e| bad_input(format!("--pupil: {e}")))?,
+            None => sys,
+        };
+        let mut o = ViewOptions::default_for(&sys).map_err(bad_input)?;
+        o.parallelism = ctx.parallelism;
+        let field = self.field.unwrap_or(o.retina.pitch * o.retina.n as f64);
+        o.retina = Retina::spanning(self.retina, field).map_err(|e| bad_input(format!("--retina/--field: {e}")))?;
+        o.psf = match &self.psf {
+            Kernel::Wave => PsfModel::Wave,
+            Kernel::Geometric => PsfModel::Geometric,
+            Kernel::Quantized { levels } => PsfModel::Measured(quantized_psf(&sys, *levels)?),
+            Kernel::Measured { path, pitch } => PsfModel::Measured(read_psf(path, *pitch)?),
+        };
+        Ok((sys, o))
+    }
+}
+
+/// The focal-plane PSF of the system's lens with a quantised phase, from metalens-sim's lens
+/// characterisation (lattice-sampled), with its power relative to the ideal lens's focusing efficiency.
+pub fn quantized_psf(sys: &System, levels: usize) -> Result<FocalPsf> {
+    use metalens_sim::analysis::lens::{Settings, characterise};
+    use metalens_sim::design::PhaseModel;
+    let settings = Settings::default();
+    let q = characterise(&lens_of(sys, PhaseModel::Quantized { levels }), sys.design_wavelength, None, &settings)
+        .map_err(|e| bad_input(format!("--levels: {e}")))?;
+    let ideal = characterise(&lens_of(sys, PhaseModel::Ideal), sys.design_wavelength, None, &settings).map_err(crate::failed)?;
+    let pitch = q.window[1] - q.window[0];
+    // The report's rows run up in y; a FocalPsf is in image order.
+    let data = q.focal_plane.slice(ndarray::s![..;-1, ..]).to_owned();
+    let power = match (q.efficiency, ideal.efficiency) {
+        (Some(a), Some(b)) if b > 0.0 => Some(a / b),
+        _ => None,
+    };
+    Ok(FocalPsf { data, pitch, source: format!("metalens-sim, {levels}-level quantised lens"), power })
+}
+
+/// A measured PSF image: a 2-D .npy array or a grey PNG, with its focal-plane sample pitch (metres).
+pub fn read_psf(path: &Path, pitch: Option<f64>) -> Result<FocalPsf> {
+    let pitch = pitch.ok_or_else(|| {
+        bad_input(format!("--psf {}: a measured PSF needs --psf-pitch (its sample pitch in the focal plane)", path.display()))
+    })?;
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    let data: Array2<f64> = match ext.as_deref() {
+        Some("npy") => {
+            let a = optics_core::io::read_npy_f64(path).map_err(bad_input)?;
+            a.into_dimensionality::<ndarray::Ix2>().map_err(|_| bad_input(format!("--psf {}: expected a 2-D array", path.display())))?
+        }
+        Some("png") => {
+            let img = optics_core::io::read_png(path).map_err(bad_input)?;
+            img.data.mean_axis(ndarray::Axis(2)).ok_or_else(|| bad_input(format!("--psf {}: empty image", path.display())))?
+        }
+        _ => return Err(bad_input(format!("--psf {}: expected `wave`, `geometric`, or a .npy or .png file", path.display()))),
+    };
+    let psf = FocalPsf { data, pitch, source: path.display().to_string(), power: None };
+    psf.validate().map_err(bad_input)?;
+    Ok(psf)
+}
+
+/// What the fast method knows about its own validity for one channel (ii-view's
+/// [`ii_view::image::Diagnostics`] without the energy and the warnings, which the report lists once).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Diagnostics {
+    /// Fraction of the image's energy carried by beams the pupil clips partly.
+    pub clipped_energy_fraction: f64,
+    /// Largest centroid error a clipped beam can have, `h |beta|` (rad).
+    pub clipped_centroid_error_rad: f64,
+    /// Fraction of the energy from beams more than 0.1 rad off their lens's axis.
+    pub off_axis_energy_fraction: f64,
+    /// Largest field angle of a contributing beam (rad).
+    pub max_field_angle_rad: f64,
+    /// Geometric blur of one beam (rad).
+    pub beam_blur_rad: f64,
+    /// The kernel's share of the beam power inside its window.
+    pub psf_window_fraction: f64,
+    /// Lenses that contributed.
+    pub lenses: usize,
+    /// Fraction of the energy from pixels outside the lens's own cell (the repeated images).
+    pub crosstalk_energy_fraction: f64,
+}
+
+impl From<&ii_view::image::Diagnostics> for Diagnostics {
+    fn from(d: &ii_view::image::Diagnostics) -> Self {
+        Diagnostics {
+            clipped_energy_fraction: d.clipped_energy_fraction,
+            clipped_centroid_error_rad: d.clipped_centroid_error_rad,
+            off_axis_energy_fraction: d.off_axis_energy_fraction,
+            max_field_angle_rad: d.max_field_angle_rad,
+            beam_blur_rad: d.beam_blur_rad,
+            psf_window_fraction: d.psf_window_fraction,
+            lenses: d.lenses,
+            crosstalk_energy_fraction: d.crosstalk_energy_fraction,
+        }
+    }
+}
+
+/// Write a retinal image `(3, n, n)` as linear 16-bit RGB.
+pub fn write_retina(path: &Path, data: &Array3<f64>) -> Result<()> {
+    let (_, h, w) = data.dim();
+    let rgb = Array3::from_shape_fn((h, w, 3), |(r, c, ch)| data[[ch, r, c]]);
+    optics_core::io::write_png_rgb(path, &rgb, BitDepth::Sixteen)?;
+    Ok(())
+}
+
+/// Refuse an output file that is not a `.png` (checked before the work, and again by [`Report::write`]).
+pub fn check_png(out: &Path) -> Result<()> {
+    if out.extension().is_none_or(|e| !e.eq_ignore_ascii_case("png")) {
+        return Err(bad_input(format!("--out {}: expected a .png file", out.display())));
+    }
+    Ok(())
+}
+
+/// `Some(v)` for a finite value, `None` (JSON `null`) otherwise.
+pub(crate) fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+/// The image-formation method.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// Per-lens mapping, pupil weighting and beam kernels (fast).
+    #[default]
+    Fast,
+    /// The ray-sampled eye with diffraction added (slow, the reference).
+    Reference,
+}
+
+/// What to view, in SI units. `Default` is the command's defaults, with the paper's real-mode scene and the
+/// eye accommodated on its central depth plane (-36.25 mm) standing in for the required `--scene`/`--focus`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Request {
+    /// System file (TOML), or a built-in name (`paper-real`, `paper-ar`); `None` is `paper-real`.
+    pub system: Option<String>,
+    /// Scene file (TOML).
+    pub scene: PathBuf,
+    /// Signed z of the plane the eye accommodates to (same z as the scene's layers, m); `None` is a relaxed
+    /// eye (infinity).
+    pub focus: Option<f64>,
+    /// View angle: rotation of the eye about the y axis through the array centre (rad).
+    pub angle: f64,
+    /// Image-formation method.
+    pub method: Method,
+    /// Pupil rays per retinal sample of the reference method.
+    pub rays: usize,
+    /// Retina and kernel.
+    pub optics: Optics,
+}
+
+impl Default for Request {
+    fn default() -> Self {
+        Request {
+            system: None,
+            scene: crate::input::data_path("scenes/paper-real.toml"),
+            focus: Some(-36.25e-3),
+            angle: 0.0,
+            method: Method::Fast,
+            rays: 400,
+            optics: Optics::default(),
+        }
+    }
+}
+
+/// The retina's sampling as printed.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RetinaSampling {
+    /// Samples per side.
+    pub samples: usize,
+    /// Angular pitch (rad).
+    pub pitch_rad: f64,
+    /// The field spanned (rad).
+    pub field_rad: f64,
+}
+
+/// The retinal image and its figures; serialises to the JSON of `metaii view --json`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Report {
+    /// `fast` or `reference`.
+    pub method: Method,
+    /// The accommodated plane (`null` for a relaxed eye).
+    pub focus_z_m: Option<f64>,
+    /// The eye's accommodation in dioptres from the pupil.
+    pub vergence_per_m: f64,
+    /// The view angle.
+    pub view_angle_rad: f64,
+    /// Pupil centre `(x, y, z)`.
+    pub pupil_centre_m: [f64; 3],
+    /// Pupil diameter.
+    pub pupil_diameter_m: f64,
+    /// The retina's sampling.
+    pub retina: RetinaSampling,
+    /// Brightest sample of the image (an in-focus white layer is 1).
+    pub peak: f64,
+    /// The normalisers: the unnormalised white-panel peak per channel (0 for a channel not simulated).
+    pub white_peak: [f64; 3],
+    /// The kernel model of each simulated channel.
+    pub models: Vec<String>,
+    /// Per channel (R, G, B).
+    pub diagnostics: Vec<Diagnostics>,
+    /// Seconds of the image formation.
+    pub image_s: f64,
+    /// Seconds of the whole run.
+    pub seconds: f64,
+    /// Where the scene, the system or the image leave the models' tested region.
+    pub warnings: Vec<String>,
+    /// Files written by [`Report::write`] (empty before).
+    pub files: Vec<PathBuf>,
+    /// The retinal irradiance `(3, n, n)`, channels R, G, B, row 0 at the top (not in the JSON).
+    #[serde(skip)]
+    pub image: Array3<f64>,
+}
+
+/// Form the retinal image (writes nothing).
+pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
+    let t0 = Instant::now();
+    let (sys, _) = load_system(req.system.as_deref(), "paper-real")?;
+    let (sys, opts) = req.optics.apply(sys, ctx)?;
+    let scene = Scene::from_file(&req.scene, &sys).map_err(bad_input)?;
+    let eye = Eye::of_system(&sys, req.focus.unwrap_or(f64::NEG_INFINITY)).at_angle(req.angle);
+    eye.validate().map_err(|e| bad_input(format!("--focus/--angle/--pupil: {e}")))?;
+    let mut warnings = scene.warnings.clone();
+    warnings.extend(sys.warnings());
+    let fov = sys.field_of_view().x_rad;
+    if req.angle.abs() > fov / 2.0 {
+        warnings.push(format!(
+            "--angle {:.2} deg lies outside the field of view (+-{:.2} deg): the eye sees mostly repeated images through neighbouring lenses",
+            req.angle.to_degrees(),
+            fov.to_degrees() / 2.0
+        ));
+    }
+    let eia = render_eia(&sys, scene.layers.clone()).map_err(bad_input)?;
+    let t = Instant::now();
+    let img: RetinalImage = match req.method {
+        Method::Fast => retinal_image(&sys, &eye, &eia, &opts).map_err(bad_input)?,
+        Method::Reference => ray_sampled(&sys, &eye, &eia, &opts, req.rays, true).map_err(bad_input)?,
+    };
+    let image_s = t.elapsed().as_secs_f64();
+    warnings.extend(img.warnings());
+    let peak = img.data.iter().fold(0.0f64, |m, &v| m.max(v));
+    Ok(Report {
+        method: req.method,
+        focus_z_m: finite(eye.accommodation_z),
+        vergence_per_m: eye.vergence(),
+        view_angle_rad: req.angle,
+        pupil_centre_m: <[f64; 3]>::from(eye.pupil_centre()),
+        pupil_diameter_m: eye.pupil_diameter,
+        retina: RetinaSampling { samples: opts.retina.n, pitch_rad: opts.retina.pitch, field_rad: opts.retina.pitch * opts.retina.n as f64 },
+        peak,
+        white_peak: img.white_peak,
+        models: img.models.clone(),
+        diagnostics: img.diagnostics.iter().map(Diagnostics::from).collect(),
+        image_s,
+        seconds: t0.elapsed().as_secs_f64(),
+        warnings,
+        files: Vec::new(),
+        image: img.data,
+    })
+}
+
+impl Report {
+    /// Write the retinal image to `out` (a `.png` file: linear 16-bit RGB) and list it in `files`.
+    pub fn write(&mut self, out: &Path) -> Result<Vec<PathBuf>> {
+        check_png(out)?;
+        if self.image.is_empty() {
+            return Err(Error::Failed("the report carries no image (read back from JSON?)".into()));
+        }
+        crate::output::out_parent(out)?;
+        write_retina(out, &self.image)?;
+        self.files = vec![out.to_path_buf()];
+        Ok(self.files.clone())
+    }
+
+    /// The summary line `metaii view` prints.
+    pub fn text(&self) -> String {
+        let focus = self.focus_z_m.map_or("infinity".into(), |z| format!("{:.2} mm", z * 1e3));
+        format!(
+            "retinal image {n} x {n} over {:.2} deg, accommodated at {focus}, view {:.2} deg, in {:.3} s (peak {:.3}) -> {}",
+            self.retina.field_rad.to_degrees(),
+            self.view_angle_rad.to_degrees(),
+            self.image_s,
+            self.peak,
+            self.files.first().map_or("(not written)".into(), |f| f.display().to_string()),
+            n = self.retina.samples
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small() -> Request {
+        Request { optics: Optics { retina: 96, ..Optics::default() }, ..Request::default() }
+    }
+
+    #[test]
+    fn an_in_focus_glyph_is_bright_and_the_same_on_one_thread() {
+        let a = run(&small(), &Context::new()).unwrap();
+        assert!(a.peak > 0.3 && a.peak < 1.2, "a glyph in focus is bright: {}", a.peak);
+        // Eq. of the eye model: vergence 1 / (d - z) from the pupil at the 20 mm relief.
+        assert!((a.vergence_per_m - 1.0 / (0.02 + 36.25e-3)).abs() < 1e-9, "{}", a.vergence_per_m);
+        assert_eq!(a.diagnostics.len(), 3);
+        let b = run(&small(), &Context::sequential()).unwrap();
+        assert_eq!(a.image, b.image);
+        assert_eq!(serde_json::to_value(&a.diagnostics).unwrap(), serde_json::to_value(&b.diagnostics).unwrap());
+    }
+
+    #[test]
+    fn bad_input_is_refused_as_input() {
+        let ctx = Context::sequential();
+        let e = run(&Request { focus: Some(30e-3), ..small() }, &ctx).unwrap_err();
+        assert!(e.is_input() && e.to_string().starts_with("--focus/--angle/--pupil:"), "{e}");
+        let e = run(&Request { optics: Optics { retina: 1, ..Optics::default() }, ..small() }, &ctx).unwrap_err();
+        assert!(e.is_input() && e.to_string().starts_with("--retina/--field:"), "{e}");
+        let psf = Kernel::Measured { path: "spot.npy".into(), pitch: None };
+        let e = run(&Request { optics: Optics { psf, ..small().optics }, ..small() }, &ctx).unwrap_err();
+        assert!(e.is_input() && e.to_string().contains("needs --psf-pitch"), "{e}");
+        assert!(check_png(Path::new("x.jpg")).unwrap_err().is_input());
+    }
+
+    #[test]
+    fn the_report_round_trips_through_json_and_writes_its_png() {
+        let mut r = run(&small(), &Context::new()).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let files = r.write(&dir.path().join("sub/retina.png")).unwrap();
+        assert!(files[0].is_file());
+        let text = serde_json::to_string(&r).unwrap();
+        let back: Report = serde_json::from_str(&text).unwrap();
+        assert_eq!(serde_json::to_value(&back).unwrap(), serde_json::to_value(&r).unwrap());
+        assert!(r.text().contains("-> "), "{}", r.text());
+    }
+}
