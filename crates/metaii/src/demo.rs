@@ -144,42 +144,23 @@ pub fn run(a: Args) -> Result<()> {
     );
     // What an eye sees: the paper's focus-cue and parallax experiment, real mode (Fig. 3) and AR mode (Fig. 4).
     let mut cues = serde_json::Map::new();
-    for (mode, label) in [(crate::view::Mode::Real, "real"), (crate::view::Mode::Ar, "ar")] {
-        let args = crate::view::FocusArgs {
-            out: dir.join(format!("focus-cue-{label}")),
-            mode,
-            system: None,
-            scene: None,
-            angles: "-1deg,0deg,1deg".into(),
-            pupils: "0.5mm,0.75mm,1mm,1.25mm,1.5mm,2mm,3mm,4mm".into(),
-            optics: crate::view::Optics { pupil: None, retina: 512, field: None, psf: "wave".into(), psf_pitch: None, levels: 8 },
-            json: true,
-        };
-        let v = crate::view::focus_compute(&args)?;
-        for f in v["files"].as_array().into_iter().flatten() {
-            files.push(PathBuf::from(f.as_str().unwrap_or_default()));
-        }
+    let ctx = metaii_api::Context::new();
+    for (mode, label) in [(metaii_api::focus_cue::Mode::Real, "real"), (metaii_api::focus_cue::Mode::Ar, "ar")] {
+        let req = metaii_api::focus_cue::Request { mode, ..Default::default() };
+        let mut v = metaii_api::focus_cue::run(&req, &ctx)?;
+        files.extend(v.write(&dir.join(format!("focus-cue-{label}")))?);
         report += &format!(
             "\n## What the eye sees, {label} mode (`metaii focus-cue --mode {label}`)\n\n```\n{}```\n\n`focus-cue-{label}/contact-sheet.png`: the retinal images (rows: accommodated on each glyph; columns: views), `parallax-vs-pupil.png`: the simulated relative shift against the pinhole prediction for pupils from 0.5 to 4 mm.\n",
-            crate::view::focus_text(&v)
+            v.text()
         );
-        cues.insert(label.into(), v);
+        cues.insert(label.into(), serde_json::to_value(&v)?);
     }
     // Resolution as the eye sees it (Fig. 5a and Sec. S6).
-    let res = crate::view_study::resolution_compute(&crate::view_study::ResolutionArgs {
-        out: dir.join("resolution"),
-        system: None,
-        ring_z: "-355mm".into(),
-        ring_width: "0.4303mm".into(),
-        cycles_per_degree: 3.0,
-        json: true,
-    })?;
-    for f in res["files"].as_array().into_iter().flatten() {
-        files.push(PathBuf::from(f.as_str().unwrap_or_default()));
-    }
+    let mut res = metaii_api::resolution::run(&Default::default(), &ctx)?;
+    files.extend(res.write(&dir.join("resolution"))?);
     report += &format!(
         "\n## Resolution (`metaii resolution`, AR system)\n\n```\n{}```\n\nFigures in `resolution/`: `rings.png` (the ring target's retinal image), `ring-modulation.png`, `through-focus.png`, `eyebox-vs-fnumber.png`.\n",
-        crate::view_study::resolution_text(&res)
+        res.text()
     );
     // The nanopillar library by RCWA (the paper's Fig. S1).
     let (lib, lib_text) = crate::rcwa::library_compute(&crate::rcwa::LibraryArgs {

@@ -3,14 +3,12 @@
 use indicatif::{ProgressBar, ProgressStyle};
 use std::sync::Mutex;
 
-#[allow(dead_code)] // used as the experiments move into the library (issue 14)
 /// An indicatif bar per stage; hidden when `enabled` is false (with `--json`).
 pub struct Bar {
     enabled: bool,
     bar: Mutex<Option<ProgressBar>>,
 }
 
-#[allow(dead_code)]
 impl Bar {
     /// Bars drawn on stderr when `enabled`.
     pub fn new(enabled: bool) -> Self {
