@@ -449,9 +449,9 @@ mod tests {
         assert_eq!(files.len(), 6 + 2 + 2 + 1);
         assert!(files.iter().all(|f| f.starts_with(dir.path()) && f.is_file()));
         let saved: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("focus-cue.json")).unwrap()).unwrap();
-        assert_eq!(saved, serde_json::to_value(&r).unwrap());
-        let back: Report = serde_json::from_value(saved).unwrap();
-        assert_eq!(serde_json::to_value(&back).unwrap(), serde_json::to_value(&r).unwrap());
+        assert_eq!(saved, serde_json::from_str::<serde_json::Value>(&serde_json::to_string(&r).unwrap()).unwrap());
+        let back = crate::view::assert_round_trip(&r);
+        assert_eq!(back.cases.len(), r.cases.len());
         assert!(r.text().contains("parallax (near against far"));
     }
 }

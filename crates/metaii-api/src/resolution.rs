@@ -385,9 +385,8 @@ mod tests {
         let files = r.write(dir.path()).unwrap();
         assert_eq!(files.len(), 9);
         assert!(files.iter().all(|f| f.is_file()));
-        let text = serde_json::to_string(&r).unwrap();
-        let back: Report = serde_json::from_str(&text).unwrap();
-        assert_eq!(serde_json::to_value(&back).unwrap(), serde_json::to_value(&r).unwrap());
+        let back = crate::view::assert_round_trip(&r);
+        assert_eq!(back.rings.resolved_voxels, 33);
         assert!(r.text().contains("33 voxels"));
     }
 }

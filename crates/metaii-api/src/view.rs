@@ -185,6 +185,36 @@ pub(crate) fn finite(v: f64) -> Option<f64> {
     v.is_finite().then_some(v)
 }
 
+/// Serialise a report to JSON text and back, and check that every value survives: the report read back
+/// serialises to the same JSON value as the text parsed directly (both through serde_json's number parser),
+/// and to the original's keys and values (numbers to 1e-15: serde_json's default parser may miss the last bit).
+#[cfg(test)]
+pub(crate) fn assert_round_trip<T: Serialize + serde::de::DeserializeOwned>(report: &T) -> T {
+    fn close(a: &serde_json::Value, b: &serde_json::Value, at: &str) {
+        use serde_json::Value as V;
+        match (a, b) {
+            (V::Object(x), V::Object(y)) => {
+                assert_eq!(x.keys().collect::<Vec<_>>(), y.keys().collect::<Vec<_>>(), "{at}");
+                x.iter().for_each(|(k, v)| close(v, &y[k], &format!("{at}.{k}")));
+            }
+            (V::Array(x), V::Array(y)) => {
+                assert_eq!(x.len(), y.len(), "{at}");
+                x.iter().zip(y).enumerate().for_each(|(i, (u, v))| close(u, v, &format!("{at}[{i}]")));
+            }
+            (V::Number(x), V::Number(y)) => {
+                let (u, v) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+                assert!((u - v).abs() <= 1e-15 * u.abs().max(v.abs()), "{at}: {u} against {v}");
+            }
+            _ => assert_eq!(a, b, "{at}"),
+        }
+    }
+    let text = serde_json::to_string(report).unwrap();
+    let back: T = serde_json::from_str(&text).unwrap();
+    assert_eq!(serde_json::to_value(&back).unwrap(), serde_json::from_str::<serde_json::Value>(&text).unwrap());
+    close(&serde_json::to_value(report).unwrap(), &serde_json::to_value(&back).unwrap(), "report");
+    back
+}
+
 /// The image-formation method.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -395,9 +425,8 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let files = r.write(&dir.path().join("sub/retina.png")).unwrap();
         assert!(files[0].is_file());
-        let text = serde_json::to_string(&r).unwrap();
-        let back: Report = serde_json::from_str(&text).unwrap();
-        assert_eq!(serde_json::to_value(&back).unwrap(), serde_json::to_value(&r).unwrap());
+        let back = assert_round_trip(&r);
+        assert_eq!(back.files, r.files);
         assert!(r.text().contains("-> "), "{}", r.text());
     }
 }

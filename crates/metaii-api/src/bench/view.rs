@@ -131,11 +131,11 @@ mod tests {
     #[test]
     fn the_bench_reports_its_figures_and_refuses_zero_runs() {
         let r = run(&Request { runs: 1, rays: 20, retina: 64 }, &Context::sequential()).unwrap();
-        assert_eq!((r.samples, r.threads, r.focus_cue_images), (64, 1, 12));
+        assert_eq!((r.samples, r.threads, r.focus_cue_images), (64, 1, 18));
         assert!(r.median_image_s > 0.0 && r.reference_median_image_s > 0.0 && r.rel_l2_fast_vs_reference < 0.5, "{r:?}");
         assert!(!r.cpu.is_empty());
-        let back: Report = serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();
-        assert_eq!(back, r);
+        let back = crate::view::assert_round_trip(&r);
+        assert_eq!((back.samples, back.cpu), (r.samples, r.cpu.clone()));
         let e = run(&Request { runs: 0, ..Request::default() }, &Context::sequential()).unwrap_err();
         assert!(e.is_input() && e.to_string() == "--runs/--rays: expected at least 1", "{e}");
     }

@@ -328,8 +328,8 @@ mod tests {
         let mut w = r.clone();
         let files = w.write(dir.path()).unwrap();
         assert_eq!(files.len(), 5);
-        let back: Report = serde_json::from_str(&serde_json::to_string(&w).unwrap()).unwrap();
-        assert_eq!(serde_json::to_value(&back).unwrap(), serde_json::to_value(&w).unwrap());
+        let back = crate::view::assert_round_trip(&w);
+        assert_eq!(back.rows.len(), w.rows.len());
         assert!(w.text().contains("fast (wave kernel)"));
     }
 
