@@ -64,7 +64,8 @@ pub struct ViewOptions {
     pub psf: PsfModel,
     /// Wavelength of each RGB channel, metres.
     pub wavelengths: [f64; 3],
-    /// Threads for the FFTs (the warp always uses rayon's pool; results do not depend on it).
+    /// Threads for the mapping's rows and the FFTs: `Sequential` runs on the caller's thread alone (results do
+    /// not depend on it).
     pub parallelism: Parallelism,
 }
 
@@ -239,10 +240,11 @@ struct Mapping {
     inner: f64,
     r_pupil: f64,
     beam: Beam,
+    par: Parallelism,
 }
 
 impl Mapping {
-    fn new(sys: &System, eye: &Eye, beam: &Beam, retina: &Retina) -> Self {
+    fn new(sys: &System, eye: &Eye, beam: &Beam, retina: &Retina, par: Parallelism) -> Self {
         let n = retina.n;
         let (ex, ey, _) = eye.pupil_centre();
         let r_pupil = eye.pupil_radius();
@@ -276,6 +278,7 @@ impl Mapping {
             inner: (r_pupil - h * std::f64::consts::SQRT_2).max(0.0),
             r_pupil,
             beam: *beam,
+            par,
         }
     }
 
@@ -319,11 +322,16 @@ impl Mapping {
 
     /// The largest sample over `rows x cols` and where it is.
     fn peak<F: Fn(usize, usize) -> f64 + Sync>(&self, value: &F, rows: &[usize], cols: &[usize]) -> (f64, usize, usize) {
-        rows.par_iter()
-            .map(|&r| {
-                cols.iter().map(|&j| (self.at(value, r, j), r, j)).fold((f64::NEG_INFINITY, 0, 0), |a, b| if b.0 > a.0 { b } else { a })
-            })
-            .reduce(|| (f64::NEG_INFINITY, 0, 0), |a, b| if b.0 > a.0 || (b.0 == a.0 && (b.1, b.2) < (a.1, a.2)) { b } else { a })
+        let row = |&r: &usize| {
+            cols.iter().map(|&j| (self.at(value, r, j), r, j)).fold((f64::NEG_INFINITY, 0, 0), |a, b| if b.0 > a.0 { b } else { a })
+        };
+        // The larger value, ties to the first sample: the same pick in any order of the rows.
+        let pick = |a: (f64, usize, usize), b: (f64, usize, usize)| if b.0 > a.0 || (b.0 == a.0 && (b.1, b.2) < (a.1, a.2)) { b } else { a };
+        let none = (f64::NEG_INFINITY, 0, 0);
+        match self.par {
+            Parallelism::Sequential => rows.iter().map(row).fold(none, pick),
+            Parallelism::Rayon => rows.par_iter().map(row).reduce(|| none, pick),
+        }
     }
 
     /// Accumulate every lens's mapped, pupil-weighted view of `value(row, col)` (radiance in [0, 1]).
@@ -332,11 +340,7 @@ impl Mapping {
         let tan_max = MAX_FIELD_ANGLE.tan();
         let (cols, rows) = (&self.cols, &self.rows);
         let mut image = Array2::zeros((n, n));
-        let stats: Vec<(f64, f64, f64, f64, Vec<bool>, f64)> = image
-            .axis_iter_mut(ndarray::Axis(0))
-            .into_par_iter()
-            .enumerate()
-            .map(|(r, mut line)| {
+        let one_row = |(r, mut line): (usize, ndarray::ArrayViewMut1<f64>)| {
                 let (mut energy, mut clipped, mut off_axis, mut max_field, mut crosstalk) = (0.0, 0.0, 0.0, 0.0f64, 0.0);
                 let mut lens_mask = vec![false; rows.len() * cols.len()];
                 for (b, rm) in rows.iter().enumerate() {
@@ -365,8 +369,12 @@ impl Mapping {
                     }
                 }
                 (energy, clipped, off_axis, max_field, lens_mask, crosstalk)
-            })
-            .collect();
+            };
+        let rows_of = image.axis_iter_mut(ndarray::Axis(0));
+        let stats: Vec<(f64, f64, f64, f64, Vec<bool>, f64)> = match self.par {
+            Parallelism::Sequential => rows_of.enumerate().map(one_row).collect(),
+            Parallelism::Rayon => rows_of.into_par_iter().enumerate().map(one_row).collect(),
+        };
         let mut used = vec![false; rows.len() * cols.len()];
         let (mut energy, mut clipped, mut off_axis, mut max_field, mut crosstalk) = (0.0, 0.0, 0.0, 0.0f64, 0.0);
         for t in &stats {
@@ -401,8 +409,8 @@ pub fn channel_psf(beam: &Beam, opts: &ViewOptions) -> Result<Psf> {
 
 /// The unnormalised peak of an in-focus white layer: the white panel (every pixel in the array footprint
 /// lit) mapped without a kernel (a uniform region is unchanged by a kernel that sums to one).
-pub fn white_peak(sys: &System, eye: &Eye, beam: &Beam, retina: &Retina) -> f64 {
-    white_of(sys, &Mapping::new(sys, eye, beam, retina))
+pub fn white_peak(sys: &System, eye: &Eye, beam: &Beam, retina: &Retina, par: Parallelism) -> f64 {
+    white_of(sys, &Mapping::new(sys, eye, beam, retina, par))
 }
 
 fn white_of(sys: &System, m: &Mapping) -> f64 {
@@ -460,7 +468,7 @@ impl<'a> Viewer<'a> {
             let (sys, opts) = (self.sys, &self.opts);
             let beam = Beam::new(sys, &self.eye, opts.wavelengths[ch])?;
             let psf = channel_psf(&beam, opts)?;
-            let mapping = Mapping::new(sys, &self.eye, &beam, &opts.retina);
+            let mapping = Mapping::new(sys, &self.eye, &beam, &opts.retina, opts.parallelism);
             let white = white_of(sys, &mapping);
             if white.is_nan() || white <= 0.0 {
                 return Err(Error::Invalid {

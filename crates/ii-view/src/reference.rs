@@ -27,6 +27,7 @@ use crate::{Error, Result};
 use ii_render::system::{Aperture, System};
 use ndarray::{Array2, Array3};
 use optics_core::conv::{ConvMode, FftConvolver};
+use optics_core::fft::Parallelism;
 use rayon::prelude::*;
 
 /// `n` quasi-uniform points over the unit disc (Vogel's sunflower: radius `sqrt((k + 1/2) / n)`, angle
@@ -77,7 +78,7 @@ pub fn ray_sampled(sys: &System, eye: &Eye, eia: &[u8], opts: &ViewOptions, rays
         let ratio = lambda / sys.design_wavelength;
         let f_d = sys.focal_length;
         let mut img = Array2::<f64>::zeros((n, n));
-        img.axis_iter_mut(ndarray::Axis(0)).into_par_iter().enumerate().for_each(|(r, mut line)| {
+        let one_row = |(r, mut line): (usize, ndarray::ArrayViewMut1<f64>)| {
             for j in 0..n {
                 let mut acc = 0.0;
                 for (&(ux, uy), &(jx, jy)) in pupil.iter().zip(&jitter) {
@@ -117,7 +118,12 @@ pub fn ray_sampled(sys: &System, eye: &Eye, eia: &[u8], opts: &ViewOptions, rays
                 }
                 line[j] = acc / pupil.len() as f64;
             }
-        });
+        };
+        let rows_of = img.axis_iter_mut(ndarray::Axis(0));
+        match opts.parallelism {
+            Parallelism::Sequential => rows_of.into_iter().enumerate().for_each(one_row),
+            Parallelism::Rayon => rows_of.into_par_iter().enumerate().for_each(one_row),
+        }
         let beam = Beam::new(sys, eye, lambda)?;
         if diffraction {
             // The in-focus beam's kernel, its angles rescaled to this eye: a ray deviated by theta at the lens
@@ -133,7 +139,7 @@ pub fn ray_sampled(sys: &System, eye: &Eye, eia: &[u8], opts: &ViewOptions, rays
         } else {
             models.push(format!("ray-sampled eye ({rays} pupil rays), geometric"));
         }
-        let peak = white_peak(sys, eye, &beam, &retina);
+        let peak = white_peak(sys, eye, &beam, &retina, opts.parallelism);
         if peak.is_nan() || peak <= 0.0 {
             return Err(Error::Invalid { field: "eye".into(), expected: "a pupil that sees the display".into() });
         }
@@ -171,10 +177,8 @@ pub fn wave_pixels(sys: &System, eye: &Eye, eia: &[u8], opts: &ViewOptions, ch: 
     let half = kernel_half(&beam, retina.pitch, 12.0) + (beam.kappa.abs() * sys.pixel_pitch / retina.pitch).ceil() as usize;
     let mut img = Array2::<f64>::zeros((n, n));
     let gain = beam.gain(eye.pupil_radius());
-    let parts: Vec<(i64, i64, Array2<f64>)> = lit
-        .par_iter()
-        .flat_map_iter(|&(r, c, v)| (0..my).flat_map(move |b| (0..mx).map(move |a| (r, c, v, a, b))))
-        .map(|(r, c, v, a, b)| -> Result<Option<(i64, i64, Array2<f64>)>> {
+    let beams = |&(r, c, v): &(usize, usize, f64)| (0..my).flat_map(move |b| (0..mx).map(move |a| (r, c, v, a, b)));
+    let one_beam = |(r, c, v, a, b): (usize, usize, f64, usize, usize)| -> Result<Option<(i64, i64, Array2<f64>)>> {
             let cx = (a as f64 + 0.5 - mx as f64 / 2.0) * sys.lens_pitch;
             let cy = (b as f64 + 0.5 - my as f64 / 2.0) * sys.lens_pitch;
             let xp = (c as f64 + 0.5 - nx as f64 / 2.0) * sys.pixel_pitch;
@@ -208,11 +212,12 @@ pub fn wave_pixels(sys: &System, eye: &Eye, eia: &[u8], opts: &ViewOptions, ch: 
             )?;
             w.mapv_inplace(|x| x * v * gain);
             Ok(Some((psi, psy, w)))
-        })
-        .collect::<Result<Vec<_>>>()?
-        .into_iter()
-        .flatten()
-        .collect();
+        };
+    let parts: Vec<Option<(i64, i64, Array2<f64>)>> = match opts.parallelism {
+        Parallelism::Sequential => lit.iter().flat_map(beams).map(one_beam).collect::<Result<_>>()?,
+        Parallelism::Rayon => lit.par_iter().flat_map_iter(beams).map(one_beam).collect::<Result<_>>()?,
+    };
+    let parts: Vec<(i64, i64, Array2<f64>)> = parts.into_iter().flatten().collect();
     let side = 2 * half + 1;
     for (psi, psy, w) in parts {
         let (c0, r0) = (psi + (n / 2) as i64 - half as i64, (n / 2) as i64 - psy - half as i64);
@@ -230,7 +235,7 @@ pub fn wave_pixels(sys: &System, eye: &Eye, eia: &[u8], opts: &ViewOptions, ch: 
     let width = (beam.kappa * sys.pixel_pitch / retina.pitch).abs();
     let pixel = box_kernel(width, (width / 2.0).ceil() as usize + 1);
     let mut img = FftConvolver::new(pixel.view(), (n, n), ConvMode::Same, opts.parallelism)?.apply(img.view())?;
-    let peak = white_peak(sys, eye, &beam, &retina);
+    let peak = white_peak(sys, eye, &beam, &retina, opts.parallelism);
     img.mapv_inplace(|x| x * width * width / peak);
     Ok(img)
 }

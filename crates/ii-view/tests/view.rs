@@ -238,6 +238,29 @@ fn fast_matches_per_pixel_wave_optics() {
     }
 }
 
+/// `ViewOptions::parallelism` chooses where the mapping, the ray-sampled eye and the per-pixel wave reference
+/// run (the caller's thread or rayon's pool); the images are identical either way.
+#[test]
+fn images_do_not_depend_on_the_parallelism() {
+    let sys = paper();
+    let eia = render_eia(&sys, glyphs(&sys)).unwrap();
+    let [nx, ny] = sys.resolution;
+    let mut dots = vec![0u8; nx * ny * 3];
+    dots[(200 * nx + 200) * 3 + 1] = 255;
+    let eye = Eye::of_system(&sys, cdp(&sys) - 10e-3).at_angle(0.5 * DEG);
+    let run = |par: Parallelism| {
+        let o = ViewOptions { parallelism: par, ..opts(&sys, 96, 0.1) };
+        let fast = retinal_image(&sys, &eye, &eia, &o).unwrap();
+        let rays = ray_sampled(&sys, &eye, &eia, &o, 20, true).unwrap();
+        let wave = wave_pixels(&sys, &eye, &dots, &o, 1, 1000).unwrap();
+        (fast, rays.data, wave)
+    };
+    let (a, b) = (run(Parallelism::Sequential), run(Parallelism::Rayon));
+    assert_eq!(a.0, b.0);
+    assert_eq!(a.1, b.1);
+    assert_eq!(a.2, b.2);
+}
+
 /// A white panel in focus peaks at 1 (the normalisation of the contract), and an empty panel is black.
 #[test]
 fn normalisation_and_empty() {
