@@ -326,7 +326,8 @@ impl Mapping {
             cols.iter().map(|&j| (self.at(value, r, j), r, j)).fold((f64::NEG_INFINITY, 0, 0), |a, b| if b.0 > a.0 { b } else { a })
         };
         // The larger value, ties to the first sample: the same pick in any order of the rows.
-        let pick = |a: (f64, usize, usize), b: (f64, usize, usize)| if b.0 > a.0 || (b.0 == a.0 && (b.1, b.2) < (a.1, a.2)) { b } else { a };
+        let pick =
+            |a: (f64, usize, usize), b: (f64, usize, usize)| if b.0 > a.0 || (b.0 == a.0 && (b.1, b.2) < (a.1, a.2)) { b } else { a };
         let none = (f64::NEG_INFINITY, 0, 0);
         match self.par {
             Parallelism::Sequential => rows.iter().map(row).fold(none, pick),
@@ -341,35 +342,35 @@ impl Mapping {
         let (cols, rows) = (&self.cols, &self.rows);
         let mut image = Array2::zeros((n, n));
         let one_row = |(r, mut line): (usize, ndarray::ArrayViewMut1<f64>)| {
-                let (mut energy, mut clipped, mut off_axis, mut max_field, mut crosstalk) = (0.0, 0.0, 0.0, 0.0f64, 0.0);
-                let mut lens_mask = vec![false; rows.len() * cols.len()];
-                for (b, rm) in rows.iter().enumerate() {
-                    if rm.range[r].0 == rm.range[r].1 {
-                        continue;
-                    }
-                    let fy = rm.field[r];
-                    for (a, cm) in cols.iter().enumerate() {
-                        for j in cm.span.0..cm.span.1 {
-                            let Some((v, own, f)) = self.beam_at(value, rm, cm, r, j) else { continue };
-                            let e = v * f * self.gain;
-                            line[j] += e;
-                            energy += e;
-                            crosstalk += (v - own) * f * self.gain;
-                            if f < 1.0 {
-                                clipped += e;
-                            }
-                            let fx = cm.field[j];
-                            let t2 = fx * fx + fy * fy;
-                            if t2 > tan_max * tan_max {
-                                off_axis += e;
-                            }
-                            max_field = max_field.max(t2.sqrt().atan());
-                            lens_mask[b * cols.len() + a] = true;
+            let (mut energy, mut clipped, mut off_axis, mut max_field, mut crosstalk) = (0.0, 0.0, 0.0, 0.0f64, 0.0);
+            let mut lens_mask = vec![false; rows.len() * cols.len()];
+            for (b, rm) in rows.iter().enumerate() {
+                if rm.range[r].0 == rm.range[r].1 {
+                    continue;
+                }
+                let fy = rm.field[r];
+                for (a, cm) in cols.iter().enumerate() {
+                    for j in cm.span.0..cm.span.1 {
+                        let Some((v, own, f)) = self.beam_at(value, rm, cm, r, j) else { continue };
+                        let e = v * f * self.gain;
+                        line[j] += e;
+                        energy += e;
+                        crosstalk += (v - own) * f * self.gain;
+                        if f < 1.0 {
+                            clipped += e;
                         }
+                        let fx = cm.field[j];
+                        let t2 = fx * fx + fy * fy;
+                        if t2 > tan_max * tan_max {
+                            off_axis += e;
+                        }
+                        max_field = max_field.max(t2.sqrt().atan());
+                        lens_mask[b * cols.len() + a] = true;
                     }
                 }
-                (energy, clipped, off_axis, max_field, lens_mask, crosstalk)
-            };
+            }
+            (energy, clipped, off_axis, max_field, lens_mask, crosstalk)
+        };
         let rows_of = image.axis_iter_mut(ndarray::Axis(0));
         let stats: Vec<(f64, f64, f64, f64, Vec<bool>, f64)> = match self.par {
             Parallelism::Sequential => rows_of.enumerate().map(one_row).collect(),

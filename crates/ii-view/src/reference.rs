@@ -179,40 +179,40 @@ pub fn wave_pixels(sys: &System, eye: &Eye, eia: &[u8], opts: &ViewOptions, ch: 
     let gain = beam.gain(eye.pupil_radius());
     let beams = |&(r, c, v): &(usize, usize, f64)| (0..my).flat_map(move |b| (0..mx).map(move |a| (r, c, v, a, b)));
     let one_beam = |(r, c, v, a, b): (usize, usize, f64, usize, usize)| -> Result<Option<(i64, i64, Array2<f64>)>> {
-            let cx = (a as f64 + 0.5 - mx as f64 / 2.0) * sys.lens_pitch;
-            let cy = (b as f64 + 0.5 - my as f64 / 2.0) * sys.lens_pitch;
-            let xp = (c as f64 + 0.5 - nx as f64 / 2.0) * sys.pixel_pitch;
-            let yp = (ny as f64 / 2.0 - r as f64 - 0.5) * sys.pixel_pitch;
-            let delta = (xp - cx, yp - cy);
-            // A beam whose footprint misses the pupil, or whose image falls off the retina, adds nothing.
-            let (ucx, ucy) = (cx - beam.z_e * delta.0 / beam.gap - ex, cy - beam.z_e * delta.1 / beam.gap - ey);
-            if ucx.hypot(ucy) > eye.pupil_radius() + beam.footprint_width() {
-                return Ok(None);
-            }
-            // The beam's first-order centroid, rounded to the retina's grid, centres the computed window.
-            let qc = (beam.kappa * delta.0 + (cx - ex) * beam.vergence, beam.kappa * delta.1 + (cy - ey) * beam.vergence);
-            let psi = ((qc.0.atan() + eye.view_angle) / retina.pitch).round() as i64;
-            let psy = (qc.1.atan() / retina.pitch).round() as i64;
-            let edge = (n / 2 + half) as i64;
-            if psi.abs() > edge || psy.abs() > edge {
-                return Ok(None);
-            }
-            // The window's centre in world tangents (wave_beam's q is the world retinal tangent: its eye phase
-            // is centred on the pupil).
-            let local = ((psi as f64 * retina.pitch - eye.view_angle).tan(), (psy as f64 * retina.pitch).tan());
-            let clip = PupilClip { centre: (ex - cx, ey - cy), radius: eye.pupil_radius() };
-            let (mut w, _) = wave_beam(
-                &beam,
-                metalens_sim::design::PAPER_LATTICE,
-                retina.pitch,
-                PointSource { delta, pupil: Some(clip) },
-                local,
-                half,
-                opts.parallelism,
-            )?;
-            w.mapv_inplace(|x| x * v * gain);
-            Ok(Some((psi, psy, w)))
-        };
+        let cx = (a as f64 + 0.5 - mx as f64 / 2.0) * sys.lens_pitch;
+        let cy = (b as f64 + 0.5 - my as f64 / 2.0) * sys.lens_pitch;
+        let xp = (c as f64 + 0.5 - nx as f64 / 2.0) * sys.pixel_pitch;
+        let yp = (ny as f64 / 2.0 - r as f64 - 0.5) * sys.pixel_pitch;
+        let delta = (xp - cx, yp - cy);
+        // A beam whose footprint misses the pupil, or whose image falls off the retina, adds nothing.
+        let (ucx, ucy) = (cx - beam.z_e * delta.0 / beam.gap - ex, cy - beam.z_e * delta.1 / beam.gap - ey);
+        if ucx.hypot(ucy) > eye.pupil_radius() + beam.footprint_width() {
+            return Ok(None);
+        }
+        // The beam's first-order centroid, rounded to the retina's grid, centres the computed window.
+        let qc = (beam.kappa * delta.0 + (cx - ex) * beam.vergence, beam.kappa * delta.1 + (cy - ey) * beam.vergence);
+        let psi = ((qc.0.atan() + eye.view_angle) / retina.pitch).round() as i64;
+        let psy = (qc.1.atan() / retina.pitch).round() as i64;
+        let edge = (n / 2 + half) as i64;
+        if psi.abs() > edge || psy.abs() > edge {
+            return Ok(None);
+        }
+        // The window's centre in world tangents (wave_beam's q is the world retinal tangent: its eye phase
+        // is centred on the pupil).
+        let local = ((psi as f64 * retina.pitch - eye.view_angle).tan(), (psy as f64 * retina.pitch).tan());
+        let clip = PupilClip { centre: (ex - cx, ey - cy), radius: eye.pupil_radius() };
+        let (mut w, _) = wave_beam(
+            &beam,
+            metalens_sim::design::PAPER_LATTICE,
+            retina.pitch,
+            PointSource { delta, pupil: Some(clip) },
+            local,
+            half,
+            opts.parallelism,
+        )?;
+        w.mapv_inplace(|x| x * v * gain);
+        Ok(Some((psi, psy, w)))
+    };
     let parts: Vec<Option<(i64, i64, Array2<f64>)>> = match opts.parallelism {
         Parallelism::Sequential => lit.iter().flat_map(beams).map(one_beam).collect::<Result<_>>()?,
         Parallelism::Rayon => lit.par_iter().flat_map_iter(beams).map(one_beam).collect::<Result<_>>()?,

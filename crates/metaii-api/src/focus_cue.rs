@@ -358,7 +358,11 @@ impl Report {
         let sweep = &self.parallax_by_pupil;
         let nan = f64::NAN;
         let chart = LineChart::new(
-            format!("Motion parallax of the near glyph against the far one, {:+.1} to {:+.1} deg views", first.to_degrees(), last.to_degrees()),
+            format!(
+                "Motion parallax of the near glyph against the far one, {:+.1} to {:+.1} deg views",
+                first.to_degrees(),
+                last.to_degrees()
+            ),
             "pupil diameter (mm)",
             "relative shift (mrad)",
         )
@@ -366,7 +370,10 @@ impl Report {
             "simulated (fast method)",
             sweep.iter().map(|p| (p.pupil_diameter_m * 1e3, p.parallax_simulated_rad.unwrap_or(nan) * 1e3)).collect(),
         ))
-        .with(Series::dashed("pinhole prediction", sweep.iter().map(|p| (p.pupil_diameter_m * 1e3, p.parallax_predicted_rad * 1e3)).collect()))
+        .with(Series::dashed(
+            "pinhole prediction",
+            sweep.iter().map(|p| (p.pupil_diameter_m * 1e3, p.parallax_predicted_rad * 1e3)).collect(),
+        ))
         .with(Series::points(
             format!("eye travel {:.2} mm", self.eye_travel_m * 1e3),
             vec![(self.eye_travel_m * 1e3, sweep.first().map_or(nan, |p| p.parallax_predicted_rad) * 1e3)],
@@ -402,7 +409,11 @@ impl Report {
             self.pupil_diameter_m * 1e3
         );
         for p in &self.parallax_by_pupil {
-            s += &format!("  pupil {:.2} mm: simulated {:+.3} mrad\n", p.pupil_diameter_m * 1e3, p.parallax_simulated_rad.unwrap_or(nan) * 1e3);
+            s += &format!(
+                "  pupil {:.2} mm: simulated {:+.3} mrad\n",
+                p.pupil_diameter_m * 1e3,
+                p.parallax_simulated_rad.unwrap_or(nan) * 1e3
+            );
         }
         s
     }

@@ -308,7 +308,10 @@ impl Report {
             "F-number f / p",
             "eyebox (mm)",
         )
-        .with(Series::line("first order, p d / g - (M - 1) p", self.eyebox.iter().map(|e| (e.f_number, e.eyebox_first_order_m * 1e3)).collect()))
+        .with(Series::line(
+            "first order, p d / g - (M - 1) p",
+            self.eyebox.iter().map(|e| (e.f_number, e.eyebox_first_order_m * 1e3)).collect(),
+        ))
         .with(Series::points(
             format!("simulated: under {:.0} % lost or crossed (0.2 mm pupil)", MAX_CROSSTALK * 100.0),
             self.eyebox.iter().map(|e| (e.f_number, e.eyebox_simulated_m * 1e3)).collect(),

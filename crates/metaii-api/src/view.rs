@@ -345,7 +345,11 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         view_angle_rad: req.angle,
         pupil_centre_m: <[f64; 3]>::from(eye.pupil_centre()),
         pupil_diameter_m: eye.pupil_diameter,
-        retina: RetinaSampling { samples: opts.retina.n, pitch_rad: opts.retina.pitch, field_rad: opts.retina.pitch * opts.retina.n as f64 },
+        retina: RetinaSampling {
+            samples: opts.retina.n,
+            pitch_rad: opts.retina.pitch,
+            field_rad: opts.retina.pitch * opts.retina.n as f64,
+        },
         peak,
         white_peak: img.white_peak,
         models: img.models.clone(),

@@ -46,7 +46,12 @@ impl Args {
 /// Run `metaii system`.
 pub fn run(a: Args) -> Result<()> {
     let report: Report = system::run(&a.request()?, &Context::new())?;
-    if a.json { print_json(&report) } else { Ok(print!("{}", report.text())) }
+    if a.json {
+        print_json(&report)
+    } else {
+        print!("{}", report.text());
+        Ok(())
+    }
 }
 
 #[cfg(test)]

@@ -232,7 +232,8 @@ mod tests {
 
     #[test]
     fn the_kernel_flags_become_the_kernel() {
-        let v = ViewCli::parse_from(["view", "--scene", "s.toml", "--focus", "inf", "--out", "x.png", "--psf", "quantized", "--levels", "4"]);
+        let v =
+            ViewCli::parse_from(["view", "--scene", "s.toml", "--focus", "inf", "--out", "x.png", "--psf", "quantized", "--levels", "4"]);
         let r = v.args.request().unwrap();
         assert_eq!((r.focus, r.optics.psf), (None, Kernel::Quantized { levels: 4 }));
     }

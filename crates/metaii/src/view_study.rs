@@ -49,7 +49,12 @@ pub struct StudyArgs {
 pub fn bench(a: BenchArgs) -> Result<()> {
     let bar = Bar::new(!a.json);
     let report = bench_view::run(&a.request(), &Context { parallelism: Parallelism::Rayon, progress: &bar })?;
-    if a.json { print_json(&report) } else { Ok(println!("{}", report.text())) }
+    if a.json {
+        print_json(&report)
+    } else {
+        println!("{}", report.text());
+        Ok(())
+    }
 }
 
 /// Run `metaii study view`.
@@ -106,7 +111,12 @@ pub fn resolution(a: ResolutionArgs) -> Result<()> {
     let bar = Bar::new(!a.json);
     let mut report = resolution::run(&a.request()?, &Context { parallelism: Parallelism::Rayon, progress: &bar })?;
     report.write(&a.out)?;
-    if a.json { print_json(&report) } else { Ok(print!("{}", report.text())) }
+    if a.json {
+        print_json(&report)
+    } else {
+        print!("{}", report.text());
+        Ok(())
+    }
 }
 
 #[cfg(test)]

@@ -176,7 +176,15 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
             let img = fast_img(&sys, &eye, &o)?;
             let e = relative_l2(&img.luminance(), &truth);
             let warnings = Some(img.warnings());
-            rows.push(Row { case: label.into(), accommodation_z_m: z, method: name.into(), rays: None, rel_error: e, seconds: s, warnings });
+            rows.push(Row {
+                case: label.into(),
+                accommodation_z_m: z,
+                method: name.into(),
+                rays: None,
+                rel_error: e,
+                seconds: s,
+                warnings,
+            });
             ctx.progress.advance(1);
         }
     }
@@ -248,7 +256,8 @@ impl Report {
         }
         for label in cases {
             let of = |r: &&Row| r.case == label;
-            let refs: Vec<(f64, f64)> = self.rows.iter().filter(of).filter(|r| r.rays.is_some()).map(|r| (r.seconds, r.rel_error)).collect();
+            let refs: Vec<(f64, f64)> =
+                self.rows.iter().filter(of).filter(|r| r.rays.is_some()).map(|r| (r.seconds, r.rel_error)).collect();
             let (lo, hi) = self.rows.iter().filter(of).filter_map(|r| r.rays).fold((usize::MAX, 0), |(a, b), n| (a.min(n), b.max(n)));
             chart = chart.with(Series::line_points(format!("ray-sampled eye, {lo}-{hi} rays, {label}"), refs));
             for r in self.rows.iter().filter(of).filter(|r| r.rays.is_none()) {
