@@ -1,7 +1,7 @@
 //! Reading what the user gives and printing: the library's input helpers, errors as `anyhow`.
 
-pub use metaii_api::input::{BUILTIN, data_path, lens_of};
-pub use metaii_api::output::{out_dir, out_parent};
+pub use metaii_api::input::{BUILTIN, data_path};
+pub use metaii_api::output::out_dir;
 use serde::Serialize;
 
 /// A system from `--system`: an existing file, else a built-in name; `None` gives `default`.

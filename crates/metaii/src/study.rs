@@ -74,6 +74,8 @@ fn propagation(a: PropArgs) -> Result<()> {
     } else {
         print!("{}", r.text_explained(a.explain));
         Ok(())
+    }
+}
 
 /// Run `metaii study render`.
 fn render(a: RenderArgs) -> Result<()> {
