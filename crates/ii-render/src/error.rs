@@ -35,6 +35,9 @@ pub enum Error {
         /// What was given.
         got: String,
     },
+    /// A system file or value is invalid (ii-system).
+    #[error(transparent)]
+    System(#[from] ii_system::Error),
     /// An error from optics-core.
     #[error(transparent)]
     Core(#[from] optics_core::Error),

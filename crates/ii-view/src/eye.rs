@@ -172,6 +172,8 @@ pub struct Beam {
     pub gap: f64,
     /// Aperture shape.
     pub aperture: Aperture,
+    /// Metasurface lattice of the lens (the cell the wave kernels sample on), metres.
+    pub lattice: f64,
     /// Aperture width (square side or circle diameter), metres.
     pub width: f64,
     /// Pupil-plane z, metres.
@@ -189,14 +191,14 @@ pub struct Beam {
 }
 
 impl Beam {
-    /// The beam of `sys`'s lenses at `wavelength`, for `eye`. The lens is diffractive: its first-order focal
-    /// length is `f lambda_d / lambda`.
+    /// The beam of `sys`'s lenses at `wavelength`, for `eye`; the focal length at `wavelength` is the
+    /// system's dispersion model's (`f lambda_d / lambda` for a metalens).
     pub fn new(sys: &System, eye: &Eye, wavelength: f64) -> Result<Self> {
         eye.validate()?;
         if !(wavelength.is_finite() && wavelength > 0.0) {
             return Err(Error::Invalid { field: "wavelength".into(), expected: format!("a finite length > 0, got {wavelength} m") });
         }
-        let f = sys.focal_length * sys.design_wavelength / wavelength;
+        let f = sys.focal_length_at(wavelength);
         let g = sys.gap;
         let z_e = eye.pupil_z();
         let a = eye.vergence();
@@ -226,6 +228,7 @@ impl Beam {
             focal_length: f,
             gap: g,
             aperture: sys.aperture,
+            lattice: sys.lattice,
             width: sys.aperture_width,
             z_e,
             vergence: a,

@@ -393,7 +393,7 @@ fn in_array(sys: &System, r: usize, c: usize) -> bool {
 pub fn channel_psf(beam: &Beam, opts: &ViewOptions) -> Result<Psf> {
     let pitch = opts.retina.pitch;
     match &opts.psf {
-        PsfModel::Wave => wave_psf(beam, metalens_sim::design::PAPER_LATTICE, pitch, opts.parallelism),
+        PsfModel::Wave => wave_psf(beam, beam.lattice, pitch, opts.parallelism),
         PsfModel::Geometric => Ok(geometric_psf(beam, pitch)),
         PsfModel::Measured(f) => measured_psf(beam, f, beam.focal_length, pitch),
     }

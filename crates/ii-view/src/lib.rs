@@ -59,6 +59,9 @@ pub enum Error {
     /// An error from ii-render.
     #[error(transparent)]
     Render(#[from] ii_render::Error),
+    /// A system file or value is invalid.
+    #[error(transparent)]
+    System(#[from] ii_system::Error),
     /// An error from metalens-sim.
     #[error(transparent)]
     Sim(#[from] metalens_sim::Error),

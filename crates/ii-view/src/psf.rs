@@ -23,7 +23,7 @@
 use crate::eye::{Beam, disc_rect_area};
 use crate::{Error, Result};
 use ii_render::system::Aperture;
-use metalens_sim::design::{ApertureShape, LensDesign, PhaseModel};
+use metalens_sim::design::{LensDesign, PhaseModel};
 use metalens_sim::propagation::{AngularSpectrum, Propagator};
 use ndarray::Array2;
 use num_complex::Complex64;
@@ -173,10 +173,7 @@ pub fn source_field(beam: &Beam, lattice: f64, n: usize, dx: f64, delta: (f64, f
     let g = beam.gap;
     let lens = LensDesign {
         width: beam.width,
-        shape: match beam.aperture {
-            Aperture::Square => ApertureShape::Square,
-            Aperture::Circle => ApertureShape::Circle,
-        },
+        shape: beam.aperture,
         focal_length: beam.focal_length,
         design_wavelength: beam.wavelength,
         model: PhaseModel::Ideal,

@@ -125,7 +125,7 @@ pub fn ray_sampled(sys: &System, eye: &Eye, eia: &[u8], opts: &ViewOptions, rays
             let focused =
                 Beam { vergence: -beam.w_c / beam.m_f, beta: 0.0, kappa: (1.0 + beam.z_e * beam.w_c / beam.m_f) / beam.gap, ..beam };
             let stretch = (beam.m_f * (1.0 - beam.z_e * beam.vergence)).abs();
-            let mut k = wave_psf(&focused, metalens_sim::design::PAPER_LATTICE, retina.pitch / stretch, opts.parallelism)?;
+            let mut k = wave_psf(&focused, beam.lattice, retina.pitch / stretch, opts.parallelism)?;
             let s = k.data.sum();
             k.data.mapv_inplace(|v| v / s);
             img = FftConvolver::new(k.data.view(), (n, n), ConvMode::Same, opts.parallelism)?.apply(img.view())?;
@@ -199,7 +199,7 @@ pub fn wave_pixels(sys: &System, eye: &Eye, eia: &[u8], opts: &ViewOptions, ch: 
             let clip = PupilClip { centre: (ex - cx, ey - cy), radius: eye.pupil_radius() };
             let (mut w, _) = wave_beam(
                 &beam,
-                metalens_sim::design::PAPER_LATTICE,
+                beam.lattice,
                 retina.pitch,
                 PointSource { delta, pupil: Some(clip) },
                 local,

@@ -50,18 +50,9 @@ pub fn quantity(flag: &str, text: &str, dim: Dimension) -> Result<f64> {
     parse(text, dim).map_err(|e| bad_input(format!("{flag}: {e}")))
 }
 
-/// The system's metalens with the given phase model, on the paper's 416 nm lattice.
+/// The system's metalens with the given phase model, on the system's lattice ([`LensDesign::of`]).
+///
+/// [`LensDesign::of`]: metalens_sim::design::LensDesign::of
 pub fn lens_of(sys: &System, model: metalens_sim::design::PhaseModel) -> metalens_sim::design::LensDesign {
-    use metalens_sim::design::{ApertureShape, LensDesign, PAPER_LATTICE};
-    LensDesign {
-        width: sys.aperture_width,
-        shape: match sys.aperture {
-            ii_render::system::Aperture::Square => ApertureShape::Square,
-            ii_render::system::Aperture::Circle => ApertureShape::Circle,
-        },
-        focal_length: sys.focal_length,
-        design_wavelength: sys.design_wavelength,
-        model,
-        lattice: PAPER_LATTICE,
-    }
+    metalens_sim::design::LensDesign::of(sys, model)
 }

@@ -16,17 +16,11 @@ use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 
 /// The metasurface lattice of the paper (416 nm, rectangular): the cell on which a realised (quantised or
-/// pillar) phase is constant.
-pub const PAPER_LATTICE: f64 = 416e-9;
+/// pillar) phase is constant ([`ii_system::paper::LATTICE`]).
+pub const PAPER_LATTICE: f64 = ii_system::paper::LATTICE;
 
-/// Shape of a lens aperture.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ApertureShape {
-    /// A square of side `width`.
-    Square,
-    /// A circle of diameter `width`.
-    Circle,
-}
+/// Shape of a lens aperture: the display-system model's [`ii_system::Aperture`] (one type for every crate).
+pub use ii_system::Aperture as ApertureShape;
 
 /// A discrete pillar set realising the phase: level `k` of `L` is meant to delay `2 pi k / L` at the design
 /// wavelength, and each level's real transmission (amplitude and phase, relative to the bare substrate) is
@@ -132,10 +126,10 @@ impl LensDesign {
     /// The paper's lens: 460 um square, f = 5.8 mm at 547 nm, ideal phase, 416 nm lattice.
     pub fn paper() -> Self {
         LensDesign {
-            width: 460e-6,
+            width: ii_system::paper::LENS_PITCH,
             shape: ApertureShape::Square,
-            focal_length: 5.8e-3,
-            design_wavelength: 547e-9,
+            focal_length: ii_system::paper::FOCAL_LENGTH,
+            design_wavelength: ii_system::paper::DESIGN_WAVELENGTH,
             model: PhaseModel::Ideal,
             lattice: PAPER_LATTICE,
         }
@@ -180,9 +174,22 @@ impl LensDesign {
         rho / (rho * rho + f * f).sqrt()
     }
 
-    /// First-order focal length at `wavelength` (`f lambda_d / lambda`, the diffractive-lens dispersion).
+    /// First-order focal length at `wavelength` (`f lambda_d / lambda`, the diffractive-lens dispersion:
+    /// a metalens is diffractive whatever the system file says, since its wrapped phase is what is simulated).
     pub fn focal_length_at(&self, wavelength: f64) -> f64 {
-        self.focal_length * self.design_wavelength / wavelength
+        ii_system::Dispersion::Diffractive.focal_length(self.focal_length, self.design_wavelength, wavelength)
+    }
+
+    /// The metalens of a display system, with the phase realised by `model` on the system's lattice.
+    pub fn of(sys: &ii_system::System, model: PhaseModel) -> Self {
+        LensDesign {
+            width: sys.aperture_width,
+            shape: sys.aperture,
+            focal_length: sys.focal_length,
+            design_wavelength: sys.design_wavelength,
+            model,
+            lattice: sys.lattice,
+        }
     }
 
     /// Area of the aperture, square metres.
