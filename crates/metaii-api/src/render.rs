@@ -175,7 +175,7 @@ fn render_once(
             (method, 0, 0.0)
         }
         Method::Auto | Method::Lut => {
-            let lut = Lut::build(sys, &sc.layers, cal).map_err(bad_input)?;
+            let lut = Lut::build_with(sys, &sc.layers, cal, par).map_err(bad_input)?;
             let build = t.elapsed().as_secs_f64();
             lut.render_with(sc, out, par).map_err(failed)?;
             (Method::Lut, lut.bytes(), build)

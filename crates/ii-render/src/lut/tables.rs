@@ -93,10 +93,15 @@ pub struct Lut {
 impl Lut {
     /// Build the table for `layers` (nearest the eye first, as in a [`Scene`]) under `cal`.
     pub fn build(sys: &System, layers: &[Layer], cal: &Calibration) -> Result<Self> {
+        Self::build_with(sys, layers, cal, Parallelism::Rayon)
+    }
+
+    /// [`build`](Self::build) on the rayon pool or the caller's thread alone (the same table either way).
+    pub fn build_with(sys: &System, layers: &[Layer], cal: &Calibration, par: Parallelism) -> Result<Self> {
         let geo = Geometry::new(sys, cal)?;
         let (nx, ny, nl) = (geo.nx, geo.ny, layers.len());
         let mut index = vec![NONE; nx * ny * nl];
-        index.par_chunks_mut(nx * nl).enumerate().for_each(|(r, row)| {
+        let pixel_row = |(r, row): (usize, &mut [u32])| {
             let y = geo.pixel_y(r);
             for j in 0..nx {
                 let x = geo.pixel_x(j);
@@ -107,7 +112,11 @@ impl Lut {
                     }
                 }
             }
-        });
+        };
+        match par {
+            Parallelism::Rayon => index.par_chunks_mut(nx * nl).enumerate().for_each(pixel_row),
+            Parallelism::Sequential => index.chunks_mut(nx * nl).enumerate().for_each(pixel_row),
+        }
         Ok(Lut { nx, ny, layers: nl, index, sig: signature(layers) })
     }
 

@@ -37,7 +37,7 @@ fn render3(sys: &System, sc: &Scene, cal: &Calibration) -> (Vec<u8>, Vec<u8>, Op
     let lut = Lut::build(sys, &sc.layers, cal).unwrap();
     lut.render(sc, &mut a).unwrap();
     let mut seq = vec![3u8; n];
-    lut.render_with(sc, &mut seq, Parallelism::Sequential).unwrap();
+    Lut::build_with(sys, &sc.layers, cal, Parallelism::Sequential).unwrap().render_with(sc, &mut seq, Parallelism::Sequential).unwrap();
     assert!(seq == a, "the full table on one thread differs from the pool's render");
     render_viewpoint(sys, sc, cal, &mut b).unwrap();
     let c = SeparableLut::build(sys, &sc.layers, cal).ok().map(|t| {

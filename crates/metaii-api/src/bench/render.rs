@@ -108,7 +108,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let [nx, ny] = sys.resolution;
     let n = nx * ny * 3;
     let t = Instant::now();
-    let lut = Lut::build(&sys, &sc.layers, &cal).map_err(bad_input)?;
+    let lut = Lut::build_with(&sys, &sc.layers, &cal, par).map_err(bad_input)?;
     let lut_build_s = t.elapsed().as_secs_f64();
     let t = Instant::now();
     let sep = (cal.rotation == 0.0).then(|| SeparableLut::build(&sys, &sc.layers, &cal)).transpose().map_err(bad_input)?;
