@@ -49,6 +49,10 @@ pub struct Request {
     /// A pillar library CSV (width, wavelength, amplitude, phase columns; `metaii library` writes one) for
     /// [`LensKind::Library`]; `None`: the paper's cell solved by RCWA at the wavelengths asked.
     pub library: Option<PathBuf>,
+    /// A pillar library already in memory (a [`crate::library::Report`]'s `library`, with a description of
+    /// its source) for [`LensKind::Library`], used instead of `library` and the RCWA default. Not serialised.
+    #[serde(skip)]
+    pub library_curves: Option<std::sync::Arc<(Vec<metalens_sim::library::Curve>, String)>>,
     /// Wavelengths of the dispersion study, metres (the design wavelength is always included).
     pub wavelengths: Vec<f64>,
     /// Fabrication variation: standard deviation of each lens's focal length, relative (0.005 = 0.5 %).
@@ -74,6 +78,7 @@ impl Default for Request {
             lens: LensKind::Ideal,
             levels: 8,
             library: None,
+            library_curves: None,
             wavelengths: vec![460e-9, 547e-9, 630e-9],
             focal_sigma: 0.0,
             phase_sigma: 0.0,
@@ -354,16 +359,17 @@ pub struct Report {
 /// The `levels` pillar set for [`LensKind::Library`]: from `req.library`, or the paper's cell (416 nm lattice,
 /// 500 nm of n = 1.9 on glass, square pillars 0-386 nm, 64 widths, 197 orders, Li's rule) solved at every
 /// wavelength of the run.
-fn pillar_set(req: &Request, design_wavelength: f64, wavelengths: &[f64]) -> Result<(PillarSet, Pillars)> {
-    use metalens_sim::library::{LibrarySpec, import_csv, pillar_set, sweep};
-    let (curves, from) = match &req.library {
-        Some(path) => {
+fn pillar_set(req: &Request, design_wavelength: f64, wavelengths: &[f64], ctx: &Context) -> Result<(PillarSet, Pillars)> {
+    use metalens_sim::library::{LibrarySpec, import_csv, pillar_set, sweep_with};
+    let (curves, from) = match (&req.library_curves, &req.library) {
+        (Some(c), _) => (c.0.clone(), c.1.clone()),
+        (None, Some(path)) => {
             let text = std::fs::read_to_string(path).map_err(|e| bad_input(format!("--library {}: {e}", path.display())))?;
             (import_csv(&text, &format!("--library {}", path.display())).map_err(bad_input)?, path.display().to_string())
         }
-        None => {
+        (None, None) => {
             let spec = LibrarySpec { wavelengths: wavelengths.to_vec(), ..LibrarySpec::paper() };
-            (sweep(&spec).map_err(bad_input)?, "RCWA: the paper's cell, square pillars, 64 widths, 197 orders, Li's rule".into())
+            (sweep_with(&spec, &metalens_sim::rcwa::Solver::new(), ctx.parallelism).map_err(bad_input)?, "RCWA: the paper's cell, square pillars, 64 widths, 197 orders, Li's rule".into())
         }
     };
     let (set, choices) = pillar_set(&curves, design_wavelength, req.levels, MIN_PILLAR_POWER).map_err(bad_input)?;
@@ -432,7 +438,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         LensKind::Ideal => PhaseModel::Ideal,
         LensKind::Quantized => PhaseModel::Quantized { levels: req.levels },
         LensKind::Library => {
-            let (set, info) = pillar_set(req, lambda, &wavelengths)?;
+            let (set, info) = pillar_set(req, lambda, &wavelengths, ctx)?;
             pillars = Some(info);
             PhaseModel::Pillars(std::sync::Arc::new(set))
         }

@@ -101,6 +101,7 @@ impl Args {
             },
             levels: self.levels,
             library: self.library.clone(),
+            library_curves: None,
             wavelengths,
             focal_sigma: self.focal_sigma.as_deref().map(|t| relative("--focal-sigma", t)).transpose()?.unwrap_or(0.0),
             phase_sigma: self.phase_sigma.as_deref().map(|t| quantity("--phase-sigma", t, Dimension::Angle)).transpose()?.unwrap_or(0.0),
