@@ -18,6 +18,11 @@ fn read_rgb(path: &Path) -> Result<(usize, usize, Vec<[u8; 3]>)> {
     Ok((w, h, bytes.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect()))
 }
 
+fn decode_rgb(png: &[u8], name: &Path) -> Result<(usize, usize, Vec<[u8; 3]>)> {
+    let (w, h, bytes) = optics_core::io::decode_png_rgb8(png, name)?;
+    Ok((w, h, bytes.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect()))
+}
+
 /// A scene: layers sorted nearest the eye first (largest z first), so the first non-empty voxel along a
 /// pixel's ray is the visible one.
 #[derive(Clone, Debug, PartialEq)]
@@ -140,7 +145,18 @@ impl Scene {
     /// images are PNG, relative to the file; auto pitch is `pixel_pitch |z| / gap`).
     pub fn from_file(path: &Path, sys: &System) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.into(), source })?;
-        let file: SceneFile = parse_toml(&text, path)?;
+        Self::from_toml(&text, path, sys, &|p: &Path| match std::fs::read(p) {
+            Ok(bytes) => Ok(bytes),
+            Err(source) => Err(Error::Io { path: p.into(), source }),
+        })
+    }
+
+    /// Parse a layered scene's TOML text. `path` names it in messages, and its folder is the base of the
+    /// relative file names; `layer_image` supplies the bytes of each layer's PNG (from disk in
+    /// [`Scene::from_file`], from memory for the scenes compiled into a program). `[rgbd]` and `[points]` tables
+    /// read their files from disk.
+    pub fn from_toml(text: &str, path: &Path, sys: &System, layer_image: &dyn Fn(&Path) -> Result<Vec<u8>>) -> Result<Self> {
+        let file: SceneFile = parse_toml(text, path)?;
         let base = path.parent().unwrap_or(Path::new("."));
         let mut layers = Vec::with_capacity(file.layer.len());
         for (i, lf) in file.layer.iter().enumerate() {
@@ -166,7 +182,7 @@ impl Scene {
                 Some(t) => qty("pitch", t)?,
             };
             let img_path: PathBuf = base.join(&lf.image);
-            let (w, h, rgb) = read_rgb(&img_path)?;
+            let (w, h, rgb) = decode_rgb(&layer_image(&img_path)?, &img_path)?;
             layers.push(Layer::new(z, pitch, w, h, rgb, img_path.display().to_string())?);
         }
         let mut slip = None;

@@ -162,7 +162,7 @@ pub struct Report {
     pub mode: Mode,
     /// The system's source (`built-in:NAME` or the path).
     pub system: String,
-    /// The scene file.
+    /// The scene file, or `built-in:NAME`.
     pub scene: PathBuf,
     /// Every case, accommodation-major (near glyph first), then by view.
     pub cases: Vec<Case>,
@@ -195,14 +195,6 @@ pub struct Report {
     /// The system's name, for the figures' titles (not in the JSON).
     #[serde(skip)]
     pub system_name: String,
-}
-
-/// The path a built-in scene is reported under: where the command found it before the library move
-/// (`crates/metaii/../../data/scenes/NAME.toml`, so the saved JSON in tests/golden is unchanged).
-// TODO(data): a `built-in:NAME` label once scenes are embedded (issue 14).
-fn builtin_scene_path(name: &str) -> PathBuf {
-    let crates = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap_or(Path::new("."));
-    crates.join(format!("metaii/../../data/scenes/{name}.toml"))
 }
 
 fn glyph_name(l: &Layer) -> String {
@@ -243,7 +235,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let (sys, opts) = req.optics.apply(sys, ctx)?;
     let (scene, scene_path) = match &req.scene {
         Some(p) => (Scene::from_file(p, &sys).map_err(bad_input)?, p.clone()),
-        None => (builtin_scene(name, &sys)?, builtin_scene_path(name)),
+        None => (builtin_scene(name, &sys)?, PathBuf::from(format!("built-in:{name}"))),
     };
     let glyphs = scene.layers.clone();
     if glyphs.len() != 2 {

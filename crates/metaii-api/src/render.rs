@@ -134,7 +134,7 @@ pub const MIXED_WARNING: f64 = 0.05;
 fn load(system: Option<&str>, scene: Option<&Path>) -> Result<(System, Scene)> {
     let (sys, _) = load_system(system, "paper-real")?;
     let sc = match scene {
-        Some(p) => Scene::from_file(p, &sys).map_err(bad_input)?,
+        Some(p) => crate::input::load_scene(p, &sys)?.0,
         None => builtin_scene("paper-real", &sys)?,
     };
     Ok((sys, sc))
@@ -439,7 +439,7 @@ pub(crate) fn assert_round_trip<T: Serialize + serde::de::DeserializeOwned>(r: &
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::input::data_path;
+    use crate::input::test_data::data_path;
 
     fn paper(method: Method) -> Request {
         Request { method, scene: Some(data_path("scenes/paper-real.toml")), ..Request::default() }

@@ -7,7 +7,6 @@
 use crate::context::Context;
 use crate::error::{Error, Result, bad_input};
 use crate::input::{lens_of, load_system};
-use ii_render::scene::Scene;
 use ii_render::system::System;
 use ii_view::eye::{Eye, Retina};
 use ii_view::focus::render_eia;
@@ -253,7 +252,7 @@ impl Default for Request {
     fn default() -> Self {
         Request {
             system: None,
-            scene: crate::input::data_path("scenes/paper-real.toml"),
+            scene: PathBuf::from("paper-real"),
             focus: Some(-36.25e-3),
             angle: 0.0,
             method: Method::Fast,
@@ -317,7 +316,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let t0 = Instant::now();
     let (sys, _) = load_system(req.system.as_deref(), "paper-real")?;
     let (sys, opts) = req.optics.apply(sys, ctx)?;
-    let scene = Scene::from_file(&req.scene, &sys).map_err(bad_input)?;
+    let (scene, _) = crate::input::load_scene(&req.scene, &sys)?;
     let eye = Eye::of_system(&sys, req.focus.unwrap_or(f64::NEG_INFINITY)).at_angle(req.angle);
     eye.validate().map_err(|e| bad_input(format!("--focus/--angle/--pupil: {e}")))?;
     let mut warnings = scene.warnings.clone();

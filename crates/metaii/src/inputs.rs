@@ -1,22 +1,11 @@
 //! Reading what the user gives and printing: the library's input helpers, errors as `anyhow`.
 
-pub use metaii_api::input::{BUILTIN, data_path};
 pub use metaii_api::output::out_dir;
 use serde::Serialize;
-
-/// A system from `--system`: an existing file, else a built-in name; `None` gives `default`.
-pub fn load_system(arg: Option<&str>, default: &str) -> anyhow::Result<(ii_render::system::System, String)> {
-    Ok(metaii_api::input::load_system(arg, default)?)
-}
 
 /// Parse a flag's quantity, naming the flag in the error.
 pub fn quantity(flag: &str, text: &str, dim: optics_core::units::Dimension) -> anyhow::Result<f64> {
     Ok(metaii_api::input::quantity(flag, text, dim)?)
-}
-
-/// Write a JSON value to a file atomically.
-pub fn write_json(path: &std::path::Path, value: &impl Serialize) -> anyhow::Result<()> {
-    Ok(metaii_api::output::write_json(path, value)?)
 }
 
 /// Print one JSON object on stdout (keys sorted, as `serde_json::Value` orders them).

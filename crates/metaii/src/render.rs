@@ -73,8 +73,9 @@ pub struct Args {
     /// System file (TOML), or a built-in name (paper-real, paper-ar).
     #[arg(long)]
     pub system: String,
-    /// Scene file (TOML with [[layer]] or [rgbd] entries), or a folder of them: a sequence, rendered in name
-    /// order into the folder `--out`, with the throughput reported.
+    /// Scene file (TOML with [[layer]] or [rgbd] entries), a built-in scene (paper-real, paper-ar, bench8), or
+    /// a folder of scene files: a sequence, rendered in name order into the folder `--out`, with the throughput
+    /// reported.
     #[arg(long)]
     pub scene: PathBuf,
     /// Output PNG (the elemental image array, panel resolution), or a folder for a sequence.
@@ -122,7 +123,7 @@ pub struct BenchArgs {
     /// System file (TOML), or a built-in name (default paper-real).
     #[arg(long)]
     pub system: Option<String>,
-    /// Scene file (default: the built-in 8-layer bench scene, data/scenes/bench8.toml).
+    /// Scene file or built-in name (default: the built-in 8-layer bench scene, bench8).
     #[arg(long)]
     pub scene: Option<PathBuf>,
     /// Timed frames per renderer (the viewpoint reference runs at most 20).
@@ -168,29 +169,6 @@ pub fn run(a: Args) -> Result<()> {
 pub fn bench(a: BenchArgs) -> Result<()> {
     let report = metaii_api::bench::render::run(&a.request()?, &Context::new())?;
     finish(a.json, &report, &[], || report.text())
-}
-
-/// Median of seconds (the middle value, or the mean of the two middle ones).
-// TODO(issue 14): remove once view_study.rs and rcwa_study.rs use `metaii_api::timing`.
-#[allow(dead_code)]
-pub(crate) fn median(v: Vec<f64>) -> f64 {
-    metaii_api::timing::median(v)
-}
-
-/// Median seconds of `n` timed calls of `f`, after `warmup` untimed ones.
-// TODO(issue 14): remove once view_study.rs uses `metaii_api::timing::median_seconds`.
-#[allow(dead_code)]
-pub(crate) fn median_seconds(warmup: usize, n: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
-    for _ in 0..warmup {
-        f()?;
-    }
-    let mut t = Vec::with_capacity(n);
-    for _ in 0..n {
-        let s = Instant::now();
-        f()?;
-        t.push(s.elapsed().as_secs_f64());
-    }
-    Ok(metaii_api::timing::median(t))
 }
 
 #[cfg(test)]

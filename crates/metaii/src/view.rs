@@ -77,7 +77,7 @@ pub struct Args {
     /// System file (TOML), or a built-in name: paper-real (default), paper-ar.
     #[arg(long)]
     pub system: Option<String>,
-    /// Scene file (TOML).
+    /// Scene file (TOML), or a built-in scene: paper-real, paper-ar, bench8.
     #[arg(long)]
     pub scene: PathBuf,
     /// Signed z of the plane the eye accommodates to (same z as scene layers), e.g. `-36.25mm`, or `inf`.
@@ -224,8 +224,7 @@ mod tests {
 
     #[test]
     fn the_flag_defaults_are_the_request_defaults() {
-        let scene = metaii_api::input::data_path("scenes/paper-real.toml");
-        let v = ViewCli::parse_from(["view", "--scene", scene.to_str().unwrap(), "--focus", "-36.25mm", "--out", "x.png"]);
+        let v = ViewCli::parse_from(["view", "--scene", "paper-real", "--focus", "-36.25mm", "--out", "x.png"]);
         assert_eq!(v.args.request().unwrap(), view::Request::default());
         assert_eq!(FocusCli::parse_from(["focus-cue"]).args.request().unwrap(), focus_cue::Request::default());
     }

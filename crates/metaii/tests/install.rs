@@ -80,8 +80,12 @@ fn no_library_or_binary_source_finds_data_through_the_source_tree() {
                     stack.push(p);
                 } else if p.extension().is_some_and(|x| x == "rs") {
                     let text = std::fs::read_to_string(&p).unwrap();
-                    // Doc examples may point at the repository's files; code may not.
-                    let code = text.lines().filter(|l| !l.trim_start().starts_with("//")).any(|l| l.contains("CARGO_MANIFEST_DIR"));
+                    // Doc examples and test modules may point at the repository's files; code may not.
+                    let code = text
+                        .lines()
+                        .take_while(|l| !l.contains("#[cfg(test)]"))
+                        .filter(|l| !l.trim_start().starts_with("//"))
+                        .any(|l| l.contains("CARGO_MANIFEST_DIR"));
                     if code {
                         offenders.push(p.display().to_string());
                     }

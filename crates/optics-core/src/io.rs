@@ -130,6 +130,15 @@ pub fn read_png_rgb8(path: &Path) -> Result<(usize, usize, Vec<u8>)> {
     Ok((w, h, img.into_rgb8().into_raw()))
 }
 
+/// Decode PNG bytes as 8-bit RGB, like [`read_png_rgb8`]; `name` names the image in errors (for images held
+/// in memory, such as the data compiled into a program).
+pub fn decode_png_rgb8(bytes: &[u8], name: &Path) -> Result<(usize, usize, Vec<u8>)> {
+    let reader = image::ImageReader::new(std::io::Cursor::new(bytes));
+    let img = reader.with_guessed_format().map_err(|e| Error::io(name, e))?.decode().map_err(|e| Error::format(name, e))?;
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    Ok((w, h, img.into_rgb8().into_raw()))
+}
+
 /// Read a PNG (8 or 16 bits, grey or colour, with or without alpha).
 pub fn read_png(path: &Path) -> Result<Image> {
     let reader = image::ImageReader::open(path).map_err(|e| Error::io(path, e))?;

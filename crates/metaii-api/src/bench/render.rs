@@ -8,7 +8,6 @@ use crate::input::{builtin_scene, load_system};
 use crate::render::Calibration;
 use crate::timing::{cpu_model, median_seconds};
 use ii_render::lut::{Kernel, Lut, Parallelism, SeparableLut, render_viewpoint};
-use ii_render::scene::Scene;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -100,7 +99,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     }
     let (sys, _) = load_system(req.system.as_deref(), "paper-real")?;
     let (sc, scene) = match &req.scene {
-        Some(p) => (Scene::from_file(p, &sys).map_err(bad_input)?, p.display().to_string()),
+        Some(p) => crate::input::load_scene(p, &sys)?,
         None => (builtin_scene("bench8", &sys)?, "built-in:bench8".to_string()),
     };
     let cal = req.calibration.lut();
