@@ -268,8 +268,21 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let design =
         curves.iter().min_by(|a, b| (a.wavelength - 547e-9).abs().total_cmp(&(b.wavelength - 547e-9).abs())).expect("one curve at least");
     let set = choose(design, req.levels, MIN_T00_POWER);
+    let design_wavelength = design.wavelength;
     let rms = (set.iter().map(|s| s.error * s.error).sum::<f64>() / set.len().max(1) as f64).sqrt();
     let col = |c: &Curve, f: fn(&metalens_sim::library::Point) -> f64| c.points.iter().map(f).collect::<Vec<_>>();
+    let columns = curves
+        .iter()
+        .map(|c| CurveColumns {
+            wavelength_m: c.wavelength,
+            width_m: col(c, |p| p.width),
+            phase_rad: col(c, |p| p.phase),
+            amplitude: col(c, |p| p.t_rel.norm()),
+            t00_power: col(c, |p| p.t00_power),
+            t_total: col(c, |p| p.t_total),
+            r_total: col(c, |p| p.r_total),
+        })
+        .collect();
     Ok(Report {
         period_m: req.period,
         height_m: req.height,
@@ -280,20 +293,9 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         factorization: req.factorization,
         wavelengths_m: req.wavelengths.clone(),
         phase_coverage_rad: curves.iter().map(|c| c.phase_coverage()).collect(),
-        curves: curves
-            .iter()
-            .map(|c| CurveColumns {
-                wavelength_m: c.wavelength,
-                width_m: col(c, |p| p.width),
-                phase_rad: col(c, |p| p.phase),
-                amplitude: col(c, |p| p.t_rel.norm()),
-                t00_power: col(c, |p| p.t00_power),
-                t_total: col(c, |p| p.t_total),
-                r_total: col(c, |p| p.r_total),
-            })
-            .collect(),
+        curves: columns,
         set: PillarSetReport {
-            wavelength_m: design.wavelength,
+            wavelength_m: design_wavelength,
             levels: req.levels,
             min_t00_power: MIN_T00_POWER,
             rms_phase_error_rad: rms,
@@ -304,7 +306,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         },
         seconds: t0.elapsed().as_secs_f64(),
         files: Vec::new(),
-        library: curves.clone(),
+        library: curves,
         choices: set,
         dir: None,
     })
