@@ -8,7 +8,7 @@ The saved outputs of the binary before the library move are in tests/golden/cli-
 binary of commit 2d3b62c). Run from the repository root. Timing keys (`seconds`, `*_s`, `*_seconds`) are dropped; the output folder and the
 repository's path are replaced by `<OUT>` and `<REPO>`. Numbers must be equal (`--rtol` relaxes that).
 """
-import json, os, subprocess, sys, tempfile
+import json, os, re, subprocess, sys, tempfile
 
 CASES = {
     "system-real": ["system", "--json"],
@@ -32,13 +32,18 @@ def timing(key):
     return key == "seconds" or key.endswith("_s") or key.endswith("_seconds")
 
 
+# The one intended change: the built-in scenes were read from the source tree (an absolute path in the JSON) and
+# are compiled into the program since the library move, reported as `built-in:NAME`.
+OLD_SCENE = re.compile(r"^<REPO>/crates/metaii/\.\./\.\./data/scenes/([\w-]+)\.toml$")
+
+
 def clean(v, out, repo):
     if isinstance(v, dict):
         return {k: clean(x, out, repo) for k, x in v.items() if not timing(k)}
     if isinstance(v, list):
         return [clean(x, out, repo) for x in v]
     if isinstance(v, str):
-        return v.replace(out, "<OUT>").replace(repo, "<REPO>")
+        return OLD_SCENE.sub(r"built-in:\1", v.replace(out, "<OUT>").replace(repo, "<REPO>"))
     return v
 
 
@@ -96,7 +101,7 @@ def main():
             print(f"{name}: saved")
             continue
         with open(path) as f:
-            before = json.load(f)
+            before = clean(json.load(f), out, repo)
         found = []
         diff(before, value, name, rtol, found)
         print(f"{name}: {'unchanged' if not found else f'{len(found)} changes'}")
