@@ -1,4 +1,4 @@
-//! Scenes: depth layers of RGB voxels, from the layered-scene TOML of DESIGN.md.
+//! Scenes: depth layers of RGB voxels, from the layered-scene TOML of docs/cli.md.
 //!
 //! A layer is a W x H image at signed depth z (z < 0 behind the array) with voxel pitch v, centred on the
 //! axis: voxel (row, col) covers `x in [(col - W/2) v, (col + 1 - W/2) v)` and
@@ -141,7 +141,7 @@ impl Scene {
         Ok(Scene { layers, warnings })
     }
 
-    /// Read a layered scene file (DESIGN.md: `[[layer]]` with `image`, `z`, `pitch` = "auto" or a length;
+    /// Read a layered scene file (docs/cli.md: `[[layer]]` with `image`, `z`, `pitch` = "auto" or a length;
     /// images are PNG, relative to the file; auto pitch is `pixel_pitch |z| / gap`).
     pub fn from_file(path: &Path, sys: &System) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.into(), source })?;

@@ -406,7 +406,7 @@ impl System {
     }
 
     /// Voxel pitch of a depth layer at signed depth `z`: the pixel pitch magnified along the chief ray,
-    /// `d |z| / g` (the DESIGN.md default).
+    /// `d |z| / g` (the default of docs/cli.md and docs/conventions.md).
     pub fn voxel_pitch(&self, z: f64) -> f64 {
         self.pixel_pitch * z.abs() / self.gap
     }

@@ -201,15 +201,8 @@ pub fn wave_pixels(sys: &System, eye: &Eye, eia: &[u8], opts: &ViewOptions, ch: 
         // is centred on the pupil).
         let local = ((psi as f64 * retina.pitch - eye.view_angle).tan(), (psy as f64 * retina.pitch).tan());
         let clip = PupilClip { centre: (ex - cx, ey - cy), radius: eye.pupil_radius() };
-        let (mut w, _) = wave_beam(
-            &beam,
-            beam.lattice,
-            retina.pitch,
-            PointSource { delta, pupil: Some(clip) },
-            local,
-            half,
-            opts.parallelism,
-        )?;
+        let (mut w, _) =
+            wave_beam(&beam, beam.lattice, retina.pitch, PointSource { delta, pupil: Some(clip) }, local, half, opts.parallelism)?;
         w.mapv_inplace(|x| x * v * gain);
         Ok(Some((psi, psy, w)))
     };

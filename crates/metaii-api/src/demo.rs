@@ -189,18 +189,25 @@ impl Report {
         files.extend(chart.save(&dir.join("cdp-vs-gap"))?);
         let m = &self.resolution_map;
         let um = |(a, b): (f64, f64)| (a * 1e6, b * 1e6);
-        let mut h = Heatmap::new("Limiting angular resolution (gap 5.74 mm, f 5.8 mm, 547 nm)", m.ppd.clone(), um(m.lens_pitch_m), um(m.pixel_pitch_m))
-            .labels("lens pitch (um)", "pixel pitch (um)", "pixels per degree");
+        let mut h = Heatmap::new(
+            "Limiting angular resolution (gap 5.74 mm, f 5.8 mm, 547 nm)",
+            m.ppd.clone(),
+            um(m.lens_pitch_m),
+            um(m.pixel_pitch_m),
+        )
+        .labels("lens pitch (um)", "pixel pitch (um)", "pixels per degree");
         h.colormap = Colormap::Viridis;
         files.extend(h.save(&dir.join("resolution-map"))?);
-        files.extend(self.fig2.write(&dir.join("fig2"))?);
+        // Each part into its own folder, created first (a report's write fills a folder it is given).
+        let sub = |name: &str| out_dir(&dir.join(name));
+        files.extend(self.fig2.write(&sub("fig2")?)?);
         files.extend(self.render.write(&dir.join("eia-paper-real.png"))?);
         for (mode, r) in self.focus_cue.iter_mut() {
-            files.extend(r.write(&dir.join(format!("focus-cue-{mode}")))?);
+            files.extend(r.write(&sub(&format!("focus-cue-{mode}"))?)?);
         }
-        files.extend(self.resolution.write(&dir.join("resolution"))?);
-        files.extend(self.library.write(&dir.join("library"))?);
-        files.extend(self.fig2_library.write(&dir.join("fig2-library"))?);
+        files.extend(self.resolution.write(&sub("resolution")?)?);
+        files.extend(self.library.write(&sub("library")?)?);
+        files.extend(self.fig2_library.write(&sub("fig2-library")?)?);
         let summary = dir.join("summary.md");
         optics_core::io::write_bytes(&summary, self.text().as_bytes())?;
         files.push(summary);
@@ -249,5 +256,28 @@ impl Report {
         s += &self.fig2_library.text();
         s += "```\n\nFigures in `fig2-library/`.\n";
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_gap_sweep_passes_through_the_paper_systems_and_the_map_peaks_at_fine_pixels() {
+        let (ar, _) = load_system(Some("paper-ar"), "paper-ar").unwrap();
+        let (real, _) = load_system(Some("paper-real"), "paper-real").unwrap();
+        let s = gap_sweep(&ar, &[real.clone(), ar.clone()]).unwrap();
+        // The real mode's CDP at 36.25 mm: 27.6 diopters at the 5 mm gap.
+        let (g, d) = s.paper[0];
+        assert!((g - 5.0).abs() < 1e-12 && (d - 1.0 / 36.25e-3).abs() < 1e-9, "{:?}", s.paper);
+        // The vergence falls monotonically towards g = f, where the plane goes to infinity.
+        assert!(s.cdp.windows(2).all(|w| w[1].1 < w[0].1), "not monotonic");
+        assert!(s.cdp.iter().all(|&(g, _)| g < ar.focal_length * 1e3));
+        let m = resolution_map(&ar);
+        assert_eq!(m.ppd.dim(), (120, 160));
+        // At the largest lens pitch, a finer pixel never resolves less.
+        let col = m.ppd.column(159);
+        assert!(col.windows(2).into_iter().all(|w| w[0] >= w[1] - 1e-9), "{col:?}");
     }
 }

@@ -369,7 +369,10 @@ fn pillar_set(req: &Request, design_wavelength: f64, wavelengths: &[f64], ctx: &
         }
         (None, None) => {
             let spec = LibrarySpec { wavelengths: wavelengths.to_vec(), ..LibrarySpec::paper() };
-            (sweep_with(&spec, &metalens_sim::rcwa::Solver::new(), ctx.parallelism).map_err(bad_input)?, "RCWA: the paper's cell, square pillars, 64 widths, 197 orders, Li's rule".into())
+            (
+                sweep_with(&spec, &metalens_sim::rcwa::Solver::new(), ctx.parallelism).map_err(bad_input)?,
+                "RCWA: the paper's cell, square pillars, 64 widths, 197 orders, Li's rule".into(),
+            )
         }
     };
     let (set, choices) = pillar_set(&curves, design_wavelength, req.levels, MIN_PILLAR_POWER).map_err(bad_input)?;

@@ -1,6 +1,6 @@
 //! `metaii`: design, simulate, render and view metalens-array integral-imaging near-eye displays.
 //!
-//! The command-line contract is in DESIGN.md: every command takes `--json` (one JSON object on stdout),
+//! The command-line contract is in docs/cli.md: every command takes `--json` (one JSON object on stdout),
 //! writes files only under `--out DIR`, and exits with code 2 and a one-line message naming the bad field
 //! or file on bad input.
 

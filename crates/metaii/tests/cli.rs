@@ -1,4 +1,4 @@
-//! The command-line contract of DESIGN.md: JSON keys, exit codes, one-line errors, no partial files.
+//! The command-line contract of docs/cli.md: JSON keys, exit codes, one-line errors, no partial files.
 
 use serde_json::Value;
 use std::path::Path;

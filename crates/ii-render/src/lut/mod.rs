@@ -1,7 +1,7 @@
 //! The voxel-pixel look-up table (the paper's EIA rendering method) and the renderers built on it, beside the
 //! viewpoint-based reference they replace.
 //!
-//! Conventions (DESIGN.md, docs/conventions.md): pixel (row r, col j) centre `x = (j + 0.5 - Nx/2) d`,
+//! Conventions (docs/conventions.md): pixel (row r, col j) centre `x = (j + 0.5 - Nx/2) d`,
 //! `y = (Ny/2 - r - 0.5) d`; the pixel belongs to the lens cell containing its centre (pixels outside the
 //! array stay black); its chief ray through the lens centre c meets layer z at `x_v = c + (x - c)(-z / g)`;
 //! the nearest voxel is taken; along the ray the first non-black voxel nearest the eye (largest z) wins.
