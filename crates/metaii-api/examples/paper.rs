@@ -4,7 +4,7 @@
 //! `cargo run --release -p metaii-api --example paper`
 use metaii_api::{Context, fig2, focus_cue};
 
-fn main() -> Result<(), metaii_api::Error> {
+pub fn main() -> Result<(), metaii_api::Error> {
     let ctx = Context::new();
     let lens = fig2::run(&fig2::Request::default(), &ctx)?;
     println!("focal length {:.4} mm (paper: 5.8 mm)", lens.focal_length_m * 1e3);

@@ -92,11 +92,11 @@ impl Default for Request {
 }
 
 /// The paper's measured focal length (Fig. 2 and its text).
-pub const PAPER_F: f64 = 5.8e-3;
+pub const PAPER_F: f64 = ii_render::system::paper::MEASURED_FOCAL_LENGTH;
 /// The paper's measured focal-spot FWHM (Airy fit, Fig. 2g).
-pub const PAPER_FWHM: f64 = 6.6e-6;
+pub const PAPER_FWHM: f64 = ii_render::system::paper::MEASURED_FWHM;
 /// The paper's measured depth of focus (Fig. 2e).
-pub const PAPER_DOF: f64 = 392e-6;
+pub const PAPER_DOF: f64 = ii_render::system::paper::MEASURED_DOF;
 /// Transmission a pillar must keep at the design wavelength to be chosen (zero-order power).
 pub const MIN_PILLAR_POWER: f64 = 0.3;
 

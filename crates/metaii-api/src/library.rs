@@ -54,14 +54,14 @@ pub struct Request {
 impl Default for Request {
     fn default() -> Self {
         Request {
-            period: 416e-9,
-            height: 500e-9,
-            n_pillar: 1.9,
-            n_substrate: 1.46,
+            period: ii_render::system::paper::LATTICE,
+            height: ii_render::system::paper::PILLAR_HEIGHT,
+            n_pillar: ii_render::system::paper::PILLAR_INDEX,
+            n_substrate: ii_render::system::paper::SUBSTRATE_INDEX,
             shape: PillarShape::Square,
             gap: 30e-9,
             widths: 64,
-            wavelengths: vec![460e-9, 547e-9, 630e-9],
+            wavelengths: ii_render::system::paper::WAVELENGTHS.to_vec(),
             harmonics: 197,
             levels: 8,
             factorization: Factorization::Li,

@@ -89,13 +89,13 @@ pub struct Request {
 impl Default for Request {
     fn default() -> Self {
         Request {
-            period: 416e-9,
-            height: 500e-9,
+            period: ii_render::system::paper::LATTICE,
+            height: ii_render::system::paper::PILLAR_HEIGHT,
             width: 200e-9,
             shape: PillarShape::Square,
-            n_pillar: 1.9,
-            n_substrate: 1.46,
-            wavelength: 547e-9,
+            n_pillar: ii_render::system::paper::PILLAR_INDEX,
+            n_substrate: ii_render::system::paper::SUBSTRATE_INDEX,
+            wavelength: ii_render::system::paper::DESIGN_WAVELENGTH,
             harmonics: 97,
             factorization: Factorization::Li,
         }

@@ -109,12 +109,12 @@ impl LibrarySpec {
         let period = crate::design::PAPER_LATTICE;
         LibrarySpec {
             period,
-            height: 500e-9,
-            n_pillar: 1.9,
-            n_substrate: 1.46,
+            height: ii_system::paper::PILLAR_HEIGHT,
+            n_pillar: ii_system::paper::PILLAR_INDEX,
+            n_substrate: ii_system::paper::SUBSTRATE_INDEX,
             circular: false,
             widths: (0..64).map(|i| (period - 30e-9) * i as f64 / 63.0).collect(),
-            wavelengths: vec![460e-9, 547e-9, 630e-9],
+            wavelengths: ii_system::paper::WAVELENGTHS.to_vec(),
             harmonics: 197,
             factorization: Factorization::Li,
         }

@@ -76,7 +76,7 @@ pub struct Report {
     pub cpu: String,
 }
 
-const LAMBDA: f64 = 547e-9;
+const LAMBDA: f64 = ii_render::system::paper::DESIGN_WAVELENGTH;
 
 /// Run the benchmark (single solves on the caller's thread; the library's widths under `ctx.parallelism`).
 pub fn run(req: &Request, ctx: &Context) -> Result<Report> {

@@ -20,11 +20,11 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// The paper's design wavelength (547 nm).
-pub const LAMBDA: f64 = 547e-9;
+pub const LAMBDA: f64 = ii_render::system::paper::DESIGN_WAVELENGTH;
 /// The paper's focal length (5.8 mm).
-pub const F: f64 = 5.8e-3;
+pub const F: f64 = ii_render::system::paper::FOCAL_LENGTH;
 /// The paper's square aperture width (460 um).
-pub const APERTURE: f64 = 460e-6;
+pub const APERTURE: f64 = ii_render::system::paper::LENS_PITCH;
 /// Half width of the x cut compared, metres (the focal spot is about 6.6 um wide).
 pub const HALF: f64 = 25e-6;
 /// The distances of the study, metres.
