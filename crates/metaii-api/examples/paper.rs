@@ -4,6 +4,7 @@
 //! `cargo run --release -p metaii-api --example paper`
 use metaii_api::{Context, fig2, focus_cue};
 
+/// Run fig2 and the focus cue; print the focal length and the two sharpness ratios.
 pub fn main() -> Result<(), metaii_api::Error> {
     let ctx = Context::new();
     let lens = fig2::run(&fig2::Request::default(), &ctx)?;
