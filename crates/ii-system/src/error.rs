@@ -26,7 +26,7 @@ pub enum Error {
         message: String,
     },
     /// A value is outside its valid range.
-    #[error("{field}: expected {expected}, got {got}")]
+    #[error("{field}: expected {expected}{}", optics_core::error::got_clause(got))]
     Invalid {
         /// The key, as written in the file (`layout.gap`).
         field: String,

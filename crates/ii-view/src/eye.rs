@@ -51,26 +51,21 @@ impl Eye {
     /// Check every parameter, naming the first bad one.
     pub fn validate(&self) -> Result<()> {
         if !(self.relief.is_finite() && self.relief > 0.0) {
-            return Err(Error::Invalid { field: "eye relief".into(), expected: format!("a finite length > 0, got {} m", self.relief) });
+            return Err(Error::invalid("eye relief", "a finite length > 0", format!("{} m", self.relief)));
         }
         if !(self.pupil_diameter.is_finite() && self.pupil_diameter > 0.0) {
-            return Err(Error::Invalid {
-                field: "pupil diameter".into(),
-                expected: format!("a finite length > 0, got {} m", self.pupil_diameter),
-            });
+            return Err(Error::invalid("pupil diameter", "a finite length > 0", format!("{} m", self.pupil_diameter)));
         }
         if !(self.view_angle.is_finite() && self.view_angle.abs() < std::f64::consts::FRAC_PI_4) {
-            return Err(Error::Invalid {
-                field: "view angle".into(),
-                expected: format!("a finite angle within +-45 deg, got {} rad", self.view_angle),
-            });
+            return Err(Error::invalid("view angle", "a finite angle within +-45 deg", format!("{} rad", self.view_angle)));
         }
         let z = self.accommodation_z;
         if z.is_nan() || z == f64::INFINITY || z >= self.pupil_z() {
-            return Err(Error::Invalid {
-                field: "accommodation".into(),
-                expected: format!("a plane in front of the eye (z < {:.4e} m, or -inf for a relaxed eye), got {z:.4e} m", self.pupil_z()),
-            });
+            return Err(Error::invalid(
+                "accommodation",
+                format!("a plane in front of the eye (z < {:.4e} m, or -inf for a relaxed eye), got {z:.4e} m", self.pupil_z()),
+                "",
+            ));
         }
         Ok(())
     }
@@ -123,13 +118,10 @@ impl Retina {
     /// Check the sampling.
     pub fn validate(&self) -> Result<()> {
         if !(2..=8192).contains(&self.n) {
-            return Err(Error::Invalid { field: "retina samples".into(), expected: format!("2 to 8192 per side, got {}", self.n) });
+            return Err(Error::invalid("retina samples", "2 to 8192 per side", format!("{}", self.n)));
         }
         if !(self.pitch.is_finite() && self.pitch > 0.0 && self.pitch * self.n as f64 <= 1.0) {
-            return Err(Error::Invalid {
-                field: "retina pitch".into(),
-                expected: format!("a finite angle > 0 with the field under 1 rad, got {} rad", self.pitch),
-            });
+            return Err(Error::invalid("retina pitch", "a finite angle > 0 with the field under 1 rad", format!("{} rad", self.pitch)));
         }
         Ok(())
     }
@@ -196,7 +188,7 @@ impl Beam {
     pub fn new(sys: &System, eye: &Eye, wavelength: f64) -> Result<Self> {
         eye.validate()?;
         if !(wavelength.is_finite() && wavelength > 0.0) {
-            return Err(Error::Invalid { field: "wavelength".into(), expected: format!("a finite length > 0, got {wavelength} m") });
+            return Err(Error::invalid("wavelength", "a finite length > 0", format!("{wavelength} m")));
         }
         let f = sys.focal_length_at(wavelength);
         let g = sys.gap;
@@ -205,22 +197,24 @@ impl Beam {
         let w_c = 1.0 / f - 1.0 / g;
         let m_f = 1.0 - z_e * w_c;
         if m_f.abs() < 1e-6 {
-            return Err(Error::Invalid {
-                field: "eye relief".into(),
-                expected: format!(
+            return Err(Error::invalid(
+                "eye relief",
+                format!(
                     "a pupil away from the central depth plane (it is the image plane of the panel at {:.4e} m, where each beam focuses to a point)",
                     1.0 / w_c
                 ),
-            });
+                "",
+            ));
         }
         if (1.0 - z_e * a).abs() < 1e-3 {
-            return Err(Error::Invalid {
-                field: "accommodation".into(),
-                expected: format!(
+            return Err(Error::invalid(
+                "accommodation",
+                format!(
                     "a plane away from the lens array (accommodated at z = {:.4e} m, the eye would see each lens as a uniform patch and no image)",
                     eye.accommodation_z
                 ),
-            });
+                "",
+            ));
         }
         let kappa = (1.0 - z_e * a) / g;
         Ok(Beam {

@@ -87,18 +87,16 @@ pub fn render_eia(sys: &System, layers: Vec<Layer>) -> Result<Vec<u8>> {
 /// and `angles` (at least two views).
 pub fn focus_cue(sys: &System, glyphs: &[Layer], accommodations: &[f64], angles: &[f64], opts: &ViewOptions) -> Result<FocusCue> {
     if glyphs.len() < 2 {
-        return Err(Error::Invalid { field: "glyphs".into(), expected: format!("at least two layers, got {}", glyphs.len()) });
+        return Err(Error::invalid("glyphs", "at least two layers", format!("{}", glyphs.len())));
     }
     if angles.len() < 2 || accommodations.is_empty() {
-        return Err(Error::Invalid { field: "views".into(), expected: "at least two view angles and one accommodation".into() });
+        return Err(Error::invalid("views", "at least two view angles and one accommodation", ""));
     }
     let single: Vec<Vec<u8>> = glyphs.iter().map(|l| render_eia(sys, vec![l.clone()])).collect::<Result<_>>()?;
     let both = render_eia(sys, glyphs.to_vec())?;
     let centres: Vec<(f64, f64)> = glyphs
         .iter()
-        .map(|l| {
-            layer_centroid(l).ok_or_else(|| Error::Invalid { field: l.source.clone(), expected: "a glyph with some lit voxels".into() })
-        })
+        .map(|l| layer_centroid(l).ok_or_else(|| Error::invalid(l.source.clone(), "a glyph with some lit voxels", "")))
         .collect::<Result<_>>()?;
     let mut cases = Vec::new();
     for &z_acc in accommodations {

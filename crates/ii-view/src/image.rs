@@ -430,10 +430,11 @@ fn white_of(sys: &System, m: &Mapping) -> f64 {
 pub fn check_eia(sys: &System, eia: &[u8]) -> Result<()> {
     let [nx, ny] = sys.resolution;
     if eia.len() != nx * ny * 3 {
-        return Err(Error::Invalid {
-            field: "elemental image array".into(),
-            expected: format!("{nx} x {ny} RGB pixels ({} bytes) for this system, got {} bytes", nx * ny * 3, eia.len()),
-        });
+        return Err(Error::invalid(
+            "elemental image array",
+            format!("{nx} x {ny} RGB pixels ({} bytes) for this system, got {} bytes", nx * ny * 3, eia.len()),
+            "",
+        ));
     }
     Ok(())
 }
@@ -472,10 +473,7 @@ impl<'a> Viewer<'a> {
             let mapping = Mapping::new(sys, &self.eye, &beam, &opts.retina, opts.parallelism);
             let white = white_of(sys, &mapping);
             if white.is_nan() || white <= 0.0 {
-                return Err(Error::Invalid {
-                    field: "eye".into(),
-                    expected: "a pupil that sees the display (no beam reaches it from here)".into(),
-                });
+                return Err(Error::invalid("eye", "a pupil that sees the display (no beam reaches it from here)", ""));
             }
             let n = opts.retina.n;
             let conv = FftConvolver::new(psf.data.view(), (n, n), ConvMode::Same, opts.parallelism)?;

@@ -48,13 +48,16 @@ pub mod resolution;
 /// Errors of ii-view.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    /// A parameter is outside its valid range.
-    #[error("{field}: expected {expected}")]
+    /// A parameter is outside its valid range: `field: expected EXPECTED, got GOT` (the `, got` clause left out
+    /// when `got` is empty). The shape of every crate's `Invalid`; made with [`Error::invalid`].
+    #[error("{field}: expected {expected}{}", optics_core::error::got_clause(got))]
     Invalid {
         /// The parameter.
         field: String,
         /// What was expected.
         expected: String,
+        /// What was given (empty when the message has no `got` part).
+        got: String,
     },
     /// An error from ii-render.
     #[error(transparent)]
@@ -68,6 +71,13 @@ pub enum Error {
     /// An error from optics-core.
     #[error(transparent)]
     Core(#[from] optics_core::Error),
+}
+
+impl Error {
+    /// An [`Error::Invalid`]: `field: expected EXPECTED, got GOT` (`got` empty: no `got` clause).
+    pub fn invalid(field: impl Into<String>, expected: impl Into<String>, got: impl Into<String>) -> Self {
+        Error::Invalid { field: field.into(), expected: expected.into(), got: got.into() }
+    }
 }
 
 /// Result with [`Error`].

@@ -108,12 +108,13 @@ pub fn wave_beam(
     let n = next_fast_len(((window / dx_max).ceil() as usize).max(32));
     let n = if n % 2 == 1 { next_fast_len(n + 1) } else { n };
     if n > 4096 {
-        return Err(Error::Invalid {
-            field: "psf grid".into(),
-            expected: format!(
+        return Err(Error::invalid(
+            "psf grid",
+            format!(
                 "at most 4096^2 samples; this beam needs {n}^2 (window {window:.3e} m at {dx_max:.3e} m); use a coarser retina or a smaller field"
             ),
-        });
+            "",
+        ));
     }
     let dx = window / n as f64;
     let field = source_field(beam, lattice, n, dx, delta)?;
@@ -275,19 +276,13 @@ impl FocalPsf {
     /// Check the image: finite, non-negative, not all zero, a positive pitch.
     pub fn validate(&self) -> Result<()> {
         if !(self.pitch.is_finite() && self.pitch > 0.0) {
-            return Err(Error::Invalid {
-                field: format!("{}: pitch", self.source),
-                expected: format!("a finite pitch > 0, got {} m", self.pitch),
-            });
+            return Err(Error::invalid(format!("{}: pitch", self.source), "a finite pitch > 0", format!("{} m", self.pitch)));
         }
         if let Some(((r, c), v)) = self.data.indexed_iter().find(|(_, v)| !v.is_finite() || **v < 0.0) {
-            return Err(Error::Invalid {
-                field: self.source.clone(),
-                expected: format!("finite non-negative intensities, got {v} at row {r}, column {c}"),
-            });
+            return Err(Error::invalid(self.source.clone(), "finite non-negative intensities", format!("{v} at row {r}, column {c}")));
         }
         if self.data.is_empty() || self.data.sum() <= 0.0 {
-            return Err(Error::Invalid { field: self.source.clone(), expected: "an image with some light in it".into() });
+            return Err(Error::invalid(self.source.clone(), "an image with some light in it", ""));
         }
         Ok(())
     }
@@ -346,10 +341,11 @@ pub fn measured_psf(beam: &Beam, focal: &FocalPsf, design_focal_length: f64, pit
     let window_fraction = (core.sum() * pixels_per_sample / total).min(1.0);
     let sum = core.sum();
     if sum.is_nan() || sum <= 0.0 {
-        return Err(Error::Invalid {
-            field: focal.source.clone(),
-            expected: "a PSF image whose spot is resolved by the retina's sampling (it vanished when resampled)".into(),
-        });
+        return Err(Error::invalid(
+            focal.source.clone(),
+            "a PSF image whose spot is resolved by the retina's sampling (it vanished when resampled)",
+            "",
+        ));
     }
     core.mapv_inplace(|v| v / sum);
     let blur = geometric_psf(beam, pitch);

@@ -50,7 +50,7 @@ pub fn ray_sampled(sys: &System, eye: &Eye, eia: &[u8], opts: &ViewOptions, rays
     opts.retina.validate()?;
     check_eia(sys, eia)?;
     if rays == 0 {
-        return Err(Error::Invalid { field: "rays".into(), expected: "at least one pupil ray".into() });
+        return Err(Error::invalid("rays", "at least one pupil ray", ""));
     }
     let retina = opts.retina;
     let n = retina.n;
@@ -141,7 +141,7 @@ pub fn ray_sampled(sys: &System, eye: &Eye, eia: &[u8], opts: &ViewOptions, rays
         }
         let peak = white_peak(sys, eye, &beam, &retina, opts.parallelism);
         if peak.is_nan() || peak <= 0.0 {
-            return Err(Error::Invalid { field: "eye".into(), expected: "a pupil that sees the display".into() });
+            return Err(Error::invalid("eye", "a pupil that sees the display", ""));
         }
         data.index_axis_mut(ndarray::Axis(0), ch).assign(&img.mapv(|v| v.max(0.0) / peak));
         white[ch] = peak;
@@ -169,10 +169,11 @@ pub fn wave_pixels(sys: &System, eye: &Eye, eia: &[u8], opts: &ViewOptions, ch: 
         })
         .collect();
     if lit.len() * mx * my > max_beams {
-        return Err(Error::Invalid {
-            field: "per-pixel wave reference".into(),
-            expected: format!("at most {max_beams} pixel-lens beams, got {} (a small case only)", lit.len() * mx * my),
-        });
+        return Err(Error::invalid(
+            "per-pixel wave reference",
+            format!("at most {max_beams} pixel-lens beams, got {} (a small case only)", lit.len() * mx * my),
+            "",
+        ));
     }
     let half = kernel_half(&beam, retina.pitch, 12.0) + (beam.kappa.abs() * sys.pixel_pitch / retina.pitch).ceil() as usize;
     let mut img = Array2::<f64>::zeros((n, n));

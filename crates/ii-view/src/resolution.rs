@@ -97,7 +97,7 @@ pub struct RingResult {
 /// Image the ring target at depth `z` (accommodated there, on axis) and count the resolved rings.
 pub fn rings(sys: &System, z: f64, width: f64, pairs: usize, opts: &ViewOptions) -> Result<RingResult> {
     if !(width.is_finite() && width > 0.0) || pairs == 0 {
-        return Err(Error::Invalid { field: "rings".into(), expected: "a ring width > 0 and at least one pair".into() });
+        return Err(Error::invalid("rings", "a ring width > 0 and at least one pair", ""));
     }
     let layer = ring_layer(sys, z, width, pairs)?;
     let eia = render_eia(sys, vec![layer])?;
@@ -167,13 +167,14 @@ pub fn modulation_at(img: &Array2<f64>, retina: &Retina, freq: f64) -> f64 {
 /// (dioptres from the eye; 0 = relaxed), relative to the grating's own modulation (127/128).
 pub fn through_focus(sys: &System, z: f64, freq: f64, vergences: &[f64], opts: &ViewOptions) -> Result<Vec<f64>> {
     if !(freq.is_finite() && freq * opts.retina.half_field() >= 1.0) {
-        return Err(Error::Invalid {
-            field: "grating frequency".into(),
-            expected: format!(
+        return Err(Error::invalid(
+            "grating frequency",
+            format!(
                 "at least one period over the central half of the field (>= {:.3e} cycles/rad), got {freq}",
                 1.0 / opts.retina.half_field()
             ),
-        });
+            "",
+        ));
     }
     let layer = grating_layer(sys, z, freq, opts.retina.half_field())?;
     let eia = render_eia(sys, vec![layer])?;
@@ -201,7 +202,7 @@ pub fn eyebox_scan(sys: &System, positions: &[f64], opts: &ViewOptions) -> Resul
         .iter()
         .map(|&x| {
             if x.abs() >= sys.eye_relief {
-                return Err(Error::Invalid { field: "eyebox scan".into(), expected: "positions within the eye relief".into() });
+                return Err(Error::invalid("eyebox scan", "positions within the eye relief", ""));
             }
             let eye = Eye::of_system(sys, f64::NEG_INFINITY).at_angle((x / sys.eye_relief).asin());
             let d = &Viewer::new(sys, &eye, opts)?.image(&green)?.diagnostics[1];

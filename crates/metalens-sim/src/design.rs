@@ -43,16 +43,17 @@ impl PillarSet {
     pub fn at(&self, wavelength: f64) -> Result<&[Complex64], Error> {
         self.transmissions.iter().find(|(l, _)| (l / wavelength - 1.0).abs() < 1e-9).map(|(_, t)| t.as_slice()).ok_or_else(|| {
             let have: Vec<String> = self.transmissions.iter().map(|(l, _)| format!("{:.1} nm", l * 1e9)).collect();
-            Error::Invalid {
-                field: "pillar library wavelength".into(),
-                expected: format!("one of the library's wavelengths ({}), got {:.1} nm", have.join(", "), wavelength * 1e9),
-            }
+            Error::invalid(
+                "pillar library wavelength",
+                format!("one of the library's wavelengths ({}), got {:.1} nm", have.join(", "), wavelength * 1e9),
+                "",
+            )
         })
     }
 
     /// Check the set: at least 2 levels, every wavelength with one finite transmission per level.
     pub fn validate(&self) -> Result<(), Error> {
-        let bad = |expected: String| Err(Error::Invalid { field: "pillar set".into(), expected });
+        let bad = |expected: String| Err(Error::invalid("pillar set", expected, ""));
         if self.widths.len() < 2 {
             return bad(format!("at least 2 levels, got {}", self.widths.len()));
         }
@@ -144,13 +145,13 @@ impl LensDesign {
             ("lattice", self.lattice),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(Error::Invalid { field: name.into(), expected: format!("a finite value > 0 m, got {v}") });
+                return Err(Error::invalid(name, "a finite value > 0 m", format!("{v}")));
             }
         }
         if let PhaseModel::Quantized { levels } = self.model
             && levels < 2
         {
-            return Err(Error::Invalid { field: "levels".into(), expected: format!("at least 2 phase levels, got {levels}") });
+            return Err(Error::invalid("levels", "at least 2 phase levels", format!("{levels}")));
         }
         if let PhaseModel::Pillars(set) = &self.model {
             set.validate()?;
@@ -254,7 +255,7 @@ impl LensDesign {
     pub fn field(&self, wavelength: f64, n: usize, dx: f64, phase_error: Option<&CellPhaseError>) -> Result<Field, Error> {
         self.validate()?;
         if !(wavelength.is_finite() && wavelength > 0.0) {
-            return Err(Error::Invalid { field: "wavelength".into(), expected: format!("a finite value > 0 m, got {wavelength}") });
+            return Err(Error::invalid("wavelength", "a finite value > 0 m", format!("{wavelength}")));
         }
         let grid = Grid::square(n, dx)?;
         let scale = self.design_wavelength / wavelength;
@@ -278,8 +279,7 @@ impl LensDesign {
         };
         // Rows in parallel: a lattice-sampled lens is millions of samples.
         let data: Vec<Complex64> = ys.par_iter().flat_map_iter(|&y| xs.iter().map(move |&x| sample(x, y))).collect();
-        let data =
-            ndarray::Array2::from_shape_vec((n, n), data).map_err(|e| Error::Invalid { field: "grid".into(), expected: e.to_string() })?;
+        let data = ndarray::Array2::from_shape_vec((n, n), data).map_err(|e| Error::invalid("grid", e.to_string(), ""))?;
         Ok(Field::new(data, grid, wavelength)?)
     }
 }
@@ -371,16 +371,17 @@ impl ArrayDesign {
     pub fn validate(&self) -> Result<(), Error> {
         self.lens.validate()?;
         if !(self.pitch.is_finite() && self.pitch > 0.0) {
-            return Err(Error::Invalid { field: "lens pitch".into(), expected: format!("a finite value > 0 m, got {}", self.pitch) });
+            return Err(Error::invalid("lens pitch", "a finite value > 0 m", format!("{}", self.pitch)));
         }
         if self.lens.width > self.pitch * (1.0 + 1e-12) {
-            return Err(Error::Invalid {
-                field: "aperture width".into(),
-                expected: format!("at most the lens pitch {:.4e} m (lenses would overlap), got {:.4e} m", self.pitch, self.lens.width),
-            });
+            return Err(Error::invalid(
+                "aperture width",
+                format!("at most the lens pitch {:.4e} m (lenses would overlap), got {:.4e} m", self.pitch, self.lens.width),
+                "",
+            ));
         }
         if self.count.0 == 0 || self.count.1 == 0 {
-            return Err(Error::Invalid { field: "lens count".into(), expected: format!("at least 1 x 1, got {:?}", self.count) });
+            return Err(Error::invalid("lens count", "at least 1 x 1", format!("{:?}", self.count)));
         }
         Ok(())
     }
@@ -391,7 +392,7 @@ impl ArrayDesign {
         self.validate()?;
         for (name, v) in [("focal sigma", variation.focal_sigma), ("phase sigma", variation.phase_sigma)] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(Error::Invalid { field: name.into(), expected: format!("a finite value >= 0, got {v}") });
+                return Err(Error::invalid(name, "a finite value >= 0", format!("{v}")));
             }
         }
         let (mx, my) = self.count;
@@ -407,10 +408,11 @@ impl ArrayDesign {
                 let mut design = self.lens.clone();
                 design.focal_length *= 1.0 + variation.focal_sigma * normal;
                 if design.focal_length.is_nan() || design.focal_length <= 0.0 {
-                    return Err(Error::Invalid {
-                        field: "focal sigma".into(),
-                        expected: format!("a spread that keeps every focal length > 0 (lens {a},{b} drew {:.4e} m)", design.focal_length),
-                    });
+                    return Err(Error::invalid(
+                        "focal sigma",
+                        format!("a spread that keeps every focal length > 0 (lens {a},{b} drew {:.4e} m)", design.focal_length),
+                        "",
+                    ));
                 }
                 let phase_error = (variation.phase_sigma > 0.0).then_some(CellPhaseError { sigma: variation.phase_sigma, seed });
                 out.push(LensInstance { index: (a, b), centre, design, phase_error });

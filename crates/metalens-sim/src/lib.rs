@@ -28,7 +28,7 @@
 //! ```
 //!
 //! ```
-//! let e = metalens_sim::Error::Invalid { field: "harmonics".into(), expected: "an odd count >= 1".into() };
+//! let e = metalens_sim::Error::invalid("harmonics", "an odd count >= 1", "");
 //! assert_eq!(e.to_string(), "harmonics: expected an odd count >= 1");
 //! ```
 #![deny(missing_docs)]
@@ -42,15 +42,25 @@ pub mod rcwa;
 /// Errors of metalens-sim.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    /// A parameter is outside its valid range.
-    #[error("{field}: expected {expected}")]
+    /// A parameter is outside its valid range: `field: expected EXPECTED, got GOT` (the `, got` clause left out
+    /// when `got` is empty). The shape of every crate's `Invalid`; made with [`Error::invalid`].
+    #[error("{field}: expected {expected}{}", optics_core::error::got_clause(got))]
     Invalid {
         /// The parameter.
         field: String,
         /// What was expected.
         expected: String,
+        /// What was given (empty when the message has no `got` part).
+        got: String,
     },
     /// An error from optics-core.
     #[error(transparent)]
     Core(#[from] optics_core::Error),
+}
+
+impl Error {
+    /// An [`Error::Invalid`]: `field: expected EXPECTED, got GOT` (`got` empty: no `got` clause).
+    pub fn invalid(field: impl Into<String>, expected: impl Into<String>, got: impl Into<String>) -> Self {
+        Error::Invalid { field: field.into(), expected: expected.into(), got: got.into() }
+    }
 }

@@ -146,10 +146,10 @@ pub fn sweep(spec: &LibrarySpec) -> Result<Vec<Curve>, Error> {
 /// alone; tested for 1 and 2 threads).
 pub fn sweep_with(spec: &LibrarySpec, solver: &Solver, par: Parallelism) -> Result<Vec<Curve>, Error> {
     if spec.widths.is_empty() || spec.wavelengths.is_empty() {
-        return Err(Error::Invalid { field: "library".into(), expected: "at least one width and one wavelength".into() });
+        return Err(Error::invalid("library", "at least one width and one wavelength", ""));
     }
     if spec.widths.windows(2).any(|w| w[1] <= w[0]) {
-        return Err(Error::Invalid { field: "library widths".into(), expected: "strictly increasing widths".into() });
+        return Err(Error::invalid("library widths", "strictly increasing widths", ""));
     }
     spec.wavelengths
         .iter()
@@ -201,7 +201,7 @@ pub fn choose(curve: &Curve, levels: usize, min_power: f64) -> Vec<Choice> {
 /// [`choose`]), with each chosen pillar's transmission relative to the empty cell at every wavelength of
 /// `curves` (which must share the design curve's widths). Also returns the choices (targets and errors).
 pub fn pillar_set(curves: &[Curve], design_wavelength: f64, levels: usize, min_power: f64) -> Result<(PillarSet, Vec<Choice>), Error> {
-    let bad = |field: &str, expected: String| Error::Invalid { field: field.into(), expected };
+    let bad = |field: &str, expected: String| Error::invalid(field, expected, "");
     let design = curves
         .iter()
         .find(|c| (c.wavelength / design_wavelength - 1.0).abs() < 1e-9)
@@ -240,7 +240,7 @@ pub fn pillar_set(curves: &[Curve], design_wavelength: f64, levels: usize, min_p
 /// in any order; each wavelength's widths are sorted and its phase unwrapped along them. `source` names the
 /// file in errors.
 pub fn import_csv(text: &str, source: &str) -> Result<Vec<Curve>, Error> {
-    let bad = |expected: String| Error::Invalid { field: source.into(), expected };
+    let bad = |expected: String| Error::invalid(source, expected, "");
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
     let (_, header) = lines.next().ok_or_else(|| bad("a CSV header line".into()))?;

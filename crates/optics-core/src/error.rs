@@ -16,8 +16,9 @@ pub enum Error {
         /// Why it was refused.
         reason: String,
     },
-    /// A value is out of its allowed range (non-positive pitch, NaN, ...).
-    #[error("{field}: expected {expected}, got {got}")]
+    /// A value is out of its allowed range (non-positive pitch, NaN, ...): `field: expected EXPECTED, got
+    /// GOT`, the one shape of every crate's `Invalid` (the `, got` clause left out when `got` is empty).
+    #[error("{field}: expected {expected}{}", got_clause(got))]
     Invalid {
         /// The parameter's name.
         field: String,
@@ -64,5 +65,23 @@ impl Error {
     }
     pub(crate) fn format(path: impl Into<PathBuf>, reason: impl ToString) -> Self {
         Error::Format { path: path.into(), reason: reason.to_string() }
+    }
+}
+
+/// `, got GOT`, or nothing when `got` is empty: the tail of every crate's `Invalid` message.
+pub fn got_clause(got: &str) -> String {
+    if got.is_empty() { String::new() } else { format!(", got {got}") }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn invalid_has_one_shape_with_an_optional_got_clause() {
+        let with = Error::Invalid { field: "pitch".into(), expected: "a length > 0".into(), got: "-1 m".into() };
+        assert_eq!(with.to_string(), "pitch: expected a length > 0, got -1 m");
+        let without = Error::Invalid { field: "rays".into(), expected: "at least one pupil ray".into(), got: String::new() };
+        assert_eq!(without.to_string(), "rays: expected at least one pupil ray");
     }
 }

@@ -102,7 +102,7 @@ impl LeastSquaresProblem<f64, Dyn, U3> for Problem<'_> {
 /// A fit that does not converge, or converges to a non-finite or non-positive width, is an error naming why,
 /// never a silent NaN.
 pub fn fit_airy(xs: &[f64], ys: &[f64], window: f64) -> Result<AiryFit, Error> {
-    let bad = |why: String| Error::Invalid { field: "Airy fit".into(), expected: why };
+    let bad = |why: String| Error::invalid("Airy fit", why, "");
     if xs.len() != ys.len() || xs.len() < 4 || xs.iter().chain(ys).any(|v| !v.is_finite()) {
         return Err(bad(format!("at least 4 finite samples with matching abscissae, got {} and {}", xs.len(), ys.len())));
     }

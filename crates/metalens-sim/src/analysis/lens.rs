@@ -161,7 +161,7 @@ pub struct LensReport {
 pub const CROP_MARGIN: f64 = 3.0;
 
 fn bad(field: &str, expected: String) -> Error {
-    Error::Invalid { field: field.into(), expected }
+    Error::invalid(field, expected, "")
 }
 
 /// Characterise `lens` at `wavelength` (see the module docs). `phase_error` is the lens's per-cell

@@ -141,11 +141,7 @@ pub fn relative_l2(got: &[Complex64], want: &[Complex64]) -> f64 {
 }
 
 pub(crate) fn check_z(z: f64) -> Result<(), Error> {
-    if z.is_finite() && z >= 0.0 {
-        Ok(())
-    } else {
-        Err(Error::Invalid { field: "z".into(), expected: format!("a finite distance >= 0, got {z}") })
-    }
+    if z.is_finite() && z >= 0.0 { Ok(()) } else { Err(Error::invalid("z", "a finite distance >= 0", format!("{z}"))) }
 }
 
 /// Checks shared by every method: a finite, non-negative z and a field without NaN or infinity. Returns the
@@ -159,7 +155,7 @@ pub(crate) fn start(field: &Field, z: f64) -> Result<Option<Field>, Error> {
 /// Refuse a field with NaN or infinite samples, naming the first.
 pub(crate) fn check_finite(field: &Field) -> Result<(), Error> {
     if let Some(((r, c), v)) = field.data.indexed_iter().find(|(_, v)| !(v.re.is_finite() && v.im.is_finite())) {
-        return Err(Error::Invalid { field: "field".into(), expected: format!("finite samples, got {v} at row {r}, column {c}") });
+        return Err(Error::invalid("field", "finite samples", format!("{v} at row {r}, column {c}")));
     }
     Ok(())
 }

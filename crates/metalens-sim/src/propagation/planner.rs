@@ -72,7 +72,7 @@ impl std::error::Error for Refusal {}
 
 impl From<Refusal> for crate::Error {
     fn from(r: Refusal) -> Self {
-        crate::Error::Invalid { field: "propagation plan".into(), expected: r.0 }
+        crate::Error::invalid("propagation plan", r.0, "")
     }
 }
 
@@ -348,9 +348,8 @@ mod tests {
         let small = study(100e-6, 3e-3, 6);
         assert!(!small.met && small.stopped.is_some(), "{:?}", small.changes);
         let req = Request { wavelength: 547e-9, aperture: 460e-6, na: 0.05, z: 5.8e-3, output_half_width: 25e-6, pitch: None };
-        let failing = refine(&req, 1e-3, 6, |_p: &Plan| -> Result<((), Cut), crate::Error> {
-            Err(crate::Error::Invalid { field: "solver".into(), expected: "nothing".into() })
-        });
+        let failing =
+            refine(&req, 1e-3, 6, |_p: &Plan| -> Result<((), Cut), crate::Error> { Err(crate::Error::invalid("solver", "nothing", "")) });
         assert!(failing.unwrap_err().to_string().starts_with("solver"));
     }
 }

@@ -25,10 +25,7 @@ impl RayleighSommerfeld {
     pub fn at_points(&self, field: &Field, z: f64, points: &[(f64, f64)], parallelism: Parallelism) -> Result<Vec<Complex64>, Error> {
         start(field, z)?;
         if z == 0.0 {
-            return Err(Error::Invalid {
-                field: "z".into(),
-                expected: "z > 0 for the Rayleigh-Sommerfeld sum (its kernel is singular at z = 0)".into(),
-            });
+            return Err(Error::invalid("z", "z > 0 for the Rayleigh-Sommerfeld sum (its kernel is singular at z = 0)", ""));
         }
         let g = field.grid;
         let k = field.k();
@@ -82,7 +79,7 @@ impl Propagator for RayleighSommerfeld {
         let g = field.grid;
         let pts: Vec<(f64, f64)> = (0..g.ny).flat_map(|r| (0..g.nx).map(move |c| (g.x(c), g.y(r)))).collect();
         let v = self.at_points(field, z, &pts, plans.parallelism())?;
-        let data = Array2::from_shape_vec(g.shape(), v).map_err(|e| Error::Invalid { field: "grid".into(), expected: e.to_string() })?;
+        let data = Array2::from_shape_vec(g.shape(), v).map_err(|e| Error::invalid("grid", e.to_string(), ""))?;
         Ok(Field::new(data, g, field.wavelength)?)
     }
 

@@ -105,16 +105,10 @@ impl AngularSpectrumPlane {
     fn check_reach(&self, xs: &[f64], ys: &[f64]) -> Result<(), Error> {
         let (hx, hy) = (0.5 / self.dfx, 0.5 / self.dfy);
         if let Some(x) = xs.iter().find(|x| x.is_nan() || x.abs() > hx) {
-            return Err(Error::Invalid {
-                field: "output x".into(),
-                expected: format!("|x| <= {hx:.4e} m (half the padded window), got {x:.4e} m; pad more"),
-            });
+            return Err(Error::invalid("output x", format!("|x| <= {hx:.4e} m (half the padded window), got {x:.4e} m; pad more"), ""));
         }
         if let Some(y) = ys.iter().find(|y| y.is_nan() || y.abs() > hy) {
-            return Err(Error::Invalid {
-                field: "output y".into(),
-                expected: format!("|y| <= {hy:.4e} m (half the padded window), got {y:.4e} m; pad more"),
-            });
+            return Err(Error::invalid("output y", format!("|y| <= {hy:.4e} m (half the padded window), got {y:.4e} m; pad more"), ""));
         }
         Ok(())
     }
@@ -205,7 +199,7 @@ impl AngularSpectrumPlane {
             out
         });
         Array2::from_shape_vec((ys.len(), nx), rows.into_iter().flatten().collect())
-            .map_err(|e| Error::Invalid { field: "window".into(), expected: e.to_string() })
+            .map_err(|e| Error::invalid("window", e.to_string(), ""))
     }
 
     /// The field on the line `(x, ys)` for each of `nz` equally spaced distances `z0 + i dz`: row i is
@@ -216,7 +210,7 @@ impl AngularSpectrumPlane {
     pub fn yz_field(&self, z0: f64, dz: f64, nz: usize, x: f64, ys: &[f64]) -> Result<Array2<Complex64>, Error> {
         check_z(z0)?;
         if !(dz.is_finite() && dz >= 0.0) {
-            return Err(Error::Invalid { field: "dz".into(), expected: format!("a finite step >= 0, got {dz}") });
+            return Err(Error::invalid("dz", "a finite step >= 0", format!("{dz}")));
         }
         check_z(z0 + dz * nz.saturating_sub(1) as f64)?;
         self.check_reach(&[x], ys)?;
@@ -271,7 +265,7 @@ impl AngularSpectrumPlane {
             out
         });
         Array2::from_shape_vec((nz, ys.len()), rows.into_iter().flatten().collect())
-            .map_err(|e| Error::Invalid { field: "yz_field".into(), expected: e.to_string() })
+            .map_err(|e| Error::invalid("yz_field", e.to_string(), ""))
     }
 
     /// Keep only the plane waves with `|fx| <= max_f` and `|fy| <= max_f` (cycles per metre), and return the

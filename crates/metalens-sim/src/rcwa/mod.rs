@@ -181,7 +181,7 @@ pub struct Solution {
 }
 
 fn bad(field: &str, expected: String) -> Error {
-    Error::Invalid { field: field.into(), expected }
+    Error::invalid(field, expected, "")
 }
 
 /// The retained orders: sorted by `|G|`, the largest tie-closed set of at most `n`.
