@@ -110,6 +110,8 @@ fn resolution_map(base: &System) -> ResolutionMap {
         for c in 0..nx {
             let mut s = base.clone();
             s.lens_pitch = p0 + (p1 - p0) * (c as f64 + 0.5) / nx as f64;
+            // The aperture fills the cell, as in the paper: a larger lens diffracts less.
+            s.aperture_width = s.lens_pitch;
             s.pixel_pitch = d;
             ppd[[r, c]] = s.angular_resolution().pixels_per_degree;
         }
@@ -276,8 +278,11 @@ mod tests {
         assert!(s.cdp.iter().all(|&(g, _)| g < ar.focal_length * 1e3));
         let m = resolution_map(&ar);
         assert_eq!(m.ppd.dim(), (120, 160));
-        // At the largest lens pitch, a finer pixel never resolves less.
+        // At the largest lens pitch, a finer pixel never resolves less; with the finest pixel, diffraction
+        // limits, so a larger lens (its aperture fills the cell) resolves more.
         let col = m.ppd.column(159);
         assert!(col.windows(2).into_iter().all(|w| w[0] >= w[1] - 1e-9), "{col:?}");
+        let row = m.ppd.row(0);
+        assert!(row.windows(2).into_iter().all(|w| w[1] > w[0]), "{row:?}");
     }
 }
