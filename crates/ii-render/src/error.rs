@@ -13,18 +13,6 @@ pub enum Error {
         /// The underlying error.
         source: std::io::Error,
     },
-    /// A configuration file is not valid TOML or does not match the schema.
-    #[error("{}:{line}:{column}: {message}", path.display())]
-    Parse {
-        /// The file.
-        path: PathBuf,
-        /// 1-based line of the offending text.
-        line: usize,
-        /// 1-based column of the offending text.
-        column: usize,
-        /// What was wrong, naming the key where known.
-        message: String,
-    },
     /// A value is outside its valid range.
     #[error("{field}: expected {expected}{}", optics_core::error::got_clause(got))]
     Invalid {
@@ -35,7 +23,7 @@ pub enum Error {
         /// What was given.
         got: String,
     },
-    /// A system file or value is invalid (ii-system).
+    /// A system file or value is invalid, or a scene file is not valid TOML (ii-system's parser and checks).
     #[error(transparent)]
     System(#[from] ii_system::Error),
     /// An error from optics-core.
