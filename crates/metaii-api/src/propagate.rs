@@ -368,16 +368,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         z_m: z,
         window_half_m: half,
         samples: req.samples,
-        plan: PlanSummary {
-            method: format!("{:?}", p.method),
-            pitch_m: p.pitch,
-            n: p.n,
-            pad: p.pad,
-            grid: p.n * p.pad,
-            window_needed_m: p.window_needed,
-            explanation: p.explanation.clone(),
-            warnings: p.warnings.clone(),
-        },
+        plan: PlanSummary::from(p),
         refinements: log
             .iter()
             .enumerate()
@@ -465,9 +456,188 @@ impl Report {
     }
 }
 
+impl From<&planner::Plan> for PlanSummary {
+    fn from(p: &planner::Plan) -> Self {
+        PlanSummary {
+            method: format!("{:?}", p.method),
+            pitch_m: p.pitch,
+            n: p.n,
+            pad: p.pad,
+            grid: p.n * p.pad,
+            window_needed_m: p.window_needed,
+            explanation: p.explanation.clone(),
+            warnings: p.warnings.clone(),
+        }
+    }
+}
+
+/// How [`field`] propagates a caller's field.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum FieldMethod {
+    /// The planner's choice (band-limited angular spectrum when its padding fits, else the Fresnel impulse
+    /// response, else a refusal).
+    #[default]
+    Auto,
+    /// The band-limited angular spectrum at the planner's padding (Matsushima & Shimobaba 2009).
+    AngularSpectrum,
+    /// The Fresnel impulse response at the planner's padding (paraxial).
+    Fresnel,
+}
+
+impl FieldMethod {
+    /// Parse `auto`, `asm` / `angular-spectrum`, or `fresnel`.
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "auto" => Ok(FieldMethod::Auto),
+            "asm" | "angular-spectrum" => Ok(FieldMethod::AngularSpectrum),
+            "fresnel" => Ok(FieldMethod::Fresnel),
+            _ => Err(bad_input(format!("method: expected `auto`, `asm` or `fresnel`, got `{s}`"))),
+        }
+    }
+}
+
+/// The result of [`field`]: the propagated field (on the input's grid) and the plan, with its reasoning.
+#[derive(Clone, Debug, Serialize)]
+pub struct FieldReport {
+    /// The method used (`AngularSpectrum` or `FresnelImpulse`).
+    pub method: String,
+    /// Propagation distance.
+    pub z_m: f64,
+    /// Vacuum wavelength.
+    pub wavelength_m: f64,
+    /// The input's sampling pitch `[dx, dy]`.
+    pub pitch_m: [f64; 2],
+    /// The input's measured bandwidth (the highest frequency above 1e-10 of the peak spectral power).
+    pub bandwidth_per_m: f64,
+    /// The planner's plan for a field of this extent and bandwidth at this pitch.
+    pub plan: PlanSummary,
+    /// The method's own validity criterion at this field and distance.
+    pub validity: String,
+    /// Where the result is doubtful: the planner's warnings, a failed validity criterion, a forced method.
+    pub warnings: Vec<String>,
+    /// Seconds of the call.
+    pub seconds: f64,
+    /// The output field, on the input's grid (not in the JSON).
+    #[serde(skip)]
+    pub output: Field,
+}
+
+/// Propagate a caller's sampled field by `z` (> 0, metres) in vacuum, its output on the input's grid.
+///
+/// The planner ([`planner::plan`]) is asked about a field whose aperture is the grid's extent, whose
+/// direction sine is `lambda` times its measured bandwidth ([`metalens_sim::propagation::bandwidth`]) and
+/// whose pitch is the grid's; it picks the method and the zero-padding. `method` can force either method (at
+/// the planner's padding); the method's validity criterion is then reported and warned about when it fails.
+/// A non-finite sample, a non-positive distance or a plan the planner refuses is an [`Error::Input`].
+pub fn field(input: &Field, z: f64, method: FieldMethod, ctx: &Context) -> Result<FieldReport> {
+    let t0 = Instant::now();
+    if let Some(((r, c), v)) = input.data.indexed_iter().find(|(_, v)| !(v.re.is_finite() && v.im.is_finite())) {
+        return Err(bad_input(format!("field: expected finite complex samples, got {v} at row {r}, column {c}")));
+    }
+    if !(z.is_finite() && z > 0.0) {
+        return Err(bad_input(format!("z: expected a distance > 0, got {z:e} m")));
+    }
+    let g = input.grid;
+    let lambda = input.wavelength;
+    let plans = Plans::new(ctx.parallelism);
+    let bandwidth = metalens_sim::propagation::bandwidth(input, &plans);
+    let mut warnings = Vec::new();
+    let sine = bandwidth * lambda;
+    if sine >= 1.0 {
+        warnings.push(format!(
+            "the field's bandwidth {bandwidth:.4e} /m reaches beyond 1 / lambda = {:.4e} /m: that part is evanescent and decays",
+            1.0 / lambda
+        ));
+    }
+    let aperture = (g.nx as f64 * g.dx).max(g.ny as f64 * g.dy);
+    let req = planner::Request {
+        wavelength: lambda,
+        aperture,
+        na: sine.clamp(1e-9, 1.0 - 1e-9),
+        z,
+        output_half_width: aperture / 2.0,
+        pitch: Some(g.dx.max(g.dy)),
+    };
+    let plan = planner::plan(&req).map_err(|r| bad_input(format!("plan: {}", r.0)))?;
+    warnings.extend(plan.warnings.iter().cloned());
+    let chosen = match method {
+        FieldMethod::Auto => plan.method,
+        FieldMethod::AngularSpectrum => Method::AngularSpectrum,
+        FieldMethod::Fresnel => Method::FresnelImpulse,
+    };
+    let propagator: Box<dyn Propagator> = match chosen {
+        Method::AngularSpectrum => Box::new(metalens_sim::propagation::BandLimitedAngularSpectrum::new(plan.pad)),
+        Method::FresnelImpulse => Box::new(FresnelImpulse::new(plan.pad)),
+    };
+    if chosen != plan.method {
+        warnings.push(format!("method {chosen:?} forced where the planner chose {:?}", plan.method));
+    }
+    let validity = propagator.validity(input, z, &plans);
+    if !validity.valid {
+        warnings.push(validity.reason.clone());
+    }
+    let output = propagator.propagate(input, z, &plans).map_err(failed)?;
+    Ok(FieldReport {
+        method: format!("{chosen:?}"),
+        z_m: z,
+        wavelength_m: lambda,
+        pitch_m: [g.dx, g.dy],
+        bandwidth_per_m: bandwidth,
+        plan: PlanSummary::from(&plan),
+        validity: validity.reason,
+        warnings,
+        seconds: t0.elapsed().as_secs_f64(),
+        output,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A Gaussian waist of `w0` on an `n x n` grid at pitch `dx`.
+    fn gaussian(n: usize, dx: f64, w0: f64, lambda: f64) -> Field {
+        let g = optics_core::Grid::square(n, dx).unwrap();
+        let (xs, ys) = (g.xs(), g.ys());
+        let data = Array2::from_shape_fn((n, n), |(r, c)| Complex64::new((-(xs[c].powi(2) + ys[r].powi(2)) / (w0 * w0)).exp(), 0.0));
+        Field::new(data, g, lambda).unwrap()
+    }
+
+    #[test]
+    fn a_callers_gaussian_beam_spreads_as_the_paraxial_beam_formula_says() {
+        // w0 = 20 um at 500 nm: z_R = pi w0^2 / lambda = 2.51 mm; at z = 2 mm the waist is w0 sqrt(1 + (z/z_R)^2).
+        let (lambda, w0, z) = (500e-9, 20e-6, 2e-3);
+        let input = gaussian(256, 1e-6, w0, lambda);
+        let r = field(&input, z, FieldMethod::Auto, &Context::new()).unwrap();
+        assert_eq!(r.method, "AngularSpectrum");
+        assert!(r.warnings.is_empty(), "{:?}", r.warnings);
+        let zr = std::f64::consts::PI * w0 * w0 / lambda;
+        let w = w0 * (1.0 + (z / zr).powi(2)).sqrt();
+        let xs = r.output.grid.xs();
+        let row = r.output.data.row(128);
+        let (mut err, mut norm) = (0.0, 0.0);
+        for (x, v) in xs.iter().zip(row.iter()) {
+            let want = w0 / w * (-(x * x) / (w * w)).exp();
+            err += (v.norm() - want).powi(2);
+            norm += want * want;
+        }
+        // The paraxial formula itself is good to (lambda / (pi w0))^2 ~ 6e-5 here.
+        assert!((err / norm).sqrt() < 1e-3, "{}", (err / norm).sqrt());
+        let seq = field(&input, z, FieldMethod::Auto, &Context::sequential()).unwrap();
+        assert_eq!(seq.output.data, r.output.data);
+    }
+
+    #[test]
+    fn a_non_finite_sample_or_distance_is_refused_by_name() {
+        let mut input = gaussian(16, 1e-6, 4e-6, 500e-9);
+        let e = field(&input, 0.0, FieldMethod::Auto, &Context::new()).unwrap_err();
+        assert!(e.is_input() && e.to_string().starts_with("z: expected a distance > 0"), "{e}");
+        input.data[[3, 5]].re = f64::NAN;
+        let e = field(&input, 1e-3, FieldMethod::Auto, &Context::new()).unwrap_err();
+        assert!(e.is_input() && e.to_string().contains("row 3, column 5"), "{e}");
+        assert!(FieldMethod::parse("rs").unwrap_err().to_string().contains("`auto`, `asm` or `fresnel`"));
+    }
 
     #[test]
     fn the_paper_lens_focal_cut_has_the_square_aperture_width_and_matches_rayleigh_sommerfeld() {

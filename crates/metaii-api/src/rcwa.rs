@@ -223,9 +223,145 @@ impl Report {
     }
 }
 
+/// A sweep of one cell over widths and wavelengths, solved in parallel (the Python package's `rcwa.sweep`):
+/// the cell of a [`Request`] with `widths` in place of its one width, and `wavelengths` in place of its one
+/// wavelength.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SweepRequest {
+    /// Lattice period (m).
+    pub period: f64,
+    /// Pillar height (m).
+    pub height: f64,
+    /// Pillar widths (m), strictly increasing, from 0 to the period.
+    pub widths: Vec<f64>,
+    /// Vacuum wavelengths (m).
+    pub wavelengths: Vec<f64>,
+    /// Cross-section.
+    pub shape: PillarShape,
+    /// Pillar index.
+    pub n_pillar: f64,
+    /// Substrate index.
+    pub n_substrate: f64,
+    /// Largest order index kept.
+    pub harmonics: usize,
+    /// Factorisation rule.
+    pub factorization: Factorization,
+}
+
+impl Default for SweepRequest {
+    fn default() -> Self {
+        let r = Request::default();
+        SweepRequest {
+            period: r.period,
+            height: r.height,
+            widths: vec![r.width],
+            wavelengths: vec![r.wavelength],
+            shape: r.shape,
+            n_pillar: r.n_pillar,
+            n_substrate: r.n_substrate,
+            harmonics: r.harmonics,
+            factorization: r.factorization,
+        }
+    }
+}
+
+/// The sweep's solutions, each array `(wavelengths, widths)`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SweepReport {
+    /// The widths solved.
+    pub widths_m: Vec<f64>,
+    /// The wavelengths solved.
+    pub wavelengths_m: Vec<f64>,
+    /// Orders retained.
+    pub orders: usize,
+    /// The rule used.
+    pub factorization: Factorization,
+    /// Wall-clock seconds of the solves.
+    pub seconds: f64,
+    /// What the numbers mean ([`CONVENTION`]; the phase is unwrapped along the widths asked).
+    pub convention: String,
+    /// Zero-order transmitted x field per unit incident field (not in the JSON).
+    #[serde(skip)]
+    pub t00: ndarray::Array2<num_complex::Complex64>,
+    /// Zero-order transmitted power fraction (not in the JSON).
+    #[serde(skip)]
+    pub t00_power: ndarray::Array2<f64>,
+    /// Phase against the empty cell, unwrapped along the widths asked (not in the JSON).
+    #[serde(skip)]
+    pub phase_rad: ndarray::Array2<f64>,
+    /// Total reflected power fraction (not in the JSON).
+    #[serde(skip)]
+    pub r_total: ndarray::Array2<f64>,
+    /// Total transmitted power fraction (not in the JSON).
+    #[serde(skip)]
+    pub t_total: ndarray::Array2<f64>,
+}
+
+/// Solve the cell at every width and wavelength: one solver, widths in parallel under `ctx.parallelism` (as
+/// `metaii library` does). Each `t00` equals [`run`]'s at that width and wavelength.
+pub fn sweep(req: &SweepRequest, ctx: &Context) -> Result<SweepReport> {
+    let t0 = Instant::now();
+    check_indices(req.n_pillar, req.n_substrate)?;
+    if req.widths.is_empty() || req.wavelengths.is_empty() {
+        return Err(bad_input("widths/wavelengths: expected at least one of each"));
+    }
+    if let Some(w) = req.widths.iter().find(|w| !(w.is_finite() && **w >= 0.0 && **w <= req.period)) {
+        return Err(bad_input(format!("widths: expected widths between 0 and the period ({:.4e} m), got {w:.4e} m", req.period)));
+    }
+    if req.widths.windows(2).any(|p| p[1] <= p[0]) {
+        return Err(bad_input("widths: expected strictly increasing widths"));
+    }
+    if let Some(l) = req.wavelengths.iter().find(|l| !(l.is_finite() && **l > 0.0)) {
+        return Err(bad_input(format!("wavelengths: expected lengths > 0, got {l:e} m")));
+    }
+    let spec = LibrarySpec {
+        period: req.period,
+        height: req.height,
+        n_pillar: req.n_pillar,
+        n_substrate: req.n_substrate,
+        circular: req.shape == PillarShape::Circle,
+        widths: req.widths.clone(),
+        wavelengths: req.wavelengths.clone(),
+        harmonics: req.harmonics,
+        factorization: req.factorization.rule(),
+    };
+    let curves = sweep_with(&spec, &Solver::new(), ctx.parallelism).map_err(bad_input)?;
+    let shape = (curves.len(), req.widths.len());
+    let of = |f: &dyn Fn(&metalens_sim::library::Point) -> f64| ndarray::Array2::from_shape_fn(shape, |(i, j)| f(&curves[i].points[j]));
+    Ok(SweepReport {
+        widths_m: req.widths.clone(),
+        wavelengths_m: req.wavelengths.clone(),
+        orders: metalens_sim::rcwa::orders((req.period, req.period), req.harmonics).len(),
+        factorization: req.factorization,
+        seconds: t0.elapsed().as_secs_f64(),
+        convention: CONVENTION.into(),
+        t00: ndarray::Array2::from_shape_fn(shape, |(i, j)| curves[i].points[j].t00),
+        t00_power: of(&|p| p.t00_power),
+        phase_rad: of(&|p| p.phase),
+        r_total: of(&|p| p.r_total),
+        t_total: of(&|p| p.t_total),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_sweep_equals_single_solves_and_refuses_unordered_widths() {
+        let req = SweepRequest { widths: vec![80e-9, 200e-9], wavelengths: vec![460e-9, 630e-9], harmonics: 25, ..SweepRequest::default() };
+        let s = sweep(&req, &Context::new()).unwrap();
+        assert_eq!(s.t00.dim(), (2, 2));
+        for (i, &wavelength) in req.wavelengths.iter().enumerate() {
+            for (j, &width) in req.widths.iter().enumerate() {
+                let one = run(&Request { width, wavelength, harmonics: 25, ..Request::default() }, &Context::sequential()).unwrap();
+                assert_eq!((s.t00[[i, j]].re, s.t00[[i, j]].im, s.t00_power[[i, j]]), (one.t00_re, one.t00_im, one.t00_power));
+            }
+        }
+        let e = sweep(&SweepRequest { widths: vec![200e-9, 80e-9], ..req }, &Context::new()).unwrap_err();
+        assert!(e.is_input() && e.to_string() == "widths: expected strictly increasing widths", "{e}");
+    }
 
     fn small(width: f64) -> Request {
         Request { width, harmonics: 25, ..Request::default() }

@@ -211,11 +211,21 @@ pub fn check_out(out: &Path) -> Result<()> {
 pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let t0 = Instant::now();
     let (sys, sc) = load(req.system.as_deref(), req.scene.as_deref())?;
+    run_scene_since(req, &sys, &sc, ctx, t0)
+}
+
+/// Render a scene built by the caller (from layer arrays, say) on `sys` once; the request's `system` and
+/// `scene` are not read. [`run`] is this after loading the request's system and scene.
+pub fn run_scene(req: &Request, sys: &System, sc: &Scene, ctx: &Context) -> Result<Report> {
+    run_scene_since(req, sys, sc, ctx, Instant::now())
+}
+
+fn run_scene_since(req: &Request, sys: &System, sc: &Scene, ctx: &Context, t0: Instant) -> Result<Report> {
     let cal = req.calibration.lut();
     let [nx, ny] = sys.resolution;
     let mut out = vec![0u8; nx * ny * 3];
     let t = Instant::now();
-    let Rendered { method, bytes, build_s, thin_lens } = render_once(req.method, req.rays, &sys, &sc, &cal, &mut out, ctx.parallelism)?;
+    let Rendered { method, bytes, build_s, thin_lens } = render_once(req.method, req.rays, sys, sc, &cal, &mut out, ctx.parallelism)?;
     let render_s = t.elapsed().as_secs_f64() - build_s;
     let mut warnings = sc.warnings.clone();
     warnings.extend(sys.warnings());

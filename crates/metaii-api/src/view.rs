@@ -317,10 +317,31 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let (sys, _) = load_system(req.system.as_deref(), "paper-real")?;
     let (sys, opts) = req.optics.apply(sys, ctx)?;
     let (scene, _) = crate::input::load_scene(&req.scene, &sys)?;
-    let eye = Eye::of_system(&sys, req.focus.unwrap_or(f64::NEG_INFINITY)).at_angle(req.angle);
-    eye.validate().map_err(|e| bad_input(format!("--focus/--angle/--pupil: {e}")))?;
     let mut warnings = scene.warnings.clone();
-    warnings.extend(sys.warnings());
+    warnings.extend(eye_warnings(req, &sys)?);
+    let eia = render_eia(&sys, scene.layers.clone()).map_err(bad_input)?;
+    form(req, &sys, &opts, &eia, warnings, t0)
+}
+
+/// Form the retinal image of an elemental image array the caller has (`3 Nx Ny` bytes, row-major RGB, as
+/// `render` gives it) on the request's system; the request's `scene` is not read.
+pub fn run_eia(req: &Request, eia: &[u8], ctx: &Context) -> Result<Report> {
+    let t0 = Instant::now();
+    let (sys, _) = load_system(req.system.as_deref(), "paper-real")?;
+    let (sys, opts) = req.optics.apply(sys, ctx)?;
+    let [nx, ny] = sys.resolution;
+    if eia.len() != nx * ny * 3 {
+        return Err(bad_input(format!("eia: expected the panel's {ny} x {nx} x 3 bytes ({} in all), got {}", nx * ny * 3, eia.len())));
+    }
+    let warnings = eye_warnings(req, &sys)?;
+    form(req, &sys, &opts, eia, warnings, t0)
+}
+
+/// The eye's own checks and warnings (scene-independent).
+fn eye_warnings(req: &Request, sys: &System) -> Result<Vec<String>> {
+    let eye = Eye::of_system(sys, req.focus.unwrap_or(f64::NEG_INFINITY)).at_angle(req.angle);
+    eye.validate().map_err(|e| bad_input(format!("--focus/--angle/--pupil: {e}")))?;
+    let mut warnings = sys.warnings();
     let fov = sys.field_of_view().x_rad;
     if req.angle.abs() > fov / 2.0 {
         warnings.push(format!(
@@ -329,11 +350,15 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
             fov.to_degrees() / 2.0
         ));
     }
-    let eia = render_eia(&sys, scene.layers.clone()).map_err(bad_input)?;
+    Ok(warnings)
+}
+
+fn form(req: &Request, sys: &System, opts: &ViewOptions, eia: &[u8], mut warnings: Vec<String>, t0: Instant) -> Result<Report> {
+    let eye = Eye::of_system(sys, req.focus.unwrap_or(f64::NEG_INFINITY)).at_angle(req.angle);
     let t = Instant::now();
     let img: RetinalImage = match req.method {
-        Method::Fast => retinal_image(&sys, &eye, &eia, &opts).map_err(bad_input)?,
-        Method::Reference => ray_sampled(&sys, &eye, &eia, &opts, req.rays, true).map_err(bad_input)?,
+        Method::Fast => retinal_image(sys, &eye, eia, opts).map_err(bad_input)?,
+        Method::Reference => ray_sampled(sys, &eye, eia, opts, req.rays, true).map_err(bad_input)?,
     };
     let image_s = t.elapsed().as_secs_f64();
     warnings.extend(img.warnings());
