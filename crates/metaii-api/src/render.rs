@@ -15,7 +15,7 @@ use crate::input::{builtin_scene, load_system};
 use crate::output::out_dir;
 use crate::timing::median;
 use ii_render::lut::{self, Lut, Parallelism, SeparableLut, render_viewpoint};
-use ii_render::scene::Scene;
+use ii_render::scene::{Layer, Scene};
 use ii_render::system::System;
 use ii_render::thinlens::{self, ThinLensLut, ThinLensStats};
 use ndarray::Array3;
@@ -218,6 +218,40 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
 /// `scene` are not read. [`run`] is this after loading the request's system and scene.
 pub fn run_scene(req: &Request, sys: &System, sc: &Scene, ctx: &Context) -> Result<Report> {
     run_scene_since(req, sys, sc, ctx, Instant::now())
+}
+
+/// One layer's image as a caller holds it: `width x height` RGB voxels, row-major, row 0 at the top.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LayerImage {
+    /// Signed depth from the array (m; negative behind it, as in scene files).
+    pub z: f64,
+    /// Voxel pitch (m); `None` is the scene files' `auto`: the panel's pixel pitch magnified to the layer,
+    /// `pixel_pitch |z| / gap`.
+    pub pitch: Option<f64>,
+    /// Voxels per row.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+    /// The voxels.
+    pub rgb: Vec<[u8; 3]>,
+}
+
+/// Render layers the caller holds (from arrays, say) on the request's system (its `scene` is not read):
+/// the layers and the scene are built and checked as a scene file's are, then rendered once. `seconds`
+/// covers all of it, as [`run`]'s covers loading a scene file. Layer `i`'s errors name `layers[i]`.
+pub fn run_layers(req: &Request, layers: Vec<LayerImage>, ctx: &Context) -> Result<Report> {
+    let t0 = Instant::now();
+    let (sys, _) = load_system(req.system.as_deref(), "paper-real")?;
+    let layers = layers
+        .into_iter()
+        .enumerate()
+        .map(|(i, l)| {
+            let pitch = l.pitch.unwrap_or(sys.pixel_pitch * l.z.abs() / sys.gap);
+            Layer::new(l.z, pitch, l.width, l.height, l.rgb, format!("layers[{i}]")).map_err(bad_input)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let sc = Scene::new(layers, &sys).map_err(|e| bad_input(format!("layers: {e}")))?;
+    run_scene_since(req, &sys, &sc, ctx, t0)
 }
 
 fn run_scene_since(req: &Request, sys: &System, sc: &Scene, ctx: &Context, t0: Instant) -> Result<Report> {
@@ -449,6 +483,21 @@ pub(crate) fn assert_round_trip<T: Serialize + serde::de::DeserializeOwned>(r: &
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn layers_held_in_memory_render_as_their_scene_file_does() {
+        let sys = load_system(None, "paper-real").unwrap().0;
+        let scene = builtin_scene("paper-real", &sys).unwrap();
+        let images: Vec<LayerImage> =
+            scene.layers.iter().map(|l| LayerImage { z: l.z, pitch: None, width: l.width, height: l.height, rgb: l.rgb.clone() }).collect();
+        let from_file = run(&Request::default(), &Context::new()).unwrap();
+        let held = run_layers(&Request::default(), images.clone(), &Context::sequential()).unwrap();
+        assert_eq!(held.image, from_file.image);
+        let mut bad = images;
+        bad[1].z = 0.0;
+        let e = run_layers(&Request::default(), bad, &Context::new()).unwrap_err();
+        assert!(e.is_input() && e.to_string().starts_with("layers[1]: z: expected a finite non-zero depth"), "{e}");
+    }
     use crate::input::test_data::data_path;
 
     fn paper(method: Method) -> Request {

@@ -1,8 +1,9 @@
 //! `metaii._native`: the Python package's native module, a thin binding over [`metaii_api`].
 //!
-//! Every function takes its experiment's request as JSON (the pure-Python layer in `python/metaii` builds it
-//! from keyword arguments, in SI units, leaving out what the caller did not give so that the request's
-//! `Default` (the CLI's defaults) fills it in) and returns the report's JSON, which is exactly what
+//! Every function takes its experiment's request as a dict, read by serde through `pythonize` (the
+//! pure-Python layer in `python/metaii` builds it from keyword arguments, in SI units, leaving out what the
+//! caller did not give so that the request's `Default`, the CLI's defaults, fills it in) and returns the
+//! report's JSON, which is exactly what
 //! `metaii ... --json` prints, with the report's arrays handed to numpy without a copy
 //! ([`numpy::IntoPyArray`] moves the Rust buffer into the array's base object).
 //!
@@ -36,9 +37,10 @@ fn py_err(e: Error) -> PyErr {
     }
 }
 
-/// A request from its JSON; a malformed one (a wrong type for a field) is the caller's fault.
-fn request<R: DeserializeOwned>(json: &str) -> PyResult<R> {
-    serde_json::from_str(json).map_err(|e| PyValueError::new_err(format!("request: {e}")))
+/// A request from its Python dict (read by serde, as the JSON form would be); a malformed one (a wrong type
+/// for a field) is the caller's fault.
+fn read_request<R: DeserializeOwned>(obj: &Bound<'_, PyAny>) -> PyResult<R> {
+    pythonize::depythonize(obj).map_err(|e| PyValueError::new_err(format!("request: {e}")))
 }
 
 /// A report's JSON (what the CLI prints with `--json`).
@@ -94,8 +96,8 @@ fn builtin_systems() -> Vec<&'static str> {
 
 /// `metaii system --json` of a request.
 #[pyfunction]
-fn system(py: Python<'_>, request_json: &str) -> PyResult<String> {
-    let req: api::system::Request = request(request_json)?;
+fn system(py: Python<'_>, request: &Bound<'_, PyAny>) -> PyResult<String> {
+    let req: api::system::Request = read_request(request)?;
     let r = py.detach(|| api::system::run(&req, &Context::sequential())).map_err(py_err)?;
     json(&r)
 }
@@ -107,8 +109,8 @@ fn vec1<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
 
 /// `metaii fig2`: the report's JSON and its arrays.
 #[pyfunction]
-fn fig2<'py>(py: Python<'py>, request_json: &str, parallel: bool) -> PyResult<(String, Bound<'py, PyDict>)> {
-    let req: api::fig2::Request = request(request_json)?;
+fn fig2<'py>(py: Python<'py>, request: &Bound<'py, PyAny>, parallel: bool) -> PyResult<(String, Bound<'py, PyDict>)> {
+    let req: api::fig2::Request = read_request(request)?;
     let mut r = blocking(py, move || api::fig2::run(&req, &context(parallel)))?.map_err(py_err)?;
     let text = json(&r)?;
     let a = std::mem::take(&mut r.arrays);
@@ -188,7 +190,7 @@ fn propagate_field<'py>(
     let data = complex_2d("field", field)?;
     let method = api::propagate::FieldMethod::parse(method).map_err(py_err)?;
     let (ny, nx) = data.dim();
-    let grid = optics_core::Grid::new(nx, ny, dx, dy).map_err(|e| PyValueError::new_err(format!("pitch: {e}")))?;
+    let grid = optics_core::Grid::new(nx, ny, dx, dy).map_err(|e| PyValueError::new_err(format!("field: {e}")))?;
     let input = optics_core::Field::new(data, grid, wavelength).map_err(|e| PyValueError::new_err(e.to_string()))?;
     let mut r = blocking(py, move || api::propagate::field(&input, z, method, &context(parallel)))?.map_err(py_err)?;
     let text = json(&r)?;
@@ -198,16 +200,16 @@ fn propagate_field<'py>(
 
 /// One RCWA cell (short: solved on the calling thread with the GIL released).
 #[pyfunction]
-fn rcwa_solve(py: Python<'_>, request_json: &str, parallel: bool) -> PyResult<String> {
-    let req: api::rcwa::Request = request(request_json)?;
+fn rcwa_solve(py: Python<'_>, request: &Bound<'_, PyAny>, parallel: bool) -> PyResult<String> {
+    let req: api::rcwa::Request = read_request(request)?;
     let r = py.detach(|| api::rcwa::run(&req, &context(parallel))).map_err(py_err)?;
     json(&r)
 }
 
 /// A cell swept over widths and wavelengths: the JSON and the `(wavelengths, widths)` arrays.
 #[pyfunction]
-fn rcwa_sweep<'py>(py: Python<'py>, request_json: &str, parallel: bool) -> PyResult<(String, Bound<'py, PyDict>)> {
-    let req: api::rcwa::SweepRequest = request(request_json)?;
+fn rcwa_sweep<'py>(py: Python<'py>, request: &Bound<'py, PyAny>, parallel: bool) -> PyResult<(String, Bound<'py, PyDict>)> {
+    let req: api::rcwa::SweepRequest = read_request(request)?;
     let r = blocking(py, move || api::rcwa::sweep(&req, &context(parallel)))?.map_err(py_err)?;
     let text = json(&r)?;
     let d = PyDict::new(py);
@@ -221,8 +223,8 @@ fn rcwa_sweep<'py>(py: Python<'py>, request_json: &str, parallel: bool) -> PyRes
 
 /// `metaii library`: the JSON and the library's `(wavelengths, widths)` arrays.
 #[pyfunction]
-fn pillar_library<'py>(py: Python<'py>, request_json: &str, parallel: bool) -> PyResult<(String, Bound<'py, PyDict>)> {
-    let req: api::library::Request = request(request_json)?;
+fn pillar_library<'py>(py: Python<'py>, request: &Bound<'py, PyAny>, parallel: bool) -> PyResult<(String, Bound<'py, PyDict>)> {
+    let req: api::library::Request = read_request(request)?;
     let r = blocking(py, move || api::library::run(&req, &context(parallel)))?.map_err(py_err)?;
     let text = json(&r)?;
     let nw = r.library.first().map_or(0, |c| c.points.len());
@@ -239,39 +241,34 @@ fn pillar_library<'py>(py: Python<'py>, request_json: &str, parallel: bool) -> P
     Ok((text, d))
 }
 
-/// Layers given as `(image, z, pitch)` tuples, as a scene on the request's system.
-fn scene_of(system: Option<&str>, layers: &Bound<'_, PyList>) -> PyResult<(ii_render::system::System, ii_render::scene::Scene)> {
-    let (sys, _) = metaii_api::input::load_system(system, "paper-real").map_err(py_err)?;
+/// Layers given as `(image, z, pitch)` tuples (`pitch` `None`: auto), copied out of numpy (the only copy).
+fn layer_images(layers: &Bound<'_, PyList>) -> PyResult<Vec<api::render::LayerImage>> {
     let mut out = Vec::with_capacity(layers.len());
     for (i, item) in layers.iter().enumerate() {
-        let (img, z, pitch): (Bound<'_, PyAny>, f64, f64) =
+        let (img, z, pitch): (Bound<'_, PyAny>, f64, Option<f64>) =
             item.extract().map_err(|_| PyValueError::new_err(format!("layers[{i}]: expected an (image, z, pitch) tuple")))?;
-        let (h, w, rgb) = rgb_image(&format!("layers[{i}] image"), &img)?;
-        out.push(
-            ii_render::scene::Layer::new(z, pitch, w, h, rgb, format!("layers[{i}]"))
-                .map_err(|e| PyValueError::new_err(format!("layers[{i}]: {e}")))?,
-        );
+        let (height, width, rgb) = rgb_image(&format!("layers[{i}] image"), &img)?;
+        out.push(api::render::LayerImage { z, pitch, width, height, rgb });
     }
-    let scene = ii_render::scene::Scene::new(out, &sys).map_err(|e| PyValueError::new_err(format!("layers: {e}")))?;
-    Ok((sys, scene))
+    Ok(out)
 }
 
 /// `metaii render`: the JSON and the EIA `(Ny, Nx, 3)` uint8; `layers` (a list of `(image, z, pitch)`) replaces
 /// the request's scene.
 #[pyfunction]
-#[pyo3(signature = (request_json, layers, parallel))]
+#[pyo3(signature = (request, layers, parallel))]
 fn render<'py>(
     py: Python<'py>,
-    request_json: &str,
+    request: &Bound<'_, PyAny>,
     layers: Option<Bound<'py, PyList>>,
     parallel: bool,
 ) -> PyResult<(String, Bound<'py, PyAny>)> {
-    let req: api::render::Request = request(request_json)?;
+    let req: api::render::Request = read_request(request)?;
     let r = match layers {
         None => blocking(py, move || api::render::run(&req, &context(parallel)))?,
         Some(l) => {
-            let (sys, scene) = scene_of(req.system.as_deref(), &l)?;
-            blocking(py, move || api::render::run_scene(&req, &sys, &scene, &context(parallel)))?
+            let layers = layer_images(&l)?;
+            blocking(py, move || api::render::run_layers(&req, layers, &context(parallel)))?
         }
     }
     .map_err(py_err)?;
@@ -282,9 +279,14 @@ fn render<'py>(
 /// `metaii view`: the JSON and the retinal image `(3, n, n)`; `eia` (an `(Ny, Nx, 3)` uint8 array) replaces the
 /// request's scene.
 #[pyfunction]
-#[pyo3(signature = (request_json, eia, parallel))]
-fn view<'py>(py: Python<'py>, request_json: &str, eia: Option<Bound<'py, PyAny>>, parallel: bool) -> PyResult<(String, Bound<'py, PyAny>)> {
-    let req: api::view::Request = request(request_json)?;
+#[pyo3(signature = (request, eia, parallel))]
+fn view<'py>(
+    py: Python<'py>,
+    request: &Bound<'py, PyAny>,
+    eia: Option<Bound<'py, PyAny>>,
+    parallel: bool,
+) -> PyResult<(String, Bound<'py, PyAny>)> {
+    let req: api::view::Request = read_request(request)?;
     let r = match eia {
         None => blocking(py, move || api::view::run(&req, &context(parallel)))?,
         Some(e) => {
@@ -300,8 +302,8 @@ fn view<'py>(py: Python<'py>, request_json: &str, eia: Option<Bound<'py, PyAny>>
 
 /// `metaii focus-cue`: the JSON and each case's retinal image `(3, n, n)`, in the order of the JSON's cases.
 #[pyfunction]
-fn focus_cue<'py>(py: Python<'py>, request_json: &str, parallel: bool) -> PyResult<(String, Bound<'py, PyList>)> {
-    let req: api::focus_cue::Request = request(request_json)?;
+fn focus_cue<'py>(py: Python<'py>, request: &Bound<'py, PyAny>, parallel: bool) -> PyResult<(String, Bound<'py, PyList>)> {
+    let req: api::focus_cue::Request = read_request(request)?;
     let mut r = blocking(py, move || api::focus_cue::run(&req, &context(parallel)))?.map_err(py_err)?;
     let text = json(&r)?;
     let images = PyList::empty(py);
@@ -313,8 +315,8 @@ fn focus_cue<'py>(py: Python<'py>, request_json: &str, parallel: bool) -> PyResu
 
 /// `metaii resolution`: the JSON and the ring target's retinal image.
 #[pyfunction]
-fn resolution<'py>(py: Python<'py>, request_json: &str, parallel: bool) -> PyResult<(String, Bound<'py, PyAny>)> {
-    let req: api::resolution::Request = request(request_json)?;
+fn resolution<'py>(py: Python<'py>, request: &Bound<'py, PyAny>, parallel: bool) -> PyResult<(String, Bound<'py, PyAny>)> {
+    let req: api::resolution::Request = read_request(request)?;
     let mut r = blocking(py, move || api::resolution::run(&req, &context(parallel)))?.map_err(py_err)?;
     let text = json(&r)?;
     let img: Array2<f64> = std::mem::take(&mut r.rings.image);
@@ -332,6 +334,27 @@ fn _sleep(py: Python<'_>, seconds: f64) -> PyResult<f64> {
     })
 }
 
+/// A benchmark hook: the median seconds of `repeats` runs of `metaii system` on the request, timed in Rust, so
+/// that the Python call's overhead is its own time minus this.
+#[pyfunction]
+fn _system_seconds(request: &Bound<'_, PyAny>, repeats: usize) -> PyResult<f64> {
+    let req: api::system::Request = read_request(request)?;
+    let mut times = Vec::with_capacity(repeats.max(1));
+    for _ in 0..repeats.max(1) {
+        let t = std::time::Instant::now();
+        let r = api::system::run(&req, &Context::sequential()).map_err(py_err)?;
+        let _ = json(&r)?;
+        times.push(t.elapsed().as_secs_f64());
+    }
+    Ok(api::timing::median(times))
+}
+
+/// The CPU model, for benchmark output.
+#[pyfunction]
+fn _cpu_model() -> String {
+    api::timing::cpu_model()
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(quantity, m)?)?;
@@ -347,6 +370,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(focus_cue, m)?)?;
     m.add_function(wrap_pyfunction!(resolution, m)?)?;
     m.add_function(wrap_pyfunction!(_sleep, m)?)?;
+    m.add_function(wrap_pyfunction!(_system_seconds, m)?)?;
+    m.add_function(wrap_pyfunction!(_cpu_model, m)?)?;
     m.add("SIGNAL_POLL_S", SIGNAL_POLL.as_secs_f64())?;
     Ok(())
 }

@@ -31,6 +31,7 @@ from ._report import (
     choice,
     da,
     integer,
+    number,
     path_arg,
     quantities,
     quantity,
@@ -161,7 +162,7 @@ def fig2(
         levels=integer("levels", levels),
         library=path_arg("library", library),
         wavelengths=quantities("wavelengths", wavelengths),
-        focal_sigma=_number("focal_sigma", focal_sigma),
+        focal_sigma=number("focal_sigma", focal_sigma),
         phase_sigma=quantity("phase_sigma", phase_sigma, "angle"),
         seed=integer("seed", seed),
         z_min=quantity("z_min", z_min),
@@ -260,8 +261,8 @@ def library(
     req = request(
         period=quantity("period", period),
         height=quantity("height", height),
-        n_pillar=_number("n_pillar", n_pillar),
-        n_substrate=_number("n_substrate", n_substrate),
+        n_pillar=number("n_pillar", n_pillar),
+        n_substrate=number("n_substrate", n_substrate),
         shape=choice("shape", shape, ("square", "circle")),
         gap=quantity("gap", gap),
         widths=integer("widths", widths),
@@ -272,17 +273,6 @@ def library(
     )
     text, arrays = _native.pillar_library(req, bool(parallel))
     return Library(text, arrays)
-
-
-def _number(name: str, v: Any) -> Any:
-    if v is _UNSET:
-        return v
-    if isinstance(v, (bool, str)):
-        raise ValueError(f"{name}: expected a number, got {v!r}")
-    try:
-        return float(v)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a number, got {v!r}") from None
 
 
 class Render(Report):
@@ -318,7 +308,8 @@ def _layers(layers: Any) -> list:
                 img, z, pitch = item
             except (TypeError, ValueError):
                 raise ValueError(f"layers[{i}]: expected an (image, z, pitch) tuple") from None
-        out.append((img, quantity(f"layers[{i}] z", z), quantity(f"layers[{i}] pitch", pitch)))
+        auto = pitch is None or (isinstance(pitch, str) and pitch == "auto")
+        out.append((img, quantity(f"layers[{i}] z", z), None if auto else quantity(f"layers[{i}] pitch", pitch)))
     return out
 
 
@@ -336,7 +327,8 @@ def render(
     """Render an elemental image array, as ``metaii render``.
 
     The scene is ``layers``, a list of ``(image, z, pitch)`` (image an (H, W, 3) uint8 array in any layout, row
-    0 at the top; ``z`` the signed depth from the array, m, negative behind it; ``pitch`` the voxel pitch, m),
+    0 at the top; ``z`` the signed depth from the array, m, negative behind it; ``pitch`` the voxel pitch, m, or
+    ``"auto"``, the scene files' rule: the panel's pixel pitch magnified to the layer, ``pixel_pitch |z| / gap``),
     or ``scene``, a scene TOML file or built-in name (``"paper-real"``, ``"paper-ar"``, ``"bench8"``); neither
     is the paper's real-mode scene. ``method``: ``auto``, ``lut``, ``separable``, ``viewpoint``,
     ``thin-lens``, ``thin-lens-rays``. ``shift`` (m, m) and ``rotation`` (rad) calibrate the array.
@@ -497,7 +489,7 @@ class Resolution(Report):
 def resolution(system: Any = None, *, ring_z: Any = _UNSET, ring_width: Any = _UNSET, cycles_per_degree: float = _UNSET, parallel: bool = True) -> Resolution:
     """The paper's resolution experiments, as ``metaii resolution``: the ring target at ``ring_z`` (m, signed)
     with rings ``ring_width`` (m) wide, the through-focus grating at ``cycles_per_degree``, and the eyebox."""
-    req = request(system=system_spec(system), ring_z=quantity("ring_z", ring_z), ring_width=quantity("ring_width", ring_width), cycles_per_degree=_number("cycles_per_degree", cycles_per_degree))
+    req = request(system=system_spec(system), ring_z=quantity("ring_z", ring_z), ring_width=quantity("ring_width", ring_width), cycles_per_degree=number("cycles_per_degree", cycles_per_degree))
     text, image = _native.resolution(req, bool(parallel))
     return Resolution(text, {"image": image})
 

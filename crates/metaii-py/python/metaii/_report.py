@@ -60,6 +60,21 @@ def integer(name: str, value: Any) -> Any:
     return v
 
 
+def number(name: str, v: Any) -> Any:
+    """A dimensionless number (an index, a relative spread); refuses text, bools and non-finite values."""
+    if v is _UNSET:
+        return v
+    if isinstance(v, (bool, str)):
+        raise ValueError(f"{name}: expected a number, got {v!r}")
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a number, got {v!r}") from None
+    if not math.isfinite(f):
+        raise ValueError(f"{name}: expected a finite number, got {f}")
+    return f
+
+
 def choice(name: str, value: Any, allowed: tuple) -> Any:
     """One of ``allowed`` (strings)."""
     if value is _UNSET:
@@ -89,9 +104,10 @@ def path_arg(name: str, value: Any) -> Any:
     raise ValueError(f"{name}: expected a path, got {value!r}")
 
 
-def request(**fields: Any) -> str:
-    """The request JSON: the fields given (``_UNSET`` ones left to the request's default)."""
-    return json.dumps({k: v for k, v in fields.items() if v is not _UNSET}, allow_nan=False)
+def request(**fields: Any) -> Dict[str, Any]:
+    """The request (a dict that Rust reads with serde): the fields given, ``_UNSET`` ones left to the
+    request's default."""
+    return {k: v for k, v in fields.items() if v is not _UNSET}
 
 
 class Report:

@@ -13,7 +13,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import _native
-from ._report import _UNSET, Report, choice, integer, quantities, quantity, request
+from ._report import _UNSET, Report, choice, integer, number, quantities, quantity, request
 
 __all__ = ["Cell", "Sweep", "solve", "sweep"]
 
@@ -40,14 +40,12 @@ class Sweep(Report):
 
 
 def _cell(period, height, shape, n_pillar, n_substrate, harmonics, factorization) -> dict:
-    from . import _number
-
     return dict(
         period=quantity("period", period),
         height=quantity("height", height),
         shape=choice("shape", shape, ("square", "circle")),
-        n_pillar=_number("n_pillar", n_pillar),
-        n_substrate=_number("n_substrate", n_substrate),
+        n_pillar=number("n_pillar", n_pillar),
+        n_substrate=number("n_substrate", n_substrate),
         harmonics=integer("harmonics", harmonics),
         factorization=choice("factorization", factorization, ("li", "laurent")),
     )
