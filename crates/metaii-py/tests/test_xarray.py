@@ -29,3 +29,12 @@ def test_view_to_xarray_has_angles_in_radians():
     da = v.to_xarray()["image"]
     assert da.dims == ("channel", "psi_y", "psi_x") and da["psi_x"].attrs["units"] == "rad"
     assert np.isclose(float(da["psi_x"][1] - da["psi_x"][0]), v.retina["pitch_rad"])
+
+
+def test_focus_cue_to_xarray_stacks_the_cases_with_their_accommodation():
+    cue = metaii.focus_cue("real", retina=48)
+    da = cue.to_xarray()["images"]
+    assert da.dims == ("case", "channel", "psi_y", "psi_x") and da.shape[0] == len(cue.cases)
+    assert da["accommodation_z"].attrs["units"] == "m"
+    assert float(da["accommodation_z"][0]) == cue.cases[0]["accommodation_z_m"]
+    assert np.array_equal(da.isel(case=1).values, cue.images[1])

@@ -451,6 +451,27 @@ class FocusCue(Report):
         """Each case's retinal image (3, n, n), in the order of ``cases``."""
         return list(self._arrays["images"])
 
+    def to_xarray(self):
+        xr = xarray()
+        imgs = self._arrays["images"]
+        n = imgs[0].shape[1]
+        ang = (np.arange(n) - n / 2 + 0.5) * self.retina["pitch_rad"]
+        cases = self._data()["cases"]
+        arr = xr.DataArray(
+            np.stack(imgs),
+            dims=("case", "channel", "psi_y", "psi_x"),
+            coords={
+                "case": np.arange(len(cases)),
+                "accommodation_z": ("case", [c["accommodation_z_m"] for c in cases], {"units": "m"}),
+                "view_angle": ("case", [c["view_angle_rad"] for c in cases], {"units": "rad"}),
+                "channel": ["R", "G", "B"],
+                "psi_y": ("psi_y", -ang, {"units": "rad"}),
+                "psi_x": ("psi_x", ang, {"units": "rad"}),
+            },
+            attrs={"units": "irradiance relative to an in-focus white layer"},
+        )
+        return xr.Dataset({"images": arr})
+
 
 def focus_cue(
     mode: str = "real",
