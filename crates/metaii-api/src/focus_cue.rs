@@ -7,6 +7,7 @@ use crate::error::{Result, bad_input};
 use crate::input::{builtin_scene, load_system};
 use crate::view::{Diagnostics, Optics, finite, write_retina};
 use ii_render::scene::{Layer, Scene};
+use ii_render::system::System;
 use ii_view::focus::{FocusCue, focus_cue};
 use ndarray::Array3;
 use optics_core::plot::{Colormap, HeatmapGrid, LineChart, Origin, Series};
@@ -230,8 +231,18 @@ fn cases(fc: &FocusCue, glyphs: &[Layer]) -> Vec<Case> {
 /// Run the experiment (writes nothing).
 pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let t0 = Instant::now();
+    let (sys, source) = load_system(req.system.as_deref(), req.mode.builtin())?;
+    run_since(req, sys, source, ctx, t0)
+}
+
+/// The experiment on a system the caller has built (overrides applied, say); `source` names it in the report.
+/// The request's `system` is not read; its `mode` still picks the built-in scene when `scene` is `None`.
+pub fn run_on(req: &Request, sys: System, source: String, ctx: &Context) -> Result<Report> {
+    run_since(req, sys, source, ctx, Instant::now())
+}
+
+fn run_since(req: &Request, sys: System, source: String, ctx: &Context, t0: Instant) -> Result<Report> {
     let name = req.mode.builtin();
-    let (sys, source) = load_system(req.system.as_deref(), name)?;
     let (sys, opts) = req.optics.apply(sys, ctx)?;
     let (scene, scene_path) = match &req.scene {
         Some(p) => (Scene::from_file(p, &sys).map_err(bad_input)?, p.clone()),

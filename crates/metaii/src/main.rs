@@ -14,6 +14,7 @@ mod rcwa;
 mod rcwa_study;
 mod render;
 mod study;
+mod sweep;
 mod system;
 mod view;
 mod view_study;
@@ -67,6 +68,8 @@ enum Command {
         #[command(subcommand)]
         what: study::What,
     },
+    /// Design-space and tolerance sweeps: shards, resume, merge (`metaii sweep merge DIR`), Slurm arrays.
+    Sweep(sweep::Args),
 }
 
 /// An error caused by what the user gave (exit code 2), as opposed to a failure while working (exit code 1).
@@ -120,6 +123,7 @@ fn main() -> ExitCode {
         Command::Resolution(a) => view_study::resolution(a),
         Command::Demo(a) => demo::run(a),
         Command::Study { what } => study::run(what),
+        Command::Sweep(a) => sweep::run(a),
     };
     match result {
         Ok(()) => {

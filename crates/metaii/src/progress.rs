@@ -22,7 +22,7 @@ impl metaii_api::Progress for Bar {
             return;
         }
         let b = ProgressBar::new(total);
-        let style = format!("{label} {{bar:30}} {{pos}}/{{len}} {{elapsed}}");
+        let style = format!("{label} {{bar:30}} {{pos}}/{{len}} {{elapsed}} (ETA {{eta}})");
         b.set_style(ProgressStyle::with_template(&style).unwrap_or_else(|_| ProgressStyle::default_bar()));
         if let Ok(mut g) = self.bar.lock() {
             *g = Some(b);
