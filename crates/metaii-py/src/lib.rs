@@ -334,6 +334,64 @@ fn _sleep(py: Python<'_>, seconds: f64) -> PyResult<f64> {
     })
 }
 
+fn sweep_err(e: metaii_sweep::Error) -> PyErr {
+    if e.is_input() { PyValueError::new_err(e.to_string()) } else { PyRuntimeError::new_err(e.to_string()) }
+}
+
+/// Run shard `k` of `n` of a sweep spec (its TOML text; `name` names it in messages) into `out`; the shard
+/// report's JSON.
+#[pyfunction]
+#[pyo3(signature = (spec, name, out, k, n, threads, resume))]
+#[allow(clippy::too_many_arguments)]
+fn sweep_shard(
+    py: Python<'_>,
+    spec: &str,
+    name: &str,
+    out: std::path::PathBuf,
+    k: usize,
+    n: usize,
+    threads: usize,
+    resume: bool,
+) -> PyResult<String> {
+    let spec = metaii_sweep::Spec::parse(spec, name).map_err(sweep_err)?;
+    let shard = metaii_sweep::Shard::new(k, n).map_err(sweep_err)?;
+    let opts = metaii_sweep::Options { shard, resume, threads, stop_after_chunks: None };
+    let r = blocking(py, move || metaii_sweep::run_shard(&spec, &out, &opts, &metaii_api::Silent))?.map_err(sweep_err)?;
+    json(&r)
+}
+
+/// Merge a sweep folder's shards (`sweep.parquet`, `sweep.csv`); the merge report's JSON.
+#[pyfunction]
+fn sweep_merge(py: Python<'_>, out: std::path::PathBuf, allow_missing: bool) -> PyResult<String> {
+    let r = blocking(py, move || metaii_sweep::merge(&out, allow_missing))?.map_err(sweep_err)?;
+    json(&r)
+}
+
+/// A sweep folder's rows as columns: `index` (int64), each parameter (float64, or a list of str for
+/// choices), each metric (float64, NaN where none), `error` (list of str or None), `seconds`; and the missing
+/// indices.
+#[pyfunction]
+fn sweep_table<'py>(py: Python<'py>, out: std::path::PathBuf) -> PyResult<(Bound<'py, PyDict>, Vec<usize>)> {
+    let (m, t) = metaii_sweep::collect(&out).map_err(sweep_err)?;
+    let d = PyDict::new(py);
+    d.set_item("index", numpy::PyArray1::from_vec(py, t.rows.iter().map(|r| r.index as i64).collect()))?;
+    for (j, c) in m.columns.iter().enumerate() {
+        if m.text_columns.contains(c) {
+            let v: Vec<String> = t.rows.iter().map(|r| r.params[j].to_string()).collect();
+            d.set_item(c, v)?;
+        } else {
+            let v: Vec<f64> = t.rows.iter().map(|r| if let metaii_sweep::Value::Num(x) = r.params[j] { x } else { f64::NAN }).collect();
+            d.set_item(c, vec1(py, v))?;
+        }
+    }
+    for (j, c) in m.metrics.iter().enumerate() {
+        d.set_item(c, vec1(py, t.rows.iter().map(|r| r.metrics[j].unwrap_or(f64::NAN)).collect()))?;
+    }
+    d.set_item("error", t.rows.iter().map(|r| r.error.clone()).collect::<Vec<_>>())?;
+    d.set_item("seconds", vec1(py, t.rows.iter().map(|r| r.seconds).collect()))?;
+    Ok((d, t.missing))
+}
+
 /// A benchmark hook: the median seconds of `repeats` runs of `metaii system` on the request, timed in Rust, so
 /// that the Python call's overhead is its own time minus this.
 #[pyfunction]
@@ -369,6 +427,9 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(view, m)?)?;
     m.add_function(wrap_pyfunction!(focus_cue, m)?)?;
     m.add_function(wrap_pyfunction!(resolution, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_shard, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_merge, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_table, m)?)?;
     m.add_function(wrap_pyfunction!(_sleep, m)?)?;
     m.add_function(wrap_pyfunction!(_system_seconds, m)?)?;
     m.add_function(wrap_pyfunction!(_cpu_model, m)?)?;
