@@ -6,6 +6,7 @@ from pathlib import Path
 
 import metaii
 import metaii.rcwa
+import metaii.sweep
 
 PKG = Path(metaii.__file__).parent
 
@@ -20,7 +21,7 @@ def stub_names(path):
 def test_every_public_name_has_a_stub_and_a_docstring():
     names = stub_names(PKG / "__init__.pyi")
     for name in metaii.__all__:
-        if name == "rcwa":
+        if inspect.ismodule(getattr(metaii, name)):
             continue
         assert name in names, f"{name} missing from __init__.pyi"
         obj = getattr(metaii, name)
@@ -29,6 +30,9 @@ def test_every_public_name_has_a_stub_and_a_docstring():
     rcwa_names = stub_names(PKG / "rcwa.pyi")
     for name in metaii.rcwa.__all__:
         assert name in rcwa_names and inspect.getdoc(getattr(metaii.rcwa, name)), name
+    sweep_names = stub_names(PKG / "sweep.pyi")
+    for name in metaii.sweep.__all__:
+        assert name in sweep_names and inspect.getdoc(getattr(metaii.sweep, name)), name
     assert (PKG / "py.typed").exists()
 
 

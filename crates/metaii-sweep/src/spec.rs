@@ -273,7 +273,7 @@ impl Spec {
                             let n = table(&field, n)?;
                             refuse_unknown(&format!("{field}.normal"), n, &["mean", "sd"])?;
                             let (mean, sd) = (num(n, "mean")?, num(n, "sd")?);
-                            if !(sd >= 0.0) {
+                            if sd.is_nan() || sd < 0.0 {
                                 return Err(bad(&format!("{field}.sd"), format!("a standard deviation >= 0, got {sd}")));
                             }
                             Dist::Normal { mean, sd }
@@ -282,7 +282,7 @@ impl Spec {
                             let u = table(&field, u)?;
                             refuse_unknown(&format!("{field}.uniform"), u, &["low", "high"])?;
                             let (low, high) = (num(u, "low")?, num(u, "high")?);
-                            if !(high > low) {
+                            if high.is_nan() || low.is_nan() || high <= low {
                                 return Err(Error::Spec(format!("{field}: expected high > low, got [{low}, {high}] (an empty range)")));
                             }
                             Dist::Uniform { low, high }
@@ -400,7 +400,7 @@ fn range(field: &str, kind: Kind, r: &toml::Table) -> Result<Vec<Value>> {
         toml::Value::Integer(0) => return Err(bad(&format!("{field} range.count"), "at least 1 (the range is empty)")),
         v => usize_of(&format!("{field} range.count"), v)?,
     };
-    if count > 1 && !(to > from) {
+    if count > 1 && (to.is_nan() || from.is_nan() || to <= from) {
         return Err(Error::Spec(format!("{field}: expected to > from, got from {from} to {to} (an empty range)")));
     }
     Ok((0..count)

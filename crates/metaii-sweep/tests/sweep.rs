@@ -28,8 +28,11 @@ fn spec(text: &str) -> Spec {
     Spec::parse(text, "test.toml").unwrap()
 }
 
+/// A row without its timing: index, parameters, metric bits, error.
+type Untimed = (usize, Vec<String>, Vec<Option<u64>>, Option<String>);
+
 /// The table without its timing column.
-fn untimed(t: &Table) -> Vec<(usize, Vec<String>, Vec<Option<u64>>, Option<String>)> {
+fn untimed(t: &Table) -> Vec<Untimed> {
     t.rows
         .iter()
         .map(|r| {

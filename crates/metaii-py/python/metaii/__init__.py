@@ -53,6 +53,7 @@ __all__ = [
     "fig2",
     "propagate",
     "rcwa",
+    "sweep",
     "library",
     "render",
     "view",
@@ -515,4 +516,4 @@ def resolution(system: Any = None, *, ring_z: Any = _UNSET, ring_width: Any = _U
     return Resolution(text, {"image": image})
 
 
-from . import rcwa  # noqa: E402  (the submodule needs the names above)
+from . import rcwa, sweep  # noqa: E402  (the submodules need the names above)

@@ -7,6 +7,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import rcwa as rcwa
+from . import sweep as sweep
 
 Q = Union[float, str]
 PathLike = Union[str, os.PathLike[str]]
