@@ -41,6 +41,8 @@ const RCWA_PARAMS: &[(&str, Kind)] = &[
     ("period", Kind::Length),
     ("height", Kind::Length),
     ("width", Kind::Length),
+    // The width as a fraction of the period, so one axis spans every period's widths.
+    ("fill", Kind::Number),
     ("wavelength", Kind::Length),
     ("n_pillar", Kind::Number),
     ("n_substrate", Kind::Number),
@@ -126,7 +128,13 @@ impl Experiment {
         let mine = |name: &str| self.param(name).is_some();
         let report = match self {
             Experiment::Rcwa => {
-                let req: rcwa::Request = request(rcwa::Request::default(), params, &mine, self)?;
+                let mut req: rcwa::Request = request(rcwa::Request::default(), params, &|n| mine(n) && n != "fill", self)?;
+                if let Some(Value::Num(f)) = params.get("fill") {
+                    if params.contains_key("width") {
+                        return Err(metaii_api::bad_input("fill/width: give one, not both"));
+                    }
+                    req.width = f * req.period;
+                }
                 metaii_api::output::to_value(&rcwa::run(&req, ctx)?)?
             }
             Experiment::Fig2 => {

@@ -32,6 +32,7 @@ pub mod experiment;
 pub mod run;
 pub mod slurm;
 pub mod spec;
+pub mod studies;
 pub mod table;
 
 pub use error::{Error, Result};

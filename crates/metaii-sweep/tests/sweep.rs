@@ -155,3 +155,48 @@ fn malformed_specs_are_refused_in_one_line_naming_the_field() {
         assert!(e.to_string().starts_with("--shard: expected k/n with 0 <= k < n"), "{e}");
     }
 }
+
+#[test]
+fn the_coverage_study_groups_widths_per_height_period_and_wavelength() {
+    let s = spec(
+        r#"
+experiment = "rcwa"
+metrics = ["phase_rad", "t00_power"]
+[base]
+harmonics = 9
+[[axis]]
+name = "height"
+values = ["400nm", "800nm"]
+[[axis]]
+name = "period"
+values = ["350nm", "416nm"]
+[[axis]]
+name = "fill"
+range = { from = 0.0, to = 0.9, count = 10 }
+[[axis]]
+name = "wavelength"
+values = ["547nm"]
+"#,
+    );
+    let out = tempfile::tempdir().unwrap();
+    run_all(&s, out.path(), 2, 1);
+    let r = metaii_sweep::studies::phase_coverage(out.path(), &out.path().join("study")).unwrap();
+    assert_eq!(r.cells.len(), 4);
+    // Taller pillars delay more: coverage grows with height at each period.
+    for p in [350e-9, 416e-9] {
+        let at = |h: f64| r.cells.iter().find(|c| (c.height_m - h).abs() < 1e-15 && (c.period_m - p).abs() < 1e-15).unwrap().coverage_2pi;
+        assert!(at(800e-9) > at(400e-9) && at(400e-9) > 0.1, "{} {}", at(400e-9), at(800e-9));
+    }
+    assert!(r.files.iter().any(|f| f.ends_with("coverage.png")) && r.files.iter().all(|f| f.exists()));
+    // `fill` is the width over the period: the widest point at 416 nm is 0.9 x 416 nm, as `rcwa` solves it.
+    let t = collect(out.path()).unwrap().1;
+    let last = t.rows.iter().rev().find(|r| r.params[1] == metaii_sweep::Value::Num(416e-9)).unwrap();
+    let metaii_sweep::Value::Num(fill) = last.params[2] else { panic!("fill is a number") };
+    assert!((fill - 0.9).abs() < 1e-15);
+    let one = metaii_api::rcwa::run(
+        &metaii_api::rcwa::Request { width: fill * 416e-9, height: 800e-9, period: 416e-9, harmonics: 9, ..Default::default() },
+        &metaii_api::Context::sequential(),
+    )
+    .unwrap();
+    assert_eq!(last.metrics[0], Some(one.phase_rad));
+}

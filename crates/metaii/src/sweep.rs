@@ -57,6 +57,17 @@ pub enum Merge {
         #[arg(long)]
         json: bool,
     },
+    /// Analyse a shipped study's sweep folder: figures and a JSON summary into DIR/study.
+    Study {
+        /// `coverage` (data/sweeps/phase-coverage.toml) or `tolerance` (data/sweeps/tolerance.toml).
+        #[arg(value_parser = ["coverage", "tolerance"])]
+        what: String,
+        /// The sweep folder.
+        dir: PathBuf,
+        /// Print one JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn sweep_err(e: metaii_sweep::Error) -> anyhow::Error {
@@ -70,6 +81,40 @@ pub fn read_spec(path: &Path) -> Result<Spec> {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    if let Some(Merge::Study { what, dir, json }) = a.merge {
+        let figs = dir.join("study");
+        return if what == "coverage" {
+            let r = metaii_sweep::studies::phase_coverage(&dir, &figs).map_err(sweep_err)?;
+            finish(json, &r, &[], || match r.best {
+                Some((h, p, c)) => format!(
+                    "{} cells; best smallest coverage {c:.3} x 2 pi at height {:.0} nm, period {:.0} nm; {} (height, period) reach 2 pi at every wavelength; figures in {}",
+                    r.cells.len(),
+                    h * 1e9,
+                    p * 1e9,
+                    r.full_coverage.len(),
+                    figs.display()
+                ),
+                None => "no cells".into(),
+            })
+        } else {
+            let r = metaii_sweep::studies::tolerance(&dir, &figs).map_err(sweep_err)?;
+            finish(json, &r, &[], || {
+                r.metrics
+                    .iter()
+                    .map(|m| {
+                        format!(
+                            "{}: mean {:.6e}, sd {:.3e}, most sensitive to {}",
+                            m.metric,
+                            m.mean,
+                            m.sd,
+                            m.dominant.as_deref().unwrap_or("-")
+                        )
+                    })
+                    .collect::<Vec<_>>()
+                    .join("\n")
+            })
+        };
+    }
     if let Some(Merge::Merge { dir, allow_missing, json }) = a.merge {
         let r = metaii_sweep::merge(&dir, allow_missing).map_err(sweep_err)?;
         let warnings: Vec<String> =
