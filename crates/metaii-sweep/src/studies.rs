@@ -241,12 +241,11 @@ fn standardised_regression(x: &[Vec<f64>], y: &[f64]) -> Vec<f64> {
         if a[c][c].abs() < 1e-12 {
             continue;
         }
-        for r in 0..k {
-            if r != c {
-                let f = a[r][c] / a[c][c];
-                for j in c..=k {
-                    a[r][j] -= f * a[c][j];
-                }
+        let pivot = a[c].clone();
+        for row in a.iter_mut().enumerate().filter(|(r, _)| *r != c).map(|(_, row)| row) {
+            let f = row[c] / pivot[c];
+            for (x, p) in row[c..].iter_mut().zip(&pivot[c..]) {
+                *x -= f * p;
             }
         }
     }
