@@ -323,16 +323,21 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     form(req, &sys, &opts, &eia, warnings, t0)
 }
 
-/// Form the retinal image of an elemental image array the caller has (`3 Nx Ny` bytes, row-major RGB, as
-/// `render` gives it) on the request's system; the request's `scene` is not read.
-pub fn run_eia(req: &Request, eia: &[u8], ctx: &Context) -> Result<Report> {
+/// Form the retinal image of an elemental image array the caller has (`rows x cols` RGB pixels, row-major, as
+/// `render` gives it; `dims` = `(rows, cols)`) on the request's system; the request's `scene` is not read.
+pub fn run_eia(req: &Request, eia: &[u8], dims: (usize, usize), ctx: &Context) -> Result<Report> {
     let t0 = Instant::now();
     let (sys, _) = load_system(req.system.as_deref(), "paper-real")?;
-    let (sys, opts) = req.optics.apply(sys, ctx)?;
     let [nx, ny] = sys.resolution;
-    if eia.len() != nx * ny * 3 {
-        return Err(bad_input(format!("eia: expected the panel's {ny} x {nx} x 3 bytes ({} in all), got {}", nx * ny * 3, eia.len())));
+    if dims != (ny, nx) || eia.len() != nx * ny * 3 {
+        return Err(bad_input(format!(
+            "eia: expected the panel's {ny} x {nx} x 3 array, got {} x {} x 3 ({} bytes)",
+            dims.0,
+            dims.1,
+            eia.len()
+        )));
     }
+    let (sys, opts) = req.optics.apply(sys, ctx)?;
     let warnings = eye_warnings(req, &sys)?;
     form(req, &sys, &opts, eia, warnings, t0)
 }

@@ -73,7 +73,10 @@ def main():
     assert r.eia.shape == (1080, 1920, 3)
     wall, inner = statistics.median(w for w, _ in rows[3:]), statistics.median(s for _, s in rows[3:])
     out["render_1080p_scene_file"] = {"python_s": wall, "rust_s": inner, "ratio": wall / inner, "method": r.method}
-    import tomllib
+    try:
+        import tomllib
+    except ImportError:  # Python < 3.11
+        import tomli as tomllib
 
     from PIL import Image
 

@@ -40,7 +40,11 @@ fn py_err(e: Error) -> PyErr {
 /// A request from its Python dict (read by serde, as the JSON form would be); a malformed one (a wrong type
 /// for a field) is the caller's fault.
 fn read_request<R: DeserializeOwned>(obj: &Bound<'_, PyAny>) -> PyResult<R> {
-    pythonize::depythonize(obj).map_err(|e| PyValueError::new_err(format!("request: {e}")))
+    // The path names the field at fault (`period: invalid type: null, expected f64`).
+    serde_path_to_error::deserialize(&mut pythonize::Depythonizer::from_object(obj)).map_err(|e| {
+        let path = e.path().to_string();
+        PyValueError::new_err(if path == "." { format!("request: {}", e.inner()) } else { format!("{path}: {}", e.inner()) })
+    })
 }
 
 /// A report's JSON (what the CLI prints with `--json`).
@@ -54,6 +58,15 @@ fn context(parallel: bool) -> Context<'static> {
 
 /// Run `work` on a worker thread; wait with the GIL released, checking signals every [`SIGNAL_POLL`].
 fn blocking<T: Send + 'static>(py: Python<'_>, work: impl FnOnce() -> T + Send + 'static) -> PyResult<T> {
+    blocking_cancel(py, None, work)
+}
+
+/// [`blocking`], setting `cancel` when the wait is interrupted so that work which checks it stops early.
+fn blocking_cancel<T: Send + 'static>(
+    py: Python<'_>,
+    cancel: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    work: impl FnOnce() -> T + Send + 'static,
+) -> PyResult<T> {
     let (tx, rx) = mpsc::sync_channel(1);
     std::thread::Builder::new()
         .name("metaii-call".into())
@@ -68,7 +81,14 @@ fn blocking<T: Send + 'static>(py: Python<'_>, work: impl FnOnce() -> T + Send +
         rx = back;
         match got {
             Ok(v) => return Ok(v),
-            Err(mpsc::RecvTimeoutError::Timeout) => py.check_signals()?,
+            Err(mpsc::RecvTimeoutError::Timeout) => {
+                if let Err(e) = py.check_signals() {
+                    if let Some(c) = &cancel {
+                        c.store(true, std::sync::atomic::Ordering::Relaxed);
+                    }
+                    return Err(e);
+                }
+            }
             Err(mpsc::RecvTimeoutError::Disconnected) => {
                 return Err(PyRuntimeError::new_err("metaii: the computation panicked (a bug: please report it with the call)"));
             }
@@ -290,9 +310,9 @@ fn view<'py>(
     let r = match eia {
         None => blocking(py, move || api::view::run(&req, &context(parallel)))?,
         Some(e) => {
-            let (_, _, rgb) = rgb_image("eia", &e)?;
+            let (h, w, rgb) = rgb_image("eia", &e)?;
             let bytes: Vec<u8> = rgb.into_iter().flatten().collect();
-            blocking(py, move || api::view::run_eia(&req, &bytes, &context(parallel)))?
+            blocking(py, move || api::view::run_eia(&req, &bytes, (h, w), &context(parallel)))?
         }
     }
     .map_err(py_err)?;
@@ -327,6 +347,9 @@ fn resolution<'py>(py: Python<'py>, request: &Bound<'py, PyAny>, parallel: bool)
 /// threads run meanwhile and that Ctrl-C interrupts the wait.
 #[pyfunction]
 fn _sleep(py: Python<'_>, seconds: f64) -> PyResult<f64> {
+    if !seconds.is_finite() {
+        return Err(PyValueError::new_err(format!("seconds: expected a finite duration, got {seconds}")));
+    }
     let d = Duration::from_secs_f64(seconds.clamp(0.0, 60.0));
     blocking(py, move || {
         std::thread::sleep(d);
@@ -355,9 +378,20 @@ fn sweep_shard(
 ) -> PyResult<String> {
     let spec = metaii_sweep::Spec::parse(spec, name).map_err(sweep_err)?;
     let shard = metaii_sweep::Shard::new(k, n).map_err(sweep_err)?;
-    let opts = metaii_sweep::Options { shard, resume, threads, stop_after_chunks: None };
-    let r = blocking(py, move || metaii_sweep::run_shard(&spec, &out, &opts, &metaii_api::Silent))?.map_err(sweep_err)?;
+    let cancel = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let opts = metaii_sweep::Options { shard, resume, threads, stop_after_chunks: None, cancel: Some(cancel.clone()) };
+    // Ctrl-C stops the shard before its next chunk: the chunks written stay, and `resume=True` continues.
+    let r =
+        blocking_cancel(py, Some(cancel), move || metaii_sweep::run_shard(&spec, &out, &opts, &metaii_api::Silent))?.map_err(sweep_err)?;
     json(&r)
+}
+
+/// Check a sweep spec and write (or check) the folder's manifest, before any shard runs.
+#[pyfunction]
+fn sweep_prepare(spec: &str, name: &str, out: std::path::PathBuf) -> PyResult<usize> {
+    let spec = metaii_sweep::Spec::parse(spec, name).map_err(sweep_err)?;
+    metaii_sweep::prepare(&spec, &out).map_err(sweep_err)?;
+    Ok(spec.points())
 }
 
 /// Merge a sweep folder's shards (`sweep.parquet`, `sweep.csv`); the merge report's JSON.
@@ -429,6 +463,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(resolution, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_shard, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_merge, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_prepare, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_table, m)?)?;
     m.add_function(wrap_pyfunction!(_sleep, m)?)?;
     m.add_function(wrap_pyfunction!(_system_seconds, m)?)?;

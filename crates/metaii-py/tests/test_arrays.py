@@ -42,9 +42,14 @@ def test_c_fortran_and_strided_fields_give_the_same_result():
     base = metaii.propagate(f, "1um", "500nm", "0.3mm").field
     big = np.zeros((256, 256), dtype=np.complex128)
     big[::2, ::2] = f
-    for variant in (np.asfortranarray(f), big[::2, ::2], f[::-1, :][::-1, :]):
+    for variant in (np.asfortranarray(f), big[::2, ::2]):
         assert np.array_equal(metaii.propagate(variant, 1e-6, 500e-9, 0.3e-3).field, base)
     assert not big[::2, ::2].flags.c_contiguous and np.asfortranarray(f).flags.f_contiguous
+    # Negative strides: a reversed view gives what a contiguous copy of the same values gives.
+    flipped = f[::-1, ::-1]
+    assert flipped.strides[0] < 0 and flipped.strides[1] < 0
+    want = metaii.propagate(np.ascontiguousarray(flipped), 1e-6, 500e-9, 0.3e-3).field
+    assert np.array_equal(metaii.propagate(flipped, 1e-6, 500e-9, 0.3e-3).field, want)
 
 
 def test_render_layers_in_any_layout_give_the_same_eia():

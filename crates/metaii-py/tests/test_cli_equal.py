@@ -2,6 +2,7 @@
 arrays the CLI writes (NPY, PNG)."""
 
 import numpy as np
+import pytest
 from PIL import Image
 
 import metaii
@@ -40,7 +41,7 @@ def test_render_json_and_png_equal_the_cli(cli, tmp_path):
 
 def test_render_of_layer_arrays_equals_the_scene_file():
     """The paper scene's layers handed over as arrays (with the file's z and auto pitch) render its EIA."""
-    import tomllib
+    tomllib = pytest.importorskip("tomllib")  # Python 3.11+
 
     scene = REPO / "data" / "scenes" / "paper-real.toml"
     layers = [

@@ -53,7 +53,11 @@ def test_a_nan_sample_is_refused_with_its_position():
         (lambda: metaii.render(layers=[(np.zeros((4, 4, 3), np.uint8), 0.0, "auto")]), r"^layers\[0\]: "),
         (lambda: metaii.render(layers=[(np.zeros((4, 4, 3), np.uint8),)]), r"^layers\[0\]: expected an \(image, z, pitch\) tuple$"),
         (lambda: metaii.render(scene="no/such.toml"), "no/such.toml"),
-        (lambda: metaii.view(eia_or_scene=np.zeros((10, 10, 3), np.uint8)), r"^eia: expected the panel's 400 x 400 x 3 bytes \(480000 in all\), got 300$"),
+        (lambda: metaii.view(eia_or_scene=np.zeros((10, 10, 3), np.uint8)), r"^eia: expected the panel's 400 x 400 x 3 array, got 10 x 10 x 3 \(300 bytes\)$"),
+        # The right number of bytes in the wrong shape.
+        (lambda: metaii.view(eia_or_scene=np.zeros((200, 800, 3), np.uint8)), r"^eia: expected the panel's 400 x 400 x 3 array, got 200 x 800 x 3"),
+        (lambda: metaii.rcwa.solve(period=None), "^period: "),
+        (lambda: metaii._native._sleep(float("nan")), "^seconds: expected a finite duration, got NaN$"),
         (lambda: metaii.view(focus="far"), "^focus: "),
         (lambda: metaii.view(psf="gaussian"), "^psf: expected `wave`, `geometric`, `quantized`"),
         (lambda: metaii.focus_cue(mode="vr"), "^mode: expected one of real, ar"),

@@ -87,3 +87,23 @@ def test_bad_specs_raise_value_error(tmp_path):
     with pytest.raises(ValueError, match="executor: expected local or ray"):
         metaii.sweep.run(SPEC, tmp_path / "bad", executor="dask")
     assert not (tmp_path / "bad").exists()
+
+
+def test_ctrl_c_stops_a_shard_before_its_next_chunk_and_resume_completes_it(tmp_path, cli_table):
+    import _thread
+    import threading
+    import time
+
+    want, _ = cli_table
+    slow = SPEC.replace("chunk = 5", "chunk = 1").replace("harmonics = 25", "harmonics = 49")
+    full = metaii.sweep.run(slow, tmp_path / "full")
+    shard = tmp_path / "cut" / "shard-0-of-1"
+    threading.Timer(0.3, _thread.interrupt_main).start()
+    with pytest.raises(KeyboardInterrupt):
+        metaii.sweep.run_shard(slow, tmp_path / "cut")
+    time.sleep(0.5)  # the worker finishes the chunk it is in, then sees the flag
+    first = len(list(shard.glob("chunk-*.csv")))
+    time.sleep(1.0)
+    assert len(list(shard.glob("chunk-*.csv"))) == first < 48, "the shard went on after Ctrl-C"
+    got = metaii.sweep.run(slow, tmp_path / "cut", resume=True)
+    same(got, full)

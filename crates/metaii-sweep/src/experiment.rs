@@ -56,7 +56,9 @@ const FIG2_PARAMS: &[(&str, Kind)] = &[
     ("focal_sigma", Kind::Number),
     ("phase_sigma", Kind::Angle),
     ("seed", Kind::Integer),
-    ("wavelength", Kind::Length),
+    // The dispersion study's one wavelength besides the design one (the metrics are at the design
+    // wavelength; giving the design wavelength skips the study, which is faster).
+    ("dispersion_wavelength", Kind::Length),
     ("z_samples", Kind::Integer),
 ];
 const FOCUS_CUE_PARAMS: &[(&str, Kind)] = &[
@@ -139,9 +141,9 @@ impl Experiment {
             }
             Experiment::Fig2 => {
                 let mut req: metaii_api::fig2::Request =
-                    request(metaii_api::fig2::Request::default(), params, &|n| mine(n) && n != "wavelength", self)?;
+                    request(metaii_api::fig2::Request::default(), params, &|n| mine(n) && n != "dispersion_wavelength", self)?;
                 req.system = system.map(str::to_string);
-                if let Some(Value::Num(w)) = params.get("wavelength") {
+                if let Some(Value::Num(w)) = params.get("dispersion_wavelength") {
                     req.wavelengths = vec![*w];
                 }
                 metaii_api::output::to_value(&metaii_api::fig2::run(&req, ctx)?)?

@@ -90,7 +90,7 @@ impl Manifest {
 }
 
 /// How to run a shard.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub struct Options {
     /// Which shard.
     pub shard: Shard,
@@ -100,11 +100,13 @@ pub struct Options {
     pub threads: usize,
     /// A test hook: stop (with an error) after writing this many chunks, as a kill would.
     pub stop_after_chunks: Option<usize>,
+    /// Set from another thread to stop before the next chunk (an interrupted Python call sets it).
+    pub cancel: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 impl Default for Options {
     fn default() -> Self {
-        Options { shard: Shard::ALL, resume: false, threads: 0, stop_after_chunks: None }
+        Options { shard: Shard::ALL, resume: false, threads: 0, stop_after_chunks: None, cancel: None }
     }
 }
 
@@ -137,6 +139,10 @@ fn chunk_path(dir: &Path, c: usize) -> PathBuf {
 
 /// Write the manifest, or check the one there against the spec.
 pub fn prepare(spec: &Spec, out: &Path) -> Result<Manifest> {
+    // A system that does not load would turn every point into an error row: refuse it before any work.
+    if let Some(s) = &spec.system {
+        metaii_api::input::load_system(Some(s), "paper-real").map_err(|e| Error::Spec(format!("system: {e}")))?;
+    }
     let manifest = Manifest::of(spec);
     let path = out.join("sweep.json");
     if path.exists() {
@@ -211,6 +217,10 @@ pub fn run_shard(spec: &Spec, out: &Path, opts: &Options, progress: &dyn Progres
     let (mut computed, mut errors, mut written, mut experiment_s) = (0, 0, 0, 0.0);
     let run_start = Instant::now();
     for (c, chunk) in chunks.iter().enumerate().filter(|(c, _)| !done[*c]) {
+        if opts.cancel.as_ref().is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed)) {
+            let _ = writeln!(log, "cancelled after {written} chunks");
+            return Err(Error::Io(format!("cancelled after {written} chunks (resume with --resume)")));
+        }
         if opts.stop_after_chunks.is_some_and(|s| written >= s) {
             let _ = writeln!(log, "stopped after {written} chunks (test hook)");
             return Err(Error::Io(format!("stopped after {written} chunks (test hook)")));

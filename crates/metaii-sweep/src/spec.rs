@@ -4,7 +4,6 @@
 use crate::error::{Error, Result};
 use crate::experiment::{Experiment, Kind};
 use optics_core::units::Dimension;
-use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -151,15 +150,24 @@ fn usize_of(field: &str, v: &toml::Value) -> Result<usize> {
 }
 
 impl Spec {
-    /// Parse and check a spec (`path` names it in messages).
+    /// Parse and check a spec (`path` names it in messages). A relative `system` path is taken relative to
+    /// the spec file's folder when a file is there (a spec's tasks may run anywhere: Slurm starts them in the
+    /// script's folder).
     pub fn parse(text: &str, path: &str) -> Result<Spec> {
         let doc: toml::Table = text
             .parse()
             .map_err(|e: toml::de::Error| Error::Spec(format!("{path}: {}", e.message().lines().next().unwrap_or("malformed TOML"))))?;
-        Self::from_table(&doc).map_err(|e| match e {
+        let mut spec = Self::from_table(&doc).map_err(|e| match e {
             Error::Spec(m) => Error::Spec(format!("{path}: {m}")),
             e => e,
-        })
+        })?;
+        if let Some(s) = &spec.system
+            && std::path::Path::new(s).is_relative()
+            && let Some(r) = std::path::Path::new(path).parent().map(|d| d.join(s)).filter(|r| r.is_file())
+        {
+            spec.system = Some(std::path::absolute(&r).unwrap_or(r).display().to_string());
+        }
+        Ok(spec)
     }
 
     fn from_table(doc: &toml::Table) -> Result<Spec> {
@@ -340,13 +348,13 @@ impl Spec {
         }
         if let Some(r) = &self.random {
             out.push(("sample".into(), Value::Num(sample as f64)));
-            let mut rng = rand::rngs::StdRng::seed_from_u64(splitmix(r.seed ^ splitmix(sample as u64)));
+            let mut rng = SplitMix(splitmix(r.seed ^ splitmix(sample as u64)));
             for d in &r.draws {
                 let v = match d.dist {
-                    Dist::Uniform { low, high } => low + (high - low) * rng.r#gen::<f64>(),
+                    Dist::Uniform { low, high } => low + (high - low) * rng.uniform(),
                     Dist::Normal { mean, sd } => {
                         // Box-Muller on (0, 1] x [0, 1).
-                        let (u1, u2) = (1.0 - rng.r#gen::<f64>(), rng.r#gen::<f64>());
+                        let (u1, u2) = (1.0 - rng.uniform(), rng.uniform());
                         mean + sd * (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
                     }
                 };
@@ -414,6 +422,24 @@ fn range(field: &str, kind: Kind, r: &toml::Table) -> Result<Vec<Value>> {
 /// FNV-1a, 64 bits: a stable hash (std's is not promised to stay the same across Rust versions).
 fn fnv1a(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3))
+}
+
+/// The SplitMix64 generator (Steele, Lea & Flood, OOPSLA 2014): its stream is fixed by this code, so a
+/// spec's draws never change with a dependency's version.
+struct SplitMix(u64);
+
+impl SplitMix {
+    /// A uniform double in [0, 1): the top 53 bits of the next output.
+    fn uniform(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        (splitmix_mix(self.0) >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+}
+
+fn splitmix_mix(mut x: u64) -> u64 {
+    x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    x ^ (x >> 31)
 }
 
 /// SplitMix64's finaliser: spreads nearby seeds over the seed space.

@@ -127,6 +127,10 @@ pub fn phase_coverage(sweep: &Path, fig_dir: &Path) -> Result<CoverageReport> {
     for &h in &hs {
         for &p in &ps {
             let cs: Vec<&Coverage> = ls.iter().filter_map(|&l| at(h, p, l)).collect();
+            // A pair missing a wavelength (its points refused) is not judged on the others.
+            if cs.len() != ls.len() {
+                continue;
+            }
             let worst = cs.iter().map(|c| c.coverage_2pi).fold(f64::INFINITY, f64::min);
             if best.is_none_or(|b| worst > b.2) {
                 best = Some((h, p, worst));
@@ -198,12 +202,24 @@ pub struct MetricSummary {
     pub sd: f64,
     /// 5th and 95th percentiles.
     pub p05_p95: [f64; 2],
-    /// Per error parameter: the standardised regression coefficient (the metric's change in its standard
-    /// deviations per standard deviation of the error, all errors fitted together by least squares).
+    /// Per error parameter: the standardised regression coefficient of the metric (its change in standard
+    /// deviations per standard deviation of the error, all errors fitted together by least squares): errors
+    /// that shift the metric.
     pub sensitivity: BTreeMap<String, f64>,
-    /// The error with the largest |sensitivity|.
+    /// R^2 of that fit.
+    pub r2: f64,
+    /// The same for the metric's distance from its median: errors that spread it both ways (a random per-lens
+    /// focal error widens the focal length's distribution without moving its mean).
+    pub spread_sensitivity: BTreeMap<String, f64>,
+    /// R^2 of that fit.
+    pub spread_r2: f64,
+    /// The error with the largest |coefficient| in the better of the two fits, if that fit explains at least
+    /// [`MIN_R2`] of the variance (else no error stands out from the sampling noise).
     pub dominant: Option<String>,
 }
+
+/// The least R^2 for the tolerance study to name a dominant error.
+pub const MIN_R2: f64 = 0.2;
 
 /// The tolerance study's result.
 #[derive(Clone, Debug, Serialize)]
@@ -216,9 +232,9 @@ pub struct ToleranceReport {
     pub files: Vec<PathBuf>,
 }
 
-/// Least squares `y ~ b0 + X b` on standardised columns: the coefficients `b` (Gaussian elimination on the
-/// normal equations, which are tiny here).
-fn standardised_regression(x: &[Vec<f64>], y: &[f64]) -> Vec<f64> {
+/// Least squares `y ~ b0 + X b` on standardised columns: the coefficients `b` and the fit's R^2 (Gaussian
+/// elimination on the normal equations, which are tiny here).
+fn standardised_regression(x: &[Vec<f64>], y: &[f64]) -> (Vec<f64>, f64) {
     let n = y.len() as f64;
     let z = |v: &[f64]| {
         let m = v.iter().sum::<f64>() / n;
@@ -249,7 +265,10 @@ fn standardised_regression(x: &[Vec<f64>], y: &[f64]) -> Vec<f64> {
             }
         }
     }
-    (0..k).map(|i| if a[i][i].abs() < 1e-12 { 0.0 } else { a[i][k] / a[i][i] }).collect()
+    let b: Vec<f64> = (0..k).map(|i| if a[i][i].abs() < 1e-12 { 0.0 } else { a[i][k] / a[i][i] }).collect();
+    // For standardised columns R^2 = sum_i b_i corr(x_i, y).
+    let r2 = b.iter().zip(&xs).map(|(bi, xi)| bi * xi.iter().zip(&yz).map(|(p, q)| p * q).sum::<f64>() / n).sum();
+    (b, r2)
 }
 
 /// Histograms of every metric and each error's standardised sensitivity, from a sweep whose `[random]` draws
@@ -294,9 +313,15 @@ pub fn tolerance(sweep: &Path, fig_dir: &Path) -> Result<ToleranceReport> {
         let mut sorted = y.clone();
         sorted.sort_by(f64::total_cmp);
         let q = |p: f64| sorted[((p * (sorted.len() - 1) as f64).round() as usize).min(sorted.len() - 1)];
-        let b = standardised_regression(&xs, &y);
+        let (b, r2) = standardised_regression(&xs, &y);
+        let median = sorted[sorted.len() / 2];
+        let dev: Vec<f64> = y.iter().map(|v| (v - median).abs()).collect();
+        let (bs, spread_r2) = standardised_regression(&xs, &dev);
         let sensitivity: BTreeMap<String, f64> = draws.iter().cloned().zip(b.iter().copied()).collect();
-        let dominant = sensitivity.iter().max_by(|a, b| a.1.abs().total_cmp(&b.1.abs())).map(|(k, _)| k.clone());
+        let spread_sensitivity: BTreeMap<String, f64> = draws.iter().cloned().zip(bs.iter().copied()).collect();
+        let best = if spread_r2 > r2 { (&spread_sensitivity, spread_r2) } else { (&sensitivity, r2) };
+        let dominant =
+            (best.1 >= MIN_R2).then(|| best.0.iter().max_by(|a, b| a.1.abs().total_cmp(&b.1.abs())).map(|(k, _)| k.clone())).flatten();
         // A histogram as a step line: 16 bins over the range.
         let (lo, hi) = (sorted[0], sorted[sorted.len() - 1]);
         let bins = 16;
@@ -320,16 +345,17 @@ pub fn tolerance(sweep: &Path, fig_dir: &Path) -> Result<ToleranceReport> {
         }
         let chart = LineChart::new(
             format!(
-                "{name}: {} samples, mean {:.5}, sd {:.2e} ({unit}); most sensitive to {}",
+                "{name}: {} samples, mean {:.5}, sd {:.2e} ({unit}); dominant error: {}",
                 y.len(),
                 mean * scale,
                 sd * scale,
-                dominant.as_deref().unwrap_or("-")
+                dominant.as_deref().unwrap_or("none above the noise")
             ),
             format!("{name} ({unit})"),
             "samples per bin",
         )
-        .with(Series::line("histogram", stairs));
+        .with(Series::line("histogram", stairs))
+        .ranges(None, Some((0.0, 1.15 * counts.iter().copied().max().unwrap_or(1) as f64)));
         files.extend(chart.save(&fig_dir.join(format!("tolerance-{name}")))?);
         metrics.push(MetricSummary {
             metric: name.clone(),
@@ -338,6 +364,9 @@ pub fn tolerance(sweep: &Path, fig_dir: &Path) -> Result<ToleranceReport> {
             sd,
             p05_p95: [q(0.05), q(0.95)],
             sensitivity,
+            r2,
+            spread_sensitivity,
+            spread_r2,
             dominant,
         });
     }
@@ -358,7 +387,8 @@ mod tests {
         let a: Vec<f64> = (0..40).map(|i| (i % 2) as f64).collect();
         let b: Vec<f64> = (0..40).map(|i| ((i / 2) % 2) as f64).collect();
         let y: Vec<f64> = a.iter().zip(&b).map(|(p, q)| 3.0 * p - q).collect();
-        let c = standardised_regression(&[a, b], &y);
+        let (c, r2) = standardised_regression(&[a, b], &y);
         assert!((c[0] - 3.0 / 10f64.sqrt()).abs() < 1e-12 && (c[1] + 1.0 / 10f64.sqrt()).abs() < 1e-12, "{c:?}");
+        assert!((r2 - 1.0).abs() < 1e-12, "an exact fit explains everything: {r2}");
     }
 }

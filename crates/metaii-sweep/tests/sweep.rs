@@ -67,9 +67,14 @@ fn one_shard_and_three_shards_give_the_same_table_at_any_thread_count() {
     // The draws are the spec's: a normal around 600 nm, the same for both shapes and widths of a sample.
     let h: Vec<f64> = one.rows.iter().map(|r| if let metaii_sweep::Value::Num(v) = r.params[3] { v } else { f64::NAN }).collect();
     assert!(h.iter().all(|v| (v - 600e-9).abs() < 100e-9) && h[0] != h[1] && h[0] == h[2], "{h:?}");
-    // The CSV reads back bit for bit (shortest round-trip numbers).
+    // The merged CSV reads back bit for bit (shortest round-trip numbers).
     let csv = std::fs::read_to_string(a.path().join("sweep.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + s.points());
+    for (line, row) in csv.lines().skip(1).zip(&one.rows) {
+        let f: Vec<&str> = line.split(',').collect();
+        let metrics: Vec<u64> = f[5..8].iter().map(|v| v.parse::<f64>().unwrap().to_bits()).collect();
+        assert_eq!(metrics, row.metrics.iter().map(|m| m.unwrap().to_bits()).collect::<Vec<_>>(), "{line}");
+    }
     assert!(a.path().join("sweep.parquet").metadata().unwrap().len() > 500);
 }
 

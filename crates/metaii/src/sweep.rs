@@ -103,11 +103,13 @@ pub fn run(a: Args) -> Result<()> {
                     .iter()
                     .map(|m| {
                         format!(
-                            "{}: mean {:.6e}, sd {:.3e}, most sensitive to {}",
+                            "{}: mean {:.6e}, sd {:.3e}; dominant error: {} (R^2 {:.2} of the metric, {:.2} of its spread)",
                             m.metric,
                             m.mean,
                             m.sd,
-                            m.dominant.as_deref().unwrap_or("-")
+                            m.dominant.as_deref().unwrap_or("none above the noise"),
+                            m.r2,
+                            m.spread_r2
                         )
                     })
                     .collect::<Vec<_>>()
@@ -117,8 +119,10 @@ pub fn run(a: Args) -> Result<()> {
     }
     if let Some(Merge::Merge { dir, allow_missing, json }) = a.merge {
         let r = metaii_sweep::merge(&dir, allow_missing).map_err(sweep_err)?;
+        let shown: Vec<String> = r.missing.iter().take(20).map(|i| i.to_string()).collect();
+        let more = if r.missing.len() > 20 { ", ..." } else { "" };
         let warnings: Vec<String> =
-            if r.missing.is_empty() { vec![] } else { vec![format!("{} points missing: {:?}", r.missing.len(), r.missing)] };
+            if r.missing.is_empty() { vec![] } else { vec![format!("{} points missing: {}{more}", r.missing.len(), shown.join(", "))] };
         return finish(json, &r, &warnings, || {
             format!(
                 "merged {} rows ({} with errors) into {}",
@@ -158,7 +162,7 @@ pub fn run(a: Args) -> Result<()> {
         });
     }
     let shard = Shard::parse(&a.shard).map_err(sweep_err)?;
-    let opts = Options { shard, resume: a.resume, threads: a.threads, stop_after_chunks: a.stop_after_chunks };
+    let opts = Options { shard, resume: a.resume, threads: a.threads, stop_after_chunks: a.stop_after_chunks, cancel: None };
     let bar = crate::progress::Bar::new(!a.json);
     let r = metaii_sweep::run_shard(&spec, &out, &opts, &bar).map_err(sweep_err)?;
     let warnings: Vec<String> =

@@ -24,8 +24,11 @@ pub enum BitDepth {
 }
 
 fn temp_path(path: &Path) -> PathBuf {
+    // Unique per write, not only per process: two threads writing the same file never share a temporary.
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
+    path.with_file_name(format!(".{name}.{}.{n}.tmp", std::process::id()))
 }
 
 /// Write a file through `write`, atomically: into a temporary file in the same directory, then renamed.

@@ -166,7 +166,7 @@ class Report:
 
     def to_xarray(self):
         """The arrays as an ``xarray.Dataset`` with named coordinates and units (``attrs['units']``)."""
-        raise NotImplementedError(f"{type(self).__name__} has no arrays to convert")
+        raise NotImplementedError(f"{type(self).__name__} has no to_xarray(); its arrays: {', '.join(self._arrays) or 'none'}")
 
 
 def xarray():

@@ -100,8 +100,9 @@ def run(
     """Run every shard of a sweep and merge them; returns the merged table.
 
     ``executor``: ``"local"`` runs the shards one after another in this process (``threads`` each, 0: every
-    core); ``"ray"`` maps them to Ray tasks (``num_cpus=threads`` each) on the running Ray cluster, or on a
-    local one started with ``ray.init()`` if none is. ``shards`` defaults to 1 locally and to the cluster's
+    core); ``"ray"`` maps them to Ray tasks (``num_cpus=threads`` each, at least 1) on the running Ray
+    cluster, or on a local one started with ``ray.init()`` if none is. Ctrl-C stops a local shard before its
+    next chunk; ``resume=True`` continues it. ``shards`` defaults to 1 locally and to the cluster's
     CPUs divided by ``threads`` on Ray.
     """
     text, name = _spec_text(spec)
@@ -121,12 +122,12 @@ def run(
             raise ImportError("executor='ray' needs Ray: pip install ray") from None
         if not ray.is_initialized():
             ray.init()
-        per = max(1, threads)
+        per = max(1, threads)  # a Ray task reserves whole CPUs: threads=0 means one
         n = shards or max(1, int(ray.cluster_resources().get("CPU", 1)) // per)
+        # Check the spec and write the folder's manifest here, so a bad spec fails once, before any task.
+        _native.sweep_prepare(text, name, out)
         task = ray.remote(num_cpus=per)(_ray_shard)
-        # Validate the spec and write the manifest here first, so a bad spec fails once, not in every task.
-        _native.sweep_shard(text, name, out, 0, n, per, True)
-        ray.get([task.remote(text, name, out, k, n, per, True) for k in range(1, n)])
+        ray.get([task.remote(text, name, out, k, n, per, bool(resume)) for k in range(n)])
     r = merge(out, allow_missing=allow_missing)
     t = table(out)
     t.files = list(r["files"])
