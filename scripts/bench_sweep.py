@@ -65,6 +65,16 @@ def main():
             p.communicate()
         t2 = time.perf_counter() - t
         print(f"scaling: {one['points']} points (49 orders): one shard on one thread {t1:.2f} s, two shards at once {t2:.2f} s: {t1 / t2:.2f}x")
+        # The machine's own ceiling: the same busy loop once, then twice at once.
+        loop = [sys.executable, "-c", "s = 0\nfor i in range(30_000_000): s += i"]
+        t = time.perf_counter()
+        subprocess.run(loop, check=True)
+        b1 = time.perf_counter() - t
+        t = time.perf_counter()
+        for p in [subprocess.Popen(loop) for _ in range(2)]:
+            p.wait()
+        b2 = time.perf_counter() - t
+        print(f"ceiling: a busy loop once {b1:.2f} s, twice at once {b2:.2f} s: {2 * b1 / b2:.2f}x (two shards reach {t1 / t2 / (2 * b1 / b2):.0%} of it)")
         (d / "tiny.toml").write_text(TINY)
         p = sweep(d / "tiny.toml", d / "tiny", "--threads", "1")
         tiny = json.loads(p.communicate()[0])
@@ -75,9 +85,12 @@ def main():
         tc = time.perf_counter() - t
         cores = __import__("os").cpu_count()
         per_point_core = tc * cores / cov["points"]
-        big = 800_000 * per_point_core / (100 * 32)
+        core_h = 800_000 * per_point_core / 3600
         print(f"phase coverage: {cov['points']} points in {tc:.1f} s on {cores} cores ({per_point_core * 1e3:.1f} core-ms per point, 49 orders with its phase unwrapped from the empty cell)")
-        print(f"extrapolated: 800,000 such points on 100 nodes of 32 cores: {big / 60:.1f} min (per-point cost as here; scaling as measured above)")
+        print(
+            f"extrapolated: 800,000 such points: {core_h:.1f} core-hours; on 100 nodes of 32 cores {core_h * 3600 / 3200:.0f} s of compute "
+            f"(per-point cost as here, each node's scaling as measured above), plus Slurm's scheduling and start-up"
+        )
 
 
 if __name__ == "__main__":

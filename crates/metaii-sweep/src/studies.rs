@@ -335,7 +335,7 @@ pub fn tolerance(sweep: &Path, fig_dir: &Path) -> Result<ToleranceReport> {
         } else if name.ends_with("_rad") {
             (1e3, "mrad")
         } else {
-            (1.0, "1")
+            (1.0, "dimensionless")
         };
         let mut stairs = Vec::new();
         for (i, c) in counts.iter().enumerate() {
@@ -345,11 +345,11 @@ pub fn tolerance(sweep: &Path, fig_dir: &Path) -> Result<ToleranceReport> {
         }
         let chart = LineChart::new(
             format!(
-                "{name}: {} samples, mean {:.5}, sd {:.2e} ({unit}); dominant error: {}",
+                "{name}: {} samples, mean {:.4}, sd {:.2e}; dominant: {}",
                 y.len(),
                 mean * scale,
                 sd * scale,
-                dominant.as_deref().unwrap_or("none above the noise")
+                dominant.as_deref().unwrap_or("none")
             ),
             format!("{name} ({unit})"),
             "samples per bin",
