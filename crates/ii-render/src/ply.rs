@@ -80,9 +80,20 @@ impl Kind {
 
 /// Read the vertices of a PLY file, positions multiplied by `scale` (1 for metres, 1e-3 for millimetres).
 pub fn read_ply(path: &Path, scale: f64) -> Result<Vec<Point>> {
-    let data = std::fs::read(path).map_err(|source| Error::Io { path: path.into(), source })?;
+    let data =
+        optics_core::io::read_bounded(path, optics_core::io::MAX_DATA_FILE).map_err(|source| Error::Io { path: path.into(), source })?;
     let bad = |what: String| Error::Invalid { field: path.display().to_string(), expected: "a PLY file".into(), got: what };
-    let end = data.windows(11).position(|w| w == b"end_header\n").ok_or_else(|| bad("no `end_header` line".into()))? + 11;
+    // The header ends at `end_header` and its line break (LF, or CRLF from Windows tools).
+    let end = data
+        .windows(10)
+        .position(|w| w == b"end_header")
+        .and_then(|i| match data.get(i + 10..i + 12) {
+            Some([b'\r', b'\n']) => Some(i + 12),
+            Some([b'\n', ..]) => Some(i + 11),
+            None if data.get(i + 10) == Some(&b'\n') => Some(i + 11),
+            _ => None,
+        })
+        .ok_or_else(|| bad("no `end_header` line".into()))?;
     let header = std::str::from_utf8(&data[..end]).map_err(|_| bad("a header that is not text".into()))?;
     let mut lines = header.lines();
     if lines.next().map(str::trim) != Some("ply") {
@@ -121,6 +132,16 @@ pub fn read_ply(path: &Path, scale: f64) -> Result<Vec<Point>> {
         _ => return Err(bad("vertex properties x, y and z".into())),
     };
     let colour = (find("red"), find("green"), find("blue"));
+    // The declared count is checked against what the file can hold before anything is allocated for it.
+    let body = data.len() - end;
+    let fits = match format {
+        Format::Binary { .. } => count.checked_mul(props.iter().map(|p| p.1.size()).sum::<usize>()).is_some_and(|n| n <= body),
+        // At least two bytes (a digit and a separator) per value.
+        Format::Ascii => count.checked_mul(2 * props.len()).is_some_and(|n| n <= body),
+    };
+    if !fits {
+        return Err(bad(format!("truncated data: a header declaring {count} vertices, more than the file's {body} bytes of data hold")));
+    }
     let mut points = Vec::with_capacity(count);
     let mut push = |vals: &[f64], k: usize| -> Result<()> {
         let p = [vals[ix] * scale, vals[iy] * scale, vals[iz] * scale];

@@ -144,8 +144,9 @@ impl Scene {
     /// Read a layered scene file (docs/cli.md: `[[layer]]` with `image`, `z`, `pitch` = "auto" or a length;
     /// images are PNG, relative to the file; auto pitch is `pixel_pitch |z| / gap`).
     pub fn from_file(path: &Path, sys: &System) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.into(), source })?;
-        Self::from_toml(&text, path, sys, &|p: &Path| match std::fs::read(p) {
+        let text = optics_core::io::read_text_bounded(path, optics_core::io::MAX_TEXT_FILE)
+            .map_err(|source| Error::Io { path: path.into(), source })?;
+        Self::from_toml(&text, path, sys, &|p: &Path| match optics_core::io::read_bounded(p, optics_core::io::MAX_DATA_FILE) {
             Ok(bytes) => Ok(bytes),
             Err(source) => Err(Error::Io { path: p.into(), source }),
         })

@@ -278,7 +278,8 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -> Re
 impl System {
     /// Read and validate a system file.
     pub fn from_file(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.into(), source })?;
+        let text = optics_core::io::read_text_bounded(path, optics_core::io::MAX_TEXT_FILE)
+            .map_err(|source| Error::Io { path: path.into(), source })?;
         Self::from_toml(&text, path)
     }
 

@@ -364,7 +364,8 @@ fn pillar_set(req: &Request, design_wavelength: f64, wavelengths: &[f64], ctx: &
     let (curves, from) = match (&req.library_curves, &req.library) {
         (Some(c), _) => (c.0.clone(), c.1.clone()),
         (None, Some(path)) => {
-            let text = std::fs::read_to_string(path).map_err(|e| bad_input(format!("--library {}: {e}", path.display())))?;
+            let text = optics_core::io::read_text_bounded(path, optics_core::io::MAX_TEXT_FILE)
+                .map_err(|e| bad_input(format!("--library {}: {e}", path.display())))?;
             (import_csv(&text, &format!("--library {}", path.display())).map_err(bad_input)?, path.display().to_string())
         }
         (None, None) => {

@@ -101,7 +101,8 @@ pub struct Config {
 impl Config {
     /// Read a configuration file; errors name it (`--config PATH: ...`).
     pub fn read(path: &Path) -> Result<Config> {
-        let text = std::fs::read_to_string(path).map_err(|e| bad_input(format!("--config {}: {e}", path.display())))?;
+        let text = optics_core::io::read_text_bounded(path, optics_core::io::MAX_TEXT_FILE)
+            .map_err(|e| bad_input(format!("--config {}: {e}", path.display())))?;
         toml::from_str(&text).map_err(|e| bad_input(format!("--config {}: {}", path.display(), e.message())))
     }
 

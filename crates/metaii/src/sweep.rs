@@ -76,7 +76,8 @@ fn sweep_err(e: metaii_sweep::Error) -> anyhow::Error {
 
 /// Read and parse a spec file.
 pub fn read_spec(path: &Path) -> Result<Spec> {
-    let text = std::fs::read_to_string(path).map_err(|e| crate::bad_input(format!("{}: {e}", path.display())))?;
+    let text = optics_core::io::read_text_bounded(path, optics_core::io::MAX_TEXT_FILE)
+        .map_err(|e| crate::bad_input(format!("{}: {e}", path.display())))?;
     Spec::parse(&text, &path.display().to_string()).map_err(sweep_err)
 }
 

@@ -225,8 +225,80 @@ where
 
 /// Read a `.npy` file of f64 values of any dimensionality.
 pub fn read_npy_f64(path: &Path) -> Result<ndarray::ArrayD<f64>> {
+    // The header's shape is checked against the file's length before any array is allocated.
+    let size = std::fs::metadata(path).map_err(|e| Error::io(path, e))?.len();
+    if let Some((n, header)) = npy_declared_len(path)?
+        && n.checked_mul(8).is_none_or(|bytes| bytes > size.saturating_sub(header))
+    {
+        return Err(Error::format(path, format!("its header declares {n} elements, more than the file's {size} bytes hold")));
+    }
     let f = File::open(path).map_err(|e| Error::io(path, e))?;
     ndarray::ArrayD::<f64>::read_npy(std::io::BufReader::new(f)).map_err(|e| Error::format(path, e))
+}
+
+/// The largest system, scene, spec or configuration file (TOML, CSV) read: 16 MiB.
+pub const MAX_TEXT_FILE: u64 = 16 << 20;
+
+/// The largest image or point-cloud file read: 2 GiB.
+pub const MAX_DATA_FILE: u64 = 2 << 30;
+
+/// Read a whole file of at most `limit` bytes. A device, pipe or directory (`/dev/zero`, say) and a larger file
+/// are refused before anything is read, with an `InvalidData` error saying why; a file that grows past the
+/// limit while being read is refused too (at most `limit + 1` bytes are read).
+pub fn read_bounded(path: &Path, limit: u64) -> std::io::Result<Vec<u8>> {
+    use std::io::{Error as IoError, ErrorKind, Read};
+    let meta = std::fs::metadata(path)?;
+    if !meta.is_file() {
+        return Err(IoError::new(ErrorKind::InvalidData, "expected a regular file, got a device, pipe or directory"));
+    }
+    let too_big = |n: u64| IoError::new(ErrorKind::InvalidData, format!("expected a file of at most {limit} bytes, got {n} bytes"));
+    if meta.len() > limit {
+        return Err(too_big(meta.len()));
+    }
+    let mut buf = Vec::with_capacity(meta.len() as usize);
+    File::open(path)?.take(limit + 1).read_to_end(&mut buf)?;
+    if buf.len() as u64 > limit {
+        return Err(too_big(buf.len() as u64));
+    }
+    Ok(buf)
+}
+
+/// [`read_bounded`] as UTF-8 text.
+pub fn read_text_bounded(path: &Path, limit: u64) -> std::io::Result<String> {
+    String::from_utf8(read_bounded(path, limit)?).map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidData, "expected UTF-8 text"))
+}
+
+/// The element count an `.npy` header declares (its shape's product), read without reading the data; `None`
+/// for a file that is not NPY. Used to refuse a header whose data would not fit the file.
+pub fn npy_declared_len(path: &Path) -> Result<Option<(u64, u64)>> {
+    use std::io::Read;
+    let mut f = File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut head = [0u8; 12];
+    if f.read_exact(&mut head[..10]).is_err() || &head[..6] != b"\x93NUMPY" {
+        return Ok(None);
+    }
+    let (len, skip) = if head[6] == 1 {
+        (u16::from_le_bytes([head[8], head[9]]) as usize, 10)
+    } else {
+        f.read_exact(&mut head[10..12]).map_err(|e| Error::io(path, e))?;
+        (u32::from_le_bytes([head[8], head[9], head[10], head[11]]) as usize, 12)
+    };
+    if len > 1 << 20 {
+        return Err(Error::format(path, format!("an NPY header of {len} bytes")));
+    }
+    let mut dict = vec![0u8; len];
+    f.read_exact(&mut dict).map_err(|e| Error::io(path, e))?;
+    let text = String::from_utf8_lossy(&dict);
+    let Some(shape) = text.split("'shape':").nth(1).and_then(|r| r.split(')').next()) else {
+        return Ok(None);
+    };
+    let dims: Option<Vec<u64>> =
+        shape.trim().trim_start_matches('(').split(',').map(str::trim).filter(|d| !d.is_empty()).map(|d| d.parse().ok()).collect();
+    let Some(dims) = dims else {
+        return Err(Error::format(path, format!("an NPY shape `{}`", shape.trim())));
+    };
+    let n = dims.iter().try_fold(1u64, |p, &d| p.checked_mul(d));
+    Ok(Some((n.unwrap_or(u64::MAX), (skip + len) as u64)))
 }
 
 /// Write several named f64 arrays into one uncompressed `.npz` archive (`np.load(path)["name"]`).

@@ -1,0 +1,108 @@
+//! Hostile inputs (issue 20): sizes from headers and files are not trusted. Each case must exit 2 with one line,
+//! under a virtual-memory cap (`ulimit -v`, 1 GiB), before allocating what the header claims.
+
+use std::path::Path;
+use std::process::Command;
+
+/// Run `metaii ARGS` under a 1 GiB address-space cap; returns (exit code, stderr).
+fn capped(args: &[&str], cwd: &Path) -> (Option<i32>, String) {
+    let exe = env!("CARGO_BIN_EXE_metaii");
+    let quoted: Vec<String> = args.iter().map(|a| format!("'{}'", a.replace('\'', r"'\''"))).collect();
+    let o = Command::new("bash")
+        .arg("-c")
+        .arg(format!("ulimit -v 1048576 && exec '{exe}' {}", quoted.join(" ")))
+        .current_dir(cwd)
+        .output()
+        .unwrap();
+    (o.status.code(), String::from_utf8_lossy(&o.stderr).into_owned())
+}
+
+fn refused(args: &[&str], cwd: &Path, want: &str) {
+    let (code, err) = capped(args, cwd);
+    assert_eq!(code, Some(2), "{args:?}: {err}");
+    assert!(err.contains(want) && err.trim_end().lines().count() == 1, "{args:?}: wanted `{want}` in one line, got: {err}");
+}
+
+fn points_scene(dir: &Path, ply: &[u8]) {
+    std::fs::write(dir.join("cloud.ply"), ply).unwrap();
+    std::fs::write(dir.join("scene.toml"), "[points]\nfile = \"cloud.ply\"\nscale = 1e-3\n").unwrap();
+}
+
+#[test]
+fn devices_and_oversized_files_are_refused_before_reading() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    refused(&["system", "--system", "/dev/zero", "--json"], d, "expected a regular file");
+    refused(&["render", "--system", "paper-real", "--scene", "/dev/zero", "--out", "eia.png"], d, "expected a regular file");
+    refused(&["sweep", "/dev/zero", "--out", "sw"], d, "expected a regular file");
+    // A system file of 17 MiB (comments): more than a system file may be.
+    let mut big = String::from("# padding\n");
+    while big.len() < 17 << 20 {
+        big.push_str("# ................................................................................\n");
+    }
+    std::fs::write(d.join("big.toml"), big).unwrap();
+    refused(&["system", "--system", "big.toml"], d, "expected a file of at most 16777216 bytes");
+    assert!(!d.join("eia.png").exists() && !d.join("sw").exists());
+}
+
+#[test]
+fn ply_vertex_counts_beyond_the_file_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    for count in ["18446744073709551615", "4000000000"] {
+        let mut ply = format!("ply\nformat binary_little_endian 1.0\nelement vertex {count}\nproperty float x\nproperty float y\nproperty float z\nend_header\n").into_bytes();
+        ply.extend_from_slice(&[0u8; 24]);
+        points_scene(d, &ply);
+        refused(
+            &["render", "--system", "paper-real", "--scene", "scene.toml", "--out", "eia.png"],
+            d,
+            "more than the file's 24 bytes of data hold",
+        );
+    }
+    // ASCII too.
+    points_scene(
+        d,
+        b"ply\nformat ascii 1.0\nelement vertex 1000000\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 -30\n",
+    );
+    refused(&["render", "--system", "paper-real", "--scene", "scene.toml", "--out", "eia.png"], d, "declaring 1000000 vertices");
+}
+
+#[test]
+fn a_crlf_ascii_ply_is_read() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let mut ply = String::from(
+        "ply\r\nformat ascii 1.0\r\nelement vertex 4\r\nproperty float x\r\nproperty float y\r\nproperty float z\r\nend_header\r\n",
+    );
+    for (x, y) in [(-0.2, -0.2), (0.2, -0.2), (-0.2, 0.2), (0.2, 0.2)] {
+        ply.push_str(&format!("{x} {y} -36.25\r\n"));
+    }
+    points_scene(d, ply.as_bytes());
+    let (code, err) = capped(&["render", "--system", "paper-real", "--scene", "scene.toml", "--out", "eia.png", "--json"], d);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(d.join("eia.png").exists());
+}
+
+#[test]
+fn an_npy_header_larger_than_its_file_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    // A valid NPY header declaring a 1e9 x 1e9 float64 array, followed by 8 bytes.
+    let dict = "{'descr': '<f8', 'fortran_order': False, 'shape': (1000000000, 1000000000), }";
+    let mut header = dict.to_string();
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+    npy.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    npy.extend_from_slice(header.as_bytes());
+    npy.extend_from_slice(&[0u8; 8]);
+    std::fs::write(d.join("psf.npy"), npy).unwrap();
+    refused(
+        &["view", "--scene", "paper-real", "--focus", "-36.25mm", "--psf", "psf.npy", "--psf-pitch", "1um", "--out", "r.png"],
+        d,
+        "its header declares 1000000000000000000 elements",
+    );
+    assert!(!d.join("r.png").exists());
+}
