@@ -90,7 +90,7 @@ fn an_npy_header_larger_than_its_file_is_refused() {
     // A valid NPY header declaring a 1e9 x 1e9 float64 array, followed by 8 bytes.
     let dict = "{'descr': '<f8', 'fortran_order': False, 'shape': (1000000000, 1000000000), }";
     let mut header = dict.to_string();
-    while (10 + header.len() + 1) % 64 != 0 {
+    while !(10 + header.len() + 1).is_multiple_of(64) {
         header.push(' ');
     }
     header.push('\n');
