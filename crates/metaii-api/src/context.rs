@@ -26,16 +26,30 @@ pub struct Context<'a> {
     pub parallelism: Parallelism,
     /// Progress of long stages.
     pub progress: &'a dyn Progress,
+    /// The most memory (bytes) a request may need by its estimate before it is refused
+    /// ([`crate::memory::check`]); by default half the machine's.
+    pub max_memory: u64,
 }
 
 impl Context<'static> {
     /// The current rayon pool, no progress output.
     pub fn new() -> Self {
-        Context { parallelism: Parallelism::Rayon, progress: &Silent }
+        Context { parallelism: Parallelism::Rayon, progress: &Silent, max_memory: crate::memory::machine_limit() }
     }
     /// The caller's thread only, no progress output.
     pub fn sequential() -> Self {
-        Context { parallelism: Parallelism::Sequential, progress: &Silent }
+        Context { parallelism: Parallelism::Sequential, progress: &Silent, max_memory: crate::memory::machine_limit() }
+    }
+}
+
+impl<'a> Context<'a> {
+    /// The same context reporting progress to `progress`.
+    pub fn with_progress<'b>(self, progress: &'b dyn Progress) -> Context<'b> {
+        Context { parallelism: self.parallelism, progress, max_memory: self.max_memory }
+    }
+    /// The same context with another memory limit (bytes).
+    pub fn with_max_memory(self, max_memory: u64) -> Self {
+        Context { max_memory, ..self }
     }
 }
 
@@ -47,6 +61,6 @@ impl Default for Context<'static> {
 
 impl std::fmt::Debug for Context<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Context").field("parallelism", &self.parallelism).finish_non_exhaustive()
+        f.debug_struct("Context").field("parallelism", &self.parallelism).field("max_memory", &self.max_memory).finish_non_exhaustive()
     }
 }

@@ -15,7 +15,7 @@
 //!   the eyebox;
 //! - [`study`] and [`bench`]: accuracy against time, and timings; [`demo`]: all of it on the paper's systems;
 //! - [`input`]: systems and scenes by file or built-in name (compiled in), quantities; [`output`]: atomic
-//!   writes; [`timing`]: medians and the CPU model.
+//!   writes; [`timing`]: medians and the CPU model; [`memory`]: estimates refused before allocating.
 //!
 //! ```
 //! use metaii_api::{Context, system};
@@ -30,6 +30,7 @@
 pub mod context;
 pub mod error;
 pub mod input;
+pub mod memory;
 pub mod output;
 pub mod timing;
 

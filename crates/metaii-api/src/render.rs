@@ -257,6 +257,8 @@ pub fn run_layers(req: &Request, layers: Vec<LayerImage>, ctx: &Context) -> Resu
 fn run_scene_since(req: &Request, sys: &System, sc: &Scene, ctx: &Context, t0: Instant) -> Result<Report> {
     let cal = req.calibration.lut();
     let [nx, ny] = sys.resolution;
+    // The EIA and, at most, the full look-up table (the other methods' tables are smaller).
+    crate::memory::check("render", nx as u64 * ny as u64 * 3 + sys.lut_bytes(sc.layers.len().max(1)), ctx.max_memory)?;
     let mut out = vec![0u8; nx * ny * 3];
     let t = Instant::now();
     let Rendered { method, bytes, build_s, thin_lens } = render_once(req.method, req.rays, sys, sc, &cal, &mut out, ctx.parallelism)?;

@@ -317,6 +317,10 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let (sys, _) = load_system(req.system.as_deref(), "paper-real")?;
     let (sys, opts) = req.optics.apply(sys, ctx)?;
     let (scene, _) = crate::input::load_scene(&req.scene, &sys)?;
+    let [nx, ny] = sys.resolution;
+    // The EIA, its separable table and the retinal image's channels.
+    let eia_bytes = nx as u64 * ny as u64 * 3 + sys.lut_bytes(scene.layers.len().max(1));
+    crate::memory::check("view", eia_bytes + 3 * 8 * (opts.retina.n as u64).pow(2), ctx.max_memory)?;
     let mut warnings = scene.warnings.clone();
     warnings.extend(eye_warnings(req, &sys)?);
     let eia = render_eia(&sys, scene.layers.clone()).map_err(bad_input)?;

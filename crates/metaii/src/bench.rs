@@ -2,9 +2,8 @@
 
 use crate::inputs::print_json;
 use anyhow::Result;
+use metaii_api::bad_input;
 use metaii_api::bench::{fft, propagation};
-use metaii_api::{Context, bad_input};
-use optics_core::fft::Parallelism;
 
 /// What to benchmark.
 #[derive(clap::Subcommand, Debug)]
@@ -83,7 +82,7 @@ impl FftArgs {
 }
 
 fn propagation(a: PropArgs) -> Result<()> {
-    let r = propagation::run(&a.request(), &Context::new())?;
+    let r = propagation::run(&a.request(), &crate::context(&metaii_api::Silent))?;
     if a.json {
         print_json(&r)
     } else {
@@ -94,7 +93,7 @@ fn propagation(a: PropArgs) -> Result<()> {
 
 fn fft(a: FftArgs) -> Result<()> {
     let bar = crate::progress::Bar::new(!a.json);
-    let r = fft::run(&a.request()?, &Context { parallelism: Parallelism::Rayon, progress: &bar })?;
+    let r = fft::run(&a.request()?, &crate::context(&bar))?;
     if a.json {
         print_json(&r)
     } else {

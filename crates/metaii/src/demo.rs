@@ -2,7 +2,7 @@
 
 use crate::inputs::print_json;
 use anyhow::Result;
-use metaii_api::{Context, demo};
+use metaii_api::demo;
 use std::path::PathBuf;
 
 /// Arguments of `metaii demo`.
@@ -21,7 +21,7 @@ pub fn run(a: Args) -> Result<()> {
     // The folder first: a bad --out is refused before a minute of work.
     metaii_api::output::out_dir(&a.out)?;
     let bar = crate::progress::Bar::new(!a.json);
-    let ctx = Context { parallelism: optics_core::fft::Parallelism::Rayon, progress: &bar };
+    let ctx = crate::context(&bar);
     let mut report = demo::run(&demo::Request::default(), &ctx)?;
     let files = report.write(&a.out)?;
     if a.json {

@@ -5,8 +5,8 @@
 use crate::bad_input;
 use crate::inputs::{out_dir, print_json, quantity};
 use anyhow::Result;
+use metaii_api::fig2;
 use metaii_api::fig2::{Report, Request};
-use metaii_api::{Context, fig2};
 use optics_core::units::Dimension;
 use std::path::PathBuf;
 
@@ -119,7 +119,7 @@ pub fn compute(a: &Args) -> Result<Report> {
     let req = a.request()?;
     let dir = out_dir(&a.out)?;
     let bar = crate::progress::Bar::new(!a.json);
-    let mut report = fig2::run(&req, &Context { parallelism: optics_core::fft::Parallelism::Rayon, progress: &bar })?;
+    let mut report = fig2::run(&req, &crate::context(&bar))?;
     report.write(&dir)?;
     Ok(report)
 }

@@ -30,6 +30,10 @@ struct Cli {
     /// More log output on stderr (-v info, -vv debug, -vvv trace).
     #[arg(short, long, action = clap::ArgAction::Count, global = true)]
     verbose: u8,
+    /// The most memory a command may need by its estimate before it is refused, e.g. `4GB`, `512MiB`
+    /// (default: half the machine's memory).
+    #[arg(long, global = true)]
+    max_memory: Option<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -116,6 +120,17 @@ fn main() -> ExitCode {
         }
     };
     init_tracing(cli.verbose);
+    if let Some(m) = &cli.max_memory {
+        match metaii_api::memory::parse_bytes("--max-memory", m) {
+            Ok(b) => {
+                let _ = MAX_MEMORY.set(b);
+            }
+            Err(e) => {
+                eprintln!("metaii: {e}");
+                return ExitCode::from(2);
+            }
+        }
+    }
     let result = match cli.command {
         Command::System(a) => system::run(a),
         Command::Bench { what } => bench::run(what),
@@ -144,6 +159,18 @@ fn main() -> ExitCode {
             eprintln!("metaii: {}", format!("{e:#}").replace('\n', " "));
             ExitCode::from(code)
         }
+    }
+}
+
+/// `--max-memory`, once parsed.
+static MAX_MEMORY: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
+
+/// A command's context: the rayon pool, progress to `progress`, the `--max-memory` limit.
+pub fn context(progress: &dyn metaii_api::Progress) -> metaii_api::Context<'_> {
+    let c = metaii_api::Context::new().with_progress(progress);
+    match MAX_MEMORY.get() {
+        Some(&m) => c.with_max_memory(m),
+        None => c,
     }
 }
 

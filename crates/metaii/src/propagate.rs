@@ -3,8 +3,8 @@
 
 use crate::inputs::{finish, out_dir, quantity};
 use anyhow::Result;
+use metaii_api::propagate;
 use metaii_api::propagate::{Model as LensModel, Report, Request};
-use metaii_api::{Context, propagate};
 use optics_core::units::Dimension;
 use std::path::PathBuf;
 
@@ -86,7 +86,7 @@ impl Args {
 /// Run `metaii propagate`.
 pub fn run(a: Args) -> Result<()> {
     let req = a.request()?;
-    let mut report: Report = propagate::run(&req, &Context::new())?;
+    let mut report: Report = propagate::run(&req, &crate::context(&metaii_api::Silent))?;
     report.write(&out_dir(&a.out)?)?;
     finish(a.json, &report, &report.warnings, || report.text_explained(a.explain))
 }

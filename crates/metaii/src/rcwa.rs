@@ -4,7 +4,7 @@
 use crate::inputs::{finish, out_dir, quantity};
 use anyhow::Result;
 use metaii_api::library::Config;
-use metaii_api::{Context, library, rcwa};
+use metaii_api::{library, rcwa};
 use optics_core::units::Dimension;
 use std::path::PathBuf;
 
@@ -99,7 +99,7 @@ impl Args {
 
 /// Run `metaii rcwa`.
 pub fn run(a: Args) -> Result<()> {
-    let report = rcwa::run(&a.request()?, &Context::new())?;
+    let report = rcwa::run(&a.request()?, &crate::context(&metaii_api::Silent))?;
     finish(a.json, &report, &[], || report.text())
 }
 
@@ -192,7 +192,7 @@ pub fn library_compute(a: &LibraryArgs) -> Result<library::Report> {
     library::check(&req)?;
     // The folder is made before the sweep, so an unusable --out fails at once.
     let dir = out_dir(&a.out)?;
-    let mut report = library::run(&req, &Context::new())?;
+    let mut report = library::run(&req, &crate::context(&metaii_api::Silent))?;
     report.write(&dir)?;
     Ok(report)
 }

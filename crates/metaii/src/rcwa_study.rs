@@ -4,10 +4,8 @@
 use crate::inputs::{out_dir, print_json};
 use crate::progress::Bar;
 use anyhow::Result;
-use metaii_api::Context;
 use metaii_api::bench::rcwa as bench_rcwa;
 use metaii_api::study::rcwa as study_rcwa;
-use optics_core::fft::Parallelism;
 use std::path::PathBuf;
 
 /// Arguments of `metaii study rcwa`.
@@ -46,7 +44,7 @@ impl BenchArgs {
 pub fn study(a: StudyArgs) -> Result<()> {
     let dir = out_dir(&a.out)?;
     let bar = Bar::new(!a.json);
-    let mut report = study_rcwa::run(&study_rcwa::Request::default(), &Context { parallelism: Parallelism::Rayon, progress: &bar })?;
+    let mut report = study_rcwa::run(&study_rcwa::Request::default(), &crate::context(&bar))?;
     report.write(&dir)?;
     if a.json {
         print_json(&report)
@@ -60,7 +58,7 @@ pub fn study(a: StudyArgs) -> Result<()> {
 /// Run `metaii bench rcwa`.
 pub fn bench(a: BenchArgs) -> Result<()> {
     let bar = Bar::new(!a.json);
-    let report = bench_rcwa::run(&a.request(), &Context { parallelism: Parallelism::Rayon, progress: &bar })?;
+    let report = bench_rcwa::run(&a.request(), &crate::context(&bar))?;
     if a.json {
         print_json(&report)
     } else {

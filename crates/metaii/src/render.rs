@@ -4,9 +4,8 @@
 use crate::inputs::{finish, quantity};
 use crate::progress::Bar;
 use anyhow::Result;
+use metaii_api::render;
 use metaii_api::render::{Calibration, Request, SequenceRequest};
-use metaii_api::{Context, render};
-use optics_core::fft::Parallelism;
 use optics_core::units::Dimension;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -151,7 +150,7 @@ impl BenchArgs {
 /// Run `metaii render`.
 pub fn run(a: Args) -> Result<()> {
     let bar = Bar::new(!a.json);
-    let ctx = Context { parallelism: Parallelism::Rayon, progress: &bar };
+    let ctx = crate::context(&bar);
     if a.scene.is_dir() {
         let mut report = render::run_sequence(&a.sequence_request()?, &ctx)?;
         report.write(&a.out)?;
@@ -167,7 +166,7 @@ pub fn run(a: Args) -> Result<()> {
 
 /// Run `metaii bench render`.
 pub fn bench(a: BenchArgs) -> Result<()> {
-    let report = metaii_api::bench::render::run(&a.request()?, &Context::new())?;
+    let report = metaii_api::bench::render::run(&a.request()?, &crate::context(&metaii_api::Silent))?;
     finish(a.json, &report, &[], || report.text())
 }
 

@@ -2,7 +2,6 @@
 
 use crate::inputs::{out_dir, print_json};
 use anyhow::Result;
-use metaii_api::Context;
 use metaii_api::study::propagation as prop_study;
 use std::path::PathBuf;
 
@@ -67,7 +66,7 @@ impl PropArgs {
 fn propagation(a: PropArgs) -> Result<()> {
     let dir = out_dir(&a.out)?;
     let bar = crate::progress::Bar::new(!a.json);
-    let mut r = prop_study::run(&a.request(), &Context { parallelism: optics_core::fft::Parallelism::Rayon, progress: &bar })?;
+    let mut r = prop_study::run(&a.request(), &crate::context(&bar))?;
     r.write(&dir)?;
     if a.json {
         print_json(&r)
@@ -82,7 +81,7 @@ fn render(a: RenderArgs) -> Result<()> {
     // The folder first: a bad --out is refused before minutes of work.
     out_dir(&a.out)?;
     let bar = crate::progress::Bar::new(!a.json);
-    let ctx = metaii_api::Context { parallelism: optics_core::fft::Parallelism::Rayon, progress: &bar };
+    let ctx = crate::context(&bar);
     let mut report = metaii_api::study::render::run(&metaii_api::study::render::Request::default(), &ctx)?;
     report.write(&a.out)?;
     if a.json {

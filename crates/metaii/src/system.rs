@@ -2,8 +2,8 @@
 
 use crate::inputs::{print_json, quantity};
 use anyhow::Result;
+use metaii_api::system;
 use metaii_api::system::{Report, Request};
-use metaii_api::{Context, system};
 use optics_core::units::Dimension;
 
 /// Arguments of `metaii system`.
@@ -45,7 +45,7 @@ impl Args {
 
 /// Run `metaii system`.
 pub fn run(a: Args) -> Result<()> {
-    let report: Report = system::run(&a.request()?, &Context::new())?;
+    let report: Report = system::run(&a.request()?, &crate::context(&metaii_api::Silent))?;
     if a.json {
         print_json(&report)
     } else {

@@ -5,8 +5,7 @@ use crate::inputs::{print_json, quantity};
 use crate::progress::Bar;
 use anyhow::Result;
 use metaii_api::view::{Kernel, Optics as ApiOptics};
-use metaii_api::{Context, focus_cue, view};
-use optics_core::fft::Parallelism;
+use metaii_api::{focus_cue, view};
 use optics_core::units::Dimension;
 use std::path::PathBuf;
 
@@ -125,7 +124,7 @@ pub fn run(a: Args) -> Result<()> {
     view::check_png(&a.out)?;
     let req = a.request()?;
     let bar = Bar::new(!a.json);
-    let mut report = view::run(&req, &Context { parallelism: Parallelism::Rayon, progress: &bar })?;
+    let mut report = view::run(&req, &crate::context(&bar))?;
     report.write(&a.out)?;
     crate::inputs::finish(a.json, &report, &report.warnings, || report.text())
 }
@@ -191,7 +190,7 @@ impl FocusArgs {
 /// Run `metaii focus-cue`.
 pub fn focus_run(a: FocusArgs) -> Result<()> {
     let bar = Bar::new(!a.json);
-    let mut report = focus_cue::run(&a.request()?, &Context { parallelism: Parallelism::Rayon, progress: &bar })?;
+    let mut report = focus_cue::run(&a.request()?, &crate::context(&bar))?;
     report.write(&a.out)?;
     if a.json {
         print_json(&report)

@@ -5,11 +5,9 @@
 use crate::inputs::{print_json, quantity};
 use crate::progress::Bar;
 use anyhow::Result;
-use metaii_api::Context;
 use metaii_api::bench::view as bench_view;
 use metaii_api::resolution;
 use metaii_api::study::view as study_view;
-use optics_core::fft::Parallelism;
 use optics_core::units::Dimension;
 use std::path::PathBuf;
 
@@ -48,7 +46,7 @@ pub struct StudyArgs {
 /// Run `metaii bench view`.
 pub fn bench(a: BenchArgs) -> Result<()> {
     let bar = Bar::new(!a.json);
-    let report = bench_view::run(&a.request(), &Context { parallelism: Parallelism::Rayon, progress: &bar })?;
+    let report = bench_view::run(&a.request(), &crate::context(&bar))?;
     if a.json {
         print_json(&report)
     } else {
@@ -60,7 +58,7 @@ pub fn bench(a: BenchArgs) -> Result<()> {
 /// Run `metaii study view`.
 pub fn study(a: StudyArgs) -> Result<()> {
     let bar = Bar::new(!a.json);
-    let mut report = study_view::run(&study_view::Request::default(), &Context { parallelism: Parallelism::Rayon, progress: &bar })?;
+    let mut report = study_view::run(&study_view::Request::default(), &crate::context(&bar))?;
     let files = report.write(&a.out)?;
     if a.json {
         print_json(&report)
@@ -109,7 +107,7 @@ impl ResolutionArgs {
 /// Run `metaii resolution`.
 pub fn resolution(a: ResolutionArgs) -> Result<()> {
     let bar = Bar::new(!a.json);
-    let mut report = resolution::run(&a.request()?, &Context { parallelism: Parallelism::Rayon, progress: &bar })?;
+    let mut report = resolution::run(&a.request()?, &crate::context(&bar))?;
     report.write(&a.out)?;
     if a.json {
         print_json(&report)

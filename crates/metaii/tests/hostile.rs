@@ -106,3 +106,34 @@ fn an_npy_header_larger_than_its_file_is_refused() {
     );
     assert!(!d.join("r.png").exists());
 }
+
+/// The paper's real-mode system with its panel resolution replaced.
+fn system_with_resolution(dir: &Path, res: &str) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/systems/paper-real.toml")).unwrap();
+    let line = text.lines().find(|l| l.trim_start().starts_with("resolution")).unwrap().to_string();
+    let p = dir.join("huge.toml");
+    std::fs::write(&p, text.replace(&line, &format!("resolution = {res}"))).unwrap();
+    p
+}
+
+#[test]
+fn a_panel_too_large_for_memory_is_refused_with_its_estimate() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let sys = system_with_resolution(d, "[100000, 100000]");
+    let s = sys.to_str().unwrap();
+    refused(&["render", "--system", s, "--scene", "paper-real", "--out", "eia.png"], d, "render: needs about");
+    refused(&["view", "--system", s, "--scene", "paper-real", "--focus", "-36.25mm", "--out", "r.png"], d, "view: needs about");
+    // The limit is the caller's: a normal render refused under 1 MB, and a bad limit named.
+    refused(
+        &["render", "--system", "paper-real", "--scene", "paper-real", "--out", "eia.png", "--max-memory", "1MB"],
+        d,
+        "more than the limit of 0.00 GB",
+    );
+    refused(
+        &["render", "--system", "paper-real", "--scene", "paper-real", "--out", "eia.png", "--max-memory", "lots"],
+        d,
+        "--max-memory: expected a size",
+    );
+    assert!(!d.join("eia.png").exists() && !d.join("r.png").exists());
+}
