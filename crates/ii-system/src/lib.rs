@@ -27,6 +27,13 @@ pub enum Aperture {
     Circle,
 }
 
+/// A `[x, y]` pair of integers, refusing any other length (serde's fixed-size arrays read from TOML ignore
+/// extra elements).
+fn exactly_two<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<[i64; 2], D::Error> {
+    let v: Vec<i64> = Deserialize::deserialize(d)?;
+    <[i64; 2]>::try_from(v.as_slice()).map_err(|_| serde::de::Error::custom(format!("expected two values [x, y], got {}", v.len())))
+}
+
 /// The `[display]` table.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -34,6 +41,7 @@ pub struct DisplayFile {
     /// Pixel pitch.
     pub pixel_pitch: Length,
     /// `[Nx, Ny]`: the pixels of the panel the array uses.
+    #[serde(deserialize_with = "exactly_two")]
     pub resolution: [i64; 2],
 }
 
@@ -44,6 +52,7 @@ pub struct LensArrayFile {
     /// Lens pitch (centre-to-centre), also the aperture size.
     pub pitch: Length,
     /// `[Mx, My]` lenses.
+    #[serde(deserialize_with = "exactly_two")]
     pub count: [i64; 2],
     /// Focal length at `design_wavelength`.
     pub focal_length: Length,

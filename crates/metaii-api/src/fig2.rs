@@ -432,6 +432,13 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         wavelengths.push(l);
     }
     let (sys, source) = load_system(req.system.as_deref(), "paper-real")?;
+    // Every lens's y-z map is kept: lenses x z samples x (at least 64) y samples of f64, before any lens runs.
+    let lenses = sys.lens_count[0] as u64 * sys.lens_count[1] as u64;
+    crate::memory::check(
+        &format!("fig2 (the y-z maps of {lenses} lenses at {} z samples)", req.z_samples),
+        lenses.saturating_mul(req.z_samples as u64).saturating_mul(64 * 8),
+        ctx.max_memory,
+    )?;
     let lambda = sys.design_wavelength;
     if !wavelengths.iter().any(|w| (w / lambda - 1.0).abs() < 1e-9) {
         wavelengths.push(lambda);

@@ -3,7 +3,7 @@
 //! diffraction limits, and the same at the display's three colours.
 
 use crate::bad_input;
-use crate::inputs::{out_dir, print_json, quantity};
+use crate::inputs::{print_json, quantity};
 use anyhow::Result;
 use metaii_api::fig2;
 use metaii_api::fig2::{Report, Request};
@@ -89,7 +89,13 @@ impl Args {
     pub fn request(&self) -> Result<Request> {
         let len = |flag: &str, v: &Option<String>| v.as_deref().map(|t| quantity(flag, t, Dimension::Length)).transpose();
         let mut wavelengths = Vec::new();
-        for w in self.wavelengths.split(',').filter(|w| !w.trim().is_empty()) {
+        for w in self.wavelengths.split(',') {
+            if w.trim().is_empty() {
+                return Err(crate::bad_input(format!(
+                    "--wavelengths: expected comma-separated wavelengths such as 460nm,547nm, got `{}`",
+                    self.wavelengths
+                )));
+            }
             wavelengths.push(quantity("--wavelengths", w.trim(), Dimension::Length)?);
         }
         Ok(Request {
@@ -117,10 +123,11 @@ impl Args {
 /// Run `metaii fig2` and write its files (`fig2.json` among them) into `--out`.
 pub fn compute(a: &Args) -> Result<Report> {
     let req = a.request()?;
-    let dir = out_dir(&a.out)?;
+    let out = crate::inputs::OutDir::create(&a.out)?;
     let bar = crate::progress::Bar::new(!a.json);
     let mut report = fig2::run(&req, &crate::context(&bar))?;
-    report.write(&dir)?;
+    report.write(out.path())?;
+    out.keep();
     Ok(report)
 }
 

@@ -1,7 +1,7 @@
 //! `metaii rcwa` and `metaii library`: flags to [`metaii_api::rcwa::Request`] and
 //! [`metaii_api::library::Request`], the reports printed (and the library's files written under `--out`).
 
-use crate::inputs::{finish, out_dir, quantity};
+use crate::inputs::{finish, quantity};
 use anyhow::Result;
 use metaii_api::library::Config;
 use metaii_api::{library, rcwa};
@@ -191,9 +191,10 @@ pub fn library_compute(a: &LibraryArgs) -> Result<library::Report> {
     let req = a.request()?;
     library::check(&req)?;
     // The folder is made before the sweep, so an unusable --out fails at once.
-    let dir = out_dir(&a.out)?;
+    let out = crate::inputs::OutDir::create(&a.out)?;
     let mut report = library::run(&req, &crate::context(&metaii_api::Silent))?;
-    report.write(&dir)?;
+    report.write(out.path())?;
+    out.keep();
     Ok(report)
 }
 

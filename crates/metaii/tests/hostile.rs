@@ -137,3 +137,22 @@ fn a_panel_too_large_for_memory_is_refused_with_its_estimate() {
     );
     assert!(!d.join("eia.png").exists() && !d.join("r.png").exists());
 }
+
+#[test]
+fn malformed_pairs_empty_lists_and_huge_arrays_are_refused_and_leave_no_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let three = system_with_resolution(d, "[400, 400, 1]");
+    refused(&["system", "--system", three.to_str().unwrap()], d, "expected two values [x, y], got 3");
+    refused(&["fig2", "--wavelengths", "", "--out", "f2"], d, "--wavelengths: expected comma-separated wavelengths");
+    // 10000 x 10000 lenses: the y-z maps alone would not fit.
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/systems/paper-real.toml")).unwrap();
+    let line = text.lines().find(|l| l.trim_start().starts_with("count")).unwrap().to_string();
+    std::fs::write(d.join("many.toml"), text.replace(&line, "count = [10000, 10000]")).unwrap();
+    refused(&["fig2", "--system", "many.toml", "--out", "f2"], d, "fig2 (the y-z maps of 100000000 lenses at 401 z samples): needs about");
+    // A failure after the folder was made removes it again (a bad library file is found only while working).
+    std::fs::write(d.join("bad.csv"), "not,a,library\n").unwrap();
+    let (code, err) = capped(&["fig2", "--lens", "library", "--library", "bad.csv", "--out", "f2"], d);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(!d.join("f2").exists(), "fig2 left an empty --out folder");
+}
