@@ -156,3 +156,22 @@ fn malformed_pairs_empty_lists_and_huge_arrays_are_refused_and_leave_no_folder()
     assert_eq!(code, Some(2), "{err}");
     assert!(!d.join("f2").exists(), "fig2 left an empty --out folder");
 }
+
+#[test]
+fn a_render_sequence_with_a_bad_frame_writes_no_frame() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let seq = d.join("seq");
+    std::fs::create_dir(&seq).unwrap();
+    let scene = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/scenes/paper-real.toml")).unwrap();
+    let glyphs = concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/scenes/paper-real");
+    for f in ["three.png", "d.png"] {
+        std::fs::create_dir_all(seq.join("paper-real")).unwrap();
+        std::fs::copy(format!("{glyphs}/{f}"), seq.join("paper-real").join(f)).unwrap();
+    }
+    std::fs::write(seq.join("a.toml"), &scene).unwrap();
+    std::fs::write(seq.join("b.toml"), &scene).unwrap();
+    std::fs::write(seq.join("c.toml"), "bad = 1\n").unwrap();
+    refused(&["render", "--system", "paper-real", "--scene", "seq", "--out", "frames"], d, "c.toml");
+    assert!(!d.join("frames").exists(), "frames were written before the bad one was found");
+}

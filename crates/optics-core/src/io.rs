@@ -46,7 +46,33 @@ pub fn atomic_write(path: &Path, write: impl FnOnce(&mut BufWriter<File>) -> Res
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
+    if result.is_ok() {
+        remove_stale_temporaries(path);
+    }
     result
+}
+
+/// Remove the temporaries of `path` left by writers that were killed (`.NAME.PID[.N].tmp` of a PID that no
+/// longer runs), so that a SIGKILL during a large write leaves nothing behind once the file is written again.
+/// Linux only (a process's liveness is read from /proc).
+fn remove_stale_temporaries(path: &Path) {
+    if !cfg!(target_os = "linux") {
+        return;
+    }
+    let (Some(dir), Some(name)) = (path.parent(), path.file_name()) else { return };
+    let prefix = format!(".{}.", name.to_string_lossy());
+    let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let me = std::process::id();
+    for e in entries.flatten() {
+        let f = e.file_name();
+        let f = f.to_string_lossy();
+        let Some(rest) = f.strip_prefix(&prefix).and_then(|r| r.strip_suffix(".tmp")) else { continue };
+        let Some(pid) = rest.split('.').next().and_then(|p| p.parse::<u32>().ok()) else { continue };
+        if pid != me && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
 }
 
 /// Write bytes atomically.
@@ -317,6 +343,26 @@ pub fn write_npz(path: &Path, arrays: &[(&str, ndarray::ArrayView<f64, IxDyn>)])
 mod tests {
     use super::*;
     use ndarray::Array2;
+
+    #[test]
+    fn a_write_removes_temporaries_of_dead_writers_and_keeps_live_ones() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("out.csv");
+        // PID 4194305 is above Linux's largest (2^22): no such process runs.
+        let dead = dir.path().join(".out.csv.4194305.7.tmp");
+        let old_style = dir.path().join(".out.csv.4194305.tmp");
+        let live = dir.path().join(format!(".out.csv.{}.99.tmp", std::process::id()));
+        let other = dir.path().join(".other.csv.4194305.1.tmp");
+        for p in [&dead, &old_style, &live, &other] {
+            std::fs::write(p, b"partial").unwrap();
+        }
+        write_bytes(&target, b"whole").unwrap();
+        assert_eq!(std::fs::read(&target).unwrap(), b"whole");
+        if cfg!(target_os = "linux") {
+            assert!(!dead.exists() && !old_style.exists(), "a dead writer's temporaries stay");
+        }
+        assert!(live.exists() && other.exists(), "a live writer's or another file's temporary was removed");
+    }
 
     fn ramp(h: usize, w: usize) -> Array2<f64> {
         Array2::from_shape_fn((h, w), |(r, c)| ((r * w + c) % 97) as f64 / 96.0)
