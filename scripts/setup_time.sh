@@ -2,12 +2,12 @@
 # The newcomer's set-up time: a fresh clone of COMMIT (default HEAD) into a temporary folder, with an empty
 # target folder, then the README's two commands in order, each timed. Prints the CPU model and both times.
 #   bash scripts/setup_time.sh [COMMIT] [TEST_COMMAND]
-# TEST_COMMAND defaults to the README's (`cargo test --workspace --release`); pass `cargo test --workspace` for
-# commits before the library move. Needs the network only for crates cargo has not cached.
+# TEST_COMMAND defaults to the README's (`bash scripts/test.sh`); pass `cargo test --workspace --release` or `cargo test --workspace` for
+# earlier commits. Needs the network for crates cargo has not cached and for the Python packages.
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/.." && pwd)"
 commit="${1:-HEAD}"
-test_cmd="${2:-cargo test --workspace --release}"
+test_cmd="${2:-bash scripts/test.sh}"
 dir="$(mktemp -d)"
 trap 'rm -rf "$dir"' EXIT
 git clone -q "$repo" "$dir/metaii"
