@@ -95,10 +95,11 @@ def test_ctrl_c_stops_a_shard_before_its_next_chunk_and_resume_completes_it(tmp_
     import time
 
     want, _ = cli_table
-    slow = SPEC.replace("chunk = 5", "chunk = 1").replace("harmonics = 25", "harmonics = 49")
+    # 48 one-point chunks at 97 orders: several seconds on any machine, so the interrupt lands mid-shard.
+    slow = SPEC.replace("chunk = 5", "chunk = 1").replace("harmonics = 25", "harmonics = 97")
     full = metaii.sweep.run(slow, tmp_path / "full")
     shard = tmp_path / "cut" / "shard-0-of-1"
-    threading.Timer(0.3, _thread.interrupt_main).start()
+    threading.Timer(0.2, _thread.interrupt_main).start()
     with pytest.raises(KeyboardInterrupt):
         metaii.sweep.run_shard(slow, tmp_path / "cut")
     time.sleep(0.5)  # the worker finishes the chunk it is in, then sees the flag
