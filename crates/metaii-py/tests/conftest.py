@@ -87,3 +87,14 @@ def read_png(path):
     if depth == 8:
         return out.reshape(h, w, 3)
     return out.view(">u2").reshape(h, w, 3).astype(np.uint16)
+
+
+@pytest.fixture
+def sigint():
+    """Python's own SIGINT handler for the test. A process started in the background by a shell without job
+    control inherits SIGINT ignored, and then `_thread.interrupt_main()` does nothing."""
+    import signal
+
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)

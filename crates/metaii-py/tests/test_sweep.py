@@ -89,7 +89,7 @@ def test_bad_specs_raise_value_error(tmp_path):
     assert not (tmp_path / "bad").exists()
 
 
-def test_ctrl_c_stops_a_shard_before_its_next_chunk_and_resume_completes_it(tmp_path, cli_table):
+def test_ctrl_c_stops_a_shard_before_its_next_chunk_and_resume_completes_it(tmp_path, cli_table, sigint):
     import _thread
     import threading
     import time

@@ -66,7 +66,7 @@ def test_another_python_thread_runs_while_a_long_call_computes():
     assert during[0] > 20, during[0]
 
 
-def test_ctrl_c_interrupts_a_long_call():
+def test_ctrl_c_interrupts_a_long_call(sigint):
     # interrupt_main() sets the same flag as SIGINT; the waiting call re-takes the GIL every SIGNAL_POLL_S.
     threading.Timer(0.2, _thread.interrupt_main).start()
     t0 = time.perf_counter()
