@@ -322,9 +322,10 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let eia_bytes = nx as u64 * ny as u64 * 3 + sys.lut_bytes(scene.layers.len().max(1));
     crate::memory::check("view", eia_bytes + 3 * 8 * (opts.retina.n as u64).pow(2), ctx.max_memory)?;
     let mut warnings = scene.warnings.clone();
-    warnings.extend(eye_warnings(req, &sys)?);
+    let (eye, more) = eye_of(req, &sys)?;
+    warnings.extend(more);
     let eia = render_eia(&sys, scene.layers.clone()).map_err(bad_input)?;
-    form(req, &sys, &opts, &eia, warnings, t0)
+    form(req, &sys, &opts, &eye, &eia, warnings, t0)
 }
 
 /// Form the retinal image of an elemental image array the caller has (`rows x cols` RGB pixels, row-major, as
@@ -342,12 +343,12 @@ pub fn run_eia(req: &Request, eia: &[u8], dims: (usize, usize), ctx: &Context) -
         )));
     }
     let (sys, opts) = req.optics.apply(sys, ctx)?;
-    let warnings = eye_warnings(req, &sys)?;
-    form(req, &sys, &opts, eia, warnings, t0)
+    let (eye, warnings) = eye_of(req, &sys)?;
+    form(req, &sys, &opts, &eye, eia, warnings, t0)
 }
 
-/// The eye's own checks and warnings (scene-independent).
-fn eye_warnings(req: &Request, sys: &System) -> Result<Vec<String>> {
+/// The request's eye, checked, and its warnings (scene-independent).
+fn eye_of(req: &Request, sys: &System) -> Result<(Eye, Vec<String>)> {
     let eye = Eye::of_system(sys, req.focus.unwrap_or(f64::NEG_INFINITY)).at_angle(req.angle);
     eye.validate().map_err(|e| bad_input(format!("--focus/--angle/--pupil: {e}")))?;
     let mut warnings = sys.warnings();
@@ -359,15 +360,14 @@ fn eye_warnings(req: &Request, sys: &System) -> Result<Vec<String>> {
             fov.to_degrees() / 2.0
         ));
     }
-    Ok(warnings)
+    Ok((eye, warnings))
 }
 
-fn form(req: &Request, sys: &System, opts: &ViewOptions, eia: &[u8], mut warnings: Vec<String>, t0: Instant) -> Result<Report> {
-    let eye = Eye::of_system(sys, req.focus.unwrap_or(f64::NEG_INFINITY)).at_angle(req.angle);
+fn form(req: &Request, sys: &System, opts: &ViewOptions, eye: &Eye, eia: &[u8], mut warnings: Vec<String>, t0: Instant) -> Result<Report> {
     let t = Instant::now();
     let img: RetinalImage = match req.method {
-        Method::Fast => retinal_image(sys, &eye, eia, opts).map_err(bad_input)?,
-        Method::Reference => ray_sampled(sys, &eye, eia, opts, req.rays, true).map_err(bad_input)?,
+        Method::Fast => retinal_image(sys, eye, eia, opts).map_err(bad_input)?,
+        Method::Reference => ray_sampled(sys, eye, eia, opts, req.rays, true).map_err(bad_input)?,
     };
     let image_s = t.elapsed().as_secs_f64();
     warnings.extend(img.warnings());

@@ -48,8 +48,8 @@ use std::time::Instant;
 /// experiment that refuses the point (a width beyond the period, say) or fails gives a row with its `error`.
 pub fn evaluate(spec: &Spec, index: usize, ctx: &Context) -> Row {
     let t = Instant::now();
-    let params = spec.parameters(index);
     let point = spec.point(index);
+    let params = spec.parameters_of(&point);
     let mut values: Vec<Option<f64>> = vec![None; spec.metrics.len()];
     let mut error = None;
     for e in &spec.experiments {

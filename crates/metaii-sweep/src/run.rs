@@ -179,14 +179,8 @@ pub fn run_shard(spec: &Spec, out: &Path, opts: &Options, progress: &dyn Progres
     if have > 0 && !opts.resume {
         return Err(Error::Input(format!("{}: holds {have} chunks of an earlier run; pass --resume to continue it", dir.display())));
     }
-    // A kill between a temporary file's creation and its rename leaves it behind: no chunk is in it.
-    if let Ok(entries) = std::fs::read_dir(&dir) {
-        for e in entries.flatten() {
-            if e.file_name().to_string_lossy().ends_with(".tmp") {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
-    }
+    // A kill between a temporary file's creation and its rename leaves it behind, holding no chunk: the
+    // missing chunk is written again below, and that atomic write removes its dead writer's temporary.
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).map_err(|e| io(&logs, e))?;
     let log_path = logs.join(format!("{}.log", opts.shard.dir_name()));

@@ -372,8 +372,13 @@ impl Spec {
 
     /// Every parameter at point `index`: the base, then the point's (without `sample`).
     pub fn parameters(&self, index: usize) -> BTreeMap<String, Value> {
+        self.parameters_of(&self.point(index))
+    }
+
+    /// Every parameter of a point already drawn ([`Spec::point`]): the base, then the point's (without `sample`).
+    pub fn parameters_of(&self, point: &[(String, Value)]) -> BTreeMap<String, Value> {
         let mut all = self.base.clone();
-        all.extend(self.point(index).into_iter().filter(|(k, _)| k != "sample"));
+        all.extend(point.iter().filter(|(k, _)| k != "sample").cloned());
         all
     }
 
