@@ -2,7 +2,8 @@
 # The README's test command: every Rust test, then the Python package's suite. The package is built from
 # source by `pip install ./crates/metaii-py` (maturin, as a user installs it) into a virtual environment of its
 # own (target/py-venv, or $METAII_VENV), with numpy, pytest and the test-only packages: Pillow (PNG reader),
-# xarray, matplotlib (the example), pandas and pyarrow (the sweep's Parquet), Ray (the sweep's executor).
+# xarray, matplotlib (the example), pandas and pyarrow (the sweep's Parquet), Ray (the sweep's executor), gdstk and
+# KLayout (the GDSII readers of `metaii gds`'s tests).
 # Writes nothing outside target/ and temporary directories.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,7 +15,7 @@ venv="${METAII_VENV:-target/py-venv}"
 command -v python3 >/dev/null || { echo "test: python3 not found (CPython 3.9 or later is needed for the Python package)" >&2; exit 1; }
 [ -x "$venv/bin/python" ] || python3 -m venv "$venv"
 echo "== pip install ./crates/metaii-py (into $venv)"
-"$venv/bin/python" -m pip install --quiet --disable-pip-version-check "maturin>=1.9.4,<2" "numpy>=1.21" pytest pillow xarray matplotlib pandas pyarrow ray
+"$venv/bin/python" -m pip install --quiet --disable-pip-version-check "maturin>=1.9.4,<2" "numpy>=1.21" pytest pillow xarray matplotlib pandas pyarrow ray gdstk klayout
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --force-reinstall --no-deps ./crates/metaii-py
 echo "== pytest crates/metaii-py/tests"
 METAII_BIN="$PWD/target/release/metaii" "$venv/bin/python" -m pytest -q crates/metaii-py/tests

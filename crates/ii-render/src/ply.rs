@@ -79,10 +79,16 @@ impl Kind {
 }
 
 /// Read the vertices of a PLY file, positions multiplied by `scale` (1 for metres, 1e-3 for millimetres).
-pub fn read_ply(path: &Path, scale: f64) -> Result<Vec<Point>> {
+/// The points may take at most `max_bytes` of memory (refused before they are allocated).
+pub fn read_ply(path: &Path, scale: f64, max_bytes: u64) -> Result<Vec<Point>> {
     let data =
         optics_core::io::read_bounded(path, optics_core::io::MAX_DATA_FILE).map_err(|source| Error::Io { path: path.into(), source })?;
-    let bad = |what: String| Error::Invalid { field: path.display().to_string(), expected: "a PLY file".into(), got: what };
+    parse_ply(&data, scale, &path.display().to_string(), max_bytes)
+}
+
+/// Parse the bytes of a PLY file, as [`read_ply`] reads them; `name` names the file in errors.
+pub fn parse_ply(data: &[u8], scale: f64, name: &str, max_bytes: u64) -> Result<Vec<Point>> {
+    let bad = |what: String| Error::Invalid { field: name.to_string(), expected: "a PLY file".into(), got: what };
     // The header ends at `end_header` and its line break (LF, or CRLF from Windows tools).
     let end = data
         .windows(10)
@@ -142,6 +148,11 @@ pub fn read_ply(path: &Path, scale: f64) -> Result<Vec<Point>> {
     if !fits {
         return Err(bad(format!("truncated data: a header declaring {count} vertices, more than the file's {body} bytes of data hold")));
     }
+    optics_core::memory::check(
+        &format!("{name}: {count} points"),
+        optics_core::memory::bytes_of::<Point>(count as u64).saturating_add(data.len() as u64),
+        max_bytes,
+    )?;
     let mut points = Vec::with_capacity(count);
     let mut push = |vals: &[f64], k: usize| -> Result<()> {
         let p = [vals[ix] * scale, vals[iy] * scale, vals[iz] * scale];
@@ -199,6 +210,8 @@ pub struct Resampled {
     pub hole_fraction: f64,
     /// Voxels lit by the filling, as a fraction of the lit voxels.
     pub filled_fraction: f64,
+    /// Lit points beyond what any ray from the panel reaches at their layer: dropped.
+    pub outside: usize,
 }
 
 /// Whether the empty voxel `(x, y)` has lit voxels on both sides of it along a row, a column or a diagonal,
@@ -273,10 +286,12 @@ fn fill_holes(rgb: &mut [[u8; 3]], w: usize, h: usize, radius: usize) -> usize {
 /// Resample points into `n` layers uniform in diopters over their depth range (all on one side of the array,
 /// in front of the eye): each point is projected along the ray through the array centre onto its bin's layer
 /// and lights the voxel it lands in (the nearer point wins). Automatic voxel pitch; each layer just covers
-/// its points. A point cloud sparser than the voxels leaves holes, black and seen through; `fill` closes the
-/// ones within `fill` voxels of a lit voxel (nearest lit colour), and [`Resampled::hole_fraction`] reports
-/// what is left (the detector of a too-sparse cloud).
-pub fn points_to_layers(points: &[Point], n: usize, fill: usize, sys: &System, source: &str) -> Result<Resampled> {
+/// its points, clipped to what any ray from the panel through any lens reaches there (points beyond are
+/// invisible to every renderer and dropped, [`Resampled::outside`]). A point cloud sparser than the voxels
+/// leaves holes, black and seen through; `fill` closes the ones within `fill` voxels of a lit voxel (nearest
+/// lit colour), and [`Resampled::hole_fraction`] reports what is left (the detector of a too-sparse cloud).
+/// The layers' voxels are counted before they are allocated and refused beyond `max_bytes`.
+pub fn points_to_layers(points: &[Point], n: usize, fill: usize, sys: &System, source: &str, max_bytes: u64) -> Result<Resampled> {
     if n == 0 || n > MAX_LAYERS {
         return Err(Error::Invalid { field: "layers".into(), expected: format!("1 to {MAX_LAYERS}"), got: format!("{n}") });
     }
@@ -292,15 +307,42 @@ pub fn points_to_layers(points: &[Point], n: usize, fill: usize, sys: &System, s
         return Err(bad("depths on one side of the array, non-zero and in front of the eye", format!("z = {:e} m", p.p[2])));
     }
     let bins = DiopterBins::new(lit.iter().map(|p| p.p[2]), n).ok_or_else(|| bad("at least one non-black point", "none".into()))?;
+    // Each layer's depth, voxel pitch, members and width, planned before any voxel is allocated.
+    let mut members: Vec<Vec<&Point>> = vec![Vec::new(); n];
+    for p in &lit {
+        members[bins.bin(p.p[2])].push(p);
+    }
+    let mut outside = 0usize;
+    let mut plan: Vec<(f64, f64, usize)> = Vec::with_capacity(n);
+    for (k, members) in members.iter_mut().enumerate() {
+        let zl = bins.depth(k);
+        let v = sys.pixel_pitch * zl.abs() / sys.gap;
+        let (rx, ry) = crate::scene::ray_reach_any(sys, zl);
+        let extent = |p: &Point| (p.p[0].abs() * zl / p.p[2]).max(p.p[1].abs() * zl / p.p[2]);
+        let before = members.len();
+        members.retain(|p| extent(p) <= rx.max(ry));
+        outside += before - members.len();
+        let half = members.iter().fold(v, |h, p| h.max(extent(p)));
+        // Clamped in f64 first: a huge extent must not overflow the cast.
+        let w = ((2.0 * half / v).ceil().min(MAX_WIDTH as f64) as usize + 2).min(MAX_WIDTH);
+        plan.push((zl, v, w));
+    }
+    if outside == lit.len() {
+        return Err(bad(
+            "points within what the panel's rays reach (is points.scale right?)",
+            format!("all {outside} lit points beyond it, e.g. at ({:e}, {:e}, {:e}) m", lit[0].p[0], lit[0].p[1], lit[0].p[2]),
+        ));
+    }
+    let voxels = |w: usize| (w as u64).pow(2);
+    // The layers (3 bytes a voxel) stay; one layer's depth buffer (8) and hole-filling copy (3) are transient.
+    let bytes = plan.iter().map(|&(.., w)| 3 * voxels(w)).sum::<u64>() + plan.iter().map(|&(.., w)| 11 * voxels(w)).max().unwrap_or(0);
+    optics_core::memory::check(&format!("{source}: {n} point layers"), bytes, max_bytes)?;
     let (mut lit_voxels, mut holes, mut filled) = (0usize, 0usize, 0usize);
-    let layers = (0..n)
-        .map(|k| {
-            let zl = bins.depth(k);
-            let v = sys.pixel_pitch * zl.abs() / sys.gap;
-            let members: Vec<&&Point> = lit.iter().filter(|p| bins.bin(p.p[2]) == k).collect();
-            let half = members.iter().fold(v, |h, p| h.max(p.p[0].abs() * zl / p.p[2]).max(p.p[1].abs() * zl / p.p[2]));
-            // Clamped in f64 first: a huge coordinate must not overflow the cast.
-            let w = ((2.0 * half / v).ceil().min((1 << 14) as f64) as usize + 2).min(1 << 14);
+    let layers = plan
+        .iter()
+        .zip(&members)
+        .enumerate()
+        .map(|(k, (&(zl, v, w), members))| {
             let mut rgb = vec![[0u8; 3]; w * w];
             let mut zbuf = vec![f64::NEG_INFINITY; w * w];
             for p in members {
@@ -319,8 +361,11 @@ pub fn points_to_layers(points: &[Point], n: usize, fill: usize, sys: &System, s
         })
         .collect::<Result<Vec<_>>>()?;
     let lit_voxels = lit_voxels.max(1) as f64;
-    Ok(Resampled { layers, hole_fraction: holes as f64 / lit_voxels, filled_fraction: filled as f64 / lit_voxels })
+    Ok(Resampled { layers, hole_fraction: holes as f64 / lit_voxels, filled_fraction: filled as f64 / lit_voxels, outside })
 }
+
+/// The widest resampled layer, voxels.
+pub const MAX_WIDTH: usize = 1 << 14;
 
 /// The largest hole-filling radius, voxels.
 pub const MAX_FILL: usize = 16;
@@ -379,16 +424,17 @@ mod tests {
         std::fs::write(&a, ascii(&pts)).unwrap();
         std::fs::write(&l, binary(&pts, true)).unwrap();
         std::fs::write(&bg, binary(&pts, false)).unwrap();
-        let (ra, rl, rb) = (read_ply(&a, 1.0).unwrap(), read_ply(&l, 1.0).unwrap(), read_ply(&bg, 1.0).unwrap());
+        let (ra, rl, rb) =
+            (read_ply(&a, 1.0, u64::MAX).unwrap(), read_ply(&l, 1.0, u64::MAX).unwrap(), read_ply(&bg, 1.0, u64::MAX).unwrap());
         assert_eq!(ra.len(), 500);
         assert_eq!(rl, rb, "endianness");
         for (p, q) in ra.iter().zip(&rl) {
             // x and y went through f32 in the binary files.
             assert!((p.p[0] - q.p[0]).abs() < 1e-9 && (p.p[1] - q.p[1]).abs() < 1e-9 && (p.p[2] - q.p[2]).abs() < 1e-15 && p.rgb == q.rgb);
         }
-        let mm = read_ply(&a, 1e3).unwrap();
+        let mm = read_ply(&a, 1e3, u64::MAX).unwrap();
         assert!((mm[3].p[2] / ra[3].p[2] - 1e3).abs() < 1e-9);
-        let layers = points_to_layers(&ra, 8, 0, &sys(), "a.ply").unwrap().layers;
+        let layers = points_to_layers(&ra, 8, 0, &sys(), "a.ply", u64::MAX).unwrap().layers;
         assert_eq!(layers.len(), 8);
         let lit: usize = layers.iter().map(|l| l.rgb.iter().filter(|v| **v != [0, 0, 0]).count()).sum();
         assert!(lit > 400 && lit <= 500, "{lit} voxels lit by 500 well-separated points");
@@ -433,13 +479,13 @@ mod tests {
         for (name, bytes, want) in cases {
             let p = dir.path().join(name);
             std::fs::write(&p, bytes).unwrap();
-            let e = read_ply(&p, 1.0).unwrap_err().to_string();
+            let e = read_ply(&p, 1.0, u64::MAX).unwrap_err().to_string();
             assert!(e.contains(name) && e.contains(want) && !e.contains('\n'), "{name}: {e}");
         }
-        assert!(points_to_layers(&[], 8, 0, &sys(), "x").is_err());
-        assert!(points_to_layers(&pts, 8, MAX_FILL + 1, &sys(), "x").unwrap_err().to_string().contains("points.fill"));
+        assert!(points_to_layers(&[], 8, 0, &sys(), "x", u64::MAX).is_err());
+        assert!(points_to_layers(&pts, 8, MAX_FILL + 1, &sys(), "x", u64::MAX).unwrap_err().to_string().contains("points.fill"));
         let mixed = [Point { p: [0.0, 0.0, -0.03], rgb: [1, 1, 1] }, Point { p: [0.0, 0.0, 0.01], rgb: [1, 1, 1] }];
-        assert!(points_to_layers(&mixed, 8, 0, &sys(), "x").unwrap_err().to_string().contains("one side"));
+        assert!(points_to_layers(&mixed, 8, 0, &sys(), "x", u64::MAX).unwrap_err().to_string().contains("one side"));
     }
 
     /// A plane of points one per voxel (a quarter voxel off the voxel edges), and the same plane with every other point dropped in x and y: the
@@ -460,8 +506,8 @@ mod tests {
                 .collect()
         };
         let lit = |r: &Resampled| r.layers.iter().map(|l| l.rgb.iter().filter(|c| **c != [0, 0, 0]).count()).sum::<usize>();
-        let dense = points_to_layers(&plane(1), 1, 0, &s, "dense").unwrap();
-        let dense_filled = points_to_layers(&plane(1), 1, 1, &s, "dense").unwrap();
+        let dense = points_to_layers(&plane(1), 1, 0, &s, "dense", u64::MAX).unwrap();
+        let dense_filled = points_to_layers(&plane(1), 1, 1, &s, "dense", u64::MAX).unwrap();
         assert_eq!(lit(&dense), 3600);
         assert!(
             dense.hole_fraction < 0.01 && dense_filled.filled_fraction == 0.0,
@@ -469,10 +515,10 @@ mod tests {
             dense.hole_fraction,
             dense_filled.filled_fraction
         );
-        let sparse = points_to_layers(&plane(2), 1, 0, &s, "sparse").unwrap();
+        let sparse = points_to_layers(&plane(2), 1, 0, &s, "sparse", u64::MAX).unwrap();
         assert_eq!(lit(&sparse), 900);
         assert!(sparse.hole_fraction > MAX_HOLES, "holes {}", sparse.hole_fraction);
-        let filled = points_to_layers(&plane(2), 1, 1, &s, "sparse").unwrap();
+        let filled = points_to_layers(&plane(2), 1, 1, &s, "sparse", u64::MAX).unwrap();
         assert!(filled.hole_fraction < 0.01, "holes after filling {}", filled.hole_fraction);
         // The gaps between the 30 x 30 points close (59 x 59 voxels); nothing grows outside them.
         assert_eq!(lit(&filled), 59 * 59, "filled voxels");

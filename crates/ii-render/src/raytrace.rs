@@ -87,7 +87,7 @@ mod tests {
         counts
             .iter()
             .map(|&k| {
-                let sc = Scene::new(scene.to_layers(k, sys).unwrap(), sys).unwrap();
+                let sc = Scene::new(scene.to_layers(k, sys, u64::MAX).unwrap(), sys).unwrap();
                 let t = SeparableLut::build(sys, &sc.layers, &Calibration::default()).unwrap();
                 let mut out = vec![0u8; n];
                 t.render(&sc, &mut out).unwrap();
@@ -139,7 +139,7 @@ mod tests {
         let n = 400 * 400 * 3;
         let mut exact = vec![0u8; n];
         render_rgbd(&sys, &s, &mut exact).unwrap();
-        let mut layer = s.to_layers(1, &sys).unwrap();
+        let mut layer = s.to_layers(1, &sys, u64::MAX).unwrap();
         // The resampled layer sits at 1 / (1 / |z|), which may differ from z in the last bit: put it on z.
         layer[0] = crate::scene::Layer::new(z, v, w, h, s.rgb.clone(), "flat").unwrap();
         let sc = Scene::new(layer, &sys).unwrap();
@@ -164,6 +164,6 @@ mod tests {
             Rgbd::new(2, 2, 1e-5, vec![[1, 1, 1]; 4], vec![-0.03, 0.01, -0.03, -0.03], &sys).unwrap_err().to_string().contains("one side")
         );
         let s = Rgbd::new(2, 2, 1e-5, vec![[1, 1, 1]; 4], vec![-0.03; 4], &sys).unwrap();
-        assert!(s.to_layers(0, &sys).is_err() && s.to_layers(65, &sys).is_err());
+        assert!(s.to_layers(0, &sys, u64::MAX).is_err() && s.to_layers(65, &sys, u64::MAX).is_err());
     }
 }

@@ -12,15 +12,23 @@ use optics_core::units::{Dimension, parse};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
-/// A PNG read as 8-bit RGB voxels, with its width and height.
-fn read_rgb(path: &Path) -> Result<(usize, usize, Vec<[u8; 3]>)> {
-    let (w, h, bytes) = optics_core::io::read_png_rgb8(path)?;
-    Ok((w, h, bytes.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect()))
-}
-
 fn decode_rgb(png: &[u8], name: &Path) -> Result<(usize, usize, Vec<[u8; 3]>)> {
     let (w, h, bytes) = optics_core::io::decode_png_rgb8(png, name)?;
     Ok((w, h, bytes.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect()))
+}
+
+/// The half-extent `(x, y)` of what any ray from the panel through any lens centre reaches at depth `z`: a pixel
+/// at the panel's edge through the lens centre farthest from it. No renderer sees a voxel beyond it, so
+/// layers built from samples (RGB-D images, point clouds) are clipped to it.
+pub fn ray_reach_any(sys: &System, z: f64) -> (f64, f64) {
+    let (px, py) = sys.panel_size();
+    let (ax, ay) = sys.array_size();
+    let m = (z / sys.gap).abs();
+    let reach = |panel: f64, array: f64| {
+        let c = (array / 2.0 - sys.lens_pitch / 2.0).max(0.0);
+        c + (c + panel / 2.0) * m
+    };
+    (reach(px, ax), reach(py, ay))
 }
 
 /// A scene: layers sorted nearest the eye first (largest z first), so the first non-empty voxel along a
@@ -142,24 +150,39 @@ impl Scene {
     }
 
     /// Read a layered scene file (docs/cli.md: `[[layer]]` with `image`, `z`, `pitch` = "auto" or a length;
-    /// images are PNG, relative to the file; auto pitch is `pixel_pitch |z| / gap`).
-    pub fn from_file(path: &Path, sys: &System) -> Result<Self> {
+    /// images are PNG, relative to the file; auto pitch is `pixel_pitch |z| / gap`). The scene may take at most
+    /// `max_bytes` of memory: images are measured from their headers, and resampled layers planned, before
+    /// anything is decoded or allocated.
+    pub fn from_file(path: &Path, sys: &System, max_bytes: u64) -> Result<Self> {
         let text = optics_core::io::read_text_bounded(path, optics_core::io::MAX_TEXT_FILE)
             .map_err(|source| Error::Io { path: path.into(), source })?;
-        Self::from_toml(&text, path, sys, &|p: &Path| match optics_core::io::read_bounded(p, optics_core::io::MAX_DATA_FILE) {
-            Ok(bytes) => Ok(bytes),
-            Err(source) => Err(Error::Io { path: p.into(), source }),
-        })
+        Self::from_toml(&text, path, sys, &read_data, max_bytes)
     }
 
     /// Parse a layered scene's TOML text. `path` names it in messages, and its folder is the base of the
     /// relative file names; `layer_image` supplies the bytes of each layer's PNG (from disk in
     /// [`Scene::from_file`], from memory for the scenes compiled into a program). `[rgbd]` and `[points]` tables
-    /// read their files from disk.
-    pub fn from_toml(text: &str, path: &Path, sys: &System, layer_image: &dyn Fn(&Path) -> Result<Vec<u8>>) -> Result<Self> {
+    /// read their files from disk. At most `max_bytes` of memory, as [`Scene::from_file`].
+    pub fn from_toml(
+        text: &str,
+        path: &Path,
+        sys: &System,
+        layer_image: &dyn Fn(&Path) -> Result<Vec<u8>>,
+        max_bytes: u64,
+    ) -> Result<Self> {
         let file: SceneFile = parse_toml(text, path)?;
         let base = path.parent().unwrap_or(Path::new("."));
-        let mut layers = Vec::with_capacity(file.layer.len());
+        if file.layer.len() > MAX_LAYERS {
+            return Err(Error::Invalid {
+                field: format!("{}: layer", path.display()),
+                expected: format!("at most {MAX_LAYERS} layers"),
+                got: format!("{}", file.layer.len()),
+            });
+        }
+        // First every image's header: the decoded layers (3 bytes a voxel) and the largest decode's transient
+        // buffers are counted, with the files held, before any image is decoded.
+        let mut images = Vec::with_capacity(file.layer.len());
+        let (mut kept, mut peak) = (0u64, 0u64);
         for (i, lf) in file.layer.iter().enumerate() {
             let at = |key: &str| format!("{}: layer[{i}].{key}", path.display());
             let qty = |key: &str, text: &str| {
@@ -183,15 +206,29 @@ impl Scene {
                 Some(t) => qty("pitch", t)?,
             };
             let img_path: PathBuf = base.join(&lf.image);
-            let (w, h, rgb) = decode_rgb(&layer_image(&img_path)?, &img_path)?;
+            let bytes = layer_image(&img_path)?;
+            let (w, h, decoded) = optics_core::io::image_header(&bytes, &img_path)?;
+            let voxels = w as u64 * h as u64;
+            kept = kept.saturating_add(bytes.len() as u64).saturating_add(3 * voxels);
+            peak = peak.max(decoded.saturating_add(3 * voxels));
+            images.push((z, pitch, img_path, bytes));
+        }
+        optics_core::memory::check(&format!("{}: {} layer images", path.display(), images.len()), kept.saturating_add(peak), max_bytes)?;
+        let mut layers = Vec::with_capacity(images.len());
+        for (z, pitch, img_path, bytes) in images {
+            let (w, h, rgb) = decode_rgb(&bytes, &img_path)?;
+            drop(bytes);
             layers.push(Layer::new(z, pitch, w, h, rgb, img_path.display().to_string())?);
         }
+        let spent: u64 = layers.iter().map(|l| 3 * l.rgb.len() as u64).sum();
+        let left = max_bytes.saturating_sub(spent);
         let mut slip = None;
         let mut point_warnings = Vec::new();
         if let Some(rf) = &file.rgbd {
-            let img = load_rgbd(rf, base, path, sys)?;
+            let img = load_rgbd(rf, base, path, sys, left)?;
             slip = Some(img.slip_fraction(sys));
-            layers.extend(img.to_layers(rf.layers.unwrap_or(DEFAULT_RGBD_LAYERS), sys)?);
+            let held = img.rgb.len() as u64 * 11;
+            layers.extend(img.to_layers(rf.layers.unwrap_or(DEFAULT_RGBD_LAYERS), sys, left.saturating_sub(held))?);
         }
         if let Some(pf) = &file.points {
             let ppath = base.join(&pf.file);
@@ -203,14 +240,23 @@ impl Scene {
                     got: format!("{scale}"),
                 });
             }
-            let pts = crate::ply::read_ply(&ppath, scale)?;
+            let pts = crate::ply::read_ply(&ppath, scale, left)?;
             let r = crate::ply::points_to_layers(
                 &pts,
                 pf.layers.unwrap_or(DEFAULT_RGBD_LAYERS),
                 pf.fill.unwrap_or(0),
                 sys,
                 &ppath.display().to_string(),
+                left.saturating_sub(optics_core::memory::bytes_of::<crate::ply::Point>(pts.len() as u64)),
             )?;
+            if r.outside > 0 {
+                point_warnings.push(format!(
+                    "{}: points: {} of {} lie beyond what any ray from the panel reaches at their layer, and are dropped",
+                    ppath.display(),
+                    r.outside,
+                    pts.len()
+                ));
+            }
             if r.hole_fraction > crate::ply::MAX_HOLES {
                 point_warnings.push(format!(
                     "{}: points: the cloud is sparser than the voxels ({:.0} % of the lit voxels are interior holes, limit {:.0} %): black holes will show; set points.fill (voxels) to close them",
@@ -239,14 +285,28 @@ impl Scene {
 /// (first channel, metres), or a 16-bit grey `.png` of counts with `depth_scale` (the signed length of one
 /// count) and optional `depth_offset`, `z = depth_offset + count x depth_scale`, where count 0 means no
 /// depth (the sample is empty, as a black one is; the convention of depth cameras).
-fn load_rgbd(rf: &RgbdFile, base: &Path, path: &Path, sys: &System) -> Result<Rgbd> {
+fn read_data(p: &Path) -> Result<Vec<u8>> {
+    optics_core::io::read_bounded(p, optics_core::io::MAX_DATA_FILE).map_err(|source| Error::Io { path: p.into(), source })
+}
+
+fn load_rgbd(rf: &RgbdFile, base: &Path, path: &Path, sys: &System, max_bytes: u64) -> Result<Rgbd> {
     let at = |key: &str| format!("{}: rgbd.{key}", path.display());
     let pitch = parse(&rf.pitch, Dimension::Length).map_err(|e| Error::Invalid {
         field: at("pitch"),
         expected: "a length".into(),
         got: e.to_string(),
     })?;
-    let (w, h, mut rgb) = read_rgb(&base.join(&rf.color))?;
+    let cpath = base.join(&rf.color);
+    let colour = read_data(&cpath)?;
+    let (cw, ch, decoded) = optics_core::io::image_header(&colour, &cpath)?;
+    // The colour (3 bytes a sample) and depth (8, and as much again while it is read) are held, with the
+    // largest decode's buffers.
+    let samples = cw as u64 * ch as u64;
+    let depth_file = std::fs::metadata(base.join(&rf.depth)).map_or(0, |m| m.len());
+    let need = samples.saturating_mul(19).saturating_add(decoded).saturating_add(2 * depth_file);
+    optics_core::memory::check(&format!("{}: rgbd", path.display()), need, max_bytes)?;
+    let (w, h, mut rgb) = decode_rgb(&colour, &cpath)?;
+    drop(colour);
     let dpath = base.join(&rf.depth);
     let ext = dpath.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
     let length = |key: &str, v: &Option<String>| -> Result<Option<f64>> {
@@ -292,30 +352,16 @@ fn load_rgbd(rf: &RgbdFile, base: &Path, path: &Path, sys: &System) -> Result<Rg
                 got: rf.depth_scale.clone().unwrap_or_else(|| "nothing".into()),
             })?;
             let img = optics_core::io::read_png(&dpath)?;
-            let (ih, iw, ch) = img.data.dim();
-            if img.bits != 16 || ch != 1 {
-                return Err(Error::Invalid {
-                    field: at("depth"),
-                    expected: "a 16-bit grey PNG".into(),
-                    got: format!("{}-bit, {ch} channel(s) ({})", img.bits, dpath.display()),
-                });
-            }
-            let counts: Vec<f64> = img.data.iter().map(|v| (v * 65535.0).round()).collect();
-            let offset = offset.unwrap_or(0.0);
-            // Count 0 is "no depth": the sample is made empty, and given a valid depth so checks pass.
-            let fill = counts.iter().find(|&&c| c > 0.0).map(|c| offset + c * scale).ok_or_else(|| Error::Invalid {
-                field: at("depth"),
-                expected: "at least one sample with a depth (count > 0)".into(),
-                got: format!("all zero ({})", dpath.display()),
-            })?;
-            if counts.len() == rgb.len() {
-                for (c, px) in counts.iter().zip(rgb.iter_mut()) {
+            let (ih, iw, depth) = png16_depth(&img, scale, offset.unwrap_or(0.0), &dpath)?;
+            if ih * iw == rgb.len() {
+                // Count 0 is "no depth": the sample is made empty.
+                for (c, px) in img.data.iter().zip(rgb.iter_mut()) {
                     if *c == 0.0 {
                         *px = [0, 0, 0];
                     }
                 }
             }
-            (ih, iw, counts.iter().map(|&c| if c == 0.0 { fill } else { offset + c * scale }).collect())
+            (ih, iw, depth)
         }
         _ => {
             return Err(Error::Invalid {
@@ -336,6 +382,27 @@ fn load_rgbd(rf: &RgbdFile, base: &Path, path: &Path, sys: &System) -> Result<Rg
         Error::Invalid { field, expected, got } => Error::Invalid { field: format!("{}: {field}", dpath.display()), expected, got },
         e => e,
     })
+}
+
+/// The depths of a 16-bit grey PNG depth map, `z = offset + count x scale` (metres), as `(height, width,
+/// depths)`. Count 0 means no depth; such samples are given the first valid depth so that checks pass (the
+/// caller makes them empty). `name` names the file in errors.
+pub fn png16_depth(img: &optics_core::io::Image, scale: f64, offset: f64, name: &Path) -> Result<(usize, usize, Vec<f64>)> {
+    let (ih, iw, ch) = img.data.dim();
+    if img.bits != 16 || ch != 1 {
+        return Err(Error::Invalid {
+            field: format!("{}: rgbd.depth", name.display()),
+            expected: "a 16-bit grey PNG".into(),
+            got: format!("{}-bit, {ch} channel(s)", img.bits),
+        });
+    }
+    let counts = img.data.iter().map(|v| (v * 65535.0).round());
+    let fill = counts.clone().find(|&c| c > 0.0).map(|c| offset + c * scale).ok_or_else(|| Error::Invalid {
+        field: format!("{}: rgbd.depth", name.display()),
+        expected: "at least one sample with a depth (count > 0)".into(),
+        got: "all zero".into(),
+    })?;
+    Ok((ih, iw, counts.map(|c| if c == 0.0 { fill } else { offset + c * scale }).collect()))
 }
 
 /// An RGB-D image: a colour and a signed depth (metres) per sample, the samples on a centred lateral grid of
@@ -418,8 +485,10 @@ impl Rgbd {
     /// uniform in diopters (1/|z|, the eye's depth resolution) over the image's depth range; each sample goes to
     /// its bin's layer, its square projected along the rays through the array centre (`x z_l / z`) and painted
     /// into every voxel whose centre it covers, the nearer sample winning where two overlap. Automatic voxel
-    /// pitch `d |z_l| / g`; each layer just covers its samples.
-    pub fn to_layers(&self, n: usize, sys: &System) -> Result<Vec<Layer>> {
+    /// pitch `d |z_l| / g`; each layer just covers its samples, clipped to what any panel ray reaches there
+    /// ([`ray_reach_any`]). The layers' voxels are counted before they are allocated and refused beyond
+    /// `max_bytes`.
+    pub fn to_layers(&self, n: usize, sys: &System, max_bytes: u64) -> Result<Vec<Layer>> {
         if n == 0 || n > MAX_LAYERS {
             return Err(Error::Invalid { field: "layers".into(), expected: format!("1 to {MAX_LAYERS}"), got: format!("{n}") });
         }
@@ -428,20 +497,31 @@ impl Rgbd {
         let bins = DiopterBins::new(lit.iter().map(|&i| self.depth[i]), n)
             .or_else(|| DiopterBins::new(std::iter::once(self.depth[0]), n))
             .ok_or_else(|| Error::Invalid { field: "rgbd".into(), expected: "samples".into(), got: "none".into() })?;
-        let mut layers = Vec::with_capacity(n);
+        // Each layer's depth, voxel pitch, members and width, planned before any voxel is allocated.
+        let mut plan = Vec::with_capacity(n);
         for k in 0..n {
             let zl = bins.depth(k);
             let v = sys.pixel_pitch * zl.abs() / sys.gap;
             let members: Vec<usize> = lit.iter().copied().filter(|&i| bins.bin(self.depth[i]) == k).collect();
-            // Extent of the projected squares.
+            // Extent of the projected squares, up to what the panel's rays reach.
+            let (rx, ry) = ray_reach_any(sys, zl);
             let mut half: f64 = v;
             for &i in &members {
                 let (x, y) = self.centre(i);
                 let s = zl / self.depth[i];
                 half = half.max((x.abs() + self.pitch / 2.0) * s).max((y.abs() + self.pitch / 2.0) * s);
             }
+            let half = half.min(rx.max(ry) + v);
             // Clamped in f64 first: a huge coordinate must not overflow the cast.
-            let w = ((2.0 * half / v).ceil().min((1 << 14) as f64) as usize + 2).min(1 << 14);
+            let w = ((2.0 * half / v).ceil().min(crate::ply::MAX_WIDTH as f64) as usize + 2).min(crate::ply::MAX_WIDTH);
+            plan.push((zl, v, members, w));
+        }
+        let voxels = |w: usize| (w as u64).pow(2);
+        // The layers (3 bytes a voxel) stay; one layer's depth buffer (8) is transient.
+        let bytes = plan.iter().map(|p| 3 * voxels(p.3)).sum::<u64>() + plan.iter().map(|p| 8 * voxels(p.3)).max().unwrap_or(0);
+        optics_core::memory::check(&format!("rgbd: {n} layers"), bytes, max_bytes)?;
+        let mut layers = Vec::with_capacity(n);
+        for (k, (zl, v, members, w)) in plan.into_iter().enumerate() {
             let mut rgb = vec![[0u8; 3]; w * w];
             let mut zbuf = vec![f64::NEG_INFINITY; w * w];
             for &i in &members {

@@ -329,6 +329,22 @@ impl System {
         if sys.lens_pitch < sys.pixel_pitch {
             return Err(invalid("lens_array.pitch", "at least one pixel pitch", Length(sys.lens_pitch)));
         }
+        // Lenses with no pixel behind any part of their cell, beyond one ring around the panel (which still shows
+        // neighbouring elemental images obliquely), add nothing but cost.
+        for (axis, n) in sys.lens_count.iter().enumerate() {
+            let panel = sys.resolution[axis] as f64 * sys.pixel_pitch;
+            let most = (panel / sys.lens_pitch * (1.0 - 1e-12)).ceil() as usize + 2;
+            if *n > most {
+                return Err(Error::Invalid {
+                    field: format!("lens_array.count[{axis}]"),
+                    expected: format!(
+                        "at most {most} lenses across the panel's {} pixels ({:.4e} m) at a pitch of {:.4e} m (one ring beyond it)",
+                        sys.resolution[axis], panel, sys.lens_pitch
+                    ),
+                    got: format!("{n}"),
+                });
+            }
+        }
         if sys.aperture_width > sys.lens_pitch * (1.0 + 1e-12) {
             return Err(invalid(
                 "lens_array.aperture_width",

@@ -15,7 +15,7 @@ use std::path::Path;
 fn bench(c: &mut Criterion) {
     let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data");
     let sys = System::from_file(&data.join("systems/paper-real.toml")).unwrap();
-    let layers = Scene::from_file(&data.join("scenes/paper-real.toml"), &sys).unwrap().layers;
+    let layers = Scene::from_file(&data.join("scenes/paper-real.toml"), &sys, u64::MAX).unwrap().layers;
     let eia = render_eia(&sys, layers).unwrap();
     let eye = Eye::of_system(&sys, -36.25e-3);
     let opts = ViewOptions::default_for(&sys).unwrap();

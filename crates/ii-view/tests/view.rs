@@ -22,7 +22,7 @@ fn paper() -> System {
 }
 
 fn glyphs(sys: &System) -> Vec<Layer> {
-    Scene::from_file(&data("scenes/paper-real.toml"), sys).unwrap().layers
+    Scene::from_file(&data("scenes/paper-real.toml"), sys, u64::MAX).unwrap().layers
 }
 
 fn cdp(sys: &System) -> f64 {

@@ -34,11 +34,22 @@ pub fn failed(e: impl Display) -> Error {
     Error::Failed(e.to_string())
 }
 
-// A lower crate's error reached through `?` is a failure of the work (writing a file, a plot); errors that are
-// the caller's fault are mapped explicitly with `.map_err(bad_input)`, as the CLI always did.
+// A lower crate's error reached through `?` is a failure of the work (a plot, a full disk); errors that are the
+// caller's fault are mapped explicitly with `.map_err(bad_input)`, as the CLI always did. Two are the caller's
+// wherever they arise: an output path that cannot be written (no such folder, a file in the way, no
+// permission, a read-only file system) and a request refused by its memory estimate.
 impl From<optics_core::Error> for Error {
     fn from(e: optics_core::Error) -> Self {
-        failed(e)
+        use std::io::ErrorKind::*;
+        match &e {
+            optics_core::Error::Io { source, .. }
+                if matches!(source.kind(), NotFound | PermissionDenied | NotADirectory | IsADirectory | ReadOnlyFilesystem) =>
+            {
+                bad_input(e)
+            }
+            optics_core::Error::Memory { .. } => bad_input(e),
+            _ => failed(e),
+        }
     }
 }
 impl From<std::io::Error> for Error {

@@ -359,7 +359,7 @@ pub struct Report {
 /// The `levels` pillar set for [`LensKind::Library`]: from `req.library`, or the paper's cell (416 nm lattice,
 /// 500 nm of n = 1.9 on glass, square pillars 0-386 nm, 64 widths, 197 orders, Li's rule) solved at every
 /// wavelength of the run.
-fn pillar_set(req: &Request, design_wavelength: f64, wavelengths: &[f64], ctx: &Context) -> Result<(PillarSet, Pillars)> {
+pub(crate) fn pillar_set(req: &Request, design_wavelength: f64, wavelengths: &[f64], ctx: &Context) -> Result<(PillarSet, Pillars)> {
     use metalens_sim::library::{LibrarySpec, import_csv, pillar_set, sweep_with};
     let (curves, from) = match (&req.library_curves, &req.library) {
         (Some(c), _) => (c.0.clone(), c.1.clone()),

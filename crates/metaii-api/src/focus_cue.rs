@@ -245,7 +245,7 @@ fn run_since(req: &Request, sys: System, source: String, ctx: &Context, t0: Inst
     let name = req.mode.builtin();
     let (sys, opts) = req.optics.apply(sys, ctx)?;
     let (scene, scene_path) = match &req.scene {
-        Some(p) => (Scene::from_file(p, &sys).map_err(bad_input)?, p.clone()),
+        Some(p) => (Scene::from_file(p, &sys, ctx.max_memory).map_err(bad_input)?, p.clone()),
         None => (builtin_scene(name, &sys)?, PathBuf::from(format!("built-in:{name}"))),
     };
     let glyphs = scene.layers.clone();

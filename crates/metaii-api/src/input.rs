@@ -51,15 +51,16 @@ pub fn builtin_scene(name: &str, sys: &System) -> Result<Scene> {
             source: std::io::Error::new(std::io::ErrorKind::NotFound, "not among the built-in scene files"),
         })
     };
-    Scene::from_toml(text, &path, sys, &image).map_err(bad_input)
+    // Compiled in and small: no memory limit is needed.
+    Scene::from_toml(text, &path, sys, &image, u64::MAX).map_err(bad_input)
 }
 
-/// A scene from `--scene`: an existing file, else a built-in name. Returns the scene and its source
-/// (`built-in:NAME` or the path).
-pub fn load_scene(arg: &Path, sys: &System) -> Result<(Scene, String)> {
+/// A scene from `--scene`: an existing file (read within `max_bytes` of memory), else a built-in name. Returns
+/// the scene and its source (`built-in:NAME` or the path).
+pub fn load_scene(arg: &Path, sys: &System, max_bytes: u64) -> Result<(Scene, String)> {
     let name = arg.to_str().unwrap_or_default();
-    if arg.exists() || !BUILTIN_SCENES.contains(&name) {
-        return Ok((Scene::from_file(arg, sys).map_err(bad_input)?, arg.display().to_string()));
+    if arg.is_file() || !BUILTIN_SCENES.contains(&name) {
+        return Ok((Scene::from_file(arg, sys, max_bytes).map_err(bad_input)?, arg.display().to_string()));
     }
     Ok((builtin_scene(name, sys)?, format!("built-in:{name}")))
 }
@@ -70,7 +71,7 @@ pub fn load_system(arg: Option<&str>, default: &str) -> Result<(System, String)>
     let name = arg.unwrap_or(default);
     let path = Path::new(name);
     // Only a name the user gave can be a file: the default is always the built-in system.
-    if arg.is_some_and(|a| path.exists() || a.contains('/') || a.ends_with(".toml")) {
+    if arg.is_some_and(|a| path.is_file() || a.contains('/') || a.ends_with(".toml")) {
         let sys = System::from_file(path).map_err(bad_input)?;
         return Ok((sys, path.display().to_string()));
     }
@@ -118,7 +119,7 @@ mod tests {
         let (sys, _) = load_system(None, "paper-real").unwrap();
         for name in BUILTIN_SCENES {
             let embedded = builtin_scene(name, &sys).unwrap();
-            let file = Scene::from_file(&test_data::data_path(&format!("scenes/{name}.toml")), &sys).unwrap();
+            let file = Scene::from_file(&test_data::data_path(&format!("scenes/{name}.toml")), &sys, u64::MAX).unwrap();
             assert_eq!(embedded.layers.len(), file.layers.len(), "{name}");
             for (a, b) in embedded.layers.iter().zip(&file.layers) {
                 assert_eq!((a.z, a.pitch, a.width, a.height), (b.z, b.pitch, b.width, b.height), "{name}");
@@ -129,8 +130,8 @@ mod tests {
         let e = builtin_scene("nope", &sys).unwrap_err();
         assert!(e.is_input() && e.to_string().contains("built-in: paper-real, paper-ar, bench8"), "{e}");
         // A name that is a built-in scene loads from memory; a path loads the file.
-        assert_eq!(load_scene(Path::new("bench8"), &sys).unwrap().1, "built-in:bench8");
-        let e = load_scene(Path::new("no/such.toml"), &sys).unwrap_err();
+        assert_eq!(load_scene(Path::new("bench8"), &sys, u64::MAX).unwrap().1, "built-in:bench8");
+        let e = load_scene(Path::new("no/such.toml"), &sys, u64::MAX).unwrap_err();
         assert!(e.is_input() && e.to_string().starts_with("no/such.toml"), "{e}");
     }
 }

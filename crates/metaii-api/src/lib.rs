@@ -15,7 +15,8 @@
 //!   the eyebox;
 //! - [`study`] and [`bench`]: accuracy against time, and timings; [`demo`]: all of it on the paper's systems;
 //! - [`input`]: systems and scenes by file or built-in name (compiled in), quantities; [`output`]: atomic
-//!   writes; [`timing`]: medians and the CPU model; [`memory`]: estimates refused before allocating.
+//!   writes; [`timing`]: medians and the CPU model; [`memory`] and [`work`]: memory and run-time estimates, refused
+//!   before allocating or starting.
 //!
 //! ```
 //! use metaii_api::{Context, system};
@@ -29,15 +30,19 @@
 
 pub mod context;
 pub mod error;
+#[doc(hidden)]
+pub mod fuzz;
 pub mod input;
 pub mod memory;
 pub mod output;
 pub mod timing;
+pub mod work;
 
 pub mod bench;
 pub mod demo;
 pub mod fig2;
 pub mod focus_cue;
+pub mod gds;
 pub mod library;
 pub mod propagate;
 pub mod rcwa;

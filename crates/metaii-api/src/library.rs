@@ -264,6 +264,7 @@ pub fn spec(req: &Request) -> LibrarySpec {
 pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let t0 = Instant::now();
     check(req)?;
+    crate::work::check_rcwa("library", req.widths.saturating_mul(req.wavelengths.len()), req.harmonics, ctx)?;
     let curves = sweep_with(&spec(req), &Solver::new(), ctx.parallelism).map_err(bad_input)?;
     // The discrete set at the design wavelength (the one nearest 547 nm).
     let design =

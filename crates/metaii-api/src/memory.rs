@@ -15,16 +15,9 @@ pub fn machine_limit() -> u64 {
     })
 }
 
-/// Refuse `what` if its estimated `bytes` exceed `limit`.
+/// Refuse `what` if its estimated `bytes` exceed `limit` ([`optics_core::memory::check`], as bad input).
 pub fn check(what: &str, bytes: u64, limit: u64) -> Result<()> {
-    if bytes > limit {
-        return Err(bad_input(format!(
-            "{what}: needs about {:.2} GB of memory, more than the limit of {:.2} GB (half the machine's memory by default; --max-memory sets it)",
-            bytes as f64 / 1e9,
-            limit as f64 / 1e9
-        )));
-    }
-    Ok(())
+    optics_core::memory::check(what, bytes, limit).map_err(bad_input)
 }
 
 /// Parse a memory size: bytes, or a number with `KB`, `MB`, `GB`, `TB` (powers of 1000) or `KiB`, `MiB`,

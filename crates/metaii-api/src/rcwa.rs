@@ -160,6 +160,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     if !(width.is_finite() && width >= 0.0 && width <= period) {
         return Err(bad_input(format!("--width: expected a width between 0 and the period ({period:.4e} m), got {width:.4e} m")));
     }
+    crate::work::check_rcwa("rcwa", UNWRAP_STEPS, req.harmonics, ctx)?;
     let spec = LibrarySpec {
         period,
         height: req.height,
@@ -315,6 +316,7 @@ pub fn sweep(req: &SweepRequest, ctx: &Context) -> Result<SweepReport> {
     if let Some(l) = req.wavelengths.iter().find(|l| !(l.is_finite() && **l > 0.0)) {
         return Err(bad_input(format!("wavelengths: expected lengths > 0, got {l:e} m")));
     }
+    crate::work::check_rcwa("rcwa sweep", req.widths.len().saturating_mul(req.wavelengths.len()), req.harmonics, ctx)?;
     let spec = LibrarySpec {
         period: req.period,
         height: req.height,

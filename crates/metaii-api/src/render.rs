@@ -131,10 +131,10 @@ pub struct Report {
 pub const MIXED_WARNING: f64 = 0.05;
 
 /// The system and the scene of a request.
-fn load(system: Option<&str>, scene: Option<&Path>) -> Result<(System, Scene)> {
+fn load(system: Option<&str>, scene: Option<&Path>, max_bytes: u64) -> Result<(System, Scene)> {
     let (sys, _) = load_system(system, "paper-real")?;
     let sc = match scene {
-        Some(p) => crate::input::load_scene(p, &sys)?.0,
+        Some(p) => crate::input::load_scene(p, &sys, max_bytes)?.0,
         None => builtin_scene("paper-real", &sys)?,
     };
     Ok((sys, sc))
@@ -210,7 +210,7 @@ pub fn check_out(out: &Path) -> Result<()> {
 /// Render the request's scene once.
 pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let t0 = Instant::now();
-    let (sys, sc) = load(req.system.as_deref(), req.scene.as_deref())?;
+    let (sys, sc) = load(req.system.as_deref(), req.scene.as_deref(), ctx.max_memory)?;
     run_scene_since(req, &sys, &sc, ctx, t0)
 }
 
@@ -259,7 +259,7 @@ fn run_scene_since(req: &Request, sys: &System, sc: &Scene, ctx: &Context, t0: I
     let [nx, ny] = sys.resolution;
     // The EIA and, at most, the full look-up table (the other methods' tables are smaller).
     crate::memory::check("render", nx as u64 * ny as u64 * 3 + sys.lut_bytes(sc.layers.len().max(1)), ctx.max_memory)?;
-    let mut out = vec![0u8; nx * ny * 3];
+    let mut out = optics_core::memory::try_filled(nx * ny * 3, 0u8, "render: the frame")?;
     let t = Instant::now();
     let Rendered { method, bytes, build_s, thin_lens } = render_once(req.method, req.rays, sys, sc, &cal, &mut out, ctx.parallelism)?;
     let render_s = t.elapsed().as_secs_f64() - build_s;
@@ -389,12 +389,12 @@ pub fn run_sequence(req: &SequenceRequest, ctx: &Context) -> Result<SequenceRepo
         return Err(bad_input(format!("--scene {}: expected a folder with scene files (*.toml), found none", req.scenes.display())));
     }
     let [nx, ny] = sys.resolution;
-    let mut pixels = vec![0u8; nx * ny * 3];
+    let mut pixels = optics_core::memory::try_filled(nx * ny * 3, 0u8, "render: the frame")?;
     let (mut table, mut builds, mut render_times, mut images, mut warnings) =
         (None::<SeparableLut>, 0usize, Vec::new(), Vec::new(), Vec::new());
     ctx.progress.begin("render sequence", scenes.len() as u64);
     for path in &scenes {
-        let sc = Scene::from_file(path, &sys).map_err(bad_input)?;
+        let sc = Scene::from_file(path, &sys, ctx.max_memory).map_err(bad_input)?;
         warnings.extend(sc.warnings.iter().cloned());
         if !table.as_ref().is_some_and(|t| t.matches(&sc)) {
             table = Some(SeparableLut::build(&sys, &sc.layers, &cal).map_err(bad_input)?);

@@ -316,7 +316,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let t0 = Instant::now();
     let (sys, _) = load_system(req.system.as_deref(), "paper-real")?;
     let (sys, opts) = req.optics.apply(sys, ctx)?;
-    let (scene, _) = crate::input::load_scene(&req.scene, &sys)?;
+    let (scene, _) = crate::input::load_scene(&req.scene, &sys, ctx.max_memory)?;
     let [nx, ny] = sys.resolution;
     // The EIA, its separable table and the retinal image's channels.
     let eia_bytes = nx as u64 * ny as u64 * 3 + sys.lut_bytes(scene.layers.len().max(1));
@@ -325,7 +325,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let (eye, more) = eye_of(req, &sys)?;
     warnings.extend(more);
     let eia = render_eia(&sys, scene.layers.clone()).map_err(bad_input)?;
-    form(req, &sys, &opts, &eye, &eia, warnings, t0)
+    form(req, &sys, &opts, &eye, &eia, warnings, t0, ctx)
 }
 
 /// Form the retinal image of an elemental image array the caller has (`rows x cols` RGB pixels, row-major, as
@@ -344,7 +344,7 @@ pub fn run_eia(req: &Request, eia: &[u8], dims: (usize, usize), ctx: &Context) -
     }
     let (sys, opts) = req.optics.apply(sys, ctx)?;
     let (eye, warnings) = eye_of(req, &sys)?;
-    form(req, &sys, &opts, &eye, eia, warnings, t0)
+    form(req, &sys, &opts, &eye, eia, warnings, t0, ctx)
 }
 
 /// The request's eye, checked, and its warnings (scene-independent).
@@ -363,7 +363,25 @@ fn eye_of(req: &Request, sys: &System) -> Result<(Eye, Vec<String>)> {
     Ok((eye, warnings))
 }
 
-fn form(req: &Request, sys: &System, opts: &ViewOptions, eye: &Eye, eia: &[u8], mut warnings: Vec<String>, t0: Instant) -> Result<Report> {
+#[allow(clippy::too_many_arguments)]
+fn form(
+    req: &Request,
+    sys: &System,
+    opts: &ViewOptions,
+    eye: &Eye,
+    eia: &[u8],
+    mut warnings: Vec<String>,
+    t0: Instant,
+    ctx: &Context,
+) -> Result<Report> {
+    if req.method == Method::Reference {
+        let samples = (opts.retina.n as f64).powi(2);
+        crate::work::check(
+            &format!("view --method reference ({} rays per retinal sample, {} samples)", req.rays, samples),
+            samples * req.rays as f64 * crate::work::REFERENCE_RAY_S / crate::work::threads(ctx.parallelism),
+            ctx.max_time,
+        )?;
+    }
     let t = Instant::now();
     let img: RetinalImage = match req.method {
         Method::Fast => retinal_image(sys, eye, eia, opts).map_err(bad_input)?,

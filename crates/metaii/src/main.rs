@@ -7,6 +7,7 @@
 mod bench;
 mod demo;
 mod fig2;
+mod gds;
 mod inputs;
 mod progress;
 mod propagate;
@@ -34,6 +35,10 @@ struct Cli {
     /// (default: half the machine's memory).
     #[arg(long, global = true)]
     max_memory: Option<String>,
+    /// The longest a command may run by its estimate before it is refused, e.g. `90s`, `10min`, `2h`, or
+    /// `none` (default 60 s).
+    #[arg(long, global = true)]
+    max_time: Option<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -56,6 +61,8 @@ enum Command {
     Rcwa(rcwa::Args),
     /// The nanopillar phase/amplitude library: a width sweep by RCWA at each wavelength and the discrete set.
     Library(rcwa::LibraryArgs),
+    /// The lens array that `fig2 --lens library` simulates, as a GDSII layout for lithography, checked.
+    Gds(gds::Args),
     /// Render an elemental image array by the voxel-pixel look-up table.
     Render(render::Args),
     /// The retinal image of a scene shown on the display, for an eye at an accommodation and view angle.
@@ -120,10 +127,22 @@ fn main() -> ExitCode {
         }
     };
     init_tracing(cli.verbose);
+    remove_temporaries_on_signals();
     if let Some(m) = &cli.max_memory {
         match metaii_api::memory::parse_bytes("--max-memory", m) {
             Ok(b) => {
                 let _ = MAX_MEMORY.set(b);
+            }
+            Err(e) => {
+                eprintln!("metaii: {e}");
+                return ExitCode::from(2);
+            }
+        }
+    }
+    if let Some(t) = &cli.max_time {
+        match metaii_api::work::parse_limit("--max-time", t) {
+            Ok(s) => {
+                let _ = MAX_TIME.set(s);
             }
             Err(e) => {
                 eprintln!("metaii: {e}");
@@ -139,6 +158,7 @@ fn main() -> ExitCode {
         Command::Render(a) => render::run(a),
         Command::Rcwa(a) => rcwa::run(a),
         Command::Library(a) => rcwa::library(a),
+        Command::Gds(a) => gds::run(a),
         Command::View(a) => view::run(a),
         Command::FocusCue(a) => view::focus_run(a),
         Command::Resolution(a) => view_study::resolution(a),
@@ -162,16 +182,36 @@ fn main() -> ExitCode {
     }
 }
 
+/// On SIGTERM, SIGINT or SIGHUP, remove the temporaries of the files being written, then exit as the signal
+/// would (128 + its number): a stopped run leaves no partial file behind (kill -9 cannot be caught; the next
+/// write of the same file removes what it left, `optics_core::io::atomic_write`).
+fn remove_temporaries_on_signals() {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGTERM, SIGINT, SIGHUP]) else { return };
+    std::thread::spawn(move || {
+        if let Some(sig) = signals.forever().next() {
+            optics_core::io::remove_temporaries();
+            std::process::exit(128 + sig);
+        }
+    });
+}
+
 /// `--max-memory`, once parsed.
 static MAX_MEMORY: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
 
-/// A command's context: the rayon pool, progress to `progress`, the `--max-memory` limit.
+/// `--max-time`, once parsed.
+static MAX_TIME: std::sync::OnceLock<f64> = std::sync::OnceLock::new();
+
+/// A command's context: the rayon pool, progress to `progress`, the `--max-memory` and `--max-time` limits.
 pub fn context(progress: &dyn metaii_api::Progress) -> metaii_api::Context<'_> {
-    let c = metaii_api::Context::new().with_progress(progress);
-    match MAX_MEMORY.get() {
-        Some(&m) => c.with_max_memory(m),
-        None => c,
+    let mut c = metaii_api::Context::new().with_progress(progress);
+    if let Some(&m) = MAX_MEMORY.get() {
+        c = c.with_max_memory(m);
     }
+    if let Some(&t) = MAX_TIME.get() {
+        c = c.with_max_time(t);
+    }
+    c
 }
 
 fn init_tracing(verbose: u8) {

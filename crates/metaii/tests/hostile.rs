@@ -145,11 +145,21 @@ fn malformed_pairs_empty_lists_and_huge_arrays_are_refused_and_leave_no_folder()
     let three = system_with_resolution(d, "[400, 400, 1]");
     refused(&["system", "--system", three.to_str().unwrap()], d, "expected two values [x, y], got 3");
     refused(&["fig2", "--wavelengths", "", "--out", "f2"], d, "--wavelengths: expected comma-separated wavelengths");
-    // 10000 x 10000 lenses: the y-z maps alone would not fit.
+    // 10000 x 10000 lenses over a 400 x 400 panel: all but a few have no pixel behind them.
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/systems/paper-real.toml")).unwrap();
     let line = text.lines().find(|l| l.trim_start().starts_with("count")).unwrap().to_string();
     std::fs::write(d.join("many.toml"), text.replace(&line, "count = [10000, 10000]")).unwrap();
-    refused(&["fig2", "--system", "many.toml", "--out", "f2"], d, "fig2 (the y-z maps of 100000000 lenses at 401 z samples): needs about");
+    for cmd in [
+        &["fig2", "--system", "many.toml", "--out", "f2"][..],
+        &["view", "--system", "many.toml", "--scene", "paper-real", "--focus", "-36.25mm", "--out", "r.png"],
+    ] {
+        refused(cmd, d, "lens_array.count[0]: expected at most 6 lenses across the panel's 400 pixels");
+    }
+    refused(
+        &["fig2", "--z-samples", "100000000", "--out", "f2"],
+        d,
+        "fig2 (the y-z maps of 16 lenses at 100000000 z samples): needs about",
+    );
     // A failure after the folder was made removes it again (a bad library file is found only while working).
     std::fs::write(d.join("bad.csv"), "not,a,library\n").unwrap();
     let (code, err) = capped(&["fig2", "--lens", "library", "--library", "bad.csv", "--out", "f2"], d);
@@ -174,4 +184,141 @@ fn a_render_sequence_with_a_bad_frame_writes_no_frame() {
     std::fs::write(seq.join("c.toml"), "bad = 1\n").unwrap();
     refused(&["render", "--system", "paper-real", "--scene", "seq", "--out", "frames"], d, "c.toml");
     assert!(!d.join("frames").exists(), "frames were written before the bad one was found");
+}
+
+#[test]
+fn image_bombs_and_far_flung_point_clouds_are_bounded_before_decoding() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    // A 10000 x 10000 white PNG is small on disk and 300 MB decoded; 64 layers of it would be 19 GB.
+    optics_core::io::write_png_rgb8_bytes(&d.join("big.png"), 10000, 10000, vec![255; 10000 * 10000 * 3]).unwrap();
+    assert!(std::fs::metadata(d.join("big.png")).unwrap().len() < 30_000_000, "the PNG compresses more than tenfold");
+    let layers: String = (0..64).map(|i| format!("[[layer]]\nimage = \"big.png\"\nz = \"-{}mm\"\n\n", 30 + i)).collect();
+    std::fs::write(d.join("bomb.toml"), layers).unwrap();
+    refused(
+        &["render", "--system", "paper-real", "--scene", "bomb.toml", "--out", "eia.png"],
+        d,
+        "bomb.toml: 64 layer images: needs about 19.",
+    );
+    // Two points at +-1e30 (scale 1e-3): beyond every ray, refused, not a 3 GB layer.
+    let far = "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nend_header\n1e30 1e30 -40\n-1e30 -1e30 -40\n";
+    points_scene(d, far.as_bytes());
+    refused(
+        &["render", "--system", "paper-real", "--scene", "scene.toml", "--out", "eia.png"],
+        d,
+        "expected points within what the panel's rays reach",
+    );
+    // A cloud spanning +-1 m in 64 layers: clipped to what the panel sees, rendered in well under the cap.
+    let mut wide =
+        String::from("ply\nformat ascii 1.0\nelement vertex 4000\nproperty float x\nproperty float y\nproperty float z\nend_header\n");
+    let mut x = 12345u64;
+    let mut next = || {
+        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (x >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for _ in 0..4000 {
+        let (a, b, c) = (next(), next(), next());
+        wide += &format!("{} {} {}\n", 2000.0 * a - 1000.0, 2000.0 * b - 1000.0, -30.0 - 970.0 * c);
+    }
+    points_scene(d, wide.as_bytes());
+    std::fs::write(d.join("scene.toml"), "[points]\nfile = \"cloud.ply\"\nscale = 1e-3\nlayers = 64\n").unwrap();
+    let (code, err) = capped(&["render", "--system", "paper-real", "--scene", "scene.toml", "--out", "eia.png"], d);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(err.contains("lie beyond what any ray from the panel reaches at their layer, and are dropped"), "{err}");
+    assert!(d.join("eia.png").exists());
+}
+
+#[test]
+fn counts_that_would_run_for_minutes_are_refused_with_their_estimate() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let cases: [(&[&str], &str); 4] = [
+        (&["rcwa", "--width", "200nm", "--harmonics", "2001"], "rcwa (8 solves at 2001 orders): would take about"),
+        (
+            &["view", "--scene", "paper-real", "--focus", "-36.25mm", "--method", "reference", "--rays", "100000", "--out", "r.png"],
+            "view --method reference (100000 rays per retinal sample",
+        ),
+        (&["bench", "render", "--frames", "1000000000"], "bench render (1000000000 frames): would take about"),
+        (&["library", "--widths", "100000000", "--out", "lib"], "library (300000000 solves at 197 orders): would take about"),
+    ];
+    for (args, want) in cases {
+        refused(args, d, want);
+        let (_, err) = capped(args, d);
+        assert!(err.contains("more than the limit of 60 s (--max-time sets it"), "{err}");
+    }
+    // The limit is the caller's: a short request refused under 1 s, and a bad limit named.
+    refused(
+        &["rcwa", "--width", "200nm", "--harmonics", "501", "--max-time", "1s"],
+        d,
+        "rcwa (8 solves at 501 orders): would take about 3 s",
+    );
+    refused(&["rcwa", "--width", "200nm", "--max-time", "soon"], d, "--max-time: expected a time > 0 such as 90s, 10min or 2h, or none");
+    assert!(!d.join("r.png").exists() && !d.join("lib").exists());
+}
+
+#[test]
+fn an_output_path_that_cannot_be_written_is_bad_input() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    std::fs::write(d.join("file"), "in the way").unwrap();
+    // A regular file where a folder is needed (root ignores permissions, so this is how it is tested).
+    refused(&["render", "--system", "paper-real", "--scene", "paper-real", "--out", "file/eia.png"], d, "file/eia.png");
+    refused(&["view", "--scene", "paper-real", "--focus", "-36.25mm", "--out", "file/r.png"], d, "file/r.png");
+    refused(&["fig2", "--out", "file/f2"], d, "--out file/f2: cannot create the directory");
+    refused(&["library", "--widths", "4", "--harmonics", "9", "--out", "file/lib"], d, "--out file/lib: cannot create the directory");
+    // A folder named like a built-in system does not hide it.
+    std::fs::create_dir(d.join("paper-real")).unwrap();
+    let (code, err) = capped(&["system", "--system", "paper-real", "--json"], d);
+    assert_eq!(code, Some(0), "{err}");
+}
+
+#[test]
+fn sigterm_during_a_large_write_leaves_no_partial_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    // A noise layer over the 4K panel's field: a 25 MB PNG that takes a while to encode and write.
+    let mut x = 7u64;
+    let noise: Vec<u8> = (0..700 * 700 * 3)
+        .map(|_| {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            1 + (x >> 56) as u8 % 254
+        })
+        .collect();
+    optics_core::io::write_png_rgb8_bytes(&d.join("noise.png"), 700, 700, noise).unwrap();
+    std::fs::write(d.join("noise.toml"), "[[layer]]\nimage = \"noise.png\"\nz = \"-36.25mm\"\n").unwrap();
+    let system = concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/systems/panel-4k.toml");
+    let out = d.join("out");
+    std::fs::create_dir(&out).unwrap();
+    let temporaries =
+        || std::fs::read_dir(&out).unwrap().filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with(".tmp")).count();
+    let mut caught = 0;
+    for _ in 0..10 {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_metaii"))
+            .args(["render", "--system", system, "--scene", "noise.toml", "--out", "out/eia.png"])
+            .current_dir(d)
+            .stderr(std::process::Stdio::null())
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        // Wait for the temporary to appear, then stop the writer.
+        let t0 = std::time::Instant::now();
+        while temporaries() == 0 && child.try_wait().unwrap().is_none() && t0.elapsed().as_secs() < 20 {
+            std::thread::sleep(std::time::Duration::from_micros(200));
+        }
+        let writing = temporaries() > 0;
+        if writing {
+            Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+        }
+        let status = child.wait().unwrap();
+        if writing && status.code() == Some(143) {
+            caught += 1;
+            assert_eq!(temporaries(), 0, "SIGTERM left a temporary file");
+            assert!(!out.join("eia.png").exists(), "a stopped write left a file");
+        }
+        let _ = std::fs::remove_file(out.join("eia.png"));
+        if caught >= 2 {
+            break;
+        }
+    }
+    assert!(caught >= 1, "no run was stopped while writing (the write was too quick to catch)");
 }

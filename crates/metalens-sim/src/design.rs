@@ -235,6 +235,39 @@ impl LensDesign {
         ((self.wrapped(cx, cy) / step).round() as usize) % levels
     }
 
+    /// The level (of `levels`) of lattice cell `(i, j)`, the cell centred at `((i + 1/2) a, (j + 1/2) a)` from
+    /// the lens centre, as [`LensDesign::field`] realises it; `None` for a cell whose centre lies outside the
+    /// aperture (a layout places a pillar only where the cell's centre is inside).
+    pub fn cell_level(&self, i: i64, j: i64, levels: usize) -> Option<usize> {
+        let a = self.lattice;
+        let (cx, cy) = ((i as f64 + 0.5) * a, (j as f64 + 0.5) * a);
+        let h = self.width / 2.0;
+        let inside = match self.shape {
+            ApertureShape::Square => cx.abs() <= h && cy.abs() <= h,
+            ApertureShape::Circle => cx * cx + cy * cy <= h * h,
+        };
+        inside.then(|| self.level(cx, cy, levels))
+    }
+
+    /// Whether lattice cell `(i, j)` lies wholly inside the aperture (a layout's rule: a pillar is placed only in
+    /// a whole cell, so the cells of neighbouring lenses never overlap; the field model instead counts a cell
+    /// straddling the edge by the part of it inside).
+    pub fn cell_inside(&self, i: i64, j: i64) -> bool {
+        let a = self.lattice;
+        let (cx, cy) = ((i as f64 + 0.5) * a, (j as f64 + 0.5) * a);
+        let h = self.width / 2.0 * (1.0 + 1e-12);
+        match self.shape {
+            ApertureShape::Square => cx.abs() + a / 2.0 <= h && cy.abs() + a / 2.0 <= h,
+            ApertureShape::Circle => (cx * cx + cy * cy).sqrt() + a * std::f64::consts::FRAC_1_SQRT_2 <= h,
+        }
+    }
+
+    /// The cell indices along each axis that can hold a cell of the aperture: `-n..n` with `n = ceil(w / 2a)`.
+    pub fn cell_range(&self) -> std::ops::Range<i64> {
+        let n = (self.width / (2.0 * self.lattice)).ceil() as i64;
+        -n..n
+    }
+
     /// Fraction of the square cell of side `dx` centred at `(x, y)` that lies inside the aperture, so that a
     /// sampled aperture keeps its area and centroid at any pitch (a hard edge is not moved by sampling).
     fn cover(&self, x: f64, y: f64, dx: f64) -> f64 {

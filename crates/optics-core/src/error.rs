@@ -46,6 +46,28 @@ pub enum Error {
         /// What was wrong with it.
         reason: String,
     },
+    /// A request would need more memory than its limit: estimated before allocating ([`crate::memory`]).
+    #[error(
+        "{what}: needs about {:.2} GB of memory, more than the limit of {:.2} GB (half the machine's memory by default; --max-memory sets it)",
+        *bytes as f64 / 1e9,
+        *limit as f64 / 1e9
+    )]
+    Memory {
+        /// What needs it (`render`, `scene.toml: layer images`).
+        what: String,
+        /// The estimate, bytes.
+        bytes: u64,
+        /// The limit, bytes.
+        limit: u64,
+    },
+    /// An allocation asked for fallibly ([`crate::memory::try_filled`]) failed.
+    #[error("{what}: could not allocate {:.2} GB (the machine or the process's limits refused it)", *bytes as f64 / 1e9)]
+    Allocation {
+        /// What it was for.
+        what: String,
+        /// Its size, bytes.
+        bytes: u64,
+    },
     /// Drawing a figure failed.
     #[error("plot {}: {reason}", path.display())]
     Plot {

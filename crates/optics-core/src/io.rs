@@ -31,10 +31,27 @@ fn temp_path(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{name}.{}.{n}.tmp", std::process::id()))
 }
 
+/// The temporaries being written now, for [`remove_temporaries`].
+static IN_FLIGHT: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+fn in_flight() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    IN_FLIGHT.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Remove the temporary files of every [`atomic_write`] under way: what a program told to stop (SIGTERM,
+/// SIGINT) calls before it exits, so that no partial file is left behind.
+pub fn remove_temporaries() {
+    for tmp in in_flight().drain(..) {
+        let _ = std::fs::remove_file(tmp);
+    }
+}
+
 /// Write a file through `write`, atomically: into a temporary file in the same directory, then renamed.
-/// On any error the temporary file is removed and the target is left as it was.
+/// On any error the temporary file is removed and the target is left as it was; while it is written, the
+/// temporary is known to [`remove_temporaries`].
 pub fn atomic_write(path: &Path, write: impl FnOnce(&mut BufWriter<File>) -> Result<()>) -> Result<()> {
     let tmp = temp_path(path);
+    in_flight().push(tmp.clone());
     let result = (|| {
         let file = File::create(&tmp).map_err(|e| Error::io(path, e))?;
         let mut w = BufWriter::new(file);
@@ -46,6 +63,7 @@ pub fn atomic_write(path: &Path, write: impl FnOnce(&mut BufWriter<File>) -> Res
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
+    in_flight().retain(|t| *t != tmp);
     if result.is_ok() {
         remove_stale_temporaries(path);
     }
@@ -168,10 +186,26 @@ pub fn decode_png_rgb8(bytes: &[u8], name: &Path) -> Result<(usize, usize, Vec<u
     Ok((w, h, img.into_rgb8().into_raw()))
 }
 
+/// The width, height and decoded size in bytes of an image, from its header alone (nothing is decoded): what
+/// a caller checks against its memory limit first.
+pub fn image_header(bytes: &[u8], name: &Path) -> Result<(u32, u32, u64)> {
+    use image::ImageDecoder;
+    let reader = image::ImageReader::new(std::io::Cursor::new(bytes)).with_guessed_format().map_err(|e| Error::io(name, e))?;
+    let decoder = reader.into_decoder().map_err(|e| Error::format(name, e))?;
+    let (w, h) = decoder.dimensions();
+    Ok((w, h, decoder.total_bytes()))
+}
+
 /// Read a PNG (8 or 16 bits, grey or colour, with or without alpha).
 pub fn read_png(path: &Path) -> Result<Image> {
-    let reader = image::ImageReader::open(path).map_err(|e| Error::io(path, e))?;
-    let img = reader.with_guessed_format().map_err(|e| Error::io(path, e))?.decode().map_err(|e| Error::format(path, e))?;
+    let bytes = read_bounded(path, MAX_DATA_FILE).map_err(|e| Error::io(path, e))?;
+    decode_png(&bytes, path)
+}
+
+/// Decode PNG bytes, as [`read_png`] reads them; `name` names the image in errors.
+pub fn decode_png(bytes: &[u8], name: &Path) -> Result<Image> {
+    let reader = image::ImageReader::new(std::io::Cursor::new(bytes));
+    let img = reader.with_guessed_format().map_err(|e| Error::io(name, e))?.decode().map_err(|e| Error::format(name, e))?;
     let (w, h) = (img.width() as usize, img.height() as usize);
     let grey = !img.color().has_color();
     let sixteen = img.color().bytes_per_pixel() / img.color().channel_count() >= 2;
@@ -251,15 +285,19 @@ where
 
 /// Read a `.npy` file of f64 values of any dimensionality.
 pub fn read_npy_f64(path: &Path) -> Result<ndarray::ArrayD<f64>> {
-    // The header's shape is checked against the file's length before any array is allocated.
-    let size = std::fs::metadata(path).map_err(|e| Error::io(path, e))?.len();
-    if let Some((n, header)) = npy_declared_len(path)?
-        && n.checked_mul(8).is_none_or(|bytes| bytes > size.saturating_sub(header))
+    let bytes = read_bounded(path, MAX_DATA_FILE).map_err(|e| Error::io(path, e))?;
+    decode_npy_f64(&bytes, path)
+}
+
+/// Decode the bytes of a `.npy` file of f64 values, as [`read_npy_f64`] reads them; `name` names it in errors.
+/// The header's shape is checked against the data's length before any array is allocated.
+pub fn decode_npy_f64(bytes: &[u8], name: &Path) -> Result<ndarray::ArrayD<f64>> {
+    if let Some((n, header)) = npy_header_len(bytes, name)?
+        && n.checked_mul(8).is_none_or(|need| need > (bytes.len() as u64).saturating_sub(header))
     {
-        return Err(Error::format(path, format!("its header declares {n} elements, more than the file's {size} bytes hold")));
+        return Err(Error::format(name, format!("its header declares {n} elements, more than the file's {} bytes hold", bytes.len())));
     }
-    let f = File::open(path).map_err(|e| Error::io(path, e))?;
-    ndarray::ArrayD::<f64>::read_npy(std::io::BufReader::new(f)).map_err(|e| Error::format(path, e))
+    ndarray::ArrayD::<f64>::read_npy(bytes).map_err(|e| Error::format(name, e))
 }
 
 /// The largest system, scene, spec or configuration file (TOML, CSV) read: 16 MiB.
@@ -294,34 +332,40 @@ pub fn read_text_bounded(path: &Path, limit: u64) -> std::io::Result<String> {
     String::from_utf8(read_bounded(path, limit)?).map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidData, "expected UTF-8 text"))
 }
 
-/// The element count an `.npy` header declares (its shape's product), read without reading the data; `None`
-/// for a file that is not NPY. Used to refuse a header whose data would not fit the file.
+/// The element count an `.npy` file's header declares (its shape's product), read without reading the data,
+/// and the header's length; `None` for a file that is not NPY. Used to refuse a header whose data would not
+/// fit the file.
 pub fn npy_declared_len(path: &Path) -> Result<Option<(u64, u64)>> {
     use std::io::Read;
-    let mut f = File::open(path).map_err(|e| Error::io(path, e))?;
-    let mut head = [0u8; 12];
-    if f.read_exact(&mut head[..10]).is_err() || &head[..6] != b"\x93NUMPY" {
+    let mut head = Vec::with_capacity(1 << 16);
+    File::open(path).map_err(|e| Error::io(path, e))?.take(12 + (1 << 20)).read_to_end(&mut head).map_err(|e| Error::io(path, e))?;
+    npy_header_len(&head, path)
+}
+
+/// [`npy_declared_len`] of a file's first bytes.
+fn npy_header_len(bytes: &[u8], name: &Path) -> Result<Option<(u64, u64)>> {
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
         return Ok(None);
     }
-    let (len, skip) = if head[6] == 1 {
-        (u16::from_le_bytes([head[8], head[9]]) as usize, 10)
+    let truncated = || Error::format(name, "a truncated NPY header");
+    let (len, skip) = if bytes[6] == 1 {
+        (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10)
     } else {
-        f.read_exact(&mut head[10..12]).map_err(|e| Error::io(path, e))?;
-        (u32::from_le_bytes([head[8], head[9], head[10], head[11]]) as usize, 12)
+        let b = bytes.get(8..12).ok_or_else(truncated)?;
+        (u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize, 12)
     };
     if len > 1 << 20 {
-        return Err(Error::format(path, format!("an NPY header of {len} bytes")));
+        return Err(Error::format(name, format!("an NPY header of {len} bytes")));
     }
-    let mut dict = vec![0u8; len];
-    f.read_exact(&mut dict).map_err(|e| Error::io(path, e))?;
-    let text = String::from_utf8_lossy(&dict);
+    let dict = bytes.get(skip..skip + len).ok_or_else(truncated)?;
+    let text = String::from_utf8_lossy(dict);
     let Some(shape) = text.split("'shape':").nth(1).and_then(|r| r.split(')').next()) else {
         return Ok(None);
     };
     let dims: Option<Vec<u64>> =
         shape.trim().trim_start_matches('(').split(',').map(str::trim).filter(|d| !d.is_empty()).map(|d| d.parse().ok()).collect();
     let Some(dims) = dims else {
-        return Err(Error::format(path, format!("an NPY shape `{}`", shape.trim())));
+        return Err(Error::format(name, format!("an NPY shape `{}`", shape.trim())));
     };
     let n = dims.iter().try_fold(1u64, |p, &d| p.checked_mul(d));
     Ok(Some((n.unwrap_or(u64::MAX), (skip + len) as u64)))

@@ -35,6 +35,7 @@ pub mod error;
 pub mod fft;
 pub mod grid;
 pub mod io;
+pub mod memory;
 pub mod plot;
 pub mod transpose;
 pub mod units;

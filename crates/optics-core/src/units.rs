@@ -159,10 +159,30 @@ pub fn format(value: f64, dim: Dimension) -> String {
             }
         }
     };
+    // A value too large for its display unit (1e308 rad in degrees) is shown in the SI unit.
+    let (v, u) = if v.is_finite() {
+        (v, u)
+    } else {
+        (
+            value,
+            match dim {
+                Dimension::Length => "m",
+                Dimension::Angle => "rad",
+                Dimension::Time => "s",
+            },
+        )
+    };
     format!("{} {u}", trim_number(v))
 }
 
 fn trim_number(v: f64) -> String {
+    // Fixed six decimals in the usual range; beyond it an exponent, so that nothing rounds to 0 or runs to
+    // hundreds of digits.
+    if v != 0.0 && !(1e-3..1e15).contains(&v.abs()) {
+        let s = format!("{v:.6e}");
+        let (mantissa, exp) = s.split_once('e').unwrap_or((&s, "0"));
+        return format!("{}e{exp}", mantissa.trim_end_matches('0').trim_end_matches('.'));
+    }
     let s = format!("{v:.6}");
     let s = s.trim_end_matches('0').trim_end_matches('.');
     if s.is_empty() || s == "-" { "0".into() } else { s.to_string() }
@@ -306,5 +326,13 @@ mod tests {
         assert_eq!(format(5.8e-3, Dimension::Length), "5.8 mm");
         assert_eq!(format(547e-9, Dimension::Length), "547 nm");
         assert_eq!(Length(4.6e-6).to_string(), "4.6 um");
+        // Found by the units fuzz target: 1e308 rad is infinite in degrees; extremes keep an exponent.
+        assert_eq!(format(1e308, Dimension::Angle), "1e308 rad");
+        assert_eq!(format(1e300, Dimension::Length), "1e300 m");
+        assert_eq!(format(2e-15, Dimension::Length), "2e-6 nm");
+        for (v, d) in [(1e308, Dimension::Angle), (1e300, Dimension::Length), (2e-15, Dimension::Length), (-3e-20, Dimension::Time)] {
+            let back = parse(&format(v, d), d).unwrap();
+            assert!((back - v).abs() <= 1e-6 * v.abs(), "{v} -> {} -> {back}", format(v, d));
+        }
     }
 }

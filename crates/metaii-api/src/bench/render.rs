@@ -99,12 +99,15 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     }
     let (sys, _) = load_system(req.system.as_deref(), "paper-real")?;
     let (sc, scene) = match &req.scene {
-        Some(p) => crate::input::load_scene(p, &sys)?,
+        Some(p) => crate::input::load_scene(p, &sys, ctx.max_memory)?,
         None => (builtin_scene("bench8", &sys)?, "built-in:bench8".to_string()),
     };
     let cal = req.calibration.lut();
     let par = ctx.parallelism;
     let [nx, ny] = sys.resolution;
+    // Every renderer and kernel is timed over the frames: about six frames' work per frame asked for.
+    let frame_s = nx as f64 * ny as f64 * sc.layers.len() as f64 * crate::work::RENDER_PIXEL_LAYER_S;
+    crate::work::check(&format!("bench render ({} frames)", req.frames), 6.0 * req.frames as f64 * frame_s, ctx.max_time)?;
     let n = nx * ny * 3;
     let t = Instant::now();
     let lut = Lut::build_with(&sys, &sc.layers, &cal, par).map_err(bad_input)?;

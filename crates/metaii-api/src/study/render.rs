@@ -261,7 +261,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         });
         for &k in &req.layer_counts {
             let tp = Instant::now();
-            let sc = Scene::new(scene.to_layers(k, &sys).map_err(failed)?, &sys).map_err(failed)?;
+            let sc = Scene::new(scene.to_layers(k, &sys, u64::MAX).map_err(failed)?, &sys).map_err(failed)?;
             let table = SeparableLut::build(&sys, &sc.layers, &Calibration::default()).map_err(failed)?;
             let prepare = tp.elapsed().as_secs_f64();
             let mut out = vec![0u8; n];

@@ -205,6 +205,13 @@ pub fn orders(period: (f64, f64), n: usize) -> Vec<(i32, i32)> {
     all.into_iter().map(|(o, _)| o).collect()
 }
 
+/// The memory one solve at `harmonics` orders needs, bytes: twelve 2N x 2N complex matrices (the layers'
+/// eigenproblems and S-matrices dominate). 0.77 GB at 1001 orders, where 1.06 GB was measured for a whole
+/// `metaii rcwa` run.
+pub fn solve_bytes(harmonics: usize) -> u64 {
+    (16.0 * (2.0 * harmonics as f64).powi(2) * 12.0).min(u64::MAX as f64) as u64
+}
+
 fn check(stack: &Stack, inc: &Incidence, harmonics: usize) -> Result<(), Error> {
     let (lx, ly) = stack.period;
     for (name, v) in [("period x", lx), ("period y", ly), ("wavelength", inc.wavelength)] {
@@ -220,8 +227,7 @@ fn check(stack: &Stack, inc: &Incidence, harmonics: usize) -> Result<(), Error> 
     if harmonics == 0 {
         return Err(bad("harmonics", "at least 1 retained order".into()));
     }
-    // Four 2N x 2N complex matrices per layer dominate memory; refuse what will not fit comfortably.
-    let bytes = 16.0 * (2.0 * harmonics as f64).powi(2) * 12.0;
+    let bytes = solve_bytes(harmonics) as f64;
     if bytes > 8e9 {
         return Err(bad(
             "harmonics",

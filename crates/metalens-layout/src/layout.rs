@@ -1,0 +1,448 @@
+//! The pillar layout of a metalens array: every lens's lattice cells and their levels, checked, and written as
+//! GDSII, hierarchical or flat.
+//!
+//! Cell `(i, j)` of a lens is centred at `((i + 1/2) a, (j + 1/2) a)` from the lens centre, and holds the
+//! pillar of its level ([`metalens_sim::design::LensDesign::cell_level`], the level `fig2 --lens library`
+//! simulates). A cell is laid out when it lies wholly inside the aperture
+//! ([`metalens_sim::design::LensDesign::cell_inside`]), so the cells of neighbouring lenses never overlap. A
+//! level whose pillar width is 0 is the empty cell: nothing is drawn there.
+
+use crate::error::{Error, Result, invalid};
+use crate::gdsii::{self, Writer};
+use metalens_sim::design::LensInstance;
+use rayon::prelude::*;
+use std::io::Write;
+
+/// The pillar's cross-section.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pillar {
+    /// A square of side the pillar width.
+    Square,
+    /// A circle of diameter the pillar width, as a regular polygon of `vertices` with the circle's area.
+    Circle {
+        /// Vertices (3 to [`gdsii::MAX_VERTICES`]).
+        vertices: usize,
+    },
+}
+
+/// What to lay out and how.
+#[derive(Clone, Debug)]
+pub struct Spec {
+    /// Every lens of the array as built (`ArrayDesign::lenses`): centre and design.
+    pub lenses: Vec<LensInstance>,
+    /// Pillar width of each level, metres (0 is the empty cell).
+    pub widths: Vec<f64>,
+    /// The pillars' cross-section.
+    pub pillar: Pillar,
+    /// GDSII layer and datatype of the pillars.
+    pub layer: i16,
+    /// GDSII datatype.
+    pub datatype: i16,
+    /// Database unit, metres (1e-9 by default in the CLI).
+    pub db_unit: f64,
+}
+
+/// One distinct lens: its level grid, shared by every lens of the array built the same.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LensCells {
+    /// The first cell index along each axis (cells `i0 .. i0 + n`).
+    pub i0: i64,
+    /// Cells per side.
+    pub n: usize,
+    /// Level of cell `(i0 + c, i0 + r)` at `[r * n + c]` (row 0 at the bottom); [`OUTSIDE`] outside the aperture.
+    pub levels: Vec<u8>,
+}
+
+/// The level of a cell outside the aperture in [`LensCells::levels`] and the pillar map.
+pub const OUTSIDE: u8 = 255;
+
+/// A laid-out array: the distinct lenses and which lens each array position uses.
+#[derive(Clone, Debug)]
+pub struct Layout {
+    /// The spec it was made from.
+    pub spec: Spec,
+    /// The distinct lenses.
+    pub cells: Vec<LensCells>,
+    /// For each lens of `spec.lenses`, its index in `cells`.
+    pub lens_cell: Vec<usize>,
+    /// The lattice constant, in database units.
+    pub lattice_db: i32,
+    /// Each level's pillar width snapped to the database grid, in database units.
+    pub widths_db: Vec<i32>,
+}
+
+/// Counts and checks of a layout, as the CLI reports them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Stats {
+    /// Lattice cells inside the apertures, all lenses.
+    pub cells: u64,
+    /// Pillars drawn (cells whose level is not the empty cell).
+    pub pillars: u64,
+    /// Cells per level, all lenses.
+    pub per_level: Vec<u64>,
+    /// The smallest drawn pillar width, metres (after snapping to the database grid).
+    pub min_feature: f64,
+    /// The smallest edge-to-edge gap between neighbouring pillars (along rows and columns, within a lens and
+    /// across the seam between neighbouring lenses), metres.
+    pub min_gap: f64,
+    /// The smallest gap within lenses alone, metres.
+    pub min_gap_inside: f64,
+    /// Neighbouring pairs closer than the gap limit, within lenses and across seams.
+    pub gap_violations: (u64, u64),
+    /// The bounding box of the drawn pillars, metres: `(x0, y0, x1, y1)`.
+    pub bbox: (f64, f64, f64, f64),
+}
+
+impl Layout {
+    /// Lay out `spec`: check it, and compute the levels of every distinct lens, within `max_bytes` of memory.
+    pub fn new(spec: Spec, max_bytes: u64) -> Result<Self> {
+        let Some(first) = spec.lenses.first() else {
+            return Err(invalid("lenses", "at least one lens", "none"));
+        };
+        let levels = spec.widths.len();
+        if !(2..=254).contains(&levels) {
+            return Err(invalid("levels", "2 to 254 pillar levels", levels));
+        }
+        let db = spec.db_unit;
+        if !(db.is_finite() && (1e-12..=1e-6).contains(&db)) {
+            return Err(invalid("--db-unit", "a database unit from 1 pm to 1 um", format!("{db:e} m")));
+        }
+        let a = first.design.lattice;
+        // Cell centres sit at half-lattice offsets from lens centres: both must fall on the database grid, so
+        // that the flat and the hierarchical files place every pillar at the same integer coordinates.
+        let whole = |v: f64| (v / db - (v / db).round()).abs() < 1e-6;
+        if !whole(a / 2.0) {
+            return Err(invalid(
+                "lattice",
+                format!("half the lattice on the database grid of {:e} m (a smaller --db-unit)", db),
+                format!("{a:e} m"),
+            ));
+        }
+        for l in &spec.lenses {
+            if l.design.lattice != a {
+                return Err(invalid("lattice", "one lattice for every lens", format!("{:e} and {a:e} m", l.design.lattice)));
+            }
+            if !whole(l.centre.0) || !whole(l.centre.1) {
+                return Err(invalid(
+                    "lens centres",
+                    format!("lens centres on the database grid of {db:e} m (a smaller --db-unit)"),
+                    format!("({:e}, {:e}) m", l.centre.0, l.centre.1),
+                ));
+            }
+        }
+        if let Some(w) = spec.widths.iter().find(|w| !(w.is_finite() && **w >= 0.0 && **w < a)) {
+            return Err(invalid("pillar set", format!("widths from 0 to below the lattice {a:e} m"), format!("{w:e} m")));
+        }
+        if let Pillar::Circle { vertices } = spec.pillar
+            && !(3..=gdsii::MAX_VERTICES).contains(&vertices)
+        {
+            return Err(invalid("--vertices", format!("3 to {} vertices", gdsii::MAX_VERTICES), vertices));
+        }
+        // A level byte per cell of every distinct lens, counted before any is allocated.
+        let across = (first.design.cell_range().end - first.design.cell_range().start) as u64;
+        let mut distinct: Vec<&metalens_sim::design::LensDesign> = Vec::new();
+        for l in &spec.lenses {
+            if !distinct.contains(&&l.design) {
+                distinct.push(&l.design);
+            }
+        }
+        optics_core::memory::check(
+            &format!("layout ({} distinct lenses of {across} x {across} cells)", distinct.len()),
+            (distinct.len() as u64).saturating_mul(across.saturating_mul(across)),
+            max_bytes,
+        )?;
+        // One level grid per distinct design (lenses with the same focal length share it).
+        let mut cells: Vec<LensCells> = Vec::new();
+        let mut designs: Vec<&metalens_sim::design::LensDesign> = Vec::new();
+        let mut lens_cell = Vec::with_capacity(spec.lenses.len());
+        for l in &spec.lenses {
+            let k = match designs.iter().position(|d| **d == l.design) {
+                Some(k) => k,
+                None => {
+                    let range = l.design.cell_range();
+                    let n = (range.end - range.start) as usize;
+                    let i0 = range.start;
+                    let levels: Vec<u8> = (0..n * n)
+                        .into_par_iter()
+                        .map(|k| {
+                            let (r, c) = ((k / n) as i64, (k % n) as i64);
+                            let (i, j) = (i0 + c, i0 + r);
+                            if l.design.cell_inside(i, j) {
+                                l.design.cell_level(i, j, levels).map_or(OUTSIDE, |v| v as u8)
+                            } else {
+                                OUTSIDE
+                            }
+                        })
+                        .collect();
+                    designs.push(&l.design);
+                    cells.push(LensCells { i0, n, levels });
+                    cells.len() - 1
+                }
+            };
+            lens_cell.push(k);
+        }
+        let lattice_db = (a / db).round() as i32;
+        let widths_db = spec.widths.iter().map(|w| (w / db).round() as i32).collect();
+        Ok(Layout { spec, cells, lens_cell, lattice_db, widths_db })
+    }
+
+    fn cell_name(&self, k: usize) -> String {
+        if self.cells.len() == 1 { "LENS".into() } else { format!("LENS_{k}") }
+    }
+
+    fn pillar_name(&self, level: usize) -> String {
+        format!("PILLAR_L{level}_W{}", self.widths_db[level])
+    }
+
+    /// The pillar of `level` centred at `(x, y)`, in database units.
+    pub fn pillar_polygon(&self, level: usize, (x, y): (i32, i32)) -> Vec<(i32, i32)> {
+        let w = self.widths_db[level];
+        match self.spec.pillar {
+            Pillar::Square => {
+                let (lo, hi) = (-(w / 2), w - w / 2);
+                vec![(x + lo, y + lo), (x + hi, y + lo), (x + hi, y + hi), (x + lo, y + hi)]
+            }
+            Pillar::Circle { vertices } => {
+                // The regular polygon with the circle's area: circumradius r sqrt(2 pi / (n sin(2 pi / n))).
+                let n = vertices as f64;
+                let r = w as f64 / 2.0 * (2.0 * std::f64::consts::PI / (n * (2.0 * std::f64::consts::PI / n).sin())).sqrt();
+                (0..vertices)
+                    .map(|k| {
+                        let t = 2.0 * std::f64::consts::PI * (k as f64 + 0.5) / n;
+                        (x + (r * t.cos()).round() as i32, y + (r * t.sin()).round() as i32)
+                    })
+                    .collect()
+            }
+        }
+    }
+
+    /// The centre of cell `(i, j)` of lens `lens`, database units.
+    fn centre_db(&self, lens: usize, i: i64, j: i64) -> (i32, i32) {
+        let (cx, cy) = self.spec.lenses[lens].centre;
+        let db = self.spec.db_unit;
+        let half = self.lattice_db as i64;
+        let at = |c: f64, i: i64| ((c / db).round() as i64 + (2 * i + 1) * half / 2) as i32;
+        (at(cx, i), at(cy, j))
+    }
+
+    /// Count the pillars and check the gaps and features against `min_gap` and `min_feature` (metres).
+    pub fn stats(&self, min_gap: f64) -> Stats {
+        let db = self.spec.db_unit;
+        let levels = self.widths_db.len();
+        let mut per_level = vec![0u64; levels];
+        for &k in &self.lens_cell {
+            for &v in &self.cells[k].levels {
+                if v != OUTSIDE {
+                    per_level[v as usize] += 1;
+                }
+            }
+        }
+        let drawn = |v: u8| v != OUTSIDE && self.widths_db[v as usize] > 0;
+        // Gaps in integers: twice the edge-to-edge gap, in database units, against twice the limit.
+        let w = |v: u8| self.widths_db[v as usize] as i64;
+        let a2 = 2 * self.lattice_db as i64;
+        let limit2 = (2.0 * min_gap / db).round() as i64;
+        let (mut min_inside, mut inside_bad) = (i64::MAX, 0u64);
+        for (k, c) in self.cells.iter().enumerate() {
+            let n = c.n;
+            let (g, bad) = (0..n)
+                .into_par_iter()
+                .map(|r| {
+                    let (mut g, mut bad) = (i64::MAX, 0u64);
+                    for col in 0..n {
+                        let v = c.levels[r * n + col];
+                        if !drawn(v) {
+                            continue;
+                        }
+                        for (rr, cc) in [(r, col + 1), (r + 1, col)] {
+                            if rr < n && cc < n && drawn(c.levels[rr * n + cc]) {
+                                let gap2 = a2 - w(v) - w(c.levels[rr * n + cc]);
+                                g = g.min(gap2);
+                                bad += (gap2 < limit2) as u64;
+                            }
+                        }
+                    }
+                    (g, bad)
+                })
+                .reduce(|| (i64::MAX, 0), |x, y| (x.0.min(y.0), x.1 + y.1));
+            // Every lens built from this grid has these pairs.
+            let uses = self.lens_cell.iter().filter(|&&x| x == k).count() as u64;
+            min_inside = min_inside.min(g);
+            inside_bad += bad * uses;
+        }
+        // Seams: the outermost drawn cells of neighbouring lenses in the same row (or column).
+        let (mut min_seam, mut seam_bad) = (i64::MAX, 0u64);
+        let lenses = &self.spec.lenses;
+        for (p, lp) in lenses.iter().enumerate() {
+            for (q, lq) in lenses.iter().enumerate() {
+                let (dx, dy) = (lq.index.0 as i64 - lp.index.0 as i64, lq.index.1 as i64 - lp.index.1 as i64);
+                if !((dx == 1 && dy == 0) || (dx == 0 && dy == 1)) {
+                    continue;
+                }
+                let (cp, cq) = (&self.cells[self.lens_cell[p]], &self.cells[self.lens_cell[q]]);
+                for t in 0..cp.n.min(cq.n) {
+                    // Along the seam: the last drawn cell of p and the first of q on line t.
+                    let line = |c: &LensCells, fwd: bool| -> Option<(usize, u8)> {
+                        let at = |s: usize| if dx == 1 { c.levels[t * c.n + s] } else { c.levels[s * c.n + t] };
+                        let mut it: Box<dyn Iterator<Item = usize>> = if fwd { Box::new(0..c.n) } else { Box::new((0..c.n).rev()) };
+                        it.find(|&s| at(s) != OUTSIDE).map(|s| (s, at(s)))
+                    };
+                    let (Some((sp, vp)), Some((sq, vq))) = (line(cp, false), line(cq, true)) else { continue };
+                    if !drawn(vp) || !drawn(vq) {
+                        continue;
+                    }
+                    let (ip, iq) = (cp.i0 + sp as i64, cq.i0 + sq as i64);
+                    let (a0, a1) = if dx == 1 {
+                        (self.centre_db(p, ip, cp.i0 + t as i64).0, self.centre_db(q, iq, cq.i0 + t as i64).0)
+                    } else {
+                        (self.centre_db(p, cp.i0 + t as i64, ip).1, self.centre_db(q, cq.i0 + t as i64, iq).1)
+                    };
+                    let gap2 = 2 * (a1 - a0) as i64 - w(vp) - w(vq);
+                    min_seam = min_seam.min(gap2);
+                    seam_bad += (gap2 < limit2) as u64;
+                }
+            }
+        }
+        let gap_m = |g2: i64| if g2 == i64::MAX { f64::INFINITY } else { g2 as f64 / 2.0 * db };
+        let min_feature = (0..levels)
+            .filter(|&l| per_level[l] > 0 && self.widths_db[l] > 0)
+            .map(|l| self.widths_db[l] as f64 * db)
+            .fold(f64::INFINITY, f64::min);
+        Stats {
+            cells: per_level.iter().sum(),
+            pillars: (0..levels).filter(|&l| self.widths_db[l] > 0).map(|l| per_level[l]).sum(),
+            per_level,
+            min_feature,
+            min_gap: gap_m(min_inside.min(min_seam)),
+            min_gap_inside: gap_m(min_inside),
+            gap_violations: (inside_bad, seam_bad),
+            bbox: self.bbox(),
+        }
+    }
+
+    fn bbox(&self) -> (f64, f64, f64, f64) {
+        let mut b = (i64::MAX, i64::MAX, i64::MIN, i64::MIN);
+        for (lens, &k) in self.lens_cell.iter().enumerate() {
+            let c = &self.cells[k];
+            for r in 0..c.n {
+                for col in 0..c.n {
+                    let v = c.levels[r * c.n + col];
+                    if v == OUTSIDE || self.widths_db[v as usize] == 0 {
+                        continue;
+                    }
+                    let poly = self.pillar_polygon(v as usize, self.centre_db(lens, c.i0 + col as i64, c.i0 + r as i64));
+                    for (x, y) in poly {
+                        b = (b.0.min(x as i64), b.1.min(y as i64), b.2.max(x as i64), b.3.max(y as i64));
+                    }
+                }
+            }
+        }
+        let db = self.spec.db_unit;
+        (b.0 as f64 * db, b.1 as f64 * db, b.2 as f64 * db, b.3 as f64 * db)
+    }
+
+    /// Write the hierarchical layout: one cell per drawn pillar level, one per distinct lens (each row's runs of
+    /// equal pillars as array references), and `ARRAY` placing the lenses (one array reference when they are
+    /// all the same and on a regular grid).
+    pub fn write_hierarchical<W: Write>(&self, out: W) -> Result<W> {
+        let mut w = Writer::new(out, "METAII", self.spec.db_unit)?;
+        for level in 0..self.widths_db.len() {
+            if self.widths_db[level] > 0 {
+                w.begin_structure(&self.pillar_name(level))?;
+                w.boundary(self.spec.layer, self.spec.datatype, &self.pillar_polygon(level, (0, 0)))?;
+                w.end_structure()?;
+            }
+        }
+        let a = self.lattice_db;
+        for (k, c) in self.cells.iter().enumerate() {
+            w.begin_structure(&self.cell_name(k))?;
+            for r in 0..c.n {
+                let row = &c.levels[r * c.n..(r + 1) * c.n];
+                let mut s = 0;
+                while s < c.n {
+                    let v = row[s];
+                    let mut e = s + 1;
+                    while e < c.n && row[e] == v && e - s < gdsii::MAX_COLROW as usize {
+                        e += 1;
+                    }
+                    if v != OUTSIDE && self.widths_db[v as usize] > 0 {
+                        // Centre of cell (i, j) relative to the lens centre: (2i + 1) a / 2.
+                        let at = |i: i64| ((2 * i + 1) * a as i64 / 2) as i32;
+                        let origin = (at(c.i0 + s as i64), at(c.i0 + r as i64));
+                        let name = self.pillar_name(v as usize);
+                        if e - s == 1 {
+                            w.sref(&name, origin)?;
+                        } else {
+                            w.aref(&name, origin, (e - s) as u32, 1, a, a)?;
+                        }
+                    }
+                    s = e;
+                }
+            }
+            w.end_structure()?;
+        }
+        w.begin_structure("ARRAY")?;
+        let db = self.spec.db_unit;
+        let to_db = |v: f64| (v / db).round() as i32;
+        let lenses = &self.spec.lenses;
+        let (mx, my) = (lenses.iter().map(|l| l.index.0).max().unwrap_or(0) + 1, lenses.iter().map(|l| l.index.1).max().unwrap_or(0) + 1);
+        let regular = self.cells.len() == 1 && lenses.len() == mx * my;
+        let first = lenses.iter().find(|l| l.index == (0, 0)).map(|l| l.centre);
+        let pitch = |axis: usize| {
+            lenses
+                .iter()
+                .find(|l| if axis == 0 { l.index == (1, 0) } else { l.index == (0, 1) })
+                .zip(first)
+                .map(|(l, f)| if axis == 0 { to_db(l.centre.0) - to_db(f.0) } else { to_db(l.centre.1) - to_db(f.1) })
+        };
+        let grid_ok = regular
+            && first.is_some()
+            && lenses.iter().all(|l| {
+                let f = first.unwrap_or_default();
+                let (px, py) = (pitch(0).unwrap_or(0), pitch(1).unwrap_or(0));
+                to_db(l.centre.0) == to_db(f.0) + l.index.0 as i32 * px && to_db(l.centre.1) == to_db(f.1) + l.index.1 as i32 * py
+            });
+        if grid_ok && mx as u32 <= gdsii::MAX_COLROW && my as u32 <= gdsii::MAX_COLROW {
+            let f = first.unwrap_or_default();
+            w.aref(&self.cell_name(0), (to_db(f.0), to_db(f.1)), mx as u32, my as u32, pitch(0).unwrap_or(0), pitch(1).unwrap_or(0))?;
+        } else {
+            for (lens, l) in lenses.iter().enumerate() {
+                w.sref(&self.cell_name(self.lens_cell[lens]), (to_db(l.centre.0), to_db(l.centre.1)))?;
+            }
+        }
+        w.end_structure()?;
+        Ok(w.finish()?)
+    }
+
+    /// Write the flat layout: every pillar its own polygon in one cell, `ARRAY`. Rows are built in parallel in
+    /// batches and written in order, so memory stays bounded whatever the pillar count.
+    pub fn write_flat<W: Write>(&self, out: W) -> Result<W> {
+        let mut w = Writer::new(out, "METAII", self.spec.db_unit)?;
+        w.begin_structure("ARRAY")?;
+        let (layer, datatype) = (self.spec.layer, self.spec.datatype);
+        for (lens, &k) in self.lens_cell.iter().enumerate() {
+            let c = &self.cells[k];
+            for batch in (0..c.n).collect::<Vec<_>>().chunks(64) {
+                let rows: Vec<Vec<u8>> = batch
+                    .par_iter()
+                    .map(|&r| {
+                        let mut bytes = Vec::new();
+                        for col in 0..c.n {
+                            let v = c.levels[r * c.n + col];
+                            if v != OUTSIDE && self.widths_db[v as usize] > 0 {
+                                let poly = self.pillar_polygon(v as usize, self.centre_db(lens, c.i0 + col as i64, c.i0 + r as i64));
+                                gdsii::boundary_bytes(&mut bytes, layer, datatype, &poly);
+                            }
+                        }
+                        bytes
+                    })
+                    .collect();
+                for b in rows {
+                    w.raw().write_all(&b).map_err(Error::Io)?;
+                }
+            }
+        }
+        w.end_structure()?;
+        Ok(w.finish()?)
+    }
+}

@@ -1,0 +1,3 @@
+#![no_main]
+//! Fuzz target: `metaii_api::fuzz::units` (docs/hardening.md).
+libfuzzer_sys::fuzz_target!(|data: &[u8]| metaii_api::fuzz::units(data));
