@@ -359,6 +359,13 @@ fn npy_header_len(bytes: &[u8], name: &Path) -> Result<Option<(u64, u64)>> {
     }
     let dict = bytes.get(skip..skip + len).ok_or_else(truncated)?;
     let text = String::from_utf8_lossy(dict);
+    // A header is one flat dict with one shape tuple (`{'descr': '<f8', 'fortran_order': False, 'shape': (3,
+    // 4), }`). Anything nested is refused here: the NPY reader's header parser backtracks exponentially on
+    // nested brackets (found by the npy fuzz target: 120 bytes took over 10 s).
+    let count = |c: char| text.matches(c).count();
+    if count('{') != 1 || count('}') != 1 || count('(') > 1 || count(')') > 1 || count('[') > 0 || count(']') > 0 {
+        return Err(Error::format(name, "an NPY header that is not one flat dict with one shape tuple"));
+    }
     let Some(shape) = text.split("'shape':").nth(1).and_then(|r| r.split(')').next()) else {
         return Ok(None);
     };
@@ -461,6 +468,22 @@ mod tests {
         let img = grid_to_image(g.view());
         assert_eq!(img[[0, 0]], 20); // the largest-y grid row is the image's top row
         assert_eq!(img[[2, 1]], 1);
+    }
+
+    #[test]
+    fn nested_npy_headers_are_refused_at_once() {
+        // A header of nested brackets, as the npy fuzz target found: the NPY reader's parser took over 10 s.
+        let dict = format!("{{'descr': '<f8', 'shape': {} }}", "[{ ".repeat(30));
+        let mut npy = b"\x93NUMPY\x01\x00".to_vec();
+        npy.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+        npy.extend_from_slice(dict.as_bytes());
+        let e = decode_npy_f64(&npy, Path::new("n.npy")).unwrap_err().to_string();
+        assert!(e.contains("not one flat dict"), "{e}");
+        // A standard header still reads.
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.npy");
+        write_npy(&p, &ndarray::Array2::<f64>::ones((2, 3))).unwrap();
+        assert_eq!(read_npy_f64(&p).unwrap().shape(), &[2, 3]);
     }
 
     #[test]
