@@ -17,16 +17,17 @@ fn decode_rgb(png: &[u8], name: &Path) -> Result<(usize, usize, Vec<[u8; 3]>)> {
     Ok((w, h, bytes.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect()))
 }
 
-/// The half-extent `(x, y)` of what any ray from the panel through any lens centre reaches at depth `z`: a pixel
-/// at the panel's edge through the lens centre farthest from it. No renderer sees a voxel beyond it, so
-/// layers built from samples (RGB-D images, point clouds) are clipped to it.
+/// The half-extent `(x, y)` of what any ray from the panel through any lens reaches at depth `z`: a pixel at
+/// the panel's edge through the lens centre farthest from it, widened by a whole lens aperture's footprint
+/// there (`pitch (1 + |z| / g) / 2`, which covers the thin-lens renderers' beams). Layers built from samples
+/// (RGB-D images, point clouds) are clipped to it. Lens offsets of a calibration are not included.
 pub fn ray_reach_any(sys: &System, z: f64) -> (f64, f64) {
     let (px, py) = sys.panel_size();
     let (ax, ay) = sys.array_size();
     let m = (z / sys.gap).abs();
     let reach = |panel: f64, array: f64| {
         let c = (array / 2.0 - sys.lens_pitch / 2.0).max(0.0);
-        c + (c + panel / 2.0) * m
+        c + (c + panel / 2.0) * m + sys.lens_pitch * (1.0 + m) / 2.0
     };
     (reach(px, ax), reach(py, ay))
 }
@@ -211,6 +212,12 @@ impl Scene {
             let voxels = w as u64 * h as u64;
             kept = kept.saturating_add(bytes.len() as u64).saturating_add(3 * voxels);
             peak = peak.max(decoded.saturating_add(3 * voxels));
+            // Checked as the files come in, so that a long list of large files is refused at the first too many.
+            optics_core::memory::check(
+                &format!("{}: {} layer images", path.display(), file.layer.len()),
+                kept.saturating_add(peak),
+                max_bytes,
+            )?;
             images.push((z, pitch, img_path, bytes));
         }
         optics_core::memory::check(&format!("{}: {} layer images", path.display(), images.len()), kept.saturating_add(peak), max_bytes)?;
@@ -302,12 +309,25 @@ fn load_rgbd(rf: &RgbdFile, base: &Path, path: &Path, sys: &System, max_bytes: u
     // The colour (3 bytes a sample) and depth (8, and as much again while it is read) are held, with the
     // largest decode's buffers.
     let samples = cw as u64 * ch as u64;
-    let depth_file = std::fs::metadata(base.join(&rf.depth)).map_or(0, |m| m.len());
-    let need = samples.saturating_mul(19).saturating_add(decoded).saturating_add(2 * depth_file);
+    let dpath = base.join(&rf.depth);
+    let depth_file = std::fs::metadata(&dpath).map_or(0, |m| m.len());
+    // A PNG depth map decodes to far more than its file: its samples are counted from its header (16 bits
+    // read, then f64 twice).
+    let depth_samples = if dpath.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) {
+        let bytes = read_data(&dpath)?;
+        let (w, h, _) = optics_core::io::image_header(&bytes, &dpath)?;
+        w as u64 * h as u64
+    } else {
+        0
+    };
+    let need = samples
+        .saturating_mul(19)
+        .saturating_add(decoded)
+        .saturating_add(2 * depth_file)
+        .saturating_add(depth_samples.saturating_mul(2 + 8 + 8 + 8));
     optics_core::memory::check(&format!("{}: rgbd", path.display()), need, max_bytes)?;
     let (w, h, mut rgb) = decode_rgb(&colour, &cpath)?;
     drop(colour);
-    let dpath = base.join(&rf.depth);
     let ext = dpath.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
     let length = |key: &str, v: &Option<String>| -> Result<Option<f64>> {
         v.as_ref()

@@ -187,6 +187,15 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let spec = Spec { lenses, widths: widths.clone(), pillar, layer: req.layer, datatype: req.datatype, db_unit: req.db_unit };
     let layout = Layout::new(spec, ctx.max_memory).map_err(bad_input)?;
     let stats: Stats = layout.stats(req.min_gap);
+    if stats.pillars == 0 {
+        return Err(bad_input(format!(
+            "gds: expected a layout with pillars, got none (an aperture of {:.4e} m holds no whole {:.4e} m cell with a pillar)",
+            sys.lens_pitch, sys.lattice
+        )));
+    }
+    // pillar_map.npy holds a byte per cell of every lens (not only the distinct ones).
+    let n = layout.cells.iter().map(|c| c.n as u64).max().unwrap_or(0);
+    crate::memory::check("gds: pillar_map.npy", (layout.lens_cell.len() as u64).saturating_mul(n * n), ctx.max_memory)?;
     // A level other than 0 whose chosen pillar is the empty cell: its target phase is out of the library's reach.
     let unreachable: Vec<usize> = (1..widths.len()).filter(|&k| widths[k] == 0.0).collect();
     let unreachable_cells = unreachable.iter().map(|&k| stats.per_level[k]).sum();

@@ -52,8 +52,11 @@ fn json<T: serde::Serialize>(report: &T) -> PyResult<String> {
     serde_json::to_string(report).map_err(|e| PyRuntimeError::new_err(e.to_string()))
 }
 
+/// A call's context. No run-time limit: a Python caller chose the call, and Ctrl-C interrupts the wait (the
+/// CLI's `--max-time` guards against mistyped flags). The memory limit stays.
 fn context(parallel: bool) -> Context<'static> {
-    if parallel { Context::new() } else { Context::sequential() }
+    let c = if parallel { Context::new() } else { Context::sequential() };
+    c.with_max_time(f64::INFINITY)
 }
 
 /// Run `work` on a worker thread; wait with the GIL released, checking signals every [`SIGNAL_POLL`].

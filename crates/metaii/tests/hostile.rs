@@ -11,6 +11,8 @@ fn capped(args: &[&str], cwd: &Path) -> (Option<i32>, String) {
     let o = Command::new("bash")
         .arg("-c")
         .arg(format!("ulimit -v 1048576 && exec '{exe}' {}", quoted.join(" ")))
+        // The run-time estimates divide by the threads: two, as on the machines the expected texts were set on.
+        .env("RAYON_NUM_THREADS", "2")
         .current_dir(cwd)
         .output()
         .unwrap();

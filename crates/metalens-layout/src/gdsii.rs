@@ -160,7 +160,11 @@ impl<W: Write> Writer<W> {
         cr[2..].copy_from_slice(&(rows as i16).to_be_bytes());
         self.record(COLROW, &cr)?;
         let (x, y) = origin;
-        self.xy(&[(x, y), (x + cols as i32 * dx, y), (x, y + rows as i32 * dy)])?;
+        let far = |o: i32, n: u32, d: i32| {
+            i32::try_from(o as i64 + n as i64 * d as i64)
+                .map_err(|_| io::Error::new(io::ErrorKind::InvalidInput, "a GDSII array beyond 32-bit coordinates"))
+        };
+        self.xy(&[(x, y), (far(x, cols, dx)?, y), (x, far(y, rows, dy)?)])?;
         self.record(ENDEL, &[])
     }
 

@@ -110,7 +110,7 @@ impl Layout {
         let a = first.design.lattice;
         // Cell centres sit at half-lattice offsets from lens centres: both must fall on the database grid, so
         // that the flat and the hierarchical files place every pillar at the same integer coordinates.
-        let whole = |v: f64| (v / db - (v / db).round()).abs() < 1e-6;
+        let whole = |v: f64| (v / db - (v / db).round()).abs() < 1e-4;
         if !whole(a / 2.0) {
             return Err(invalid(
                 "lattice",
@@ -138,49 +138,61 @@ impl Layout {
         {
             return Err(invalid("--vertices", format!("3 to {} vertices", gdsii::MAX_VERTICES), vertices));
         }
-        // A level byte per cell of every distinct lens, counted before any is allocated.
-        let across = (first.design.cell_range().end - first.design.cell_range().start) as u64;
-        let mut distinct: Vec<&metalens_sim::design::LensDesign> = Vec::new();
-        for l in &spec.lenses {
-            if !distinct.contains(&&l.design) {
-                distinct.push(&l.design);
-            }
-        }
-        optics_core::memory::check(
-            &format!("layout ({} distinct lenses of {across} x {across} cells)", distinct.len()),
-            (distinct.len() as u64).saturating_mul(across.saturating_mul(across)),
-            max_bytes,
-        )?;
-        // One level grid per distinct design (lenses with the same focal length share it).
-        let mut cells: Vec<LensCells> = Vec::new();
+        // Lenses of an array differ by their focal length alone (`ArrayDesign::lenses`): keyed by it, with the
+        // whole design compared, the distinct ones are found in one pass.
+        let mut keys: std::collections::HashMap<u64, Vec<usize>> = std::collections::HashMap::new();
         let mut designs: Vec<&metalens_sim::design::LensDesign> = Vec::new();
         let mut lens_cell = Vec::with_capacity(spec.lenses.len());
         for l in &spec.lenses {
-            let k = match designs.iter().position(|d| **d == l.design) {
+            let bucket = keys.entry(l.design.focal_length.to_bits()).or_default();
+            let k = match bucket.iter().copied().find(|&k| *designs[k] == l.design) {
                 Some(k) => k,
                 None => {
-                    let range = l.design.cell_range();
-                    let n = (range.end - range.start) as usize;
-                    let i0 = range.start;
-                    let levels: Vec<u8> = (0..n * n)
-                        .into_par_iter()
-                        .map(|k| {
-                            let (r, c) = ((k / n) as i64, (k % n) as i64);
-                            let (i, j) = (i0 + c, i0 + r);
-                            if l.design.cell_inside(i, j) {
-                                l.design.cell_level(i, j, levels).map_or(OUTSIDE, |v| v as u8)
-                            } else {
-                                OUTSIDE
-                            }
-                        })
-                        .collect();
                     designs.push(&l.design);
-                    cells.push(LensCells { i0, n, levels });
-                    cells.len() - 1
+                    bucket.push(designs.len() - 1);
+                    designs.len() - 1
                 }
             };
             lens_cell.push(k);
         }
+        // A level byte per cell of every distinct lens, counted before any is allocated.
+        let across = (first.design.cell_range().end - first.design.cell_range().start) as u64;
+        optics_core::memory::check(
+            &format!("layout ({} distinct lenses of {across} x {across} cells)", designs.len()),
+            (designs.len() as u64).saturating_mul(across.saturating_mul(across)),
+            max_bytes,
+        )?;
+        // Every coordinate, and an array reference's far corners, must fit GDSII's 32-bit integers.
+        let widest = spec.widths.iter().copied().fold(0.0, f64::max) * 1.6;
+        let far = spec.lenses.iter().map(|l| l.centre.0.abs().max(l.centre.1.abs())).fold(0.0, f64::max)
+            + (across as f64 / 2.0 + 1.0) * a
+            + widest;
+        let extent = far + spec.lenses.iter().map(|l| l.centre.0.abs() + l.centre.1.abs()).fold(0.0, f64::max);
+        if extent / db > 1.0e9 {
+            return Err(invalid(
+                "--db-unit",
+                format!(
+                    "coordinates within +-2^31 database units: the layout reaches {far:.3e} m, at a database unit of {db:e} m (a larger unit)"
+                ),
+                format!("{db:e} m"),
+            ));
+        }
+        let cells: Vec<LensCells> = designs
+            .iter()
+            .map(|d| {
+                let range = d.cell_range();
+                let n = (range.end - range.start) as usize;
+                let i0 = range.start;
+                let levels: Vec<u8> = (0..n * n)
+                    .into_par_iter()
+                    .map(|k| {
+                        let (i, j) = (i0 + (k % n) as i64, i0 + (k / n) as i64);
+                        if d.cell_inside(i, j) { d.cell_level(i, j, levels).map_or(OUTSIDE, |v| v as u8) } else { OUTSIDE }
+                    })
+                    .collect();
+                LensCells { i0, n, levels }
+            })
+            .collect();
         let lattice_db = (a / db).round() as i32;
         let widths_db = spec.widths.iter().map(|w| (w / db).round() as i32).collect();
         Ok(Layout { spec, cells, lens_cell, lattice_db, widths_db })
@@ -225,23 +237,44 @@ impl Layout {
         (at(cx, i), at(cy, j))
     }
 
-    /// Count the pillars and check the gaps and features against `min_gap` and `min_feature` (metres).
+    /// Each level's polygon extents from its centre, database units: `[+x, -x, +y, -y]` (all >= 0; zeros for
+    /// the empty cell). A circle's polygon reaches past `w/2` where a vertex lies on an axis.
+    pub fn extents(&self) -> Vec<[i64; 4]> {
+        (0..self.widths_db.len())
+            .map(|l| {
+                if self.widths_db[l] == 0 {
+                    return [0; 4];
+                }
+                let p = self.pillar_polygon(l, (0, 0));
+                let (xs, ys) = (p.iter().map(|v| v.0 as i64), p.iter().map(|v| v.1 as i64));
+                [xs.clone().max().unwrap_or(0), -xs.min().unwrap_or(0), ys.clone().max().unwrap_or(0), -ys.min().unwrap_or(0)]
+            })
+            .collect()
+    }
+
+    /// Count the pillars, and check the edge-to-edge gaps of neighbouring pillars (from their polygons' real
+    /// extents) against `min_gap` (metres).
     pub fn stats(&self, min_gap: f64) -> Stats {
         let db = self.spec.db_unit;
         let levels = self.widths_db.len();
-        let mut per_level = vec![0u64; levels];
+        let mut uses = vec![0u64; self.cells.len()];
         for &k in &self.lens_cell {
-            for &v in &self.cells[k].levels {
+            uses[k] += 1;
+        }
+        let mut per_level = vec![0u64; levels];
+        for (k, c) in self.cells.iter().enumerate() {
+            for &v in &c.levels {
                 if v != OUTSIDE {
-                    per_level[v as usize] += 1;
+                    per_level[v as usize] += uses[k];
                 }
             }
         }
         let drawn = |v: u8| v != OUTSIDE && self.widths_db[v as usize] > 0;
-        // Gaps in integers: twice the edge-to-edge gap, in database units, against twice the limit.
-        let w = |v: u8| self.widths_db[v as usize] as i64;
-        let a2 = 2 * self.lattice_db as i64;
-        let limit2 = (2.0 * min_gap / db).round() as i64;
+        let ext = self.extents();
+        // The gap between pillar p and its neighbour q at +x (axis 0) or +y (axis 1), centres `d` apart.
+        let gap = |p: u8, q: u8, axis: usize, d: i64| d - ext[p as usize][2 * axis] - ext[q as usize][2 * axis + 1];
+        let a = self.lattice_db as i64;
+        let limit = (min_gap / db).round() as i64;
         let (mut min_inside, mut inside_bad) = (i64::MAX, 0u64);
         for (k, c) in self.cells.iter().enumerate() {
             let n = c.n;
@@ -254,36 +287,34 @@ impl Layout {
                         if !drawn(v) {
                             continue;
                         }
-                        for (rr, cc) in [(r, col + 1), (r + 1, col)] {
+                        for (axis, rr, cc) in [(0, r, col + 1), (1, r + 1, col)] {
                             if rr < n && cc < n && drawn(c.levels[rr * n + cc]) {
-                                let gap2 = a2 - w(v) - w(c.levels[rr * n + cc]);
-                                g = g.min(gap2);
-                                bad += (gap2 < limit2) as u64;
+                                let gp = gap(v, c.levels[rr * n + cc], axis, a);
+                                g = g.min(gp);
+                                bad += (gp < limit) as u64;
                             }
                         }
                     }
                     (g, bad)
                 })
                 .reduce(|| (i64::MAX, 0), |x, y| (x.0.min(y.0), x.1 + y.1));
-            // Every lens built from this grid has these pairs.
-            let uses = self.lens_cell.iter().filter(|&&x| x == k).count() as u64;
             min_inside = min_inside.min(g);
-            inside_bad += bad * uses;
+            inside_bad += bad * uses[k];
         }
-        // Seams: the outermost drawn cells of neighbouring lenses in the same row (or column).
+        // Seams: the outermost drawn cells of neighbouring lenses in the same row (or column). Under the
+        // whole-cell rule the cells of two lenses never overlap, so a seam is never closer than the lattice;
+        // it is checked all the same, against the polygons.
         let (mut min_seam, mut seam_bad) = (i64::MAX, 0u64);
         let lenses = &self.spec.lenses;
+        let at: std::collections::HashMap<(usize, usize), usize> = lenses.iter().enumerate().map(|(i, l)| (l.index, i)).collect();
         for (p, lp) in lenses.iter().enumerate() {
-            for (q, lq) in lenses.iter().enumerate() {
-                let (dx, dy) = (lq.index.0 as i64 - lp.index.0 as i64, lq.index.1 as i64 - lp.index.1 as i64);
-                if !((dx == 1 && dy == 0) || (dx == 0 && dy == 1)) {
-                    continue;
-                }
+            for (axis, q) in [(0, at.get(&(lp.index.0 + 1, lp.index.1))), (1, at.get(&(lp.index.0, lp.index.1 + 1)))] {
+                let Some(&q) = q else { continue };
                 let (cp, cq) = (&self.cells[self.lens_cell[p]], &self.cells[self.lens_cell[q]]);
                 for t in 0..cp.n.min(cq.n) {
                     // Along the seam: the last drawn cell of p and the first of q on line t.
                     let line = |c: &LensCells, fwd: bool| -> Option<(usize, u8)> {
-                        let at = |s: usize| if dx == 1 { c.levels[t * c.n + s] } else { c.levels[s * c.n + t] };
+                        let at = |s: usize| if axis == 0 { c.levels[t * c.n + s] } else { c.levels[s * c.n + t] };
                         let mut it: Box<dyn Iterator<Item = usize>> = if fwd { Box::new(0..c.n) } else { Box::new((0..c.n).rev()) };
                         it.find(|&s| at(s) != OUTSIDE).map(|s| (s, at(s)))
                     };
@@ -292,21 +323,22 @@ impl Layout {
                         continue;
                     }
                     let (ip, iq) = (cp.i0 + sp as i64, cq.i0 + sq as i64);
-                    let (a0, a1) = if dx == 1 {
-                        (self.centre_db(p, ip, cp.i0 + t as i64).0, self.centre_db(q, iq, cq.i0 + t as i64).0)
+                    let d = if axis == 0 {
+                        self.centre_db(q, iq, cq.i0 + t as i64).0 as i64 - self.centre_db(p, ip, cp.i0 + t as i64).0 as i64
                     } else {
-                        (self.centre_db(p, cp.i0 + t as i64, ip).1, self.centre_db(q, cq.i0 + t as i64, iq).1)
+                        self.centre_db(q, cq.i0 + t as i64, iq).1 as i64 - self.centre_db(p, cp.i0 + t as i64, ip).1 as i64
                     };
-                    let gap2 = 2 * (a1 - a0) as i64 - w(vp) - w(vq);
-                    min_seam = min_seam.min(gap2);
-                    seam_bad += (gap2 < limit2) as u64;
+                    let gp = gap(vp, vq, axis, d);
+                    min_seam = min_seam.min(gp);
+                    seam_bad += (gp < limit) as u64;
                 }
             }
         }
-        let gap_m = |g2: i64| if g2 == i64::MAX { f64::INFINITY } else { g2 as f64 / 2.0 * db };
+        let gap_m = |g: i64| if g == i64::MAX { f64::INFINITY } else { g as f64 * db };
+        // A pillar's narrowest extent across x or y.
         let min_feature = (0..levels)
             .filter(|&l| per_level[l] > 0 && self.widths_db[l] > 0)
-            .map(|l| self.widths_db[l] as f64 * db)
+            .map(|l| (ext[l][0] + ext[l][1]).min(ext[l][2] + ext[l][3]) as f64 * db)
             .fold(f64::INFINITY, f64::min);
         Stats {
             cells: per_level.iter().sum(),
@@ -387,24 +419,19 @@ impl Layout {
         let lenses = &self.spec.lenses;
         let (mx, my) = (lenses.iter().map(|l| l.index.0).max().unwrap_or(0) + 1, lenses.iter().map(|l| l.index.1).max().unwrap_or(0) + 1);
         let regular = self.cells.len() == 1 && lenses.len() == mx * my;
-        let first = lenses.iter().find(|l| l.index == (0, 0)).map(|l| l.centre);
-        let pitch = |axis: usize| {
-            lenses
-                .iter()
-                .find(|l| if axis == 0 { l.index == (1, 0) } else { l.index == (0, 1) })
-                .zip(first)
-                .map(|(l, f)| if axis == 0 { to_db(l.centre.0) - to_db(f.0) } else { to_db(l.centre.1) - to_db(f.1) })
-        };
+        let at: std::collections::HashMap<(usize, usize), (i32, i32)> =
+            lenses.iter().map(|l| (l.index, (to_db(l.centre.0), to_db(l.centre.1)))).collect();
+        let first = at.get(&(0, 0)).copied();
+        let px = first.zip(at.get(&(1, 0))).map_or(0, |(f, l)| l.0 - f.0);
+        let py = first.zip(at.get(&(0, 1))).map_or(0, |(f, l)| l.1 - f.1);
+        let f = first.unwrap_or_default();
         let grid_ok = regular
             && first.is_some()
-            && lenses.iter().all(|l| {
-                let f = first.unwrap_or_default();
-                let (px, py) = (pitch(0).unwrap_or(0), pitch(1).unwrap_or(0));
-                to_db(l.centre.0) == to_db(f.0) + l.index.0 as i32 * px && to_db(l.centre.1) == to_db(f.1) + l.index.1 as i32 * py
-            });
+            && at
+                .iter()
+                .all(|(&(a, b), &c)| c.0 as i64 == f.0 as i64 + a as i64 * px as i64 && c.1 as i64 == f.1 as i64 + b as i64 * py as i64);
         if grid_ok && mx as u32 <= gdsii::MAX_COLROW && my as u32 <= gdsii::MAX_COLROW {
-            let f = first.unwrap_or_default();
-            w.aref(&self.cell_name(0), (to_db(f.0), to_db(f.1)), mx as u32, my as u32, pitch(0).unwrap_or(0), pitch(1).unwrap_or(0))?;
+            w.aref(&self.cell_name(0), f, mx as u32, my as u32, px, py)?;
         } else {
             for (lens, l) in lenses.iter().enumerate() {
                 w.sref(&self.cell_name(self.lens_cell[lens]), (to_db(l.centre.0), to_db(l.centre.1)))?;

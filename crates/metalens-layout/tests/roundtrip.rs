@@ -109,16 +109,27 @@ fn hierarchical_and_flat_files_hold_the_same_pillars() {
 }
 
 #[test]
-fn the_gap_check_flags_a_pillar_set_too_wide_for_the_lattice_and_seams() {
+fn the_gap_check_flags_a_pillar_set_too_wide_for_the_lattice() {
     let l = layout(Pillar::Square, Variation::none());
     let ok = l.stats(30e-9);
     // 310 nm pillars on a 416 nm lattice leave 106 nm between neighbours; 400 nm ones leave 16 nm.
     assert!((ok.min_gap_inside - 106e-9).abs() < 1e-12, "{}", ok.min_gap_inside);
-    assert_eq!(ok.gap_violations.0, 0);
-    let wide = {
+    assert_eq!(ok.gap_violations, (0, 0));
+    // Whole cells never overlap across a seam: no seam is closer than the closest pair inside a lens.
+    assert_eq!(ok.min_gap, ok.min_gap_inside);
+    let with = |widths: Vec<f64>, pillar: Pillar| {
         let mut s = l.spec.clone();
-        s.widths = vec![0.0, 100e-9, 150e-9, 190e-9, 230e-9, 270e-9, 400e-9, 0.0];
+        s.widths = widths;
+        s.pillar = pillar;
         Layout::new(s, 1 << 30).unwrap().stats(30e-9)
     };
+    let wide = with(vec![0.0, 100e-9, 150e-9, 190e-9, 230e-9, 270e-9, 400e-9, 0.0], Pillar::Square);
     assert!(wide.gap_violations.0 > 0 && (wide.min_gap_inside - 16e-9).abs() < 1e-12, "{:?}", wide.gap_violations);
+    // A hexagon with a circle's area reaches past w/2 along x (a vertex on the axis): 386 nm circles as
+    // hexagons overlap their row neighbours, which the check sees from the polygon, not from the width.
+    let widths = vec![0.0, 100e-9, 150e-9, 190e-9, 230e-9, 270e-9, 386e-9, 0.0];
+    let square = with(widths.clone(), Pillar::Square);
+    let hexagon = with(widths, Pillar::Circle { vertices: 6 });
+    assert!((square.min_gap_inside - 30e-9).abs() < 1e-12);
+    assert!(hexagon.min_gap_inside < 0.0, "{}", hexagon.min_gap_inside);
 }

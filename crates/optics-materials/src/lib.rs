@@ -116,7 +116,8 @@ pub fn formula(kind: u8, c: &[f64], um: f64) -> f64 {
         2 => (1.0 + cc(1) + pairs(2).map(|(b, s)| b * l2 / (l2 - s)).sum::<f64>()).sqrt(),
         3 => (cc(1) + pairs(2).map(|(a, p)| a * um.powf(p)).sum::<f64>()).sqrt(),
         4 => {
-            let term = |i: usize| cc(i) * um.powf(cc(i + 1)) / (l2 - cc(i + 2).powf(cc(i + 3)));
+            // A pole term present only when all four of its coefficients are.
+            let term = |i: usize| if c.len() >= i + 3 { cc(i) * um.powf(cc(i + 1)) / (l2 - cc(i + 2).powf(cc(i + 3))) } else { 0.0 };
             let tail: f64 = pairs(10).map(|(a, p)| a * um.powf(p)).sum();
             (cc(1) + term(2) + term(6) + tail).sqrt()
         }
@@ -173,8 +174,15 @@ impl Material {
                         format!("{range:?}"),
                     ));
                 }
-                if c.is_empty() || c.len() > 17 {
-                    return Err(invalid(name, format!("{}: 1 to 17 coefficients", at("coefficients")), c.len()));
+                // The counts each formula's terms come in (C1, then pairs; formula 4's poles take four each).
+                let (ok, want) = match k {
+                    1 | 2 | 3 | 5 | 6 => (c.len() % 2 == 1 && c.len() <= 17, "an odd number, at most 17"),
+                    4 => (matches!(c.len(), 1 | 5 | 9 | 11 | 13 | 15 | 17), "1, 5, 9, 11, 13, 15 or 17"),
+                    7 | 9 => (c.len() <= 6, "at most 6"),
+                    _ => (c.len() <= 4, "at most 4"),
+                };
+                if !ok {
+                    return Err(invalid(name, format!("{}: {want} coefficients for formula {k}", at("coefficients")), c.len()));
                 }
                 data.push(Data::Formula { kind: k, range: (range[0], range[1]), c });
             } else if let Some(cols) = kind.strip_prefix("tabulated ") {
