@@ -197,11 +197,11 @@ fn image_bombs_and_far_flung_point_clouds_are_bounded_before_decoding() {
     assert!(std::fs::metadata(d.join("big.png")).unwrap().len() < 30_000_000, "the PNG compresses more than tenfold");
     let layers: String = (0..64).map(|i| format!("[[layer]]\nimage = \"big.png\"\nz = \"-{}mm\"\n\n", 30 + i)).collect();
     std::fs::write(d.join("bomb.toml"), layers).unwrap();
-    refused(
-        &["render", "--system", "paper-real", "--scene", "bomb.toml", "--out", "eia.png"],
-        d,
-        "bomb.toml: 64 layer images: needs about 19.",
-    );
+    // Refused at the first image past the limit (counted as they come in), whatever the machine's memory.
+    let (code, err) = capped(&["render", "--system", "paper-real", "--scene", "bomb.toml", "--out", "eia.png", "--max-memory", "4GB"], d);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("bomb.toml: 64 layer images: needs about") && err.contains("more than the limit of 4.00 GB"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     // Two points at +-1e30 (scale 1e-3): beyond every ray, refused, not a 3 GB layer.
     let far = "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nend_header\n1e30 1e30 -40\n-1e30 -1e30 -40\n";
     points_scene(d, far.as_bytes());
