@@ -80,7 +80,7 @@ pub struct Stats {
     pub pillars: u64,
     /// Cells per level, all lenses.
     pub per_level: Vec<u64>,
-    /// The smallest drawn pillar width, metres (after snapping to the database grid).
+    /// The narrowest drawn pillar across x or y, metres (its polygon, on the database grid).
     pub min_feature: f64,
     /// The smallest edge-to-edge gap between neighbouring pillars (along rows and columns, within a lens and
     /// across the seam between neighbouring lenses), metres.
