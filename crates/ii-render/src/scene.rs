@@ -313,12 +313,13 @@ fn load_rgbd(rf: &RgbdFile, base: &Path, path: &Path, sys: &System, max_bytes: u
     let depth_file = std::fs::metadata(&dpath).map_or(0, |m| m.len());
     // A PNG depth map decodes to far more than its file: its samples are counted from its header (16 bits
     // read, then f64 twice).
-    let depth_samples = if dpath.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) {
-        let bytes = read_data(&dpath)?;
-        let (w, h, _) = optics_core::io::image_header(&bytes, &dpath)?;
-        w as u64 * h as u64
-    } else {
-        0
+    let depth_png = if dpath.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) { Some(read_data(&dpath)?) } else { None };
+    let depth_samples = match &depth_png {
+        Some(bytes) => {
+            let (w, h, _) = optics_core::io::image_header(bytes, &dpath)?;
+            w as u64 * h as u64
+        }
+        None => 0,
     };
     let need = samples
         .saturating_mul(19)
@@ -371,7 +372,11 @@ fn load_rgbd(rf: &RgbdFile, base: &Path, path: &Path, sys: &System, max_bytes: u
                 expected: "a non-zero signed length per count for a PNG depth map (e.g. \"-0.01mm\", negative behind the array)".into(),
                 got: rf.depth_scale.clone().unwrap_or_else(|| "nothing".into()),
             })?;
-            let img = optics_core::io::read_png(&dpath)?;
+            // The bytes read for the header above (a `.png` extension is what brought us here).
+            let img = match &depth_png {
+                Some(bytes) => optics_core::io::decode_png(bytes, &dpath)?,
+                None => optics_core::io::read_png(&dpath)?,
+            };
             let (ih, iw, depth) = png16_depth(&img, scale, offset.unwrap_or(0.0), &dpath)?;
             if ih * iw == rgb.len() {
                 // Count 0 is "no depth": the sample is made empty.

@@ -322,7 +322,7 @@ impl Report {
 /// The level of every cell of every lens: `(My, Mx, N, N)`, row 0 at the bottom, [`OUTSIDE`] outside.
 pub fn pillar_map(layout: &Layout) -> ndarray::Array4<u8> {
     let lenses = &layout.spec.lenses;
-    let (mx, my) = (lenses.iter().map(|l| l.index.0).max().unwrap_or(0) + 1, lenses.iter().map(|l| l.index.1).max().unwrap_or(0) + 1);
+    let (mx, my) = layout.grid();
     let n = layout.cells.iter().map(|c| c.n).max().unwrap_or(0);
     let mut map = ndarray::Array4::from_elem((my, mx, n, n), OUTSIDE);
     for (lens, l) in lenses.iter().enumerate() {

@@ -75,19 +75,7 @@ pub fn parse_limit(flag: &str, text: &str) -> Result<f64> {
     if t.eq_ignore_ascii_case("none") {
         return Ok(f64::INFINITY);
     }
-    let (num, scale) = match t.strip_suffix("min") {
-        Some(n) => (n, 60.0),
-        None => match t.strip_suffix('h') {
-            Some(n) => (n, 3600.0),
-            None => (t, 1.0),
-        },
-    };
-    let v = if scale == 1.0 {
-        optics_core::units::parse(num, optics_core::units::Dimension::Time).ok()
-    } else {
-        num.trim().parse::<f64>().ok().map(|v| v * scale)
-    };
-    match v {
+    match optics_core::units::parse(t, optics_core::units::Dimension::Time).ok() {
         Some(v) if v.is_finite() && v > 0.0 => Ok(v),
         _ => Err(bad_input(format!("{flag}: expected a time > 0 such as 90s, 10min or 2h, or none, got `{text}`"))),
     }

@@ -198,6 +198,12 @@ impl Layout {
         Ok(Layout { spec, cells, lens_cell, lattice_db, widths_db })
     }
 
+    /// Lens columns and rows `(Mx, My)` of the array.
+    pub fn grid(&self) -> (usize, usize) {
+        let l = &self.spec.lenses;
+        (l.iter().map(|l| l.index.0).max().unwrap_or(0) + 1, l.iter().map(|l| l.index.1).max().unwrap_or(0) + 1)
+    }
+
     fn cell_name(&self, k: usize) -> String {
         if self.cells.len() == 1 { "LENS".into() } else { format!("LENS_{k}") }
     }
@@ -315,8 +321,8 @@ impl Layout {
                     // Along the seam: the last drawn cell of p and the first of q on line t.
                     let line = |c: &LensCells, fwd: bool| -> Option<(usize, u8)> {
                         let at = |s: usize| if axis == 0 { c.levels[t * c.n + s] } else { c.levels[s * c.n + t] };
-                        let mut it: Box<dyn Iterator<Item = usize>> = if fwd { Box::new(0..c.n) } else { Box::new((0..c.n).rev()) };
-                        it.find(|&s| at(s) != OUTSIDE).map(|s| (s, at(s)))
+                        let s = if fwd { (0..c.n).find(|&s| at(s) != OUTSIDE) } else { (0..c.n).rfind(|&s| at(s) != OUTSIDE) };
+                        s.map(|s| (s, at(s)))
                     };
                     let (Some((sp, vp)), Some((sq, vq))) = (line(cp, false), line(cq, true)) else { continue };
                     if !drawn(vp) || !drawn(vq) {
@@ -417,7 +423,7 @@ impl Layout {
         let db = self.spec.db_unit;
         let to_db = |v: f64| (v / db).round() as i32;
         let lenses = &self.spec.lenses;
-        let (mx, my) = (lenses.iter().map(|l| l.index.0).max().unwrap_or(0) + 1, lenses.iter().map(|l| l.index.1).max().unwrap_or(0) + 1);
+        let (mx, my) = self.grid();
         let regular = self.cells.len() == 1 && lenses.len() == mx * my;
         let at: std::collections::HashMap<(usize, usize), (i32, i32)> =
             lenses.iter().map(|l| (l.index, (to_db(l.centre.0), to_db(l.centre.1)))).collect();

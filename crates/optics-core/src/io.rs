@@ -332,17 +332,9 @@ pub fn read_text_bounded(path: &Path, limit: u64) -> std::io::Result<String> {
     String::from_utf8(read_bounded(path, limit)?).map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidData, "expected UTF-8 text"))
 }
 
-/// The element count an `.npy` file's header declares (its shape's product), read without reading the data,
-/// and the header's length; `None` for a file that is not NPY. Used to refuse a header whose data would not
-/// fit the file.
-pub fn npy_declared_len(path: &Path) -> Result<Option<(u64, u64)>> {
-    use std::io::Read;
-    let mut head = Vec::with_capacity(1 << 16);
-    File::open(path).map_err(|e| Error::io(path, e))?.take(12 + (1 << 20)).read_to_end(&mut head).map_err(|e| Error::io(path, e))?;
-    npy_header_len(&head, path)
-}
-
-/// [`npy_declared_len`] of a file's first bytes.
+/// The element count an `.npy` file's header declares (its shape's product) and the header's length, from the
+/// file's first bytes; `None` for a file that is not NPY. Used to refuse a header whose data would not fit the
+/// file.
 fn npy_header_len(bytes: &[u8], name: &Path) -> Result<Option<(u64, u64)>> {
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
         return Ok(None);

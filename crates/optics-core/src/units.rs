@@ -80,6 +80,8 @@ const UNITS: &[(&str, Dimension, Scale)] = &[
     ("us", Dimension::Time, Scale::Pow10(-6)),
     ("µs", Dimension::Time, Scale::Pow10(-6)),
     ("ns", Dimension::Time, Scale::Pow10(-9)),
+    ("min", Dimension::Time, Scale::Factor(60.0)),
+    ("h", Dimension::Time, Scale::Factor(3600.0)),
 ];
 
 /// Parse `text` as a quantity of dimension `dim` and return its SI value.
