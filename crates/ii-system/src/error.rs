@@ -35,6 +35,15 @@ pub enum Error {
         /// What was given.
         got: String,
     },
+    /// A material index (`metasurface.pillar_index`) is not a number, a shipped material or a readable YAML
+    /// file, or it has no data at the design wavelength.
+    #[error("{field}: {source}")]
+    Material {
+        /// The key.
+        field: String,
+        /// What the material crate found.
+        source: optics_materials::Error,
+    },
 }
 
 impl Error {

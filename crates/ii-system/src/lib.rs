@@ -112,6 +112,44 @@ pub struct EyeFile {
     pub pupil_diameter: Length,
 }
 
+/// An index as written in a file: a number (`1.9`), or text naming a shipped material (`"fused-silica"`) or
+/// a YAML file of refractiveindex.info's format (relative to the system file).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(untagged)]
+pub enum IndexText {
+    /// A constant index.
+    Number(f64),
+    /// A material's name or file.
+    Text(String),
+}
+
+impl IndexText {
+    /// The index, files resolved against `base`.
+    pub fn resolve(&self, base: &Path) -> std::result::Result<optics_materials::Index, optics_materials::Error> {
+        match self {
+            IndexText::Number(n) => optics_materials::Index::parse(&n.to_string(), base),
+            IndexText::Text(t) => optics_materials::Index::parse(t, base),
+        }
+    }
+}
+
+/// The `[metasurface]` table: what the lenses' pillars are made of (for the pillar-realised lens: the RCWA
+/// library, fig2's dispersion, the viewer's pillar kernels, the GDSII layout). Every key is optional; the
+/// defaults are the paper's cell.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MetasurfaceFile {
+    /// Pillar height; default 500 nm.
+    #[serde(default)]
+    pub pillar_height: Option<Length>,
+    /// Pillar index; default 1.9 at every wavelength.
+    #[serde(default)]
+    pub pillar_index: Option<IndexText>,
+    /// Substrate index (light comes from it); default 1.46 at every wavelength.
+    #[serde(default)]
+    pub substrate_index: Option<IndexText>,
+}
+
 /// A system file as written (see `data/systems/*.toml`); [`System::from_file`] validates it.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -126,6 +164,9 @@ pub struct SystemFile {
     pub layout: LayoutFile,
     /// The viewer.
     pub eye: EyeFile,
+    /// The pillars' materials and height (optional).
+    #[serde(default)]
+    pub metasurface: MetasurfaceFile,
 }
 
 /// A validated display system, all values SI.
@@ -159,6 +200,12 @@ pub struct System {
     pub eye_relief: f64,
     /// Pupil diameter, metres.
     pub pupil_diameter: f64,
+    /// Pillar height, metres (`[metasurface]`).
+    pub pillar_height: f64,
+    /// Pillar index, constant or dispersive (`[metasurface]`).
+    pub pillar_index: optics_materials::Index,
+    /// Substrate index, constant or dispersive (`[metasurface]`).
+    pub substrate_index: optics_materials::Index,
 }
 
 /// Where the central depth plane (the image of the panel through the lenses) lies.
@@ -296,11 +343,21 @@ impl System {
     pub fn from_toml(text: &str, path: &Path) -> Result<Self> {
         let file: SystemFile = parse_toml(text, path)?;
         let name = file.name.clone().unwrap_or_else(|| path.file_stem().map_or("system".into(), |s| s.to_string_lossy().into_owned()));
-        Self::from_parts(name, &file)
+        Self::from_parts(name, &file, path.parent().unwrap_or(Path::new("")))
     }
 
-    /// Validate a parsed file.
-    pub fn from_parts(name: String, f: &SystemFile) -> Result<Self> {
+    /// Validate a parsed file; material files are read relative to `base` (the system file's folder).
+    pub fn from_parts(name: String, f: &SystemFile, base: &Path) -> Result<Self> {
+        let index = |field: &str, v: &Option<IndexText>, default: f64, design: f64| -> Result<optics_materials::Index> {
+            let material = |source| Error::Material { field: field.into(), source };
+            let i = match v {
+                Some(t) => t.resolve(base).map_err(material)?,
+                None => optics_materials::Index::Constant(default),
+            };
+            i.nk(design).map_err(material)?;
+            Ok(i)
+        };
+        let design = positive("lens_array.design_wavelength", f.lens_array.design_wavelength)?;
         let sys = System {
             name,
             pixel_pitch: positive("display.pixel_pitch", f.display.pixel_pitch)?,
@@ -325,6 +382,12 @@ impl System {
             gap: positive("layout.gap", f.layout.gap)?,
             eye_relief: positive("eye.relief", f.eye.relief)?,
             pupil_diameter: positive("eye.pupil_diameter", f.eye.pupil_diameter)?,
+            pillar_height: match f.metasurface.pillar_height {
+                Some(h) => positive("metasurface.pillar_height", h)?,
+                None => paper::PILLAR_HEIGHT,
+            },
+            pillar_index: index("metasurface.pillar_index", &f.metasurface.pillar_index, paper::PILLAR_INDEX, design)?,
+            substrate_index: index("metasurface.substrate_index", &f.metasurface.substrate_index, paper::SUBSTRATE_INDEX, design)?,
         };
         if sys.lens_pitch < sys.pixel_pitch {
             return Err(invalid("lens_array.pitch", "at least one pixel pitch", Length(sys.lens_pitch)));
@@ -620,6 +683,49 @@ pupil_diameter = "4mm"
         let s = sys(&text).unwrap();
         assert_eq!(s.lattice, 300e-9);
         assert_eq!(s.focal_length_at(460e-9), s.focal_length);
+    }
+
+    /// `[metasurface]` takes numbers, shipped materials and YAML files (relative to the system file); without it
+    /// the paper's constants hold. A material without data at the design wavelength, an unknown name or a
+    /// missing file is refused naming the key.
+    #[test]
+    fn the_metasurface_table_takes_numbers_materials_and_files() {
+        use optics_materials::Index;
+        let p = paper();
+        assert_eq!((p.pillar_height, &p.pillar_index, &p.substrate_index), (500e-9, &Index::Constant(1.9), &Index::Constant(1.46)));
+        let with = |table: &str| sys(&format!("{PAPER_REAL}\n[metasurface]\n{table}\n"));
+        let s = with("pillar_index = \"imprint-resin\"\nsubstrate_index = 1.5\npillar_height = \"600nm\"").unwrap();
+        assert_eq!(s.pillar_height, 600e-9);
+        assert_eq!(s.substrate_index, Index::Constant(1.5));
+        assert!((s.pillar_index.nk(547e-9).unwrap().0 - 1.9).abs() < 1e-4);
+        let dir = std::env::temp_dir().join(format!("ii-system-material-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("glass.yml"), "DATA:\n  - type: tabulated n\n    data: |\n        0.4 1.5\n        0.7 1.6\n").unwrap();
+        let text = format!("{PAPER_REAL}\n[metasurface]\nsubstrate_index = \"glass.yml\"\n");
+        let s = System::from_toml(&text, &dir.join("sys.toml")).unwrap();
+        assert!((s.substrate_index.nk(547e-9).unwrap().0 - (1.5 + 0.1 * 147.0 / 300.0)).abs() < 1e-12);
+        for (table, want) in [
+            ("pillar_index = \"unobtainium\"", "metasurface.pillar_index: unobtainium: expected an index"),
+            ("pillar_index = \"no-such.yml\"", "metasurface.pillar_index: no-such.yml"),
+            ("pillar_index = -2.0", "metasurface.pillar_index: -2: expected an index > 0"),
+            ("substrate_index = \"sin\"", ""),
+            ("pillar_height = \"0nm\"", "metasurface.pillar_height: expected a finite length > 0"),
+            ("pillar_colour = 1", "unknown field `pillar_colour`"),
+        ] {
+            match with(table) {
+                Ok(_) => assert!(want.is_empty(), "{table} accepted"),
+                Err(e) => {
+                    let e = e.to_string();
+                    assert!(!want.is_empty() && e.contains(want) && !e.contains('\n'), "{table}: `{e}` lacks `{want}`");
+                }
+            }
+        }
+        // Data that stops short of the design wavelength: refused with its range.
+        std::fs::write(dir.join("uv.yml"), "DATA:\n  - type: tabulated n\n    data: |\n        0.2 1.5\n        0.4 1.6\n").unwrap();
+        let text = format!("{PAPER_REAL}\n[metasurface]\npillar_index = \"uv.yml\"\n");
+        let e = System::from_toml(&text, &dir.join("sys.toml")).unwrap_err().to_string();
+        assert!(e.contains("metasurface.pillar_index") && e.contains("0.2 to 0.4 um") && e.contains("547.0 nm"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

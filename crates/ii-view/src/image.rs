@@ -53,6 +53,20 @@ pub enum PsfModel {
     /// physical spot, as a diffractive lens gives, at their own first-order focal length), plus geometric
     /// defocus.
     Measured(FocalPsf),
+    /// A focal-plane PSF per channel, each computed at that channel's wavelength (the pillar-realised lens,
+    /// whose pillars transmit differently at each wavelength), plus geometric defocus.
+    PerChannel(Vec<ChannelPsf>),
+}
+
+/// One channel's focal-plane PSF for [`PsfModel::PerChannel`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct ChannelPsf {
+    /// The wavelength it was computed at, metres (matched to a channel's to 1e-9, relative).
+    pub wavelength: f64,
+    /// The focal-plane PSF there.
+    pub focal: FocalPsf,
+    /// The lens's focal length at that wavelength (the plane of `focal`), metres.
+    pub focal_length: f64,
 }
 
 /// Options of a retinal image.
@@ -405,6 +419,16 @@ pub fn channel_psf(beam: &Beam, opts: &ViewOptions) -> Result<Psf> {
         PsfModel::Wave => wave_psf(beam, beam.lattice, pitch, opts.parallelism),
         PsfModel::Geometric => Ok(geometric_psf(beam, pitch)),
         PsfModel::Measured(f) => measured_psf(beam, f, beam.focal_length, pitch),
+        PsfModel::PerChannel(channels) => {
+            let c = channels.iter().find(|c| (c.wavelength / beam.wavelength - 1.0).abs() < 1e-9).ok_or_else(|| {
+                Error::invalid(
+                    "per-channel PSF",
+                    format!("a PSF at the channel's wavelength {:.1} nm", beam.wavelength * 1e9),
+                    channels.iter().map(|c| format!("{:.1} nm", c.wavelength * 1e9)).collect::<Vec<_>>().join(", "),
+                )
+            })?;
+            measured_psf(beam, &c.focal, c.focal_length, pitch)
+        }
     }
 }
 

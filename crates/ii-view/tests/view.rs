@@ -5,7 +5,7 @@ use ii_render::scene::{Layer, Scene};
 use ii_render::system::{DepthPlane, System};
 use ii_view::eye::{Beam, Eye, Retina};
 use ii_view::focus::{focus_cue, render_eia};
-use ii_view::image::{ViewOptions, retinal_image};
+use ii_view::image::{ChannelPsf, PsfModel, ViewOptions, channel_psf, retinal_image};
 use ii_view::metrics::relative_l2;
 use ii_view::psf::{FocalPsf, measured_psf, wave_psf};
 use ii_view::reference::{ray_sampled, wave_pixels};
@@ -144,6 +144,48 @@ fn bad_focal_psf_is_refused() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("spot.png: pitch"), "{e}");
+}
+
+/// Per-channel PSFs: a channel takes the PSF computed at its own wavelength, scaled by the focal length given
+/// with it. Given the same spot at every channel with the system's focal lengths, the kernels are the measured
+/// route's, bit for bit; another spot at one channel changes that channel alone; a channel without a PSF is
+/// refused naming its wavelength.
+#[test]
+fn per_channel_psfs_are_taken_at_each_channels_wavelength() {
+    let sys = paper();
+    let eye = Eye::of_system(&sys, cdp(&sys));
+    let mut opts = ViewOptions::default_for(&sys).unwrap();
+    let spot = |w: f64| {
+        let img = Array2::from_shape_fn((41, 41), |(r, c)| (-((r as f64 - 20.0).powi(2) + (c as f64 - 20.0).powi(2)) / (w * w)).exp());
+        FocalPsf { data: img, pitch: 0.5e-6, source: "spot".into(), power: Some(0.7) }
+    };
+    let per = |wide_green: bool| {
+        PsfModel::PerChannel(
+            opts.wavelengths
+                .iter()
+                .map(|&l| ChannelPsf {
+                    wavelength: l,
+                    focal: spot(if wide_green && l == 547e-9 { 9.0 } else { 3.0 }),
+                    focal_length: sys.focal_length_at(l),
+                })
+                .collect(),
+        )
+    };
+    let kernels = |opts: &ViewOptions| -> Vec<Array2<f64>> {
+        opts.wavelengths.iter().map(|&l| channel_psf(&Beam::new(&sys, &eye, l).unwrap(), opts).unwrap().data).collect()
+    };
+    opts.psf = PsfModel::Measured(spot(3.0));
+    let measured = kernels(&opts);
+    opts.psf = per(false);
+    assert_eq!(kernels(&opts), measured);
+    opts.psf = per(true);
+    let changed = kernels(&opts);
+    for (ch, l) in opts.wavelengths.iter().enumerate() {
+        assert_eq!(changed[ch] == measured[ch], *l != 547e-9, "channel {l:e}");
+    }
+    opts.psf = PsfModel::PerChannel(vec![ChannelPsf { wavelength: 547e-9, focal: spot(3.0), focal_length: sys.focal_length }]);
+    let e = channel_psf(&Beam::new(&sys, &eye, 630e-9).unwrap(), &opts).unwrap_err().to_string();
+    assert!(e.contains("630.0 nm") && e.contains("547.0 nm"), "{e}");
 }
 
 /// In the valid region (pupil clipping harmless, beams near their lens axes) the fast image agrees with the

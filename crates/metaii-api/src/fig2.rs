@@ -11,6 +11,7 @@ use crate::context::Context;
 use crate::error::{Result, bad_input};
 use crate::input::{lens_of, load_system};
 use crate::output::{write_csv, write_json};
+use ii_render::system::System;
 use metalens_sim::analysis::lens::{LensReport, Settings, characterise};
 use metalens_sim::design::{ApertureShape, ArrayDesign, PhaseModel, PillarSet, Variation};
 use metalens_sim::propagation::Plans;
@@ -53,6 +54,11 @@ pub struct Request {
     /// its source) for [`LensKind::Library`], used instead of `library` and the RCWA default. Not serialised.
     #[serde(skip)]
     pub library_curves: Option<std::sync::Arc<(Vec<metalens_sim::library::Curve>, String)>>,
+    /// Pillar index of the RCWA library (a number or a material), over the system's `[metasurface]` one;
+    /// `None` keeps the system's. Not with `library`.
+    pub n_pillar: Option<crate::material::IndexSpec>,
+    /// Substrate index of the RCWA library, over the system's; not with `library`.
+    pub n_substrate: Option<crate::material::IndexSpec>,
     /// Wavelengths of the dispersion study, metres (the design wavelength is always included).
     pub wavelengths: Vec<f64>,
     /// Fabrication variation: standard deviation of each lens's focal length, relative (0.005 = 0.5 %).
@@ -79,6 +85,8 @@ impl Default for Request {
             levels: 8,
             library: None,
             library_curves: None,
+            n_pillar: None,
+            n_substrate: None,
             wavelengths: vec![460e-9, 547e-9, 630e-9],
             focal_sigma: 0.0,
             phase_sigma: 0.0,
@@ -356,12 +364,20 @@ pub struct Report {
     pub arrays: Arrays,
 }
 
-/// The `levels` pillar set for [`LensKind::Library`]: from `req.library`, or the paper's cell (416 nm lattice,
-/// 500 nm of n = 1.9 on glass, square pillars 0-386 nm, 64 widths, 197 orders, Li's rule) solved at every
-/// wavelength of the run.
-pub(crate) fn pillar_set(req: &Request, design_wavelength: f64, wavelengths: &[f64], ctx: &Context) -> Result<(PillarSet, Pillars)> {
+/// The `levels` pillar set for [`LensKind::Library`]: from `req.library`, or the system's cell (its lattice and
+/// `[metasurface]`: by default the paper's 500 nm of n = 1.9 on n = 1.46; square pillars from 0 to the lattice
+/// minus 30 nm, 64 widths, 197 orders, Li's rule) solved at every wavelength of the run, each index taken at
+/// that wavelength.
+pub(crate) fn pillar_set(req: &Request, sys: &System, wavelengths: &[f64], ctx: &Context) -> Result<(PillarSet, Pillars)> {
     use metalens_sim::library::{LibrarySpec, import_csv, pillar_set, sweep_with};
+    let design_wavelength = sys.design_wavelength;
+    let overrides = req.n_pillar.is_some() || req.n_substrate.is_some();
     let (curves, from) = match (&req.library_curves, &req.library) {
+        (Some(_), _) | (None, Some(_)) if overrides => {
+            return Err(bad_input(
+                "--n-pillar/--n-substrate: expected no --library (the indices are those of the RCWA library, not of a library file)",
+            ));
+        }
         (Some(c), _) => (c.0.clone(), c.1.clone()),
         (None, Some(path)) => {
             let text = optics_core::io::read_text_bounded(path, optics_core::io::MAX_TEXT_FILE)
@@ -369,11 +385,37 @@ pub(crate) fn pillar_set(req: &Request, design_wavelength: f64, wavelengths: &[f
             (import_csv(&text, &format!("--library {}", path.display())).map_err(bad_input)?, path.display().to_string())
         }
         (None, None) => {
-            let spec = LibrarySpec { wavelengths: wavelengths.to_vec(), ..LibrarySpec::paper() };
-            (
-                sweep_with(&spec, &metalens_sim::rcwa::Solver::new(), ctx.parallelism).map_err(bad_input)?,
-                "RCWA: the paper's cell, square pillars, 64 widths, 197 orders, Li's rule".into(),
-            )
+            let index = |given: &Option<crate::material::IndexSpec>, flag: &str, own: &metalens_sim::library::Index, key: &str| match given
+            {
+                Some(spec) => spec.resolve(flag, wavelengths),
+                None => crate::material::check_range(own, key, wavelengths).map(|_| own.clone()),
+            };
+            let n_pillar = index(&req.n_pillar, "--n-pillar", &sys.pillar_index, "metasurface.pillar_index")?;
+            let n_substrate = index(&req.n_substrate, "--n-substrate", &sys.substrate_index, "metasurface.substrate_index")?;
+            let widest = sys.lattice - 30e-9;
+            if widest <= 0.0 {
+                return Err(bad_input(format!(
+                    "lens_array.lattice: expected more than the 30 nm fabrication gap, got {:.4e} m",
+                    sys.lattice
+                )));
+            }
+            let from = format!(
+                "RCWA: {:.0} nm of {} on {}, {:.0} nm lattice, square pillars, 64 widths, 197 orders, Li's rule",
+                sys.pillar_height * 1e9,
+                n_pillar.describe(),
+                n_substrate.describe(),
+                sys.lattice * 1e9
+            );
+            let spec = LibrarySpec {
+                period: sys.lattice,
+                height: sys.pillar_height,
+                n_pillar,
+                n_substrate,
+                widths: (0..64).map(|i| widest * i as f64 / 63.0).collect(),
+                wavelengths: wavelengths.to_vec(),
+                ..LibrarySpec::paper()
+            };
+            (sweep_with(&spec, &metalens_sim::rcwa::Solver::new(), ctx.parallelism).map_err(bad_input)?, from)
         }
     };
     let (set, choices) = pillar_set(&curves, design_wavelength, req.levels, MIN_PILLAR_POWER).map_err(bad_input)?;
@@ -423,6 +465,9 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
             return Err(bad_input(format!("{flag}: expected a finite spread >= 0, got {v}")));
         }
     }
+    if (req.n_pillar.is_some() || req.n_substrate.is_some()) && req.lens != LensKind::Library {
+        return Err(bad_input("--n-pillar/--n-substrate: expected --lens library (the other lens models have no pillars)"));
+    }
     let variation = Variation { focal_sigma: req.focal_sigma, phase_sigma: req.phase_sigma, seed: req.seed };
     let mut wavelengths = Vec::new();
     for &l in &req.wavelengths {
@@ -449,7 +494,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         LensKind::Ideal => PhaseModel::Ideal,
         LensKind::Quantized => PhaseModel::Quantized { levels: req.levels },
         LensKind::Library => {
-            let (set, info) = pillar_set(req, lambda, &wavelengths, ctx)?;
+            let (set, info) = pillar_set(req, &sys, &wavelengths, ctx)?;
             pillars = Some(info);
             PhaseModel::Pillars(std::sync::Arc::new(set))
         }
@@ -768,6 +813,41 @@ mod tests {
         assert!(r.strehl > 0.95 && r.strehl <= 1.01, "{}", r.strehl);
         assert_eq!(r.arrays.yz_maps.dim().0, r.lens_count);
         assert!(r.files.is_empty(), "run writes nothing");
+    }
+
+    /// The library's materials come from the system's `[metasurface]`, or from `--n-pillar`/`--n-substrate`
+    /// over it: the two routes give the same pillar set. Out-of-range wavelengths, overrides without the RCWA
+    /// library, and unknown materials are refused by name before any solve.
+    #[test]
+    fn the_library_takes_its_materials_from_the_system_or_the_flags() {
+        let ctx = Context::new();
+        let dir = tempfile::tempdir().unwrap();
+        let text = std::fs::read_to_string(crate::input::test_data::data_path("systems/paper-real.toml")).unwrap();
+        let path = dir.path().join("resin.toml");
+        std::fs::write(&path, format!("{text}\n[metasurface]\npillar_index = \"imprint-resin\"\nsubstrate_index = \"fused-silica\"\n"))
+            .unwrap();
+        let (sys, _) = load_system(Some(path.to_str().unwrap()), "paper-real").unwrap();
+        let (paper, _) = load_system(None, "paper-real").unwrap();
+        let lib = Request { lens: LensKind::Library, ..small() };
+        let flags =
+            Request { n_pillar: Some("imprint-resin".parse().unwrap()), n_substrate: Some("fused-silica".parse().unwrap()), ..lib.clone() };
+        let (from_system, info) = pillar_set(&lib, &sys, &[460e-9, 547e-9], &ctx).unwrap();
+        let (from_flags, _) = pillar_set(&flags, &paper, &[460e-9, 547e-9], &ctx).unwrap();
+        assert_eq!(from_system, from_flags);
+        assert!(info.source.contains("imprint-resin on fused-silica"), "{}", info.source);
+        let system = Request { system: Some(path.to_str().unwrap().into()), ..lib.clone() };
+        for (req, want) in [
+            (
+                Request { wavelengths: vec![1.2e-6], ..system },
+                "metasurface.pillar_index: imprint-resin: expected a wavelength within its data, 0.38 to 1 um, got 1200.0 nm",
+            ),
+            (Request { lens: LensKind::Ideal, ..flags.clone() }, "--n-pillar/--n-substrate: expected --lens library"),
+            (Request { library: Some("lib.csv".into()), ..flags.clone() }, "expected no --library"),
+            (Request { n_pillar: Some("unobtainium".parse().unwrap()), ..flags }, "--n-pillar: unobtainium: expected an index"),
+        ] {
+            let e = run(&req, &ctx).unwrap_err();
+            assert!(e.is_input() && e.to_string().contains(want), "`{e}` lacks `{want}`");
+        }
     }
 
     #[test]

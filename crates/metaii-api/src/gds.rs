@@ -171,7 +171,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let (sys, source) = load_system(req.system.as_deref(), "paper-real")?;
     let lambda = sys.design_wavelength;
     let f2 = crate::fig2::Request { system: req.system.clone(), library: req.library.clone(), levels: req.levels, ..Default::default() };
-    let (set, info) = crate::fig2::pillar_set(&f2, lambda, &[lambda], ctx)?;
+    let (set, info) = crate::fig2::pillar_set(&f2, &sys, &[lambda], ctx)?;
     let widths = set.widths.clone();
     let array = ArrayDesign {
         lens: lens_of(&sys, PhaseModel::Pillars(std::sync::Arc::new(set))),

@@ -33,6 +33,7 @@ pub mod error;
 #[doc(hidden)]
 pub mod fuzz;
 pub mod input;
+pub mod material;
 pub mod memory;
 pub mod output;
 pub mod timing;

@@ -9,8 +9,9 @@
 use crate::context::Context;
 use crate::error::{Result, bad_input};
 use crate::input::quantity;
+use crate::material::IndexSpec;
 use crate::output::{out_dir, write_json};
-use crate::rcwa::{Factorization, PillarShape, check_indices};
+use crate::rcwa::{Factorization, PillarShape, indices};
 use metalens_sim::library::{Choice, Curve, LibrarySpec, choose, sweep_with};
 use metalens_sim::rcwa::Solver;
 use optics_core::units::Dimension;
@@ -31,10 +32,10 @@ pub struct Request {
     pub period: f64,
     /// Pillar height, m.
     pub height: f64,
-    /// Pillar index.
-    pub n_pillar: f64,
-    /// Substrate index.
-    pub n_substrate: f64,
+    /// Pillar index: a number or a material, taken at each wavelength.
+    pub n_pillar: IndexSpec,
+    /// Substrate index: a number or a material.
+    pub n_substrate: IndexSpec,
     /// Pillar cross-section.
     pub shape: PillarShape,
     /// Fabrication gap: the widest pillar is the period minus this, m.
@@ -56,8 +57,8 @@ impl Default for Request {
         Request {
             period: ii_render::system::paper::LATTICE,
             height: ii_render::system::paper::PILLAR_HEIGHT,
-            n_pillar: ii_render::system::paper::PILLAR_INDEX,
-            n_substrate: ii_render::system::paper::SUBSTRATE_INDEX,
+            n_pillar: ii_render::system::paper::PILLAR_INDEX.into(),
+            n_substrate: ii_render::system::paper::SUBSTRATE_INDEX.into(),
             shape: PillarShape::Square,
             gap: 30e-9,
             widths: 64,
@@ -70,7 +71,8 @@ impl Default for Request {
 }
 
 /// A library configuration file (TOML): any of the request's keys, lengths as quantity text (`"416nm"`),
-/// `shape` as `square`/`circle`, `factorization` as `li`/`laurent`. Unknown keys are refused.
+/// `shape` as `square`/`circle`, `factorization` as `li`/`laurent`, indices as numbers or material names or
+/// YAML files (relative to the configuration file). Unknown keys are refused.
 #[derive(Clone, Debug, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
@@ -79,9 +81,9 @@ pub struct Config {
     /// Pillar height.
     pub height: Option<String>,
     /// Pillar index.
-    pub n_pillar: Option<f64>,
+    pub n_pillar: Option<IndexSpec>,
     /// Substrate index.
-    pub n_substrate: Option<f64>,
+    pub n_substrate: Option<IndexSpec>,
     /// `square` or `circle`.
     pub shape: Option<String>,
     /// Fabrication gap.
@@ -103,7 +105,18 @@ impl Config {
     pub fn read(path: &Path) -> Result<Config> {
         let text = optics_core::io::read_text_bounded(path, optics_core::io::MAX_TEXT_FILE)
             .map_err(|e| bad_input(format!("--config {}: {e}", path.display())))?;
-        toml::from_str(&text).map_err(|e| bad_input(format!("--config {}: {}", path.display(), e.message())))
+        let mut c: Config = toml::from_str(&text).map_err(|e| bad_input(format!("--config {}: {}", path.display(), e.message())))?;
+        // Material files are named relative to the configuration file.
+        let base = path.parent().unwrap_or(Path::new(""));
+        for i in [&mut c.n_pillar, &mut c.n_substrate].into_iter().flatten() {
+            if let IndexSpec::Material(m) = i
+                && (m.ends_with(".yml") || m.ends_with(".yaml"))
+                && Path::new(m.as_str()).is_relative()
+            {
+                *m = base.join(&*m).display().to_string();
+            }
+        }
+        Ok(c)
     }
 
     /// The request: the given keys over the defaults. Quantities are parsed in the order period, height, gap,
@@ -131,8 +144,8 @@ impl Config {
         Ok(Request {
             period,
             height,
-            n_pillar: self.n_pillar.unwrap_or(d.n_pillar),
-            n_substrate: self.n_substrate.unwrap_or(d.n_substrate),
+            n_pillar: self.n_pillar.clone().unwrap_or(d.n_pillar),
+            n_substrate: self.n_substrate.clone().unwrap_or(d.n_substrate),
             shape,
             gap,
             widths: self.widths.unwrap_or(d.widths),
@@ -198,10 +211,14 @@ pub struct Report {
     pub period_m: f64,
     /// Pillar height, m.
     pub height_m: f64,
-    /// Pillar index.
-    pub n_pillar: f64,
-    /// Substrate index.
-    pub n_substrate: f64,
+    /// Pillar index as asked (a number or a material).
+    pub n_pillar: IndexSpec,
+    /// Substrate index as asked.
+    pub n_substrate: IndexSpec,
+    /// The pillar's `(n, k)` at each wavelength.
+    pub pillar_nk: Vec<[f64; 2]>,
+    /// The substrate's index at each wavelength (its real part).
+    pub substrate_n: Vec<f64>,
     /// Pillar cross-section.
     pub shape: PillarShape,
     /// Retained orders.
@@ -240,23 +257,27 @@ pub fn check(req: &Request) -> Result<()> {
     if widest.is_nan() || widest <= 0.0 {
         return Err(bad_input(format!("--gap: expected less than the period ({:.4e} m), got {:.4e} m", req.period, req.gap)));
     }
-    check_indices(req.n_pillar, req.n_substrate)
+    if let Some(l) = req.wavelengths.iter().find(|l| !(l.is_finite() && **l > 0.0)) {
+        return Err(bad_input(format!("--wavelengths: expected lengths > 0, got {l:e} m")));
+    }
+    indices(&req.n_pillar, &req.n_substrate, &req.wavelengths).map(|_| ())
 }
 
-/// The sweep spec of a request.
-pub fn spec(req: &Request) -> LibrarySpec {
+/// The sweep spec of a request (checked by [`check`]: its indices are defined at its wavelengths).
+pub fn spec(req: &Request) -> Result<LibrarySpec> {
     let widest = req.period - req.gap;
-    LibrarySpec {
+    let (n_pillar, n_substrate) = indices(&req.n_pillar, &req.n_substrate, &req.wavelengths)?;
+    Ok(LibrarySpec {
         period: req.period,
         height: req.height,
-        n_pillar: req.n_pillar,
-        n_substrate: req.n_substrate,
+        n_pillar,
+        n_substrate,
         circular: req.shape == PillarShape::Circle,
         widths: (0..req.widths).map(|i| widest * i as f64 / (req.widths - 1) as f64).collect(),
         wavelengths: req.wavelengths.clone(),
         harmonics: req.harmonics,
         factorization: req.factorization.rule(),
-    }
+    })
 }
 
 /// Compute the library: one solver (sequential dense algebra) for every solve, widths in parallel under
@@ -265,7 +286,8 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let t0 = Instant::now();
     check(req)?;
     crate::work::check_rcwa("library", req.widths.saturating_mul(req.wavelengths.len()), req.harmonics, ctx)?;
-    let curves = sweep_with(&spec(req), &Solver::new(), ctx.parallelism).map_err(bad_input)?;
+    let spec = spec(req)?;
+    let curves = sweep_with(&spec, &Solver::new(), ctx.parallelism).map_err(bad_input)?;
     // The discrete set at the design wavelength (the one nearest 547 nm).
     let design =
         curves.iter().min_by(|a, b| (a.wavelength - 547e-9).abs().total_cmp(&(b.wavelength - 547e-9).abs())).expect("one curve at least");
@@ -288,8 +310,10 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     Ok(Report {
         period_m: req.period,
         height_m: req.height,
-        n_pillar: req.n_pillar,
-        n_substrate: req.n_substrate,
+        n_pillar: req.n_pillar.clone(),
+        n_substrate: req.n_substrate.clone(),
+        pillar_nk: crate::material::nk_at(&spec.n_pillar, &req.wavelengths),
+        substrate_n: crate::material::nk_at(&spec.n_substrate, &req.wavelengths).iter().map(|nk| nk[0]).collect(),
         shape: req.shape,
         harmonics: req.harmonics,
         factorization: req.factorization,
@@ -453,7 +477,7 @@ mod tests {
         assert!(e.is_input() && e.to_string().starts_with("--gap: expected less than the period"), "{e}");
         let e = run(&Request { levels: 1, ..small() }, &ctx).unwrap_err();
         assert!(e.is_input() && e.to_string() == "--widths/--levels: expected at least 2", "{e}");
-        let e = run(&Request { n_substrate: 0.0, ..small() }, &ctx).unwrap_err();
+        let e = run(&Request { n_substrate: 0.0.into(), ..small() }, &ctx).unwrap_err();
         assert!(e.is_input() && e.to_string().starts_with("--n-substrate"), "{e}");
         let e = Config { shape: Some("hexagon".into()), ..Config::default() }.request().unwrap_err();
         assert_eq!(e.to_string(), "shape: expected square or circle, got `hexagon`");

@@ -8,7 +8,8 @@
 
 use crate::context::Context;
 use crate::error::{Result, bad_input};
-use metalens_sim::library::{Curve, LibrarySpec, sweep_with, wrap};
+use crate::material::IndexSpec;
+use metalens_sim::library::{Curve, Index, LibrarySpec, sweep_with, wrap};
 use metalens_sim::rcwa::Solver;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -74,10 +75,10 @@ pub struct Request {
     pub width: f64,
     /// Pillar cross-section.
     pub shape: PillarShape,
-    /// Pillar refractive index (resin).
-    pub n_pillar: f64,
-    /// Substrate refractive index (glass; light comes from it).
-    pub n_substrate: f64,
+    /// Pillar refractive index (resin): a number or a material, taken at the wavelength.
+    pub n_pillar: IndexSpec,
+    /// Substrate refractive index (glass; light comes from it): a number or a material.
+    pub n_substrate: IndexSpec,
     /// Vacuum wavelength, m.
     pub wavelength: f64,
     /// Total retained orders (circular truncation, as S4's NumG).
@@ -93,8 +94,8 @@ impl Default for Request {
             height: ii_render::system::paper::PILLAR_HEIGHT,
             width: 200e-9,
             shape: PillarShape::Square,
-            n_pillar: ii_render::system::paper::PILLAR_INDEX,
-            n_substrate: ii_render::system::paper::SUBSTRATE_INDEX,
+            n_pillar: ii_render::system::paper::PILLAR_INDEX.into(),
+            n_substrate: ii_render::system::paper::SUBSTRATE_INDEX.into(),
             wavelength: ii_render::system::paper::DESIGN_WAVELENGTH,
             harmonics: 97,
             factorization: Factorization::Li,
@@ -126,6 +127,10 @@ pub struct Report {
     pub orders: usize,
     /// The rule used (`li` or `laurent`).
     pub factorization: Factorization,
+    /// The pillar's `(n, k)` at the wavelength (a material's value there).
+    pub pillar_nk: [f64; 2],
+    /// The substrate's index at the wavelength (its real part).
+    pub substrate_n: f64,
     /// Wall-clock seconds of the solves.
     pub seconds: f64,
     /// What the numbers mean ([`CONVENTION`]).
@@ -141,21 +146,21 @@ pub struct Report {
 /// Widths solved on the way to the asked one, so its phase can be unwrapped from the empty cell.
 const UNWRAP_STEPS: usize = 8;
 
-/// The pillar and substrate indices: finite and positive (shared with `metaii library`).
-pub(crate) fn check_indices(n_pillar: f64, n_substrate: f64) -> Result<()> {
-    for (name, v) in [("--n-pillar", n_pillar), ("--n-substrate", n_substrate)] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(bad_input(format!("{name}: expected a finite index > 0, got {v}")));
-        }
-    }
-    Ok(())
+/// The pillar and substrate indices, each defined at every wavelength (shared with `metaii library`).
+pub(crate) fn indices(n_pillar: &IndexSpec, n_substrate: &IndexSpec, wavelengths: &[f64]) -> Result<(Index, Index)> {
+    Ok((n_pillar.resolve("--n-pillar", wavelengths)?, n_substrate.resolve("--n-substrate", wavelengths)?))
 }
 
 /// Solve the cell: the sweep of widths from 0 on one solver (sequential dense algebra), widths in parallel
 /// under `ctx.parallelism`.
 pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let t0 = Instant::now();
-    check_indices(req.n_pillar, req.n_substrate)?;
+    if !(req.wavelength.is_finite() && req.wavelength > 0.0) {
+        return Err(bad_input(format!("--wavelength: expected a length > 0, got {:e} m", req.wavelength)));
+    }
+    let (n_pillar, n_substrate) = indices(&req.n_pillar, &req.n_substrate, &[req.wavelength])?;
+    let pillar_nk = crate::material::nk_at(&n_pillar, &[req.wavelength])[0];
+    let substrate_n = crate::material::nk_at(&n_substrate, &[req.wavelength])[0][0];
     let (width, period) = (req.width, req.period);
     if !(width.is_finite() && width >= 0.0 && width <= period) {
         return Err(bad_input(format!("--width: expected a width between 0 and the period ({period:.4e} m), got {width:.4e} m")));
@@ -164,8 +169,8 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let spec = LibrarySpec {
         period,
         height: req.height,
-        n_pillar: req.n_pillar,
-        n_substrate: req.n_substrate,
+        n_pillar,
+        n_substrate,
         circular: req.shape == PillarShape::Circle,
         // The phase is unwrapped along widths from the empty cell up to this one (a single solve only
         // knows it modulo 2 pi).
@@ -195,6 +200,8 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         t_total: s.t_total,
         orders: metalens_sim::rcwa::orders((period, period), req.harmonics).len(),
         factorization: req.factorization,
+        pillar_nk,
+        substrate_n,
         seconds: t0.elapsed().as_secs_f64(),
         convention: CONVENTION.into(),
         request: req.clone(),
@@ -207,10 +214,12 @@ impl Report {
     pub fn text(&self) -> String {
         let r = &self.request;
         format!(
-            "{:?} pillar {:.1} nm wide, {:.1} nm tall, period {:.1} nm, {:.1} nm, {} orders ({}): T00 {:.4}, phase {:+.4} rad, R {:.4}, T {:.4} ({:.3} s)",
+            "{:?} pillar {:.1} nm wide, {:.1} nm tall, {} on {}, period {:.1} nm, {:.1} nm, {} orders ({}): T00 {:.4}, phase {:+.4} rad, R {:.4}, T {:.4} ({:.3} s)",
             r.shape,
             r.width * 1e9,
             r.height * 1e9,
+            crate::material::describe(&r.n_pillar, self.pillar_nk),
+            crate::material::describe(&r.n_substrate, [self.substrate_n, 0.0]),
             r.period * 1e9,
             r.wavelength * 1e9,
             self.orders,
@@ -240,10 +249,10 @@ pub struct SweepRequest {
     pub wavelengths: Vec<f64>,
     /// Cross-section.
     pub shape: PillarShape,
-    /// Pillar index.
-    pub n_pillar: f64,
-    /// Substrate index.
-    pub n_substrate: f64,
+    /// Pillar index: a number or a material.
+    pub n_pillar: IndexSpec,
+    /// Substrate index: a number or a material.
+    pub n_substrate: IndexSpec,
     /// Largest order index kept.
     pub harmonics: usize,
     /// Factorisation rule.
@@ -259,8 +268,8 @@ impl Default for SweepRequest {
             widths: vec![r.width],
             wavelengths: vec![r.wavelength],
             shape: r.shape,
-            n_pillar: r.n_pillar,
-            n_substrate: r.n_substrate,
+            n_pillar: r.n_pillar.clone(),
+            n_substrate: r.n_substrate.clone(),
             harmonics: r.harmonics,
             factorization: r.factorization,
         }
@@ -303,7 +312,6 @@ pub struct SweepReport {
 /// `metaii library` does). Each `t00` equals [`run`]'s at that width and wavelength.
 pub fn sweep(req: &SweepRequest, ctx: &Context) -> Result<SweepReport> {
     let t0 = Instant::now();
-    check_indices(req.n_pillar, req.n_substrate)?;
     if req.widths.is_empty() || req.wavelengths.is_empty() {
         return Err(bad_input("widths/wavelengths: expected at least one of each"));
     }
@@ -316,12 +324,13 @@ pub fn sweep(req: &SweepRequest, ctx: &Context) -> Result<SweepReport> {
     if let Some(l) = req.wavelengths.iter().find(|l| !(l.is_finite() && **l > 0.0)) {
         return Err(bad_input(format!("wavelengths: expected lengths > 0, got {l:e} m")));
     }
+    let (n_pillar, n_substrate) = indices(&req.n_pillar, &req.n_substrate, &req.wavelengths)?;
     crate::work::check_rcwa("rcwa sweep", req.widths.len().saturating_mul(req.wavelengths.len()), req.harmonics, ctx)?;
     let spec = LibrarySpec {
         period: req.period,
         height: req.height,
-        n_pillar: req.n_pillar,
-        n_substrate: req.n_substrate,
+        n_pillar,
+        n_substrate,
         circular: req.shape == PillarShape::Circle,
         widths: req.widths.clone(),
         wavelengths: req.wavelengths.clone(),
@@ -388,7 +397,7 @@ mod tests {
         let ctx = Context::sequential();
         let e = run(&small(500e-9), &ctx).unwrap_err();
         assert!(e.is_input() && e.to_string().starts_with("--width: expected a width between 0 and the period"), "{e}");
-        let e = run(&Request { n_pillar: f64::NAN, ..small(200e-9) }, &ctx).unwrap_err();
+        let e = run(&Request { n_pillar: f64::NAN.into(), ..small(200e-9) }, &ctx).unwrap_err();
         assert!(e.is_input() && e.to_string().starts_with("--n-pillar: expected a finite index > 0"), "{e}");
         let e = run(&Request { harmonics: 0, ..small(200e-9) }, &ctx).unwrap_err();
         assert!(e.is_input() && e.to_string().contains("harmonics"), "{e}");

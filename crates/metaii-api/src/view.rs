@@ -10,7 +10,7 @@ use crate::input::{lens_of, load_system};
 use ii_render::system::System;
 use ii_view::eye::{Eye, Retina};
 use ii_view::focus::render_eia;
-use ii_view::image::{PsfModel, RetinalImage, ViewOptions, retinal_image};
+use ii_view::image::{ChannelPsf, PsfModel, RetinalImage, ViewOptions, retinal_image};
 use ii_view::psf::FocalPsf;
 use ii_view::reference::ray_sampled;
 use ndarray::{Array2, Array3};
@@ -31,6 +31,13 @@ pub enum Kernel {
     /// cell, dimmed by its focusing efficiency against the ideal lens's.
     Quantized {
         /// Phase levels (`--levels`).
+        levels: usize,
+    },
+    /// The focal-plane PSF of the pillar-realised lens (fig2's `library` model: `levels` pillars solved by
+    /// RCWA for the system's `[metasurface]`) computed at each channel's wavelength, each index taken there,
+    /// and dimmed by its efficiency against the ideal lens's at that wavelength.
+    Pillars {
+        /// Pillar levels (`--levels`).
         levels: usize,
     },
     /// A measured focal-plane PSF image (a 2-D .npy array or a grey .png; collimated light at the design
@@ -79,6 +86,7 @@ impl Optics {
             Kernel::Wave => PsfModel::Wave,
             Kernel::Geometric => PsfModel::Geometric,
             Kernel::Quantized { levels } => PsfModel::Measured(quantized_psf(&sys, *levels, ctx)?),
+            Kernel::Pillars { levels } => PsfModel::PerChannel(pillar_psfs(&sys, *levels, &o.wavelengths, ctx)?),
             Kernel::Measured { path, pitch } => PsfModel::Measured(read_psf(path, *pitch)?),
         };
         Ok((sys, o))
@@ -103,6 +111,42 @@ pub fn quantized_psf(sys: &System, levels: usize, ctx: &Context) -> Result<Focal
         _ => None,
     };
     Ok(FocalPsf { data, pitch, source: format!("metalens-sim, {levels}-level quantised lens"), power })
+}
+
+/// The focal-plane PSF of the pillar-realised lens at each of `wavelengths` (the pillar set chosen at the
+/// design wavelength, its cells solved by RCWA at every wavelength with the system's materials; fig2's
+/// dispersion settings), each with its power relative to the ideal lens's focusing efficiency at that
+/// wavelength, and the focal length it was found at.
+pub fn pillar_psfs(sys: &System, levels: usize, wavelengths: &[f64], ctx: &Context) -> Result<Vec<ChannelPsf>> {
+    use metalens_sim::analysis::lens::{Settings, characterise};
+    use metalens_sim::design::PhaseModel;
+    let mut all: Vec<f64> = wavelengths.iter().copied().chain([sys.design_wavelength]).collect();
+    all.sort_by(f64::total_cmp);
+    all.dedup_by(|a, b| (*a / *b - 1.0).abs() < 1e-9);
+    let req = crate::fig2::Request { levels, lens: crate::fig2::LensKind::Library, ..Default::default() };
+    let (set, _) = crate::fig2::pillar_set(&req, sys, &all, ctx).map_err(|e| bad_input(format!("--psf pillars: {e}")))?;
+    let pillars = lens_of(sys, PhaseModel::Pillars(std::sync::Arc::new(set)));
+    let ideal = lens_of(sys, PhaseModel::Ideal);
+    // fig2's dispersion settings: the on-axis scan at half the samples and the focal plane are what is used.
+    let s = Settings::default();
+    let settings = Settings { ny: 3, y_half: s.window_half, nz: s.nz.div_ceil(2).max(3), reference_points: 1, ..s };
+    let plans = metalens_sim::propagation::Plans::new(ctx.parallelism);
+    wavelengths
+        .iter()
+        .map(|&l| {
+            let p = characterise(&pillars, l, None, &settings, &plans).map_err(|e| bad_input(format!("--psf pillars: {e}")))?;
+            let i = characterise(&ideal, l, None, &settings, &plans).map_err(crate::failed)?;
+            let power = match (p.efficiency, i.efficiency) {
+                (Some(a), Some(b)) if b > 0.0 => Some(a / b),
+                _ => None,
+            };
+            let pitch = p.window[1] - p.window[0];
+            // The report's rows run up in y; a FocalPsf is in image order.
+            let data = p.focal_plane.slice(ndarray::s![..;-1, ..]).to_owned();
+            let source = format!("metalens-sim, {levels}-level pillar lens at {:.0} nm", l * 1e9);
+            Ok(ChannelPsf { wavelength: l, focal: FocalPsf { data, pitch, source, power }, focal_length: p.focal_length })
+        })
+        .collect()
 }
 
 /// A measured PSF image: a 2-D .npy array or a grey PNG, with its focal-plane sample pitch (metres).
@@ -448,6 +492,32 @@ mod tests {
 
     fn small() -> Request {
         Request { optics: Optics { retina: 96, ..Optics::default() }, ..Request::default() }
+    }
+
+    /// The pillar kernel: one focal-plane PSF per colour, computed at that colour's wavelength. The pillars'
+    /// efficiency against the ideal lens's is lowest in the blue, each focus lies just in front of
+    /// the diffractive lens's `f lambda_d / lambda`, and the dimmer kernel dims the image against the wave kernel's.
+    #[test]
+    fn the_pillar_kernel_is_computed_per_colour() {
+        let ctx = Context::new();
+        let (sys, _) = load_system(None, "paper-real").unwrap();
+        let rgb = ii_view::image::RGB_WAVELENGTHS;
+        let psfs = pillar_psfs(&sys, 8, &rgb, &ctx).unwrap();
+        assert_eq!(psfs.iter().map(|c| c.wavelength).collect::<Vec<_>>(), rgb.to_vec());
+        let power: Vec<f64> = psfs.iter().map(|c| c.focal.power.unwrap()).collect();
+        assert!(power.iter().all(|p| (0.2..1.0).contains(p)), "{power:?}");
+        // RGB_WAVELENGTHS run red, green, blue. Blue is where the pillars' phases stray furthest from their
+        // targets (fig2 --lens library: efficiency 0.44 at 460 nm against 0.66 and 0.65).
+        assert!(power[2] < power[0] && power[2] < power[1], "blue is the dimmest: {power:?}");
+        for c in &psfs {
+            let f = sys.focal_length_at(c.wavelength);
+            // The intensity peak of a lens of Fresnel number ~17 lies in front of its geometric focus, by < 1 %.
+            assert!(c.focal_length < f && c.focal_length > 0.99 * f, "{:e}: {} against {f}", c.wavelength, c.focal_length);
+            c.focal.validate().unwrap();
+        }
+        let pillars = run(&Request { optics: Optics { psf: Kernel::Pillars { levels: 8 }, ..small().optics }, ..small() }, &ctx).unwrap();
+        let wave = run(&small(), &ctx).unwrap();
+        assert!(pillars.peak > 0.2 * wave.peak && pillars.peak < wave.peak, "{} against {}", pillars.peak, wave.peak);
     }
 
     #[test]

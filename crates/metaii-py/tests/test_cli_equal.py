@@ -70,6 +70,23 @@ def test_rcwa_cell_equals_the_cli(cli):
     assert got.t00 == complex(want["t00_re"], want["t00_im"])
 
 
+def test_rcwa_with_materials_equals_the_cli(cli, tmp_path):
+    """Materials by name and by YAML file (as str or Path) give the CLI's numbers; a flat material file is the
+    constant index bit for bit."""
+    want = cli("rcwa", "--width", "200nm", "--wavelength", "460nm", "--harmonics", "25", "--n-pillar", "imprint-resin", "--n-substrate", "fused-silica", "--json")
+    got = metaii.rcwa.solve("200nm", 460e-9, harmonics=25, n_pillar="imprint-resin", n_substrate="fused-silica")
+    assert untimed(got.to_dict()) == untimed(want)
+    flat = tmp_path / "flat.yml"
+    flat.write_text("DATA:\n  - type: tabulated n\n    data: |\n        0.3 1.9\n        1.0 1.9\n")
+    a = metaii.rcwa.solve("200nm", 460e-9, harmonics=25, n_pillar=flat)
+    b = metaii.rcwa.solve("200nm", 460e-9, harmonics=25, n_pillar=1.9)
+    assert a.t00 == b.t00 and a.pillar_nk == [1.9, 0.0]
+    with pytest.raises(ValueError, match="^--n-pillar: imprint-resin: expected a wavelength within its data, 0.38 to 1 um, got 300.0 nm$"):
+        metaii.rcwa.solve("200nm", 300e-9, n_pillar="imprint-resin")
+    with pytest.raises(ValueError, match="^n_pillar: expected a number, a material name or a .yml file"):
+        metaii.rcwa.solve("200nm", 547e-9, n_pillar=" ")
+
+
 def test_library_equals_the_cli(cli, tmp_path):
     want = cli("library", "--widths", "9", "--harmonics", "9", "--wavelengths", "547nm", "--out", tmp_path, "--json")
     got = metaii.library(widths=9, harmonics=9, wavelengths=["547nm"])

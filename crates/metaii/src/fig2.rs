@@ -38,6 +38,13 @@ pub struct Args {
     /// `--lens library`; default: the paper's cell solved by RCWA at the wavelengths asked.
     #[arg(long)]
     pub library: Option<PathBuf>,
+    /// Pillar index of the RCWA library for `--lens library` (a number, a material such as imprint-resin, or a
+    /// refractiveindex.info YAML file), taken at each wavelength; default: the system's `[metasurface]`.
+    #[arg(long, allow_hyphen_values = true)]
+    pub n_pillar: Option<metaii_api::material::IndexSpec>,
+    /// Substrate index of the RCWA library (a number, a material such as fused-silica, or a YAML file).
+    #[arg(long, allow_hyphen_values = true)]
+    pub n_substrate: Option<metaii_api::material::IndexSpec>,
     /// Wavelengths of the dispersion study, comma-separated (the design wavelength is always included).
     #[arg(long, default_value = "460nm,547nm,630nm")]
     pub wavelengths: String,
@@ -108,6 +115,8 @@ impl Args {
             levels: self.levels,
             library: self.library.clone(),
             library_curves: None,
+            n_pillar: self.n_pillar.clone(),
+            n_substrate: self.n_substrate.clone(),
             wavelengths,
             focal_sigma: self.focal_sigma.as_deref().map(|t| relative("--focal-sigma", t)).transpose()?.unwrap_or(0.0),
             phase_sigma: self.phase_sigma.as_deref().map(|t| quantity("--phase-sigma", t, Dimension::Angle)).transpose()?.unwrap_or(0.0),

@@ -4,6 +4,7 @@
 use crate::inputs::{finish, quantity};
 use anyhow::Result;
 use metaii_api::library::Config;
+use metaii_api::material::IndexSpec;
 use metaii_api::{library, rcwa};
 use optics_core::units::Dimension;
 use std::path::PathBuf;
@@ -59,12 +60,13 @@ pub struct Args {
     /// Pillar cross-section.
     #[arg(long, value_enum, default_value_t = PillarShape::Square)]
     pub shape: PillarShape,
-    /// Pillar refractive index (resin).
-    #[arg(long, default_value_t = 1.9, allow_hyphen_values = true)]
-    pub n_pillar: f64,
-    /// Substrate refractive index (glass; light comes from it).
-    #[arg(long, default_value_t = 1.46, allow_hyphen_values = true)]
-    pub n_substrate: f64,
+    /// Pillar refractive index: a number, a material (fused-silica, n-bk7, sio2, tio2, tio2-rutile-o, sin, air,
+    /// imprint-resin) or a refractiveindex.info YAML file.
+    #[arg(long, default_value = "1.9", allow_hyphen_values = true)]
+    pub n_pillar: IndexSpec,
+    /// Substrate refractive index (light comes from it): a number, a material or a YAML file.
+    #[arg(long, default_value = "1.46", allow_hyphen_values = true)]
+    pub n_substrate: IndexSpec,
     /// Vacuum wavelength.
     #[arg(long, default_value = "547nm", allow_hyphen_values = true)]
     pub wavelength: String,
@@ -88,8 +90,8 @@ impl Args {
             height: len("--height", &self.height)?,
             width: len("--width", &self.width)?,
             shape: self.shape.api(),
-            n_pillar: self.n_pillar,
-            n_substrate: self.n_substrate,
+            n_pillar: self.n_pillar.clone(),
+            n_substrate: self.n_substrate.clone(),
             wavelength: len("--wavelength", &self.wavelength)?,
             harmonics: self.harmonics,
             factorization: self.factorization.api(),
@@ -119,12 +121,12 @@ pub struct LibraryArgs {
     /// Pillar height.
     #[arg(long)]
     pub height: Option<String>,
-    /// Pillar index.
-    #[arg(long)]
-    pub n_pillar: Option<f64>,
-    /// Substrate index.
-    #[arg(long)]
-    pub n_substrate: Option<f64>,
+    /// Pillar index: a number, a material or a YAML file (as `metaii rcwa --n-pillar`).
+    #[arg(long, allow_hyphen_values = true)]
+    pub n_pillar: Option<IndexSpec>,
+    /// Substrate index: a number, a material or a YAML file.
+    #[arg(long, allow_hyphen_values = true)]
+    pub n_substrate: Option<IndexSpec>,
     /// Pillar cross-section.
     #[arg(long, value_enum)]
     pub shape: Option<PillarShape>,
@@ -161,8 +163,8 @@ impl LibraryArgs {
         let merged = Config {
             period: self.period.clone().or(file.period),
             height: self.height.clone().or(file.height),
-            n_pillar: self.n_pillar.or(file.n_pillar),
-            n_substrate: self.n_substrate.or(file.n_substrate),
+            n_pillar: self.n_pillar.clone().or(file.n_pillar),
+            n_substrate: self.n_substrate.clone().or(file.n_substrate),
             shape: self.shape.map(|s| s.api().name().to_string()).or(file.shape),
             gap: self.gap.clone().or(file.gap),
             widths: self.widths.or(file.widths),

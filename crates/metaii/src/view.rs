@@ -32,11 +32,13 @@ pub struct Optics {
     pub field: Option<String>,
     /// Beam kernel: `wave` (from the ideal lens design), `quantized` (the focal-plane PSF metalens-sim
     /// computes for the lens with `--levels` phase levels per 416 nm cell, dimmed by its efficiency against the
-    /// ideal lens's), `geometric`, or a measured focal-plane PSF image (.npy or grey .png, collimated light
+    /// ideal lens's), `pillars` (the focal-plane PSF of the `--levels`-pillar lens computed at each colour's
+    /// wavelength with the system's `[metasurface]` materials, each dimmed by its efficiency against the ideal
+    /// lens's there), `geometric`, or a measured focal-plane PSF image (.npy or grey .png, collimated light
     /// at the design wavelength) with `--psf-pitch`.
     #[arg(long, default_value = "wave")]
     pub psf: String,
-    /// Phase levels of `--psf quantized`.
+    /// Phase levels of `--psf quantized` and pillars of `--psf pillars`.
     #[arg(long, default_value_t = 8)]
     pub levels: usize,
     /// Sample pitch of the measured PSF image in the focal plane, e.g. `0.1um`.
@@ -53,6 +55,7 @@ impl Optics {
             "wave" => Kernel::Wave,
             "geometric" => Kernel::Geometric,
             "quantized" => Kernel::Quantized { levels: self.levels },
+            "pillars" => Kernel::Pillars { levels: self.levels },
             file => Kernel::Measured {
                 path: PathBuf::from(file),
                 pitch: self.psf_pitch.as_deref().map(|p| quantity("--psf-pitch", p, Dimension::Length)).transpose()?,

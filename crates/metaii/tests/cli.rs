@@ -728,6 +728,19 @@ fn rcwa_json_has_the_contract_keys_and_refuses_bad_input() {
     refused(&["rcwa", "--width", "200nm", "--n-pillar", "NaN"], "--n-pillar");
     refused(&["rcwa", "--width", "200nm", "--factorization", "zigzag"], "--factorization");
     refused(&["rcwa", "--width", "200nm", "--wavelength", "-5nm"], "wavelength");
+    // Materials: by name or YAML file, each at the wavelength; unknown ones and wavelengths beyond the data
+    // are refused with what was expected (exit 2, one line).
+    let m = json(&["rcwa", "--width", "200nm", "--harmonics", "25", "--n-pillar", "tio2", "--n-substrate", "fused-silica", "--json"]);
+    let nk = m["pillar_nk"].as_array().unwrap();
+    assert!((nk[0].as_f64().unwrap() - 2.166).abs() < 1e-3 && nk[1].as_f64().unwrap() < 1e-3, "{m}");
+    assert!((m["substrate_n"].as_f64().unwrap() - 1.46004).abs() < 1e-5, "Malitson at 547 nm: {m}");
+    refused(&["rcwa", "--width", "200nm", "--n-pillar", "unobtainium"], "--n-pillar: unobtainium: expected an index");
+    refused(&["rcwa", "--width", "200nm", "--n-substrate", "missing.yml"], "--n-substrate: missing.yml");
+    refused(&["rcwa", "--width", "200nm", "--n-pillar", "imprint-resin", "--wavelength", "300nm"], "0.38 to 1 um, got 300.0 nm");
+    refused(
+        &["library", "--out", "/tmp/never", "--n-pillar", "imprint-resin", "--wavelengths", "547nm,1200nm"],
+        "0.38 to 1 um, got 1200.0 nm",
+    );
 }
 
 /// The pillar-realised lens from a library `metaii library` wrote: realistic (lower) efficiency than the

@@ -8,7 +8,7 @@ use metalens_sim::library::LibrarySpec;
 use metalens_sim::rcwa::{Factorization, Incidence, Settings, Solver};
 
 fn cell(circular: bool) -> metalens_sim::rcwa::Stack {
-    LibrarySpec { circular, ..LibrarySpec::paper() }.cell(Some(300e-9))
+    LibrarySpec { circular, ..LibrarySpec::paper() }.cell(Some(300e-9), 547e-9).unwrap()
 }
 
 fn rcwa(c: &mut Criterion) {

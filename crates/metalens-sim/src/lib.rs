@@ -56,6 +56,9 @@ pub enum Error {
     /// An error from optics-core.
     #[error(transparent)]
     Core(#[from] optics_core::Error),
+    /// A material's index is not defined where it is asked (its wavelength range, a pole).
+    #[error(transparent)]
+    Material(#[from] optics_materials::Error),
 }
 
 impl Error {

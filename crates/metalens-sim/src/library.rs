@@ -12,6 +12,7 @@ use crate::design::PillarSet;
 use crate::rcwa::{Factorization, Incidence, Layer, Settings, Shape, Solver, Stack};
 use num_complex::Complex64;
 use optics_core::fft::Parallelism;
+pub use optics_materials::Index;
 use rayon::prelude::*;
 
 /// What to sweep.
@@ -21,10 +22,11 @@ pub struct LibrarySpec {
     pub period: f64,
     /// Pillar height, metres.
     pub height: f64,
-    /// Pillar index.
-    pub n_pillar: f64,
-    /// Substrate index (light comes from it, into air).
-    pub n_substrate: f64,
+    /// Pillar index: a constant, or a dispersive material (with its absorption) taken at each wavelength.
+    pub n_pillar: Index,
+    /// Substrate index (light comes from it, into air): its real part at each wavelength (the incident medium
+    /// of the scattering matrices is lossless).
+    pub n_substrate: Index,
     /// Square pillars when false, circular when true.
     pub circular: bool,
     /// Widths to solve, metres (increasing).
@@ -110,8 +112,8 @@ impl LibrarySpec {
         LibrarySpec {
             period,
             height: ii_system::paper::PILLAR_HEIGHT,
-            n_pillar: ii_system::paper::PILLAR_INDEX,
-            n_substrate: ii_system::paper::SUBSTRATE_INDEX,
+            n_pillar: Index::Constant(ii_system::paper::PILLAR_INDEX),
+            n_substrate: Index::Constant(ii_system::paper::SUBSTRATE_INDEX),
             circular: false,
             widths: (0..64).map(|i| (period - 30e-9) * i as f64 / 63.0).collect(),
             wavelengths: ii_system::paper::WAVELENGTHS.to_vec(),
@@ -120,18 +122,21 @@ impl LibrarySpec {
         }
     }
 
-    /// The unit cell: light from the substrate through a pillar layer (air around the pillar of `width`, or
-    /// air alone for `None`) into air.
-    pub fn cell(&self, width: Option<f64>) -> Stack {
+    /// The unit cell at `wavelength` (metres): light from the substrate through a pillar layer (air around the
+    /// pillar of `width`, or air alone for `None`) into air, each index taken at that wavelength. A wavelength
+    /// outside a material's data is refused with its range.
+    pub fn cell(&self, width: Option<f64>, wavelength: f64) -> Result<Stack, Error> {
         let air = Complex64::new(1.0, 0.0);
+        let (n_sub, _) = self.n_substrate.nk(wavelength)?;
         let layer = match width {
             None => Layer::uniform(self.height, air),
             Some(w) => {
+                let (n, k) = self.n_pillar.nk(wavelength)?;
                 let shape = if self.circular { Shape::Ellipse { dx: w, dy: w } } else { Shape::Rectangle { wx: w, wy: w } };
-                Layer::patterned(self.height, air, shape, Complex64::new(self.n_pillar, 0.0))
+                Layer::patterned(self.height, air, shape, Complex64::new(n, k))
             }
         };
-        Stack { period: (self.period, self.period), incident_index: self.n_substrate, exit_index: 1.0, layers: vec![layer] }
+        Ok(Stack { period: (self.period, self.period), incident_index: n_sub, exit_index: 1.0, layers: vec![layer] })
     }
 }
 
@@ -156,9 +161,9 @@ pub fn sweep_with(spec: &LibrarySpec, solver: &Solver, par: Parallelism) -> Resu
         .map(|&lambda| {
             let inc = Incidence::normal_x(lambda);
             let settings = Settings::new(spec.harmonics).with(spec.factorization);
-            let empty = solver.solve(&spec.cell(None), &inc, &settings)?;
+            let empty = solver.solve(&spec.cell(None, lambda)?, &inc, &settings)?;
             let point = |&w: &f64| {
-                let s = solver.solve(&spec.cell(Some(w)), &inc, &settings)?;
+                let s = solver.solve(&spec.cell(Some(w), lambda)?, &inc, &settings)?;
                 let t_rel = s.t00[0] / empty.t00[0];
                 Ok(Point {
                     width: w,
@@ -316,8 +321,8 @@ mod tests {
         let spec = LibrarySpec {
             period: 416e-9,
             height: 500e-9,
-            n_pillar: 1.9,
-            n_substrate: 1.46,
+            n_pillar: Index::Constant(1.9),
+            n_substrate: Index::Constant(1.46),
             circular: false,
             widths: (0..=12).map(|i| i as f64 * 30e-9).collect(),
             wavelengths: vec![547e-9],
@@ -335,6 +340,54 @@ mod tests {
         let set = choose(c, 8, 0.3);
         assert_eq!(set.len(), 8);
         assert!(set[0].width == 0.0 && set[0].error.abs() < 1e-12);
+    }
+
+    /// Materials: a dispersionless material file gives today's constant-index library bit for bit; a dispersive
+    /// one gives, at each wavelength, the library of the constant index it has there (absorption included); a
+    /// wavelength outside its data is refused with the range.
+    #[test]
+    fn materials_enter_the_library_at_each_wavelength() {
+        use optics_materials::Material;
+        use std::sync::Arc;
+        let spec = LibrarySpec {
+            widths: (0..=5).map(|i| i as f64 * 70e-9).collect(),
+            wavelengths: vec![460e-9, 547e-9, 630e-9],
+            harmonics: 21,
+            ..LibrarySpec::paper()
+        };
+        let flat = |n: f64, k: f64| {
+            let yaml = format!("DATA:\n  - type: tabulated nk\n    data: |\n        0.3 {n} {k}\n        1.0 {n} {k}\n");
+            Index::Material(Arc::new(Material::from_yaml(&yaml, "flat").unwrap()))
+        };
+        let constant = sweep(&spec).unwrap();
+        let as_material = sweep(&LibrarySpec { n_pillar: flat(1.9, 0.0), n_substrate: flat(1.46, 0.0), ..spec.clone() }).unwrap();
+        assert_eq!(as_material, constant);
+
+        let resin = Index::parse("imprint-resin", ".".as_ref()).unwrap();
+        let silica = Index::parse("fused-silica", ".".as_ref()).unwrap();
+        let dispersive = sweep(&LibrarySpec { n_pillar: resin.clone(), n_substrate: silica.clone(), ..spec.clone() }).unwrap();
+        for (c, &l) in dispersive.iter().zip(&spec.wavelengths) {
+            let (n, k) = resin.nk(l).unwrap();
+            let at_l = LibrarySpec {
+                n_pillar: Index::Constant(n),
+                n_substrate: Index::Constant(silica.nk(l).unwrap().0),
+                wavelengths: vec![l],
+                ..spec.clone()
+            };
+            assert_eq!(k, 0.0);
+            assert_eq!(c, &sweep(&at_l).unwrap()[0], "{l:e}");
+        }
+        // The resin's index falls with the wavelength, so the dispersive library's blue phases exceed the
+        // constant one's and its red phases fall short.
+        let last = |cs: &[Curve], i: usize| cs[i].points.last().unwrap().phase;
+        assert!(last(&dispersive, 0) > last(&constant, 0) && last(&dispersive, 2) < last(&constant, 2));
+        // Absorption lowers the power, and energy no longer balances: what is missing is absorbed.
+        let lossy = sweep(&LibrarySpec { n_pillar: flat(1.9, 0.05), ..spec.clone() }).unwrap();
+        for (a, b) in lossy[1].points.iter().zip(&constant[1].points).skip(1) {
+            assert!(a.t_total + a.r_total < 1.0 - 1e-3 && a.t00_power < b.t00_power, "{} m", a.width);
+        }
+        let e = sweep(&LibrarySpec { n_pillar: resin, wavelengths: vec![1.2e-6], ..spec }).unwrap_err().to_string();
+        assert!(e.contains("imprint-resin") && e.contains("0.38 to 1 um") && e.contains("1200.0 nm"), "{e}");
     }
 
     /// The sweep's curves are the same bits on one thread and on a two-thread pool.
@@ -361,8 +414,8 @@ mod tests {
         let spec = LibrarySpec {
             period: 416e-9,
             height: 500e-9,
-            n_pillar: 1.9,
-            n_substrate: 1.46,
+            n_pillar: Index::Constant(1.9),
+            n_substrate: Index::Constant(1.46),
             circular: true,
             widths: (0..=10).map(|i| i as f64 * 38e-9).collect(),
             wavelengths: vec![460e-9, 547e-9],

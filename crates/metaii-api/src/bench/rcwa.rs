@@ -92,7 +92,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     for shape in [PillarShape::Square, PillarShape::Circle] {
         let sp =
             LibrarySpec { circular: shape == PillarShape::Circle, widths: vec![300e-9], wavelengths: vec![LAMBDA], ..LibrarySpec::paper() };
-        let cell = sp.cell(Some(300e-9));
+        let cell = sp.cell(Some(300e-9), LAMBDA).map_err(bad_input)?;
         let time = |solver: &Solver, settings: Settings, runs: usize| -> Result<(f64, Solution)> {
             let mut t = Vec::with_capacity(runs);
             let mut last = None;

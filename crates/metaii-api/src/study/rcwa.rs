@@ -188,13 +188,14 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
             ..LibrarySpec::paper()
         };
         // The empty cell is uniform: solved analytically, the same at every truncation.
-        let empty = solver.solve(&sp.cell(None), &inc, &Settings::new(1)).map_err(bad_input)?.t00[0];
+        let empty = solver.solve(&sp.cell(None, req.wavelength).map_err(bad_input)?, &inc, &Settings::new(1)).map_err(bad_input)?.t00[0];
+        let cell = sp.cell(Some(width), req.wavelength).map_err(bad_input)?;
         let mut per_rule = Vec::new();
         for &rule in &rules {
             let mut pts = Vec::new();
             for &h in &req.harmonics {
                 let settings = Settings::new(h).with(rule.rule());
-                let (s, secs) = timed(|| solver.solve(&sp.cell(Some(width)), &inc, &settings))?;
+                let (s, secs) = timed(|| solver.solve(&cell, &inc, &settings))?;
                 let phase = (s.t00[0] / empty).arg();
                 pts.push((s.orders.len() as f64, secs, phase, s.t00_power));
                 ctx.progress.advance(1);

@@ -30,6 +30,7 @@ from ._report import (
     Report,
     choice,
     da,
+    index,
     integer,
     number,
     path_arg,
@@ -139,6 +140,8 @@ def fig2(
     *,
     levels: int = _UNSET,
     library: Optional[PathLike] = _UNSET,
+    n_pillar: Any = _UNSET,
+    n_substrate: Any = _UNSET,
     wavelengths: Sequence[Any] = _UNSET,
     focal_sigma: float = _UNSET,
     phase_sigma: float = _UNSET,
@@ -153,7 +156,8 @@ def fig2(
 
     ``lens``: ``"ideal"`` (continuous hyperbolic phase), ``"quantized"`` (``levels`` phase levels per 416 nm
     cell) or ``"library"`` (each cell one of ``levels`` RCWA pillars; ``library`` a CSV from ``metaii
-    library``). ``wavelengths`` (m) of the dispersion study; ``focal_sigma`` (relative) and ``phase_sigma``
+    library``). ``n_pillar``/``n_substrate`` (a number, a material's name or a YAML file) replace the system's
+    ``[metasurface]`` indices of the RCWA library. ``wavelengths`` (m) of the dispersion study; ``focal_sigma`` (relative) and ``phase_sigma``
     (rad) the seeded fabrication variation; ``z_min``/``z_max`` (m) the axial range; ``fine`` the accurate
     settings (about 10x the time). ``parallel=False`` runs on one thread (same results).
     """
@@ -162,6 +166,8 @@ def fig2(
         lens=choice("lens", lens, ("ideal", "quantized", "library")),
         levels=integer("levels", levels),
         library=path_arg("library", library),
+        n_pillar=index("n_pillar", n_pillar),
+        n_substrate=index("n_substrate", n_substrate),
         wavelengths=quantities("wavelengths", wavelengths),
         focal_sigma=number("focal_sigma", focal_sigma),
         phase_sigma=quantity("phase_sigma", phase_sigma, "angle"),
@@ -245,8 +251,8 @@ def library(
     *,
     period: Any = _UNSET,
     height: Any = _UNSET,
-    n_pillar: float = _UNSET,
-    n_substrate: float = _UNSET,
+    n_pillar: Any = _UNSET,
+    n_substrate: Any = _UNSET,
     shape: str = _UNSET,
     gap: Any = _UNSET,
     widths: int = _UNSET,
@@ -258,12 +264,13 @@ def library(
 ) -> Library:
     """Build the pillar library, as ``metaii library``: ``widths`` widths from 0 to ``period - gap`` solved by
     RCWA at each of ``wavelengths`` (m), and the ``levels``-pillar set. Defaults are the CLI's (the paper's
-    TiO2 cell, 97 harmonics)."""
+    cell: 500 nm of n = 1.9 on n = 1.46, 64 widths, 197 harmonics). ``n_pillar``/``n_substrate``: a number, a
+    material's name or a YAML file."""
     req = request(
         period=quantity("period", period),
         height=quantity("height", height),
-        n_pillar=number("n_pillar", n_pillar),
-        n_substrate=number("n_substrate", n_substrate),
+        n_pillar=index("n_pillar", n_pillar),
+        n_substrate=index("n_substrate", n_substrate),
         shape=choice("shape", shape, ("square", "circle")),
         gap=quantity("gap", gap),
         widths=integer("widths", widths),
@@ -361,11 +368,11 @@ def _psf(psf: Any, levels: Any, psf_pitch: Any) -> Any:
         return psf
     if psf in ("wave", "geometric"):
         return psf
-    if psf == "quantized":
-        return {"quantized": {"levels": integer("levels", 8 if levels is _UNSET else levels)}}
+    if psf in ("quantized", "pillars"):
+        return {psf: {"levels": integer("levels", 8 if levels is _UNSET else levels)}}
     if isinstance(psf, (str, os.PathLike)) and str(psf).lower().endswith((".npy", ".png")):
         return {"measured": {"path": os.fspath(psf), "pitch": quantity("psf_pitch", None if psf_pitch is _UNSET else psf_pitch)}}
-    raise ValueError(f"psf: expected `wave`, `geometric`, `quantized`, or a .npy or .png file, got {psf!r}")
+    raise ValueError(f"psf: expected `wave`, `geometric`, `quantized`, `pillars`, or a .npy or .png file, got {psf!r}")
 
 
 def _optics(pupil: Any, retina: Any, field: Any, psf: Any, levels: Any, psf_pitch: Any) -> Any:
@@ -418,7 +425,7 @@ def view(
     scene (TOML file or built-in name), rendered first. ``focus``: the signed z the eye accommodates to (m; the
     default is the paper's -36.25 mm CDP; ``None`` a relaxed eye). ``angle``: the eye's rotation about y (rad).
     ``method``: ``fast`` or ``reference`` (ray-sampled, slow). ``pupil`` (m), ``retina`` samples per side,
-    ``field`` (rad) spanned, ``psf``: ``wave``, ``geometric``, ``quantized`` (``levels``) or a measured .npy /
+    ``field`` (rad) spanned, ``psf``: ``wave``, ``geometric``, ``quantized`` or ``pillars`` (``levels``) or a measured .npy /
     .png PSF with its ``psf_pitch`` (m).
     """
     eia = None

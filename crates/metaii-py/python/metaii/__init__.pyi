@@ -11,6 +11,8 @@ from . import sweep as sweep
 
 Q = Union[float, str]
 PathLike = Union[str, os.PathLike[str]]
+# A refractive index: a number, a shipped material's name ("imprint-resin") or a refractiveindex.info YAML file.
+Index = Union[float, str, os.PathLike[str]]
 SystemArg = Union["System", str, os.PathLike[str], None]
 
 __version__: str
@@ -88,6 +90,8 @@ def fig2(
     *,
     levels: int = ...,
     library: Optional[PathLike] = ...,
+    n_pillar: Index = ...,
+    n_substrate: Index = ...,
     wavelengths: Sequence[Q] = ...,
     focal_sigma: float = ...,
     phase_sigma: Q = ...,
@@ -137,8 +141,8 @@ def library(
     *,
     period: Q = ...,
     height: Q = ...,
-    n_pillar: float = ...,
-    n_substrate: float = ...,
+    n_pillar: Index = ...,
+    n_substrate: Index = ...,
     shape: Literal["square", "circle"] = ...,
     gap: Q = ...,
     widths: int = ...,
@@ -199,7 +203,7 @@ def view(
     pupil: Optional[Q] = ...,
     retina: int = ...,
     field: Optional[Q] = ...,
-    psf: Union[Literal["wave", "geometric", "quantized"], PathLike] = ...,
+    psf: Union[Literal["wave", "geometric", "quantized", "pillars"], PathLike] = ...,
     levels: int = ...,
     psf_pitch: Q = ...,
     parallel: bool = True,
@@ -224,7 +228,7 @@ def focus_cue(
     pupil: Optional[Q] = ...,
     retina: int = ...,
     field: Optional[Q] = ...,
-    psf: Union[Literal["wave", "geometric", "quantized"], PathLike] = ...,
+    psf: Union[Literal["wave", "geometric", "quantized", "pillars"], PathLike] = ...,
     levels: int = ...,
     psf_pitch: Q = ...,
     parallel: bool = True,

@@ -75,6 +75,20 @@ def number(name: str, v: Any) -> Any:
     return f
 
 
+def index(name: str, v: Any) -> Any:
+    """A refractive index: a number, or a material (a shipped material's name, or a refractiveindex.info YAML
+    file as a str or path)."""
+    if v is _UNSET:
+        return v
+    if isinstance(v, os.PathLike):
+        return os.fspath(v)
+    if isinstance(v, str):
+        if not v.strip():
+            raise ValueError(f"{name}: expected a number, a material name or a .yml file, got {v!r}")
+        return v
+    return number(name, v)
+
+
 def choice(name: str, value: Any, allowed: tuple) -> Any:
     """One of ``allowed`` (strings)."""
     if value is _UNSET:

@@ -2,8 +2,10 @@
 
 Light comes from the substrate at normal incidence, x-polarised, through one pillar layer into air. ``t00`` is
 the zero-order transmitted x field per unit incident field; the phase is ``arg(t00)`` against the empty cell,
-positive = more delay (``exp(-i omega t)``), unwrapped along widths from 0. Defaults are the paper's TiO2 cell
-(416 nm period, 600 nm tall, n = 2.4 on n = 1.46 glass, 97 harmonics, Li's factorisation).
+positive = more delay (``exp(-i omega t)``), unwrapped along widths from 0. Defaults are the paper's cell
+(416 nm period, 500 nm of n = 1.9 resin on n = 1.46 glass, 97 harmonics, Li's factorisation). ``n_pillar`` and
+``n_substrate`` take a number, a shipped material's name (``"imprint-resin"``, ``"fused-silica"``, ...) or a
+refractiveindex.info YAML file, each taken at the wavelength.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import _native
-from ._report import _UNSET, Report, choice, integer, number, quantities, quantity, request
+from ._report import _UNSET, Report, choice, index, integer, quantities, quantity, request
 
 __all__ = ["Cell", "Sweep", "solve", "sweep"]
 
@@ -44,8 +46,8 @@ def _cell(period, height, shape, n_pillar, n_substrate, harmonics, factorization
         period=quantity("period", period),
         height=quantity("height", height),
         shape=choice("shape", shape, ("square", "circle")),
-        n_pillar=number("n_pillar", n_pillar),
-        n_substrate=number("n_substrate", n_substrate),
+        n_pillar=index("n_pillar", n_pillar),
+        n_substrate=index("n_substrate", n_substrate),
         harmonics=integer("harmonics", harmonics),
         factorization=choice("factorization", factorization, ("li", "laurent")),
     )
@@ -58,8 +60,8 @@ def solve(
     period: Any = _UNSET,
     height: Any = _UNSET,
     shape: str = _UNSET,
-    n_pillar: float = _UNSET,
-    n_substrate: float = _UNSET,
+    n_pillar: Any = _UNSET,
+    n_substrate: Any = _UNSET,
     harmonics: int = _UNSET,
     factorization: str = _UNSET,
     parallel: bool = False,
@@ -83,8 +85,8 @@ def sweep(
     period: Any = _UNSET,
     height: Any = _UNSET,
     shape: str = _UNSET,
-    n_pillar: float = _UNSET,
-    n_substrate: float = _UNSET,
+    n_pillar: Any = _UNSET,
+    n_substrate: Any = _UNSET,
     harmonics: int = _UNSET,
     factorization: str = _UNSET,
     parallel: bool = True,

@@ -1,3 +1,4 @@
+import os
 from typing import Any, List, Literal, Sequence, Union
 
 import numpy as np
@@ -6,6 +7,7 @@ import numpy.typing as npt
 from . import Report
 
 Q = Union[float, str]
+Index = Union[float, str, os.PathLike[str]]
 
 class Cell(Report):
     @property
@@ -16,6 +18,8 @@ class Cell(Report):
     r_total: float
     t_total: float
     orders: int
+    pillar_nk: List[float]
+    substrate_n: float
 
 class Sweep(Report):
     t00: npt.NDArray[np.complex128]
@@ -34,8 +38,8 @@ def solve(
     period: Q = ...,
     height: Q = ...,
     shape: Literal["square", "circle"] = ...,
-    n_pillar: float = ...,
-    n_substrate: float = ...,
+    n_pillar: Index = ...,
+    n_substrate: Index = ...,
     harmonics: int = ...,
     factorization: Literal["li", "laurent"] = ...,
     parallel: bool = False,
@@ -47,8 +51,8 @@ def sweep(
     period: Q = ...,
     height: Q = ...,
     shape: Literal["square", "circle"] = ...,
-    n_pillar: float = ...,
-    n_substrate: float = ...,
+    n_pillar: Index = ...,
+    n_substrate: Index = ...,
     harmonics: int = ...,
     factorization: Literal["li", "laurent"] = ...,
     parallel: bool = True,
