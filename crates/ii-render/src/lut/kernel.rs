@@ -1,9 +1,16 @@
-//! The paint kernels of the separable table: plain Rust, and the block kernels for AVX-512 and AVX2, chosen at run time (the portable build targets baseline x86-64).
-//! Each paints a run in full-width steps (16 or 8 voxels) and a tail under a lane mask, storing only the lit
-//! lanes with a masked store. `metaii bench render` times every kernel the CPU runs on one thread
-//! (`kernel_sequential_median_frame_s`): on the bench scene AVX-512 is the fastest and AVX2 next, both
-//! ahead of the portable loop as the compiler vectorises it (a scalar tail per run). The results are
-//! bit-identical to the portable kernel (integer selects only; tested).
+//! The paint kernels of the separable table: plain Rust, and block kernels for AVX-512 and AVX2 (the portable
+//! build targets baseline x86-64).
+//!
+//! - `avx512` and `avx2` paint a run in full-width steps (16 or 8 voxels) and a tail under a lane mask,
+//!   storing only the lit lanes with a masked store, so the frame is never read.
+//! - `avx2-select` is the portable loop (read, select, write every lane) compiled for AVX2: no masked
+//!   store, whose cost differs most between CPUs.
+//!
+//! Which is fastest depends on the CPU, not on its instruction set. On a Xeon with AVX-512 the masked stores
+//! won; on an AMD EPYC with AVX2 the masked `avx2` kernel took twice the portable loop's time. So the
+//! kernel is chosen by timing each one the CPU runs on the plan's first frame
+//! ([`SeparableLut::choose_kernel`](super::SeparableLut::choose_kernel)); `metaii bench render` reports the
+//! choice and every kernel's one-thread time. All kernels give the same bytes (integer selects only; tested).
 #![allow(unsafe_code)]
 
 use super::tables::{Run, SeparableLut};
@@ -14,25 +21,28 @@ use crate::scene::Scene;
 pub enum Kernel {
     /// Plain Rust, vectorised by the compiler for the build's target.
     Portable,
-    /// 8 voxels per step (x86-64 with AVX2).
+    /// 8 voxels per step with masked stores (x86-64 with AVX2).
     Avx2,
-    /// 16 voxels per step (x86-64 with AVX-512F).
+    /// The portable loop compiled for AVX2: every lane read, selected and written (x86-64 with AVX2).
+    Avx2Select,
+    /// 16 voxels per step with masked stores (x86-64 with AVX-512F).
     Avx512,
 }
 
 impl Kernel {
-    /// `"portable"`, `"avx2"` or `"avx512"`.
+    /// `"portable"`, `"avx2"`, `"avx2-select"` or `"avx512"`.
     pub fn name(self) -> &'static str {
         match self {
             Kernel::Portable => "portable",
             Kernel::Avx2 => "avx2",
+            Kernel::Avx2Select => "avx2-select",
             Kernel::Avx512 => "avx512",
         }
     }
 
     /// The kernels this CPU runs, the portable one first.
     pub fn available() -> Vec<Kernel> {
-        [Kernel::Portable, Kernel::Avx2, Kernel::Avx512].into_iter().filter(|&k| of(k).is_some()).collect()
+        [Kernel::Portable, Kernel::Avx2, Kernel::Avx2Select, Kernel::Avx512].into_iter().filter(|&k| of(k).is_some()).collect()
     }
 }
 
@@ -55,8 +65,8 @@ impl Paint for Portable {
     }
 }
 
-/// An instruction set this CPU runs: made only by [`of`], which detects it (and by [`best`] for the
-/// portable fallback), so that holding one is the proof the `unsafe` dispatch below relies on.
+/// A kernel this CPU runs: made only by [`of`], which detects its instruction set, so that holding one is the
+/// proof the `unsafe` dispatch below relies on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(super) struct Isa(Kind);
 
@@ -65,6 +75,8 @@ enum Kind {
     Baseline,
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     Avx2,
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    Avx2Select,
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     Avx512,
 }
@@ -75,6 +87,7 @@ impl Isa {
         match self.0 {
             Kind::Avx512 => Kernel::Avx512,
             Kind::Avx2 => Kernel::Avx2,
+            Kind::Avx2Select => Kernel::Avx2Select,
             Kind::Baseline => Kernel::Portable,
         }
     }
@@ -92,19 +105,15 @@ pub(super) fn of(k: Kernel) -> Option<Isa> {
         #[cfg(target_arch = "x86_64")]
         Kernel::Avx2 => std::arch::is_x86_feature_detected!("avx2").then_some(Isa(Kind::Avx2)),
         #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2Select => std::arch::is_x86_feature_detected!("avx2").then_some(Isa(Kind::Avx2Select)),
+        #[cfg(target_arch = "x86_64")]
         Kernel::Avx512 => std::arch::is_x86_feature_detected!("avx512f").then_some(Isa(Kind::Avx512)),
         #[cfg(not(target_arch = "x86_64"))]
         _ => None,
     }
 }
 
-/// The best kernel this CPU runs.
-pub(super) fn best() -> Isa {
-    [Kernel::Avx512, Kernel::Avx2].into_iter().find_map(of).unwrap_or(Isa(Kind::Baseline))
-}
-
-/// Every kernel this CPU runs, the portable one first (for tests that compare them).
-#[cfg(test)]
+/// Every kernel this CPU runs, the portable one first.
 pub(super) fn supported() -> Vec<Isa> {
     Kernel::available().into_iter().filter_map(of).collect()
 }
@@ -143,8 +152,18 @@ pub(super) fn blend(isa: Isa, dst: &mut [u32], src: &[u32]) {
         Kind::Avx2 => Avx2::blend(dst, src),
         #[cfg(target_arch = "x86_64")]
         Kind::Avx512 => Avx512::blend(dst, src),
+        // SAFETY: an `Isa` of this kind is made only where AVX2 was detected on this CPU.
+        #[cfg(target_arch = "x86_64")]
+        Kind::Avx2Select => unsafe { portable_avx2(dst, src) },
         _ => Portable::blend(dst, src),
     }
+}
+
+/// The portable blend compiled for AVX2 (the test's view of `avx2-select`).
+#[cfg(all(test, target_arch = "x86_64"))]
+#[target_feature(enable = "avx2")]
+fn portable_avx2(dst: &mut [u32], src: &[u32]) {
+    Portable::blend(dst, src)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -227,6 +246,12 @@ fn block_avx2(t: &SeparableLut, scene: &Scene, runs: &[Run], acc: &mut [u32], ou
 }
 
 #[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn block_avx2_select(t: &SeparableLut, scene: &Scene, runs: &[Run], acc: &mut [u32], out: &mut [u8]) {
+    t.block::<Portable>(scene, runs, acc, out);
+}
+
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 fn block_avx512(t: &SeparableLut, scene: &Scene, runs: &[Run], acc: &mut [u32], out: &mut [u8]) {
     t.block::<Avx512>(scene, runs, acc, out);
@@ -238,6 +263,9 @@ pub(super) fn block(isa: Isa, t: &SeparableLut, scene: &Scene, runs: &[Run], acc
         #[cfg(target_arch = "x86_64")]
         // SAFETY: an `Isa` of this kind is made only where AVX2 was detected on this CPU.
         Kind::Avx2 => unsafe { block_avx2(t, scene, runs, acc, out) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: an `Isa` of this kind is made only where AVX2 was detected on this CPU.
+        Kind::Avx2Select => unsafe { block_avx2_select(t, scene, runs, acc, out) },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: an `Isa` of this kind is made only where AVX-512F was detected on this CPU.
         Kind::Avx512 => unsafe { block_avx512(t, scene, runs, acc, out) },

@@ -168,6 +168,19 @@ pub struct SeparableLut {
     runs: Vec<Run>,
     block_start: Vec<usize>,
     sig: Signature,
+    /// The paint kernel chosen by timing on the first frame ([`SeparableLut::choose_kernel`]).
+    choice: std::sync::OnceLock<(kernel::Isa, KernelChoice)>,
+}
+
+/// The paint kernel a plan chose by timing every kernel the CPU runs on one of its frames.
+#[derive(Clone, Debug, PartialEq)]
+pub struct KernelChoice {
+    /// The fastest.
+    pub kernel: Kernel,
+    /// Each kernel's fastest one-thread frame, seconds, in [`Kernel::available`]'s order.
+    pub frame_s: Vec<(Kernel, f64)>,
+    /// Timed frames per kernel (interleaved rounds).
+    pub rounds: usize,
 }
 
 /// Pixels `[dst, dst + len)` of one pixel row that see layer `layer` through one lens. When `src` is set the
@@ -283,7 +296,19 @@ impl SeparableLut {
             runs[first..].sort_by_key(|run| (std::cmp::Reverse(run.layer), run.dst, run.k));
         }
         block_start.push(runs.len());
-        Ok(SeparableLut { nx, ny, layers: nl, lens_col, lens_row, rows, cols, runs, block_start, sig: signature(layers) })
+        Ok(SeparableLut {
+            nx,
+            ny,
+            layers: nl,
+            lens_col,
+            lens_row,
+            rows,
+            cols,
+            runs,
+            block_start,
+            sig: signature(layers),
+            choice: std::sync::OnceLock::new(),
+        })
     }
 
     /// Whether `scene` has the layer geometry (depths, pitches, sizes) this plan was built for, so that a
@@ -303,15 +328,43 @@ impl SeparableLut {
     ///
     /// Painter's order per lens and pixel row: layers from the farthest to the nearest, each overwriting the
     /// row with its non-black voxels, which gives the nearest non-black voxel (the same pixels as the
-    /// front-to-back search). A contiguous run is a masked store of the lit voxels of one voxel row (an
-    /// AVX-512 or AVX2 kernel where the CPU has one, chosen at run time); other runs look up each column.
+    /// front-to-back search). A contiguous run is a blend of the lit voxels of one voxel row by the paint
+    /// kernel chosen on the first frame ([`choose_kernel`](Self::choose_kernel)); other runs look up each
+    /// column.
     pub fn render(&self, scene: &Scene, out: &mut [u8]) -> Result<()> {
         self.render_with(scene, out, Parallelism::Rayon)
     }
 
-    /// The paint kernel [`render`](Self::render) uses on this CPU (the fastest it runs).
-    pub fn kernel() -> Kernel {
-        kernel::best().public()
+    /// Choose the paint kernel by measurement, once per plan: render `scene` into `out` on the calling thread
+    /// by every kernel this CPU runs, in interleaved rounds (three, or fewer when a round takes over 50 ms),
+    /// and keep the one with the fastest frame. Later calls return the first choice. `out` holds the frame
+    /// (every kernel gives the same bytes). The first frame of [`render`](Self::render) calls this.
+    pub fn choose_kernel(&self, scene: &Scene, out: &mut [u8]) -> Result<&KernelChoice> {
+        if let Some((_, c)) = self.choice.get() {
+            return Ok(c);
+        }
+        let isas = kernel::supported();
+        let mut best = vec![f64::INFINITY; isas.len()];
+        let mut rounds = 0;
+        let started = std::time::Instant::now();
+        while rounds < 3 && (rounds == 0 || started.elapsed().as_secs_f64() < 0.05 * rounds as f64) {
+            for (isa, b) in isas.iter().zip(&mut best) {
+                let t = std::time::Instant::now();
+                self.render_isa(scene, out, *isa, Parallelism::Sequential)?;
+                *b = b.min(t.elapsed().as_secs_f64());
+            }
+            rounds += 1;
+        }
+        let i = (0..isas.len()).min_by(|&a, &b| best[a].total_cmp(&best[b])).expect("the portable kernel at least");
+        let choice = KernelChoice { kernel: isas[i].public(), frame_s: isas.iter().map(|k| k.public()).zip(best).collect(), rounds };
+        // Two threads rendering a first frame at once both measure; the first to finish is kept.
+        let _ = self.choice.set((isas[i], choice));
+        Ok(&self.choice.get().expect("set above").1)
+    }
+
+    /// The kernel chosen by [`choose_kernel`](Self::choose_kernel), once a frame has been rendered.
+    pub fn kernel_choice(&self) -> Option<&KernelChoice> {
+        self.choice.get().map(|(_, c)| c)
     }
 
     /// [`render_with`](Self::render_with) by a chosen kernel (for comparing them); refused for a kernel this
@@ -331,7 +384,11 @@ impl SeparableLut {
     /// `rayon::scope` or `ThreadPool::install`), where the caller works while the other threads wake
     /// (`metaii bench render` reports all three).
     pub fn render_with(&self, scene: &Scene, out: &mut [u8], par: Parallelism) -> Result<()> {
-        self.render_isa(scene, out, kernel::best(), par)
+        match self.choice.get() {
+            Some((isa, _)) => self.render_isa(scene, out, *isa, par),
+            // The timing renders the frame.
+            None => self.choose_kernel(scene, out).map(|_| ()),
+        }
     }
 
     fn render_isa(&self, scene: &Scene, out: &mut [u8], simd: kernel::Isa, par: Parallelism) -> Result<()> {

@@ -94,6 +94,35 @@ fn look_up_tables_equal_the_viewpoint_reference_pixel_for_pixel() {
     }
 }
 
+/// The first frame chooses the kernel by timing every one the CPU runs: the choice is the fastest of its
+/// timings, it is kept for later frames, and the first frame's bytes are every kernel's.
+#[test]
+fn the_first_frame_chooses_the_fastest_kernel_and_keeps_it() {
+    let sys = system(400, 400, "4.6um", "460um", [4, 4], "5mm");
+    let mut rng = StdRng::seed_from_u64(3);
+    let sc = scene(&sys, 8, &mut rng);
+    let sep = SeparableLut::build(&sys, &sc.layers, &Calibration::default()).unwrap();
+    assert!(sep.kernel_choice().is_none());
+    let mut first = vec![7u8; 400 * 400 * 3];
+    sep.render(&sc, &mut first).unwrap();
+    let c = sep.kernel_choice().expect("chosen on the first frame").clone();
+    eprintln!("kernel choice: {c:?}");
+    assert_eq!(c.frame_s.iter().map(|(k, _)| *k).collect::<Vec<_>>(), Kernel::available());
+    assert!(c.rounds >= 1 && c.frame_s.iter().all(|(_, t)| t.is_finite() && *t > 0.0), "{c:?}");
+    let fastest = c.frame_s.iter().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap().0;
+    assert_eq!(c.kernel, fastest);
+    let mut want = vec![0u8; first.len()];
+    Lut::build(&sys, &sc.layers, &Calibration::default()).unwrap().render(&sc, &mut want).unwrap();
+    assert!(first == want, "the timed first frame is the frame");
+    let mut again = vec![9u8; first.len()];
+    sep.render_with(&sc, &mut again, Parallelism::Sequential).unwrap();
+    assert!(again == want);
+    assert_eq!(sep.kernel_choice(), Some(&c), "chosen once");
+    // A scene the plan was not built for is refused before any timing.
+    let fresh = SeparableLut::build(&sys, &sc.layers, &Calibration::default()).unwrap();
+    assert!(fresh.render(&scene(&sys, 3, &mut rng), &mut again).is_err() && fresh.kernel_choice().is_none());
+}
+
 #[test]
 fn every_blend_kernel_equals_the_plain_loop_on_seeded_runs() {
     // Lengths around the 8- and 16-lane steps and their tails, voxels black about a third of the time.

@@ -60,8 +60,10 @@ pub struct Report {
     pub separable_outside_pool_median_frame_s: Option<f64>,
     /// The same on one thread with the default kernel.
     pub separable_sequential_median_frame_s: Option<f64>,
-    /// The default paint kernel on this CPU.
+    /// The paint kernel the plan chose by timing on its first frame (ii_render's `SeparableLut::choose_kernel`).
     pub kernel: String,
+    /// The first frame's timing that chose it: each kernel's fastest one-thread frame, by name.
+    pub kernel_choice_frame_s: BTreeMap<String, f64>,
     /// One-thread median frame of every kernel this CPU runs, by name.
     pub kernel_sequential_median_frame_s: BTreeMap<String, f64>,
     /// Seconds to build the full table.
@@ -124,8 +126,11 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     // threads, is the cost); the one-thread figure is the default kernel's.
     let mut sep_equal = true;
     let mut kernels = BTreeMap::new();
+    let mut choice = None;
     let (sep_s, outside_s, sequential_s) = match &sep {
         Some(s) => {
+            let c = s.choose_kernel(&sc, &mut out).map_err(failed)?.clone();
+            sep_equal &= out == lut_img;
             let inside = rayon::scope(|_| median_seconds(1, req.frames, || s.render_with(&sc, &mut out, par).map_err(failed)))?;
             sep_equal &= out == lut_img;
             let outside = median_seconds(1, req.frames, || s.render_with(&sc, &mut out, par).map_err(failed))?;
@@ -135,10 +140,11 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
                 let t = median_seconds(1, req.frames, || s.render_kernel(&sc, &mut out, Parallelism::Sequential, k).map_err(failed))?;
                 sep_equal &= out == lut_img;
                 kernels.insert(k.name().to_string(), t);
-                if k == SeparableLut::kernel() {
+                if k == c.kernel {
                     seq = Some(t);
                 }
             }
+            choice = Some(c);
             (Some(inside), Some(outside), seq)
         }
         None => (None, None, None),
@@ -170,7 +176,8 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         separable_median_frame_s: sep_s,
         separable_outside_pool_median_frame_s: outside_s,
         separable_sequential_median_frame_s: sequential_s,
-        kernel: SeparableLut::kernel().name().into(),
+        kernel: choice.as_ref().map_or("none (the full table)".into(), |c| c.kernel.name().to_string()),
+        kernel_choice_frame_s: choice.iter().flat_map(|c| c.frame_s.iter().map(|(k, t)| (k.name().to_string(), *t))).collect(),
         kernel_sequential_median_frame_s: kernels,
         lut_build_s,
         lut_bytes: lut.bytes(),
