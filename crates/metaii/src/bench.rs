@@ -3,7 +3,7 @@
 use crate::inputs::print_json;
 use anyhow::Result;
 use metaii_api::bad_input;
-use metaii_api::bench::{fft, propagation};
+use metaii_api::bench::{count, fft, propagation};
 
 /// What to benchmark.
 #[derive(clap::Subcommand, Debug)]
@@ -21,6 +21,22 @@ pub enum What {
     /// RCWA: one pillar solve (Li and Laurent), the same without the parity-sector reduction, and the
     /// default library.
     Rcwa(crate::rcwa_study::BenchArgs),
+    /// One hot path (fft, propagation, rcwa, render, view) set up, then run `--reps` times on one thread: for
+    /// instruction counts under valgrind (scripts/bench_counts.py).
+    Count(CountArgs),
+}
+
+/// Arguments of `metaii bench count`.
+#[derive(clap::Args, Debug)]
+pub struct CountArgs {
+    /// The case: fft, propagation, rcwa, render or view.
+    pub case: String,
+    /// Runs after the set-up (0: the set-up alone).
+    #[arg(long, default_value_t = 1)]
+    pub reps: usize,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Arguments of `metaii bench propagation`.
@@ -59,6 +75,10 @@ pub fn run(w: What) -> Result<()> {
         What::Render(a) => crate::render::bench(a),
         What::View(a) => crate::view_study::bench(a),
         What::Rcwa(a) => crate::rcwa_study::bench(a),
+        What::Count(a) => {
+            let r = count::run(&count::Request { case: a.case.clone(), reps: a.reps }, &crate::context(&metaii_api::Silent))?;
+            crate::inputs::finish(a.json, &r, &[], || r.text())
+        }
     }
 }
 
