@@ -315,6 +315,66 @@ impl LensDesign {
         let data = ndarray::Array2::from_shape_vec((n, n), data).map_err(|e| Error::invalid("grid", e.to_string(), ""))?;
         Ok(Field::new(data, grid, wavelength)?)
     }
+
+    /// The ideal lens's field at `wavelength` as its diffraction orders `-orders..=orders`.
+    ///
+    /// Away from the design wavelength the wrapped delay `theta` in `[0, 2 pi)` transmits
+    /// `exp(i alpha theta)`, with `alpha = lambda_d / lambda`. That is a periodic function of `theta`. Its
+    /// Fourier series is a sum of smooth lenses, `sum_m c_m exp(i m theta)`, with
+    /// `c_m = exp(i pi (alpha - m)) sinc(alpha - m)`. Order `m` focuses at `f lambda_d / (m lambda)` (Sweeney
+    /// & Sommargren, "Harmonic diffractive lenses", Appl. Opt. 34, 2469 (1995), eq. 5). Each order is smooth,
+    /// with local direction sines up to `|m|` times the first order's.
+    ///
+    /// The truncated sum can therefore be sampled at the pitch its highest order needs, instead of at the
+    /// lattice that the wrapped phase's jumps need. What is left out is the orders beyond `orders`
+    /// (`sum |c_m|^2` of them, [`LensDesign::order_power`]). At the design wavelength `c_1 = 1` and the rest
+    /// vanish. Refused for any model but the ideal one: a quantised or pillar lens snaps its zones to the
+    /// lattice's cells, which this expansion does not see.
+    pub fn field_orders(&self, wavelength: f64, n: usize, dx: f64, orders: usize) -> Result<Field, Error> {
+        self.validate()?;
+        if !matches!(self.model, PhaseModel::Ideal) {
+            return Err(Error::invalid(
+                "lens model",
+                "the ideal phase for the diffraction-order expansion",
+                format!("{:?}", self.model.levels()),
+            ));
+        }
+        if !(wavelength.is_finite() && wavelength > 0.0) {
+            return Err(Error::invalid("wavelength", "a finite value > 0 m", format!("{wavelength}")));
+        }
+        let grid = Grid::square(n, dx)?;
+        let m = orders as i64;
+        let c: Vec<Complex64> = (-m..=m).map(|k| order_coefficient(self.design_wavelength / wavelength, k)).collect();
+        let (xs, ys) = (grid.xs(), grid.ys());
+        let sample = |x: f64, y: f64| {
+            let cover = self.cover(x, y, dx);
+            if cover == 0.0 {
+                return Complex64::new(0.0, 0.0);
+            }
+            let z = Complex64::from_polar(1.0, self.wrapped(x, y));
+            // sum_k c_k z^k by Horner's rule in z, from z^-m.
+            let acc = c.iter().rev().fold(Complex64::new(0.0, 0.0), |acc, ck| acc * z + ck);
+            cover * acc * z.powi(-(m as i32))
+        };
+        let data: Vec<Complex64> = ys.par_iter().flat_map_iter(|&y| xs.iter().map(move |&x| sample(x, y))).collect();
+        let data = ndarray::Array2::from_shape_vec((n, n), data).map_err(|e| Error::invalid("grid", e.to_string(), ""))?;
+        Ok(Field::new(data, grid, wavelength)?)
+    }
+
+    /// The power (of the transmitted) in diffraction orders `-orders..=orders` of the ideal lens at
+    /// `wavelength`: `sum |c_m|^2` ([`LensDesign::field_orders`]).
+    pub fn order_power(&self, wavelength: f64, orders: usize) -> f64 {
+        let m = orders as i64;
+        (-m..=m).map(|k| order_coefficient(self.design_wavelength / wavelength, k).norm_sqr()).sum()
+    }
+}
+
+/// `c_m = exp(i pi (alpha - m)) sinc(alpha - m)`, the amplitude of diffraction order `m` of a wrapped phase
+/// `alpha theta` ([`LensDesign::field_orders`]).
+pub fn order_coefficient(alpha: f64, m: i64) -> Complex64 {
+    let x = alpha - m as f64;
+    let sinc = if x.abs() < 1e-12 { 1.0 } else { (std::f64::consts::PI * x).sin() / (std::f64::consts::PI * x) };
+    Complex64::from_polar(sinc, std::f64::consts::PI * x)
 }
 
 /// A seeded per-cell delay error: independent normal values of standard deviation `sigma` radians per

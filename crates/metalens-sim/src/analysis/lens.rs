@@ -10,7 +10,7 @@
 
 use super::{AiryFit, fit_airy, fwhm, mtf_circle, mtf_square, mtf_x_from_spectrum, parabolic_peak};
 use crate::Error;
-use crate::design::{ApertureShape, CellPhaseError, LensDesign};
+use crate::design::{ApertureShape, CellPhaseError, LensDesign, PhaseModel};
 use crate::propagation::planner::{self, Method, Request};
 use crate::propagation::{AngularSpectrumPlane, Plans};
 use ndarray::Array2;
@@ -45,6 +45,10 @@ pub struct Settings {
     /// over the scan (0: no check). Cheap (one sum per point) and reported, so every run says how far its
     /// fast answer is from the reference.
     pub reference_points: usize,
+    /// Off its design wavelength, expand the ideal lens in diffraction orders sampled at the pitch they need
+    /// ([`LensDesign::field_orders`]) instead of sampling its wrapped phase at the lattice (`false`: the
+    /// lattice, the reference the expansion is tested against).
+    pub orders: bool,
 }
 
 impl Settings {
@@ -71,6 +75,7 @@ impl Default for Settings {
             pitch: None,
             oversampling: 1.0,
             reference_points: 3,
+            orders: true,
         }
     }
 }
@@ -84,6 +89,9 @@ pub struct Sampling {
     pub n: usize,
     /// True when sampled at the metasurface lattice.
     pub lattice: bool,
+    /// The diffraction orders `-m..=m` the ideal lens was expanded in off its design wavelength (`None`:
+    /// sampled as it is).
+    pub orders: Option<usize>,
     /// Fraction of the transmitted power in plane waves that cannot reach the output region (dropped).
     pub dropped_power: f64,
     /// The planner's and this module's reasons, one line each.
@@ -160,6 +168,10 @@ pub struct LensReport {
 /// 3 costs nothing measurable (3.5e-4, the same as no crop).
 pub const CROP_MARGIN: f64 = 3.0;
 
+/// The band a lens with phase jumps keeps (wrapped off design, quantised, pillars; order-expanded or
+/// lattice-sampled), in units of the largest direction sine that reaches the output region geometrically.
+pub const ORDER_MARGIN: f64 = 1.5;
+
 fn bad(field: &str, expected: String) -> Error {
     Error::invalid(field, expected, "")
 }
@@ -207,9 +219,33 @@ pub fn characterise(
     }
     let ohw = s.y_half.max(s.window_half);
 
+    // Only directions that can reach the output region from the aperture matter (the planner's s_edge); the
+    // rest (wide-angle orders of a quantised or wrapped phase) is dropped and counted. The margin is wide
+    // because a hard edge's spectral tail just outside that band still shapes the field there.
+    let reach = a + ohw;
+    let s_geo = reach / (reach * reach + z_min * z_min).sqrt();
+    let mut s_reach = (s_geo * CROP_MARGIN).min(1.0);
+
     // Sampling: the planner at both ends of the range (the near end sets the bandwidth, the far end the window).
-    let lattice = lens.needs_lattice(wavelength);
-    let na = lens.na(wavelength).max(lens.na(lens.design_wavelength));
+    // The ideal lens off design is expanded in the diffraction orders that reach that band, so it is sampled
+    // for the highest of them rather than at the lattice.
+    let needs_lattice = lens.needs_lattice(wavelength);
+    let na1 = lens.na(wavelength);
+    let orders = (needs_lattice && s.orders && s.pitch.is_none() && phase_error.is_none() && matches!(lens.model, PhaseModel::Ideal))
+        .then(|| ((s_geo * ORDER_MARGIN / na1).ceil() as usize).max(1));
+    // A phase with jumps (wrapped, quantised) keeps a band of 1.5 times the geometric reach; the window must
+    // hold that band's transfer function without aliasing, so the planner is given it as the field's NA. (A
+    // window sized for the lens's own NA let the kept wide-angle light alias back: 7-8 um of focus error off
+    // design against the Rayleigh-Sommerfeld sum.)
+    if needs_lattice {
+        s_reach = (s_geo * ORDER_MARGIN).min(1.0);
+    }
+    let lattice = needs_lattice && orders.is_none();
+    let mut na = na1.max(lens.na(lens.design_wavelength));
+    if needs_lattice {
+        // The expansion's highest order is sampled alias-free too (it reaches M times the first order's NA).
+        na = na.max(s_reach.min(0.999)).max(orders.map_or(0.0, |m| (m as f64 * na1).min(0.999)));
+    }
     let forced = s.pitch.or(lattice.then_some(lens.lattice));
     let req = |z: f64| Request { wavelength, aperture: lens.width, na, z, output_half_width: ohw, pitch: forced };
     let near = planner::plan(&req(z_min)).map_err(|r| bad("propagation", r.0))?;
@@ -234,27 +270,35 @@ pub fn characterise(
             lens.lattice * 1e9
         ));
     }
+    if let Some(m) = orders {
+        explanation.push(format!(
+            "the wrapped phase expanded in diffraction orders -{m}..{m} (Sweeney & Sommargren 1995), which reach direction sines {:.4} >= {s_reach:.4}; they carry {:.5} of the transmitted power",
+            m as f64 * na1,
+            lens.order_power(wavelength, m)
+        ));
+    }
     explanation.extend(near.explanation.iter().map(|l| format!("near end: {l}")));
     explanation.extend(far.explanation.iter().map(|l| format!("far end: {l}")));
     explanation.push(format!("grid {n} x {n} at {dx:.4e} m (window {:.4e} m, a fast FFT length)", n as f64 * dx));
     let mut warnings: Vec<String> = near.warnings.iter().chain(&far.warnings).cloned().collect();
     warnings.dedup();
 
-    let field = lens.field(wavelength, n, dx, phase_error)?;
+    let field = match orders {
+        Some(m) => lens.field_orders(wavelength, n, dx, m)?,
+        None => lens.field(wavelength, n, dx, phase_error)?,
+    };
     lap("lens field", &mut t);
     let mut plane = AngularSpectrumPlane::new(&field, 1, false, plans)?;
-    let transmitted = plane.power();
-    // Only directions that can reach the output region from the aperture matter (the planner's s_edge); the
-    // rest (wide-angle orders of a quantised or wrapped phase) is dropped and counted. The margin is wide
-    // because a hard edge's spectral tail just outside that band still shapes the field there.
-    let reach = a + ohw;
-    let s_reach = (reach / (reach * reach + z_min * z_min).sqrt() * CROP_MARGIN).min(1.0);
+    // The orders left out of an expansion were transmitted too.
+    let transmitted = plane.power() / orders.map_or(1.0, |m| lens.order_power(wavelength, m));
     let dropped = plane.crop(s_reach / wavelength);
     explanation.push(format!(
         "spectrum cropped to direction sines <= {s_reach:.4} (what reaches |y| <= {ohw:.2e} m from the aperture at z >= z_min): {:.3e} of the power dropped",
         dropped
     ));
-    if dropped > 0.05 {
+    // A quantised or pillar lens sends 5-10 % into its other diffraction orders, which miss the region by
+    // design: that is its efficiency, not a doubtful result. A quarter means the output region is too small.
+    if dropped > 0.25 {
         warnings.push(format!("{:.1} % of the transmitted light leaves at angles that miss the output region", dropped * 100.0));
     }
     lap("angular spectrum", &mut t);
@@ -357,7 +401,8 @@ pub fn characterise(
     // lattice, if finer), against the fast scan's samples.
     let mut reference = Vec::new();
     if s.reference_points > 0 {
-        let rdx = if lattice { lens.lattice.min(0.5e-6) } else { 0.5e-6 };
+        // The wrapped phase itself (not its order expansion): the check covers the expansion too.
+        let rdx = if needs_lattice { lens.lattice.min(0.5e-6) } else { 0.5e-6 };
         let rn = (lens.width / rdx).ceil() as usize + 4;
         let rfield = lens.field(wavelength, rn + rn % 2, rdx, phase_error)?;
         let k = s.reference_points;
@@ -383,7 +428,7 @@ pub fn characterise(
         design_focal_length: f1,
         focal_length: z_focus,
         dof,
-        sampling: Sampling { pitch: dx, n, lattice, dropped_power: dropped, explanation, warnings },
+        sampling: Sampling { pitch: dx, n, lattice, orders, dropped_power: dropped, explanation, warnings },
         on_axis: axis.iter().map(|v| v / axis_max).collect(),
         zs,
         ys,
@@ -464,6 +509,70 @@ mod tests {
         let num: f64 = got.iter().zip(&want).map(|(g, w)| (g - w / peak).powi(2)).sum();
         let den: f64 = want.iter().map(|w| (w / peak).powi(2)).sum();
         assert!((num / den).sqrt() < 3e-3, "x cut differs by {:e}", (num / den).sqrt());
+    }
+
+    /// Off design, the ideal lens expanded in diffraction orders against the same lens sampled at the 416 nm
+    /// lattice, at 460 and 630 nm with fig2's dispersion settings. Both are checked against the focus of the
+    /// Rayleigh-Sommerfeld sum over the wrapped phase. The two agree on the spot, efficiency, Strehl ratio and
+    /// focal-plane image, and the expansion needs over 3x fewer samples per side.
+    #[test]
+    fn the_order_expansion_matches_the_lattice_sampled_lens() {
+        let lens = LensDesign::paper();
+        let plans = Plans::new(optics_core::fft::Parallelism::Rayon);
+        let d = Settings::default();
+        let s = Settings { ny: 3, y_half: d.window_half, nz: d.nz.div_ceil(2), reference_points: 1, ..d };
+        for lambda in [460e-9, 630e-9] {
+            let t = Instant::now();
+            let fast = characterise(&lens, lambda, None, &s, &plans).unwrap();
+            let t_fast = t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let lattice = characterise(&lens, lambda, None, &Settings { orders: false, ..s }, &plans).unwrap();
+            let t_lattice = t.elapsed().as_secs_f64();
+            let m = fast.sampling.orders.expect("expanded off design");
+            assert!(lattice.sampling.lattice && lattice.sampling.orders.is_none() && !fast.sampling.lattice);
+            let num: f64 = fast.focal_plane.iter().zip(&lattice.focal_plane).map(|(a, b)| (a - b).powi(2)).sum();
+            let den: f64 = lattice.focal_plane.iter().map(|b| b * b).sum();
+            let (e, e_ref) = (fast.efficiency.unwrap(), lattice.efficiency.unwrap());
+            eprintln!(
+                "{:.0} nm: orders -{m}..{m}, n {} against {} ({:.3} s against {:.3} s); focus {:.4e} against {:.4e}; fwhm {:.5e} against {:.5e}; efficiency {e:.5} against {e_ref:.5}; strehl {:.5} against {:.5}; focal plane L2 {:.2e}; reference check {:.2e} and {:.2e}",
+                lambda * 1e9,
+                fast.sampling.n,
+                lattice.sampling.n,
+                t_fast,
+                t_lattice,
+                fast.focal_length,
+                lattice.focal_length,
+                fast.fwhm_x,
+                lattice.fwhm_x,
+                fast.strehl,
+                lattice.strehl,
+                (num / den).sqrt(),
+                fast.reference_error,
+                lattice.reference_error
+            );
+            // The focus of the Rayleigh-Sommerfeld sum over the wrapped phase itself at 416 nm.
+            let reference = lens.field(lambda, 1112, 416e-9, None).unwrap();
+            let h = 20e-6;
+            let zs = [fast.focal_length - h, fast.focal_length, fast.focal_length + h];
+            let is: Vec<f64> = zs
+                .iter()
+                .map(|&z| {
+                    RayleighSommerfeld.at_points(&reference, z, &[(0.0, 0.0)], optics_core::fft::Parallelism::Rayon).unwrap()[0].norm_sqr()
+                })
+                .collect();
+            let (z_ref, _) = parabolic_peak(&zs, &is).unwrap();
+            eprintln!("RS focus {z_ref:.6e}: expansion {:+.2e}, lattice {:+.2e}", fast.focal_length - z_ref, lattice.focal_length - z_ref);
+            // Both find the Rayleigh-Sommerfeld focus to under 1 % of the 0.5 mm depth of focus, and agree on
+            // the spot and its image.
+            for r in [&fast, &lattice] {
+                assert!((r.focal_length - z_ref).abs() < 4e-6 && r.reference_error < 2e-3, "{:.0} nm", lambda * 1e9);
+            }
+            assert!((e / e_ref - 1.0).abs() < 2e-3 && (fast.fwhm_x / lattice.fwhm_x - 1.0).abs() < 5e-3, "{:.0} nm", lambda * 1e9);
+            assert!((num / den).sqrt() < 2e-3 && (fast.strehl / lattice.strehl - 1.0).abs() < 5e-3, "{:.0} nm", lambda * 1e9);
+            assert!(fast.sampling.n * 3 < lattice.sampling.n, "{} against {}", fast.sampling.n, lattice.sampling.n);
+        }
+        // At the design wavelength nothing is expanded.
+        assert!(characterise(&lens, lens.design_wavelength, None, &s, &plans).unwrap().sampling.orders.is_none());
     }
 
     #[test]
