@@ -108,6 +108,20 @@ pub const PAPER_DOF: f64 = ii_render::system::paper::MEASURED_DOF;
 /// Transmission a pillar must keep at the design wavelength to be chosen (zero-order power).
 pub const MIN_PILLAR_POWER: f64 = 0.3;
 
+/// The efficiency keys of the report and what each means.
+pub fn efficiency_definitions() -> BTreeMap<String, String> {
+    [
+        ("efficiency", "3 FWHM circle: the focal-plane power within a circle of radius 3 FWHM, over the power incident on the aperture"),
+        (
+            "efficiency_iris",
+            "3 FWHM iris: the focal-plane power through an iris of diameter 3 FWHM, over the power incident on the aperture (Khorasaninejad et al., Science 352, 1190 (2016))",
+        ),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v.to_string()))
+    .collect()
+}
+
 /// The pillar set of [`LensKind::Library`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Pillars {
@@ -142,8 +156,12 @@ pub struct LensSummary {
     pub fwhm_x_m: f64,
     /// FWHM of the Airy fit.
     pub fwhm_airy_m: f64,
-    /// Focusing efficiency (power within 3 FWHM; `None` when the window is smaller).
+    /// Focusing efficiency, "3 FWHM circle": the incident power's fraction within a circle of radius 3 FWHM
+    /// (`None` when the window is smaller).
     pub efficiency: Option<f64>,
+    /// Focusing efficiency, "3 FWHM iris": the fraction through an iris of diameter 3 FWHM, the usual
+    /// definition of metalens papers (Khorasaninejad et al., Science 2016).
+    pub efficiency_iris: Option<f64>,
     /// Strehl ratio.
     pub strehl: f64,
 }
@@ -159,6 +177,7 @@ impl LensSummary {
             fwhm_x_m: r.fwhm_x,
             fwhm_airy_m: r.airy.fwhm,
             efficiency: r.efficiency,
+            efficiency_iris: r.efficiency_iris,
             strehl: r.strehl,
         }
     }
@@ -325,8 +344,14 @@ pub struct Report {
     pub airy_fit: AiryFitSummary,
     /// First lens: MTF along x.
     pub mtf: Mtf,
-    /// First lens: focusing efficiency.
+    /// First lens: focusing efficiency, "3 FWHM circle" (the power within a circle of radius 3 FWHM, over the
+    /// incident power).
     pub efficiency: Option<f64>,
+    /// First lens: focusing efficiency, "3 FWHM iris" (the power through an iris of diameter 3 FWHM, over the
+    /// incident power): the definition most metalens papers use.
+    pub efficiency_iris: Option<f64>,
+    /// The two efficiencies' names and definitions.
+    pub efficiency_definitions: BTreeMap<String, String>,
     /// First lens: Strehl ratio.
     pub strehl: f64,
     /// First lens: encircled energy.
@@ -584,6 +609,8 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
             limit_diagonal: one.limit_diagonal.clone(),
         },
         efficiency: one.efficiency,
+        efficiency_iris: one.efficiency_iris,
+        efficiency_definitions: efficiency_definitions(),
         strehl: one.strehl,
         encircled_energy: EncircledEnergy { radius_m: one.ee_radius.clone(), fraction: one.encircled_energy.clone() },
         lens_count: lenses.len(),
@@ -769,7 +796,12 @@ impl Report {
             self.fwhm_airy_m * 1e6,
             self.fwhm_theory_m * 1e6
         );
-        s += &format!("  efficiency     {:.3} (within 3 FWHM), Strehl {:.3}\n", self.efficiency.unwrap_or(f64::NAN), self.strehl);
+        s += &format!(
+            "  efficiency     {:.3} (3 FWHM iris: diameter 3 FWHM), {:.3} (3 FWHM circle: radius 3 FWHM), Strehl {:.3}\n",
+            self.efficiency_iris.unwrap_or(f64::NAN),
+            self.efficiency.unwrap_or(f64::NAN),
+            self.strehl
+        );
         for d in &self.dispersion {
             s += &format!(
                 "  {:.0} nm: focus {:.4} mm, DOF {:.1} um, FWHM {:.3} um\n",

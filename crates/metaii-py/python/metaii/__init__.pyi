@@ -81,6 +81,8 @@ class Fig2(Report):
     fwhm_theory_m: float
     dof_m: float
     efficiency: Optional[float]
+    efficiency_iris: Optional[float]
+    efficiency_definitions: Dict[str, str]
     strehl: float
     warnings: List[str]
 

@@ -141,8 +141,11 @@ pub struct LensReport {
     /// The paper's convention: a circular pupil whose diameter is the square's diagonal.
     pub limit_diagonal: Vec<f64>,
     /// Fraction of the incident power (unit irradiance on the aperture) within a focal-plane circle of radius
-    /// 3 FWHM (`None` if the window is smaller).
+    /// 3 FWHM (`None` if the window is smaller): this toolkit's first definition, "3 FWHM circle".
     pub efficiency: Option<f64>,
+    /// Fraction of the incident power through a focal-plane iris of diameter 3 FWHM (radius 1.5 FWHM): the
+    /// definition most metalens papers use (Khorasaninejad et al., Science 352, 1190 (2016), and after).
+    pub efficiency_iris: Option<f64>,
     /// Peak intensity over the aberration-free Fraunhofer peak `(area / (lambda z))^2` of the same aperture.
     pub strehl: f64,
     /// Radii of the encircled-energy curve.
@@ -389,7 +392,9 @@ pub fn characterise(
         encircled_energy.push(acc / transmitted);
     }
     let r3 = 3.0 * fwhm_x;
-    let efficiency = (r3 <= s.window_half).then(|| radial.iter().filter(|(r, _)| *r <= r3).map(|(_, p)| p).sum::<f64>() / lens.area());
+    let within = |r: f64| radial.iter().filter(|(rr, _)| *rr <= r).map(|(_, p)| p).sum::<f64>() / lens.area();
+    let efficiency = (r3 <= s.window_half).then(|| within(r3));
+    let efficiency_iris = (r3 / 2.0 <= s.window_half).then(|| within(r3 / 2.0));
     if efficiency.is_none() {
         warnings
             .push(format!("focusing efficiency not computed: the window half width {:.2e} m is below 3 FWHM = {r3:.2e} m", s.window_half));
@@ -443,6 +448,7 @@ pub fn characterise(
         limit_square,
         limit_diagonal,
         efficiency,
+        efficiency_iris,
         strehl,
         ee_radius,
         encircled_energy,
@@ -573,6 +579,37 @@ mod tests {
         }
         // At the design wavelength nothing is expanded.
         assert!(characterise(&lens, lens.design_wavelength, None, &s, &plans).unwrap().sampling.orders.is_none());
+    }
+
+    /// Both efficiencies against the encircled energy of the square aperture's far-field pattern
+    /// `sinc^2(u) sinc^2(v)` (`u = x D / (lambda z)`), integrated here independently over the iris (diameter 3
+    /// FWHM) and the circle (radius 3 FWHM) of the measured FWHM. A lens of Fresnel number 17 is close to that
+    /// limit: agreement to 0.5 %.
+    #[test]
+    fn the_efficiencies_are_the_square_apertures_encircled_energy() {
+        let lens = LensDesign::paper();
+        let r = characterise(&lens, lens.design_wavelength, None, &Settings::default(), &Plans::new(optics_core::fft::Parallelism::Rayon))
+            .unwrap();
+        let scale = lens.width / (lens.design_wavelength * r.focal_length);
+        let sinc2 = |u: f64| if u == 0.0 { 1.0 } else { ((std::f64::consts::PI * u).sin() / (std::f64::consts::PI * u)).powi(2) };
+        let encircled = |radius: f64| {
+            let (h, n) = (0.002, (radius / 0.002).ceil() as i64);
+            let mut sum = 0.0;
+            for i in -n..n {
+                for j in -n..n {
+                    let (u, v) = ((i as f64 + 0.5) * h, (j as f64 + 0.5) * h);
+                    if u * u + v * v <= radius * radius {
+                        sum += sinc2(u) * sinc2(v) * h * h;
+                    }
+                }
+            }
+            sum
+        };
+        let (iris, circle) = (encircled(1.5 * r.fwhm_x * scale), encircled(3.0 * r.fwhm_x * scale));
+        let (got_iris, got_circle) = (r.efficiency_iris.unwrap(), r.efficiency.unwrap());
+        eprintln!("iris {got_iris:.4} against {iris:.4}; circle {got_circle:.4} against {circle:.4}");
+        assert!((got_iris / iris - 1.0).abs() < 5e-3 && (got_circle / circle - 1.0).abs() < 5e-3);
+        assert!(got_iris < got_circle);
     }
 
     #[test]
