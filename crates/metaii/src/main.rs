@@ -6,6 +6,7 @@
 
 mod bench;
 mod demo;
+mod design;
 mod fig2;
 mod gds;
 mod inputs;
@@ -72,6 +73,11 @@ enum Command {
     /// Resolution as the eye sees it: the ring target and PPD (Fig. 5a), through-focus modulation, the eyebox
     /// against lens F-number (Sec. S6).
     Resolution(view_study::ResolutionArgs),
+    /// The paper's next designs by optimisation (`metaii design field`: a field-corrected edge lens).
+    Design {
+        #[command(subcommand)]
+        what: design::What,
+    },
     /// Everything on the built-in paper systems, with figures and a summary report.
     Demo(demo::Args),
     /// Accuracy-against-time studies (`metaii study propagation`).
@@ -162,6 +168,7 @@ fn main() -> ExitCode {
         Command::View(a) => view::run(a),
         Command::FocusCue(a) => view::focus_run(a),
         Command::Resolution(a) => view_study::resolution(a),
+        Command::Design { what } => design::run(what),
         Command::Demo(a) => demo::run(a),
         Command::Study { what } => study::run(what),
         Command::Sweep(a) => sweep::run(a),

@@ -8,6 +8,9 @@
 //!   Fresnel transfer function, impulse response and single-FFT forms, outputs that need no whole plane
 //!   (line cuts, zoomed windows, y-z maps), the planner, and the direct Rayleigh-Sommerfeld sum they are
 //!   tested against, each with its validity criterion.
+//! - [`gradient`]: adjoint gradients of focal-plane objectives with respect to every cell's phase or
+//!   transmission (one forward and one backward propagation), tested against finite differences, and the
+//!   gradient ascent that uses them.
 //! - [`analysis`]: focal length, depth of focus, PSF, FWHM and Airy fit, MTF with its diffraction limits,
 //!   efficiency, Strehl ratio, encircled energy; [`analysis::lens::characterise`] does all of them for one lens.
 //!
@@ -35,6 +38,7 @@
 
 pub mod analysis;
 pub mod design;
+pub mod gradient;
 pub mod library;
 pub mod propagation;
 pub mod rcwa;

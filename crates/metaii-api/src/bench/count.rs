@@ -20,6 +20,8 @@ pub const CASES: &[(&str, &str)] = &[
     ("rcwa", "one solve of the paper's cell, 300 nm square pillar, 547 nm, 197 orders, Li's rule (no solver cache)"),
     ("render", "one 400 x 400 x 8 frame of the bench scene by the separable plan, portable kernel"),
     ("view", "one 512 x 512 retinal image of the paper's focus-cue scene through a prepared eye"),
+    ("objective", "a point objective of a 100 um lens on 256 x 256 cells lit at 10 deg: one shifted angular spectrum, padded 2x"),
+    ("gradient", "the same objective and its derivative for every cell's phase: one forward and one backward propagation"),
 ];
 
 /// What to run.
@@ -122,6 +124,39 @@ fn case(case: &str, reps: usize) -> Result<(f64, f64)> {
             let mut viewer = Viewer::new(&sys, &Eye::of_system(&sys, cdp), &opts).map_err(failed)?;
             repeat(t, reps, || viewer.image(&eia).map(|i| drop(std::hint::black_box(i))).map_err(failed))
         }
+        "objective" | "gradient" => {
+            use metalens_sim::gradient::FocalObjective;
+            use metalens_sim::propagation::{Plans, ShiftedAngularSpectrum};
+            // A 100 um lens of f = 1.2 mm at 547 nm on 256 x 256 cells of 0.416 um, lit at 10 deg.
+            let (n, a, lambda, f) = (256, 0.416e-6, 547e-9, 1.2e-3);
+            let grid = optics_core::Grid::square(n, a).map_err(failed)?;
+            let k = std::f64::consts::TAU / lambda;
+            let field = optics_core::Field::from_fn(grid, lambda, |x, y| {
+                if x.abs() < 50e-6 && y.abs() < 50e-6 {
+                    num_complex::Complex64::from_polar(1.0, -k * ((x * x + y * y + f * f).sqrt() - f))
+                } else {
+                    num_complex::Complex64::new(0.0, 0.0)
+                }
+            })
+            .map_err(failed)?;
+            let s = 10f64.to_radians().sin();
+            let p = ShiftedAngularSpectrum::new(2, (s, 0.0), (f * s / (1.0 - s * s).sqrt(), 0.0));
+            let objective = FocalObjective::point(p, f, grid, (n / 2, n / 2));
+            let plans = Plans::new(seq);
+            objective.value(&field, &plans).map_err(failed)?;
+            if case == "objective" {
+                repeat(t, reps, || {
+                    objective
+                        .value(&field, &plans)
+                        .map(|v| {
+                            std::hint::black_box(v);
+                        })
+                        .map_err(failed)
+                })
+            } else {
+                repeat(t, reps, || objective.phase_gradient(&field, &plans).map(|v| drop(std::hint::black_box(v))).map_err(failed))
+            }
+        }
         other => {
             let names: Vec<&str> = CASES.iter().map(|c| c.0).collect();
             Err(bad_input(format!("case: expected one of {}, got `{other}`", names.join(", "))))
@@ -160,7 +195,10 @@ mod tests {
             assert!(r.reps == 1 && r.runs_s > 0.0 && !r.description.is_empty() && !r.cpu.is_empty(), "{r:?}");
         }
         let e = run(&Request { case: "fig3".into(), reps: 1 }, &ctx).unwrap_err();
-        assert!(e.is_input() && e.to_string().starts_with("case: expected one of fft, propagation, rcwa, render, view"), "{e}");
+        assert!(
+            e.is_input() && e.to_string().starts_with("case: expected one of fft, propagation, rcwa, render, view, objective, gradient"),
+            "{e}"
+        );
         let e = run(&Request { case: "fft".into(), reps: 5000 }, &ctx).unwrap_err();
         assert!(e.is_input() && e.to_string().contains("--reps"), "{e}");
     }

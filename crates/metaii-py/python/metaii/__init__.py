@@ -51,6 +51,7 @@ __all__ = [
     "View",
     "FocusCue",
     "Resolution",
+    "FieldDesign",
     "fig2",
     "propagate",
     "rcwa",
@@ -60,6 +61,7 @@ __all__ = [
     "view",
     "focus_cue",
     "resolution",
+    "design_field",
     "quantity",
     "BUILTIN_SYSTEMS",
 ]
@@ -521,6 +523,36 @@ def resolution(system: Any = None, *, ring_z: Any = _UNSET, ring_width: Any = _U
     req = request(system=system_spec(system), ring_z=quantity("ring_z", ring_z), ring_width=quantity("ring_width", ring_width), cycles_per_degree=number("cycles_per_degree", cycles_per_degree))
     text, image = _native.resolution(req, bool(parallel))
     return Resolution(text, {"image": image})
+
+
+class FieldDesign(Report):
+    """A field-corrected edge lens (``metaii design field``): ``phase`` and ``phase_before`` are the optimised
+    and the paper's hyperbolic phase per lattice cell (rad, row 0 at the bottom); ``points``, ``sweep`` and
+    ``history`` as in the JSON."""
+
+
+def design_field(
+    system: Any = None,
+    *,
+    angle: Any = _UNSET,
+    pupil_points: int = _UNSET,
+    iterations: int = _UNSET,
+    levels: int = _UNSET,
+    sweep: int = _UNSET,
+    parallel: bool = True,
+) -> FieldDesign:
+    """The lens at the array's edge (or at chief-ray ``angle``, rad, along x) with its phase optimised by the
+    adjoint gradient for ``pupil_points`` (1 or 5) directions of the pupil, as ``metaii design field``."""
+    req = request(
+        system=system_spec(system),
+        angle=quantity("angle", angle, "angle"),
+        pupil_points=integer("pupil_points", pupil_points),
+        iterations=integer("iterations", iterations),
+        levels=integer("levels", levels),
+        sweep=integer("sweep", sweep),
+    )
+    text, after, before = _native.design_field(req, bool(parallel))
+    return FieldDesign(text, {"phase": after, "phase_before": before})
 
 
 from . import rcwa, sweep  # noqa: E402  (the submodules need the names above)

@@ -246,3 +246,28 @@ class Resolution(Report):
 def resolution(
     system: SystemArg = None, *, ring_z: Q = ..., ring_width: Q = ..., cycles_per_degree: float = ..., parallel: bool = True
 ) -> Resolution: ...
+
+class FieldDesign(Report):
+    phase: npt.NDArray[np.float64]
+    phase_before: npt.NDArray[np.float64]
+    chief_angle_rad: float
+    chief_strehl: List[float]
+    chief_strehl_quantised: List[float]
+    points: List[Dict[str, Any]]
+    sweep: List[Dict[str, Any]]
+    history: List[Dict[str, Any]]
+    objective_before: float
+    objective_after: float
+    goal: str
+    stopped: str
+
+def design_field(
+    system: SystemArg = None,
+    *,
+    angle: Q = ...,
+    pupil_points: int = ...,
+    iterations: int = ...,
+    levels: int = ...,
+    sweep: int = ...,
+    parallel: bool = True,
+) -> FieldDesign: ...

@@ -32,11 +32,13 @@ mod asm;
 mod fresnel;
 pub mod planner;
 mod rayleigh_sommerfeld;
+mod shifted;
 mod spectrum;
 
 pub use asm::{AngularSpectrum, BandLimitedAngularSpectrum, band_limit, bandwidth};
 pub use fresnel::{FresnelImpulse, FresnelSingleFft, FresnelTransfer, MAX_FRESNEL_ERROR, fresnel_error};
 pub use rayleigh_sommerfeld::RayleighSommerfeld;
+pub use shifted::ShiftedAngularSpectrum;
 pub use spectrum::{AngularSpectrumPlane, SpectrumAt};
 
 use crate::Error;

@@ -1,0 +1,564 @@
+//! `metaii design field`: a field-corrected lens, its phase optimised by the adjoint gradient for the directions
+//! the eye sees it from (docs/design.md).
+//!
+//! A lens at the array's edge is seen through an oblique chief ray: the display pixel whose light reaches the
+//! pupil centre lies `f tan(theta)` off the lens axis, and the hyperbolic phase, aberration-free on axis, has
+//! coma, astigmatism and field curvature there. Reversing the light, a plane wave arriving from a pupil point
+//! should focus on the flat display plane at the point the chief ray reaches. This module models exactly that:
+//! one lens, sampled at its lattice (one sample per cell, the phase of every cell free), lit by the plane
+//! waves from the pupil centre and four points on the pupil's rim, each propagated by the
+//! [shifted angular spectrum](metalens_sim::propagation::ShiftedAngularSpectrum) to a window around its
+//! chief-ray point in the focal plane `z = f`.
+//!
+//! The objective is the mean, over those pupil points, of the Strehl ratio at the chief-ray point:
+//! `S = |y_t|^2 / (sum_j |A_tj| a_j)^2`, the intensity there over the largest any phase can give it (all
+//! contributions in phase, the triangle inequality's bound; `A_tj` is one backward propagation of a point).
+//! For one pupil point its optimum is the phase conjugate of the point's back-propagated wave; for five the
+//! lens trades between them, which is what the L-BFGS ascent ([`metalens_sim::gradient::ascend`]) is for.
+//! Reported besides, for the paper's hyperbolic lens and the optimised one: the peak Strehl ratio (the PSF's
+//! peak, wherever it is, over the same bound there) at each pupil point, the same across the field of view,
+//! and both lenses realised with `levels` phase levels.
+
+use crate::Context;
+use crate::error::{Result, bad_input, failed};
+use crate::input::{lens_of, load_system};
+use metalens_sim::design::PhaseModel;
+use metalens_sim::gradient::{AscentSettings, FocalObjective, ascend};
+use metalens_sim::propagation::{Plans, ShiftedAngularSpectrum};
+use ndarray::Array2;
+use num_complex::Complex64;
+use optics_core::{Field, Grid};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::TAU;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What `metaii design field` is asked for (SI units).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FieldRequest {
+    /// System file or built-in name (`None`: paper-real).
+    pub system: Option<String>,
+    /// The lens's chief-ray angle, radians, along x: a lens placed where the pupil centre sees it at that angle
+    /// (`None`: the array's corner lens, the one farthest from the axis).
+    pub angle: Option<f64>,
+    /// Pupil points the lens is corrected for: 1 (the centre) or 5 (the centre and four points on the rim,
+    /// along and across the radial direction).
+    pub pupil_points: usize,
+    /// Largest number of accepted ascent steps.
+    pub iterations: usize,
+    /// Phase levels of the realised lenses (the pillar set's count).
+    pub levels: usize,
+    /// Field angles of the sweep across the field of view (>= 2).
+    pub sweep: usize,
+}
+
+impl Default for FieldRequest {
+    fn default() -> Self {
+        FieldRequest { system: None, angle: None, pupil_points: 5, iterations: 40, levels: 8, sweep: 9 }
+    }
+}
+
+/// One accepted step of the ascent.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Step {
+    /// The objective after the step.
+    pub value: f64,
+    /// The step's largest phase change, rad.
+    pub step_rad: f64,
+    /// Evaluations of the objective and its gradient so far.
+    pub evaluations: usize,
+}
+
+/// One pupil point the lens is designed for.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PupilPoint {
+    /// The point in the pupil plane, m.
+    pub pupil_m: [f64; 2],
+    /// The angle between the lens axis and the ray from the point to the lens centre, rad.
+    pub angle_rad: f64,
+    /// Strehl ratio at the chief-ray point, the paper's hyperbolic lens.
+    pub strehl_before: f64,
+    /// The same, the optimised lens.
+    pub strehl_after: f64,
+    /// Peak Strehl ratio (at the PSF's peak), hyperbolic lens.
+    pub peak_strehl_before: f64,
+    /// Peak Strehl ratio, optimised lens.
+    pub peak_strehl_after: f64,
+}
+
+/// One field angle of the sweep.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SweepPoint {
+    /// Field angle along the lens's radial direction, rad.
+    pub angle_rad: f64,
+    /// Peak Strehl ratio of the hyperbolic lens.
+    pub strehl_before: f64,
+    /// Peak Strehl ratio of the optimised lens.
+    pub strehl_after: f64,
+}
+
+/// What `metaii design field` computed.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct FieldReport {
+    /// The system file or built-in name.
+    pub system: String,
+    /// The lens centre in the array plane, relative to the axis, m.
+    pub lens_centre_m: [f64; 2],
+    /// The chief ray's angle (pupil centre to lens centre) against the lens axis, rad.
+    pub chief_angle_rad: f64,
+    /// Wavelength, m (the design wavelength).
+    pub wavelength_m: f64,
+    /// The focal plane the PSFs are evaluated in, m from the lens.
+    pub focal_plane_m: f64,
+    /// Lattice cells per side of the lens (the phases optimised: their square).
+    pub cells: usize,
+    /// The lattice constant (the cell's side), m.
+    pub lattice_m: f64,
+    /// Samples per side of the grid (one per cell; twice that padded).
+    pub grid: usize,
+    /// The objective, defined.
+    pub objective: String,
+    /// The objective for the hyperbolic lens.
+    pub objective_before: f64,
+    /// The objective for the optimised lens.
+    pub objective_after: f64,
+    /// Every accepted step.
+    pub history: Vec<Step>,
+    /// Why the ascent stopped.
+    pub stopped: String,
+    /// The pupil points.
+    pub points: Vec<PupilPoint>,
+    /// Peak Strehl ratio at the chief ray: hyperbolic lens, optimised lens, each with continuous phase.
+    pub chief_strehl: [f64; 2],
+    /// The same for both lenses realised with `levels` phase levels.
+    pub chief_strehl_quantised: [f64; 2],
+    /// Phase levels of the realised lenses.
+    pub levels: usize,
+    /// Peak Strehl ratio across the field of view.
+    pub sweep: Vec<SweepPoint>,
+    /// The goal (Strehl >= 0.8 at the field angle) and whether it is met, or why not.
+    pub goal: String,
+    /// Seconds of the ascent (all its evaluations).
+    pub ascent_s: f64,
+    /// Seconds per objective evaluation (value and gradient, all pupil points).
+    pub evaluation_s: f64,
+    /// Seconds of the whole run.
+    pub total_s: f64,
+    /// Conditions that make the result doubtful.
+    pub warnings: Vec<String>,
+    /// Files written by [`FieldReport::write`].
+    pub files: Vec<PathBuf>,
+    /// The optimised phase per cell, rad in `[0, 2 pi)`, row 0 at the bottom (not in the JSON).
+    #[serde(skip)]
+    pub phase: Array2<f64>,
+    /// The hyperbolic lens's phase per cell (not in the JSON).
+    #[serde(skip)]
+    pub phase_before: Array2<f64>,
+}
+
+/// The lens on its grid: one sample per lattice cell.
+struct Lens {
+    grid: Grid,
+    /// 1 where a cell's centre is inside the aperture.
+    amplitude: Array2<f64>,
+    /// Where the lens centre lies in grid coordinates (the grid's samples sit on whole cells, the cells'
+    /// centres half a cell off).
+    centre: (f64, f64),
+    /// The lens's cells: the first row/column of the grid that holds one, and their count per side.
+    first: usize,
+    cells: usize,
+    wavelength: f64,
+}
+
+impl Lens {
+    fn field(&self, phase: &Array2<f64>) -> Result<Field> {
+        let data = ndarray::Zip::from(&self.amplitude).and(phase).map_collect(|&a, &p| Complex64::from_polar(a, p));
+        Field::new(data, self.grid, self.wavelength).map_err(failed)
+    }
+
+    /// The cells' block of a per-sample array.
+    fn cells_of(&self, a: &Array2<f64>) -> Array2<f64> {
+        a.slice(ndarray::s![self.first..self.first + self.cells, self.first..self.first + self.cells]).to_owned()
+    }
+}
+
+/// One plane wave from a pupil point, focused at its chief-ray point: the propagation to a window centred
+/// there and the point's aberration-free bound.
+struct Direction {
+    objective: FocalObjective,
+    /// `(sum_j |A_tj| a_j)^2 dA`: the largest value the point objective can take.
+    bound: f64,
+}
+
+fn direction(lens: &Lens, sines: (f64, f64), z: f64, plans: &Plans) -> Result<Direction> {
+    let c = (1.0 - sines.0 * sines.0 - sines.1 * sines.1).sqrt();
+    let offset = (lens.centre.0 + z * sines.0 / c, lens.centre.1 + z * sines.1 / c);
+    let p = ShiftedAngularSpectrum::new(2, sines, offset);
+    let (n, _) = lens.grid.shape();
+    let objective = FocalObjective::point(p, z, lens.grid, (n / 2, n / 2));
+    let bound = bound_at(lens, &p, z, (n / 2, n / 2), plans)?;
+    Ok(Direction { objective, bound })
+}
+
+/// `(sum_j |A_tj| a_j)^2 dA` for output sample `t`: one backward propagation of a point.
+fn bound_at(lens: &Lens, p: &ShiftedAngularSpectrum, z: f64, t: (usize, usize), plans: &Plans) -> Result<f64> {
+    let mut delta = Field::new(Array2::zeros(lens.grid.shape()), lens.grid, lens.wavelength).map_err(failed)?;
+    delta.data[t] = Complex64::new(1.0, 0.0);
+    let row = p.adjoint(&delta, z, plans).map_err(failed)?;
+    let s: f64 = row.data.iter().zip(&lens.amplitude).map(|(g, a)| g.norm() * a).sum();
+    Ok(s * s * lens.grid.dx * lens.grid.dy)
+}
+
+/// The peak Strehl ratio of `phase` for plane waves of direction sines `sines`: the PSF's peak over the bound
+/// at that sample.
+fn peak_strehl(lens: &Lens, phase: &Array2<f64>, sines: (f64, f64), z: f64, plans: &Plans) -> Result<f64> {
+    let d = direction(lens, sines, z, plans)?;
+    let y = d.objective.focal_field(&lens.field(phase)?, plans).map_err(failed)?;
+    let (t, v) =
+        y.data.indexed_iter().map(|(i, v)| (i, v.norm_sqr())).max_by(|a, b| a.1.total_cmp(&b.1)).ok_or_else(|| failed("empty PSF"))?;
+    Ok(v * lens.grid.dx * lens.grid.dy / bound_at(lens, &d.objective.propagator, z, t, plans)?)
+}
+
+fn check(req: &FieldRequest) -> Result<()> {
+    if req.pupil_points != 1 && req.pupil_points != 5 {
+        return Err(bad_input(format!("--pupil-points: expected 1 or 5, got {}", req.pupil_points)));
+    }
+    if !(2..=254).contains(&req.levels) {
+        return Err(bad_input(format!("--levels: expected 2 to 254, got {}", req.levels)));
+    }
+    if !(2..=64).contains(&req.sweep) {
+        return Err(bad_input(format!("--sweep: expected 2 to 64 field angles, got {}", req.sweep)));
+    }
+    if let Some(a) = req.angle
+        && !(a.is_finite() && a.abs() < 60f64.to_radians())
+    {
+        return Err(bad_input(format!("--angle: expected a field angle within +-60 deg, got {:.4} deg", a.to_degrees())));
+    }
+    Ok(())
+}
+
+/// Direction sines of the ray from pupil point `p` to the lens centre `l` (the eye at `relief`), in the frame
+/// where light travels from the eye to the display.
+fn sines(l: (f64, f64), p: (f64, f64), relief: f64) -> (f64, f64) {
+    let v = (l.0 - p.0, l.1 - p.1, relief);
+    let r = (v.0 * v.0 + v.1 * v.1 + v.2 * v.2).sqrt();
+    (v.0 / r, v.1 / r)
+}
+
+/// Design the field-corrected lens of `req` (writes nothing; [`FieldReport::write`] writes the files).
+pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
+    let t0 = Instant::now();
+    check(req)?;
+    let (sys, source) = load_system(req.system.as_deref(), "paper-real")?;
+    let design = lens_of(&sys, PhaseModel::Ideal);
+    design.validate().map_err(bad_input)?;
+    let (a, lambda, f, d) = (sys.lattice, sys.design_wavelength, sys.focal_length, sys.eye_relief);
+    let range = design.cell_range();
+    let inside = |i: i64, j: i64| design.cell_level(i, j, 2).is_some();
+    let cells = range.clone().filter(|&i| inside(i, 0)).count();
+    if cells < 4 {
+        return Err(bad_input(format!("system: expected a lens of at least 4 lattice cells across, got {cells}")));
+    }
+    let mut n = optics_core::conv::next_fast_len(cells);
+    while n % 2 == 1 {
+        n = optics_core::conv::next_fast_len(n + 1);
+    }
+    // Memory: about ten padded complex arrays live at once per pupil point's evaluation.
+    crate::memory::check("design field", (4 * n * n) as u64 * 16 * 10, ctx.max_memory)?;
+    let grid = Grid::square(n, a).map_err(failed)?;
+    let first = (n - cells) / 2;
+    let i0 = range.clone().find(|&i| inside(i, 0)).unwrap_or(range.start);
+    // Sample column c holds cell i0 + (c - first), whose centre is (i + 1/2) a from the lens centre.
+    let centre_x = grid.x(first) - (i0 as f64 + 0.5) * a;
+    let mut amplitude = Array2::zeros((n, n));
+    let mut phase0 = Array2::zeros((n, n));
+    for r in 0..cells {
+        for c in 0..cells {
+            let (i, j) = (i0 + c as i64, i0 + r as i64);
+            if design.cell_level(i, j, 2).is_some() {
+                amplitude[[first + r, first + c]] = 1.0;
+                phase0[[first + r, first + c]] = design.delay((i as f64 + 0.5) * a, (j as f64 + 0.5) * a);
+            }
+        }
+    }
+    let lens = Lens { grid, amplitude, centre: (centre_x, centre_x), first, cells, wavelength: lambda };
+
+    // The lens and the pupil points.
+    let centre = match req.angle {
+        Some(theta) => (d * theta.tan(), 0.0),
+        None => ((sys.lens_count[0] as f64 - 1.0) / 2.0 * sys.lens_pitch, (sys.lens_count[1] as f64 - 1.0) / 2.0 * sys.lens_pitch),
+    };
+    let rho = (centre.0 * centre.0 + centre.1 * centre.1).sqrt();
+    let radial = if rho > 0.0 { (centre.0 / rho, centre.1 / rho) } else { (1.0, 0.0) };
+    let tangential = (-radial.1, radial.0);
+    let r = sys.pupil_diameter / 2.0;
+    let mut pupil = vec![(0.0, 0.0)];
+    if req.pupil_points == 5 {
+        pupil.extend([
+            (r * radial.0, r * radial.1),
+            (-r * radial.0, -r * radial.1),
+            (r * tangential.0, r * tangential.1),
+            (-r * tangential.0, -r * tangential.1),
+        ]);
+    }
+    // The estimate: each evaluation is a forward and a backward propagation per pupil point, four padded FFTs.
+    let fft_s = 5.0 * (4 * n * n) as f64 * ((4 * n * n) as f64).log2() / 1.5e9 / crate::work::threads(ctx.parallelism);
+    let evals = (req.iterations as f64 * 1.3 + 2.0) * pupil.len() as f64 + (2 * req.sweep + 2 * pupil.len() + 4) as f64;
+    crate::work::check("design field", evals * 4.0 * fft_s, ctx.max_time)?;
+    let plans = Plans::new(ctx.parallelism);
+    let dirs: Vec<Direction> = pupil.iter().map(|&p| direction(&lens, sines(centre, p, d), f, &plans)).collect::<Result<_>>()?;
+
+    let objective = |phase: &Array2<f64>| -> std::result::Result<(f64, Array2<f64>), metalens_sim::Error> {
+        let field = lens.field(phase).map_err(|e| metalens_sim::Error::invalid("lens", e.to_string(), ""))?;
+        let mut total = 0.0;
+        let mut grad = Array2::zeros(phase.dim());
+        for d in &dirs {
+            let (j, g) = d.objective.phase_gradient(&field, &plans)?;
+            total += j / d.bound;
+            grad.scaled_add(1.0 / d.bound, &g);
+        }
+        let m = dirs.len() as f64;
+        ctx.progress.advance(1);
+        Ok((total / m, grad / m))
+    };
+    let settings = AscentSettings { iterations: req.iterations, ..AscentSettings::default() };
+    let t = Instant::now();
+    ctx.progress.begin("design field: L-BFGS ascent (evaluations)", req.iterations as u64 + 1);
+    let run = ascend(objective, phase0.clone(), &settings).map_err(failed)?;
+    ctx.progress.end();
+    let ascent_s = t.elapsed().as_secs_f64();
+    let evaluations = run.history.last().map_or(1, |s| s.evaluations);
+    let phase = run.phase.mapv(|p| p.rem_euclid(TAU)) * &lens.amplitude;
+    let quantise =
+        |p: &Array2<f64>| p.mapv(|v| ((v.rem_euclid(TAU) / TAU * req.levels as f64).round() % req.levels as f64) * TAU / req.levels as f64);
+
+    let point_strehl = |phase: &Array2<f64>, d: &Direction| -> Result<f64> {
+        Ok(d.objective.value(&lens.field(phase)?, &plans).map_err(failed)? / d.bound)
+    };
+    let mut points = Vec::new();
+    for (&p, dir) in pupil.iter().zip(&dirs) {
+        let s = sines(centre, p, d);
+        points.push(PupilPoint {
+            pupil_m: [p.0, p.1],
+            angle_rad: (s.0 * s.0 + s.1 * s.1).sqrt().asin(),
+            strehl_before: point_strehl(&phase0, dir)?,
+            strehl_after: point_strehl(&phase, dir)?,
+            peak_strehl_before: peak_strehl(&lens, &phase0, s, f, &plans)?,
+            peak_strehl_after: peak_strehl(&lens, &phase, s, f, &plans)?,
+        });
+    }
+    let chief = sines(centre, (0.0, 0.0), d);
+    let chief_strehl = [points[0].peak_strehl_before, points[0].peak_strehl_after];
+    let chief_strehl_quantised =
+        [peak_strehl(&lens, &quantise(&phase0), chief, f, &plans)?, peak_strehl(&lens, &quantise(&phase), chief, f, &plans)?];
+    let widest = points.iter().map(|p| p.angle_rad).fold(0.0, f64::max);
+    let mut sweep = Vec::new();
+    for k in 0..req.sweep {
+        let theta = 1.25 * widest * k as f64 / (req.sweep - 1) as f64;
+        let s = (theta.sin() * radial.0, theta.sin() * radial.1);
+        sweep.push(SweepPoint {
+            angle_rad: theta,
+            strehl_before: peak_strehl(&lens, &phase0, s, f, &plans)?,
+            strehl_after: peak_strehl(&lens, &phase, s, f, &plans)?,
+        });
+    }
+    let chief_angle = (chief.0 * chief.0 + chief.1 * chief.1).sqrt().asin();
+    let goal = if chief_strehl[1] >= 0.8 {
+        format!(
+            "met: Strehl {:.3} >= 0.8 at the chief ray's {:.2} deg (hyperbolic lens {:.3})",
+            chief_strehl[1],
+            chief_angle.to_degrees(),
+            chief_strehl[0]
+        )
+    } else {
+        format!(
+            "not met: Strehl {:.3} < 0.8 at {:.2} deg after {} steps ({}); the lens trades its pupil points against each other",
+            chief_strehl[1],
+            chief_angle.to_degrees(),
+            run.history.len(),
+            run.stopped
+        )
+    };
+    let mut warnings = Vec::new();
+    if run.history.is_empty() {
+        warnings.push(format!("the ascent took no step: {}", run.stopped));
+    }
+    Ok(FieldReport {
+        system: source,
+        lens_centre_m: [centre.0, centre.1],
+        chief_angle_rad: chief_angle,
+        wavelength_m: lambda,
+        focal_plane_m: f,
+        cells,
+        lattice_m: a,
+        grid: n,
+        objective: format!(
+            "mean over {} pupil point(s) of the Strehl ratio at the chief-ray point of the focal plane z = f: |y_t|^2 / (sum_j |A_tj| a_j)^2",
+            dirs.len()
+        ),
+        objective_before: run.initial,
+        objective_after: run.history.last().map_or(run.initial, |s| s.value),
+        history: run.history.iter().map(|s| Step { value: s.value, step_rad: s.step_rad, evaluations: s.evaluations }).collect(),
+        stopped: run.stopped,
+        points,
+        chief_strehl,
+        chief_strehl_quantised,
+        levels: req.levels,
+        sweep,
+        goal,
+        ascent_s,
+        evaluation_s: ascent_s / evaluations.max(1) as f64,
+        total_s: t0.elapsed().as_secs_f64(),
+        warnings,
+        files: Vec::new(),
+        phase: lens.cells_of(&phase),
+        phase_before: lens.cells_of(&phase0),
+    })
+}
+
+impl FieldReport {
+    /// What `metaii design field` prints.
+    pub fn text(&self) -> String {
+        let mut s = format!(
+            "field-corrected lens at ({:.3}, {:.3}) mm, chief ray {:.2} deg, {} x {} cells\n",
+            self.lens_centre_m[0] * 1e3,
+            self.lens_centre_m[1] * 1e3,
+            self.chief_angle_rad.to_degrees(),
+            self.cells,
+            self.cells
+        );
+        s += &format!(
+            "objective {:.4} -> {:.4} in {} steps ({:.1} s, {:.2} s per evaluation): {}\n",
+            self.objective_before,
+            self.objective_after,
+            self.history.len(),
+            self.ascent_s,
+            self.evaluation_s,
+            self.stopped
+        );
+        for p in &self.points {
+            s += &format!(
+                "  pupil ({:+.2}, {:+.2}) mm, {:.2} deg: Strehl {:.3} -> {:.3} (peak {:.3} -> {:.3})\n",
+                p.pupil_m[0] * 1e3,
+                p.pupil_m[1] * 1e3,
+                p.angle_rad.to_degrees(),
+                p.strehl_before,
+                p.strehl_after,
+                p.peak_strehl_before,
+                p.peak_strehl_after
+            );
+        }
+        s += &format!(
+            "{} phase levels: Strehl {:.3} (hyperbolic) and {:.3} (optimised) at the chief ray\n",
+            self.levels, self.chief_strehl_quantised[0], self.chief_strehl_quantised[1]
+        );
+        s += &format!("goal {}", self.goal);
+        s
+    }
+
+    /// Write `design.json`, `phase.npy` and `phase_before.npy` (rad per cell, row 0 at the bottom),
+    /// `history.csv`, and the figures `strehl_field.png` (Strehl ratio across the field of view) and
+    /// `phase_change.png` (the optimised phase less the hyperbolic one), each with its SVG, into `dir`.
+    pub fn write(&mut self, dir: &Path) -> Result<()> {
+        use optics_core::plot::{Heatmap, LineChart, Series};
+        crate::output::out_dir(dir)?;
+        let mut files = Vec::new();
+        for (name, a) in [("phase.npy", &self.phase), ("phase_before.npy", &self.phase_before)] {
+            let p = dir.join(name);
+            optics_core::io::write_npy(&p, a)?;
+            files.push(p);
+        }
+        files.push(crate::output::write_csv(
+            &dir.join("history.csv"),
+            "step,objective,step_rad,evaluations",
+            std::iter::once(vec![0.0, self.objective_before, 0.0, 1.0])
+                .chain(self.history.iter().enumerate().map(|(k, h)| vec![(k + 1) as f64, h.value, h.step_rad, h.evaluations as f64])),
+        )?);
+        let deg =
+            |v: &[SweepPoint], pick: fn(&SweepPoint) -> f64| v.iter().map(|p| (p.angle_rad.to_degrees(), pick(p))).collect::<Vec<_>>();
+        let chart = LineChart::new(
+            format!("Strehl ratio across the field, lens at ({:.2}, {:.2}) mm", self.lens_centre_m[0] * 1e3, self.lens_centre_m[1] * 1e3),
+            "field angle along the lens's radial direction (deg)",
+            "peak Strehl ratio",
+        )
+        .with(Series::line_points("hyperbolic (paper)", deg(&self.sweep, |p| p.strehl_before)))
+        .with(Series::line_points("optimised", deg(&self.sweep, |p| p.strehl_after)))
+        .with(Series::dashed("goal 0.8", vec![(0.0, 0.8), (self.sweep.last().map_or(1.0, |p| p.angle_rad.to_degrees()), 0.8)]))
+        .ranges(None, Some((0.0, 1.05)));
+        files.extend(chart.save(&dir.join("strehl_field"))?);
+        let half = self.cells as f64 * self.lattice_m / 2.0 * 1e6;
+        let change = (&self.phase - &self.phase_before).mapv(|v| (v + std::f64::consts::PI).rem_euclid(TAU) - std::f64::consts::PI);
+        let map = Heatmap::new("optimised phase less the hyperbolic phase", change, (-half, half), (-half, half)).labels(
+            "x (um)",
+            "y (um)",
+            "phase change (rad)",
+        );
+        files.extend(map.save(&dir.join("phase_change"))?);
+        self.files = files;
+        let json = dir.join("design.json");
+        crate::output::write_json(&json, self)?;
+        self.files.push(json);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A small system: 4 x 4 lenses of 100 um, f = 1.2 mm at 547 nm, seen from 1 mm with a 0.5 mm pupil: the
+    /// corner lens is seen at 12 deg from the pupil centre, far from the hyperbolic phase's on-axis optimum.
+    fn small(dir: &Path) -> String {
+        let text = std::fs::read_to_string(crate::input::test_data::data_path("systems/paper-real.toml")).unwrap();
+        let text = text
+            .replace("pitch = \"460um\"", "pitch = \"100um\"")
+            .replace("focal_length = \"5.8mm\"", "focal_length = \"1.2mm\"")
+            .replace("relief = \"20mm\"", "relief = \"1mm\"")
+            .replace("pupil_diameter = \"4mm\"", "pupil_diameter = \"0.5mm\"");
+        let p = dir.join("small.toml");
+        std::fs::write(&p, text).unwrap();
+        p.display().to_string()
+    }
+
+    #[test]
+    fn the_field_corrected_lens_raises_its_strehl_ratios() {
+        let dir = std::env::temp_dir().join(format!("metaii-design-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let req = FieldRequest { system: Some(small(&dir)), iterations: 15, sweep: 3, ..FieldRequest::default() };
+        let mut r = field(&req, &Context::new()).unwrap();
+        assert_eq!(r.cells, 240, "{}", r.cells);
+        // The ascent is monotone and raised the objective.
+        let mut last = r.objective_before;
+        for h in &r.history {
+            assert!(h.value > last);
+            last = h.value;
+        }
+        assert!(r.objective_after > r.objective_before, "{}", r.text());
+        for p in &r.points {
+            assert!(p.strehl_before <= 1.0 + 1e-9 && p.strehl_after <= 1.0 + 1e-9 && p.peak_strehl_after <= 1.0 + 1e-9, "{p:?}");
+        }
+        assert!(r.chief_strehl[1] > r.chief_strehl[0], "{}", r.text());
+        r.write(&dir).unwrap();
+        for f in ["design.json", "phase.npy", "history.csv", "strehl_field.png", "phase_change.png"] {
+            assert!(dir.join(f).is_file(), "{f}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn bad_requests_are_refused_in_one_line() {
+        let ctx = Context::new();
+        for (req, want) in [
+            (FieldRequest { pupil_points: 3, ..FieldRequest::default() }, "--pupil-points: expected 1 or 5, got 3"),
+            (FieldRequest { levels: 1, ..FieldRequest::default() }, "--levels: expected 2 to 254, got 1"),
+            (
+                FieldRequest { angle: Some(1.2), ..FieldRequest::default() },
+                "--angle: expected a field angle within +-60 deg, got 68.7549 deg",
+            ),
+        ] {
+            let e = field(&req, &ctx).unwrap_err();
+            assert!(e.is_input() && e.to_string() == want, "{e}");
+        }
+    }
+}

@@ -1,0 +1,30 @@
+"""`metaii.design_field` gives what `metaii design field` gives (timings aside), and its phase maps are the NPY
+files the CLI writes."""
+
+import numpy as np
+
+import metaii
+from conftest import REPO, untimed
+
+
+def small_system(tmp):
+    """4 x 4 lenses of 100 um, f = 1.2 mm, seen from 1 mm through a 0.5 mm pupil (the corner at 12 deg)."""
+    text = (REPO / "data" / "systems" / "paper-real.toml").read_text()
+    for key, value in [("pitch", '"100um"'), ("focal_length", '"1.2mm"'), ("relief", '"1mm"'), ("pupil_diameter", '"0.5mm"')]:
+        line = next(l for l in text.splitlines() if l.strip().startswith(key + " "))
+        text = text.replace(line, f"{key} = {value}")
+    p = tmp / "small.toml"
+    p.write_text(text)
+    return p
+
+
+def test_design_field_equals_the_cli(cli, tmp_path):
+    system = small_system(tmp_path)
+    out = tmp_path / "design"
+    want = cli("design", "field", "--system", system, "--iterations", "4", "--sweep", "3", "--out", out, "--json")
+    got = metaii.design_field(str(system), iterations=4, sweep=3)
+    assert untimed(got.to_dict()) == untimed(want)
+    assert np.array_equal(np.load(out / "phase.npy"), got.phase)
+    assert np.array_equal(np.load(out / "phase_before.npy"), got.phase_before)
+    assert got.objective_after > got.objective_before and got.chief_strehl[1] > got.chief_strehl[0]
+    assert got.phase.shape == (240, 240)
