@@ -1,5 +1,8 @@
-//! `metaii design field`: a field-corrected lens, its phase optimised by the adjoint gradient for the directions
-//! the eye sees it from (docs/design.md).
+//! `metaii design field|pillars`: the paper's next designs by optimisation, with the adjoint gradient of
+//! [`metalens_sim::gradient`] (docs/design.md).
+//!
+//! [`field`]: a field-corrected lens, its phase optimised for the directions the eye sees it from.
+//! [`pillars`]: every cell's pillar chosen for the mean focal efficiency at 460, 547 and 630 nm.
 //!
 //! A lens at the array's edge is seen through an oblique chief ray: the display pixel whose light reaches the
 //! pupil centre lies `f tan(theta)` off the lens axis, and the hyperbolic phase, aberration-free on axis, has
@@ -22,7 +25,7 @@
 use crate::Context;
 use crate::error::{Result, bad_input, failed};
 use crate::input::{lens_of, load_system};
-use metalens_sim::design::PhaseModel;
+use metalens_sim::design::{LensDesign, PhaseModel};
 use metalens_sim::gradient::{AscentSettings, FocalObjective, ascend};
 use metalens_sim::propagation::{Plans, ShiftedAngularSpectrum};
 use ndarray::Array2;
@@ -178,10 +181,52 @@ impl Lens {
     }
 
     /// The cells' block of a per-sample array.
-    fn cells_of(&self, a: &Array2<f64>) -> Array2<f64> {
+    fn cells_of<T: Clone>(&self, a: &Array2<T>) -> Array2<T> {
         a.slice(ndarray::s![self.first..self.first + self.cells, self.first..self.first + self.cells]).to_owned()
     }
 }
+
+/// The lens of `design` on a grid of one sample per lattice cell (an even fast FFT length), with every cell's
+/// ideal delay at its centre and its nearest of `levels` levels (255 outside the aperture). A cell belongs to
+/// the lens when its centre is inside the aperture, the layout's rule.
+fn lattice_lens(design: &LensDesign, levels: usize, what: &str, ctx: &Context) -> Result<(Lens, Array2<f64>, Array2<u8>)> {
+    let a = design.lattice;
+    let range = design.cell_range();
+    let inside = |i: i64, j: i64| design.cell_level(i, j, 2).is_some();
+    let cells = range.clone().filter(|&i| inside(i, 0)).count();
+    if cells < 4 {
+        return Err(bad_input(format!("system: expected a lens of at least 4 lattice cells across, got {cells}")));
+    }
+    let mut n = optics_core::conv::next_fast_len(cells);
+    while n % 2 == 1 {
+        n = optics_core::conv::next_fast_len(n + 1);
+    }
+    // Memory: about ten padded complex arrays live at once per propagation's evaluation.
+    crate::memory::check(what, (4 * n * n) as u64 * 16 * 10, ctx.max_memory)?;
+    let grid = Grid::square(n, a).map_err(failed)?;
+    let first = (n - cells) / 2;
+    let i0 = range.clone().find(|&i| inside(i, 0)).unwrap_or(range.start);
+    // Sample column c holds cell i0 + (c - first), whose centre is (i + 1/2) a from the lens centre.
+    let centre_x = grid.x(first) - (i0 as f64 + 0.5) * a;
+    let mut amplitude = Array2::zeros((n, n));
+    let mut phase0 = Array2::zeros((n, n));
+    let mut level0 = Array2::from_elem((n, n), OUTSIDE);
+    for r in 0..cells {
+        for c in 0..cells {
+            let (i, j) = (i0 + c as i64, i0 + r as i64);
+            if let Some(l) = design.cell_level(i, j, levels) {
+                amplitude[[first + r, first + c]] = 1.0;
+                phase0[[first + r, first + c]] = design.delay((i as f64 + 0.5) * a, (j as f64 + 0.5) * a);
+                level0[[first + r, first + c]] = l as u8;
+            }
+        }
+    }
+    let lens = Lens { grid, amplitude, centre: (centre_x, centre_x), first, cells, wavelength: design.design_wavelength };
+    Ok((lens, phase0, level0))
+}
+
+/// The level of a cell outside the aperture.
+const OUTSIDE: u8 = 255;
 
 /// One plane wave from a pupil point, focused at its chief-ray point: the propagation to a window centred
 /// there and the point's aberration-free bound.
@@ -254,35 +299,8 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     let design = lens_of(&sys, PhaseModel::Ideal);
     design.validate().map_err(bad_input)?;
     let (a, lambda, f, d) = (sys.lattice, sys.design_wavelength, sys.focal_length, sys.eye_relief);
-    let range = design.cell_range();
-    let inside = |i: i64, j: i64| design.cell_level(i, j, 2).is_some();
-    let cells = range.clone().filter(|&i| inside(i, 0)).count();
-    if cells < 4 {
-        return Err(bad_input(format!("system: expected a lens of at least 4 lattice cells across, got {cells}")));
-    }
-    let mut n = optics_core::conv::next_fast_len(cells);
-    while n % 2 == 1 {
-        n = optics_core::conv::next_fast_len(n + 1);
-    }
-    // Memory: about ten padded complex arrays live at once per pupil point's evaluation.
-    crate::memory::check("design field", (4 * n * n) as u64 * 16 * 10, ctx.max_memory)?;
-    let grid = Grid::square(n, a).map_err(failed)?;
-    let first = (n - cells) / 2;
-    let i0 = range.clone().find(|&i| inside(i, 0)).unwrap_or(range.start);
-    // Sample column c holds cell i0 + (c - first), whose centre is (i + 1/2) a from the lens centre.
-    let centre_x = grid.x(first) - (i0 as f64 + 0.5) * a;
-    let mut amplitude = Array2::zeros((n, n));
-    let mut phase0 = Array2::zeros((n, n));
-    for r in 0..cells {
-        for c in 0..cells {
-            let (i, j) = (i0 + c as i64, i0 + r as i64);
-            if design.cell_level(i, j, 2).is_some() {
-                amplitude[[first + r, first + c]] = 1.0;
-                phase0[[first + r, first + c]] = design.delay((i as f64 + 0.5) * a, (j as f64 + 0.5) * a);
-            }
-        }
-    }
-    let lens = Lens { grid, amplitude, centre: (centre_x, centre_x), first, cells, wavelength: lambda };
+    let (lens, phase0, _) = lattice_lens(&design, req.levels, "design field", ctx)?;
+    let n = lens.grid.nx;
 
     // The lens and the pupil points.
     let centre = match req.angle {
@@ -390,7 +408,7 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
         chief_angle_rad: chief_angle,
         wavelength_m: lambda,
         focal_plane_m: f,
-        cells,
+        cells: lens.cells,
         lattice_m: a,
         grid: n,
         objective: format!(
@@ -503,6 +521,358 @@ impl FieldReport {
     }
 }
 
+/// What `metaii design pillars` is asked for (SI units).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PillarsRequest {
+    /// System file or built-in name (`None`: paper-real).
+    pub system: Option<String>,
+    /// Pillar library CSV (`None`: the paper's cell by RCWA at the three wavelengths, as fig2's).
+    pub library: Option<PathBuf>,
+    /// Pillar levels: the set each cell chooses from.
+    pub levels: usize,
+    /// Largest number of accepted assignment steps.
+    pub iterations: usize,
+}
+
+impl Default for PillarsRequest {
+    fn default() -> Self {
+        PillarsRequest { system: None, library: None, levels: 8, iterations: 30 }
+    }
+}
+
+/// One accepted step of the pillar assignment.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Switch {
+    /// The mean efficiency after the step.
+    pub value: f64,
+    /// Cells switched by the step.
+    pub switched: usize,
+    /// Evaluations of the efficiencies so far.
+    pub evaluations: usize,
+}
+
+/// One colour's focal efficiency before and after.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Colour {
+    /// Wavelength, m.
+    pub wavelength_m: f64,
+    /// The focal plane, `f lambda_d / lambda`, m.
+    pub focal_plane_m: f64,
+    /// The iris radius, 1.5 times the nearest-phase lens's FWHM there, m.
+    pub iris_radius_m: f64,
+    /// Power through the iris over the incident power, nearest-phase rule.
+    pub efficiency_before: f64,
+    /// The same, optimised assignment.
+    pub efficiency_after: f64,
+}
+
+/// What `metaii design pillars` computed.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct PillarsReport {
+    /// The system file or built-in name.
+    pub system: String,
+    /// Where the pillar set came from.
+    pub library: String,
+    /// Pillar width per level, m.
+    pub width_m: Vec<f64>,
+    /// Lattice cells per side of the lens.
+    pub cells: usize,
+    /// The lattice constant, m.
+    pub lattice_m: f64,
+    /// The objective, defined.
+    pub objective: String,
+    /// Per colour.
+    pub colours: Vec<Colour>,
+    /// Mean efficiency, nearest-phase rule.
+    pub mean_before: f64,
+    /// Mean efficiency, optimised.
+    pub mean_after: f64,
+    /// `mean_after / mean_before - 1`.
+    pub relative_gain: f64,
+    /// The goal (at least 10 % relative) and whether it is met.
+    pub goal: String,
+    /// Cells whose pillar changed.
+    pub cells_changed: usize,
+    /// Every accepted step.
+    pub history: Vec<Switch>,
+    /// Why the assignment stopped.
+    pub stopped: String,
+    /// Seconds of the pillar library (RCWA or the CSV).
+    pub library_s: f64,
+    /// Seconds of the assignment.
+    pub ascent_s: f64,
+    /// Seconds of the whole run.
+    pub total_s: f64,
+    /// Conditions that make the result doubtful.
+    pub warnings: Vec<String>,
+    /// Files written by [`PillarsReport::write`].
+    pub files: Vec<PathBuf>,
+    /// The optimised level of every cell (255 outside the aperture), row 0 at the bottom (not in the JSON).
+    #[serde(skip)]
+    pub pillar_levels: Array2<u8>,
+    /// The nearest-phase level of every cell (not in the JSON).
+    #[serde(skip)]
+    pub pillar_levels_before: Array2<u8>,
+}
+
+/// One colour's iris objective and the level transmissions there.
+struct ColourModel {
+    wavelength: f64,
+    z: f64,
+    objective: FocalObjective,
+    t: Vec<Complex64>,
+    radius: f64,
+}
+
+impl ColourModel {
+    fn field(&self, lens: &Lens, levels: &Array2<u8>) -> Result<Field> {
+        let data = ndarray::Zip::from(&lens.amplitude)
+            .and(levels)
+            .map_collect(|&a, &l| if l == OUTSIDE { Complex64::new(0.0, 0.0) } else { self.t[l as usize] * a });
+        Field::new(data, lens.grid, self.wavelength).map_err(failed)
+    }
+}
+
+/// Choose every cell's pillar for the mean RGB focal efficiency (writes nothing; [`PillarsReport::write`] does).
+///
+/// The objective is the mean over 460, 547 and 630 nm of the power through an iris of diameter 3 FWHM (the
+/// nearest-phase lens's FWHM at each colour's focal plane `f lambda_d / lambda`) over the incident power. Each
+/// step takes every cell's best switch by its first-order gain, `2 Re sum conj(b_j) dt_j dA` per colour from one
+/// backward propagation each (`FocalObjective::adjoint_field`), and applies the largest gains: a fraction of the
+/// cells with a positive gain, halved when the objective does not rise, grown by half when it does. Accepted
+/// steps therefore raise the objective strictly.
+pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
+    let t0 = Instant::now();
+    if !(2..=254).contains(&req.levels) {
+        return Err(bad_input(format!("--levels: expected 2 to 254, got {}", req.levels)));
+    }
+    if req.iterations > 1000 {
+        return Err(bad_input(format!("--iterations: expected at most 1000, got {}", req.iterations)));
+    }
+    let (sys, source) = load_system(req.system.as_deref(), "paper-real")?;
+    let wavelengths = ii_render::system::paper::WAVELENGTHS.to_vec();
+    let design = lens_of(&sys, PhaseModel::Ideal);
+    design.validate().map_err(bad_input)?;
+    let (lens, _, level0) = lattice_lens(&design, req.levels, "design pillars", ctx)?;
+    let n = lens.grid.nx;
+    let fft_s = 5.0 * (4 * n * n) as f64 * ((4 * n * n) as f64).log2() / 1.5e9 / crate::work::threads(ctx.parallelism);
+    crate::work::check("design pillars", (req.iterations as f64 * 1.5 + 4.0) * 3.0 * 4.0 * fft_s, ctx.max_time)?;
+    let tl = Instant::now();
+    let f2 = crate::fig2::Request { system: req.system.clone(), library: req.library.clone(), levels: req.levels, ..Default::default() };
+    let (set, info) = crate::fig2::pillar_set(&f2, &sys, &wavelengths, ctx)?;
+    let library_s = tl.elapsed().as_secs_f64();
+    let plans = Plans::new(ctx.parallelism);
+    let incident: f64 = lens.amplitude.sum() * lens.grid.dx * lens.grid.dy;
+
+    // Each colour's iris: 1.5 FWHM of the nearest-phase lens's x cut through its peak.
+    let mut colours = Vec::new();
+    for &w in &wavelengths {
+        let z = design.focal_length_at(w);
+        let p = ShiftedAngularSpectrum::new(2, (0.0, 0.0), lens.centre);
+        let t = set.at(w).map_err(bad_input)?.to_vec();
+        let probe = FocalObjective::point(p, z, lens.grid, (n / 2, n / 2));
+        let mut model = ColourModel { wavelength: w, z, objective: probe, t, radius: 0.0 };
+        let y = model.objective.focal_field(&model.field(&lens, &level0)?, &plans).map_err(failed)?;
+        let row: Vec<f64> = y.data.row(n / 2).iter().map(|v| v.norm_sqr()).collect();
+        let xs = lens.grid.xs();
+        let fwhm = metalens_sim::analysis::fwhm(&xs, &row)
+            .ok_or_else(|| failed(format!("design pillars: no half-maximum width of the focal spot at {:.0} nm", w * 1e9)))?;
+        model.radius = 1.5 * fwhm;
+        model.objective = FocalObjective::iris(p, z, lens.grid, (0.0, 0.0), model.radius);
+        colours.push(model);
+    }
+    let m = colours.len() as f64;
+    let efficiencies = |levels: &Array2<u8>| -> Result<Vec<f64>> {
+        colours.iter().map(|c| Ok(c.objective.value(&c.field(&lens, levels)?, &plans).map_err(failed)? / incident)).collect()
+    };
+    let adjoints = |levels: &Array2<u8>| -> Result<(Vec<f64>, Vec<Field>)> {
+        let mut e = Vec::new();
+        let mut b = Vec::new();
+        for c in &colours {
+            let (j, f) = c.objective.adjoint_field(&c.field(&lens, levels)?, &plans).map_err(failed)?;
+            e.push(j / incident);
+            b.push(f);
+        }
+        Ok((e, b))
+    };
+
+    let ta = Instant::now();
+    ctx.progress.begin("design pillars: assignment steps", req.iterations as u64);
+    let before = efficiencies(&level0)?;
+    let mut current = level0.clone();
+    let (mut effs, mut bs) = adjoints(&current)?;
+    let mut value = effs.iter().sum::<f64>() / m;
+    let (mut fraction, mut evaluations, mut small) = (0.05_f64, 1, 0);
+    let mut history = Vec::new();
+    let da = lens.grid.dx * lens.grid.dy;
+    let stopped = 'run: loop {
+        if history.len() >= req.iterations {
+            break format!("{} steps taken (the limit)", req.iterations);
+        }
+        // Every cell's best switch by its first-order gain, summed over the colours.
+        let mut candidates: Vec<(f64, (usize, usize), u8)> = Vec::new();
+        for ((r, c), &k) in current.indexed_iter() {
+            if k == OUTSIDE {
+                continue;
+            }
+            let mut best = (0.0, k);
+            for l in 0..req.levels {
+                if l == k as usize {
+                    continue;
+                }
+                let g: f64 =
+                    colours.iter().zip(&bs).map(|(col, b)| 2.0 * (b.data[[r, c]].conj() * (col.t[l] - col.t[k as usize])).re).sum::<f64>()
+                        * da
+                        / (incident * m);
+                if g > best.0 {
+                    best = (g, l as u8);
+                }
+            }
+            if best.0 > 0.0 {
+                candidates.push((best.0, (r, c), best.1));
+            }
+        }
+        if candidates.is_empty() {
+            break "no cell's switch has a positive first-order gain".to_string();
+        }
+        candidates.sort_by(|a, b| b.0.total_cmp(&a.0));
+        loop {
+            let take = ((candidates.len() as f64 * fraction).ceil() as usize).clamp(1, candidates.len());
+            let mut trial = current.clone();
+            for &(_, cell, l) in &candidates[..take] {
+                trial[cell] = l;
+            }
+            let e = efficiencies(&trial)?;
+            evaluations += 1;
+            let v = e.iter().sum::<f64>() / m;
+            if v > value {
+                let gain = (v - value) / value;
+                current = trial;
+                (effs, bs) = adjoints(&current)?;
+                value = v;
+                history.push(Switch { value, switched: take, evaluations });
+                ctx.progress.advance(1);
+                fraction = (fraction * 1.5).min(1.0);
+                small = if gain < 1e-5 { small + 1 } else { 0 };
+                if small == 3 {
+                    break 'run "three steps in a row raised the mean efficiency by less than 1e-5 of its value".to_string();
+                }
+                continue 'run;
+            }
+            if take == 1 {
+                break 'run "not even the best single switch raises the mean efficiency".to_string();
+            }
+            fraction /= 2.0;
+        }
+    };
+    ctx.progress.end();
+    let ascent_s = ta.elapsed().as_secs_f64();
+    let mean_before = before.iter().sum::<f64>() / m;
+    let mean_after = effs.iter().sum::<f64>() / m;
+    let relative_gain = mean_after / mean_before - 1.0;
+    let goal = if relative_gain >= 0.1 {
+        format!("met: the mean RGB efficiency rose by {:.1} % (>= 10 %)", relative_gain * 100.0)
+    } else {
+        format!(
+            "not met: the mean RGB efficiency rose by {:.1} % (< 10 %) with {} pillars to choose from ({})",
+            relative_gain * 100.0,
+            req.levels,
+            stopped
+        )
+    };
+    let cells_changed = current.iter().zip(level0.iter()).filter(|(a, b)| a != b).count();
+    Ok(PillarsReport {
+        system: source,
+        library: info.source,
+        width_m: set.widths.clone(),
+        cells: lens.cells,
+        lattice_m: sys.lattice,
+        objective: "mean over 460, 547 and 630 nm of the power through an iris of diameter 3 FWHM (the nearest-phase lens's, at f lambda_d / lambda) over the incident power".into(),
+        colours: colours
+            .iter()
+            .zip(before.iter().zip(&effs))
+            .map(|(c, (b, a))| Colour { wavelength_m: c.wavelength, focal_plane_m: c.z, iris_radius_m: c.radius, efficiency_before: *b, efficiency_after: *a })
+            .collect(),
+        mean_before,
+        mean_after,
+        relative_gain,
+        goal,
+        cells_changed,
+        history,
+        stopped,
+        library_s,
+        ascent_s,
+        total_s: t0.elapsed().as_secs_f64(),
+        warnings: Vec::new(),
+        files: Vec::new(),
+        pillar_levels: lens.cells_of(&current),
+        pillar_levels_before: lens.cells_of(&level0),
+    })
+}
+
+impl PillarsReport {
+    /// What `metaii design pillars` prints.
+    pub fn text(&self) -> String {
+        let mut s = format!("RGB-aware pillars, {} x {} cells, {} levels ({})\n", self.cells, self.cells, self.width_m.len(), self.library);
+        for c in &self.colours {
+            s += &format!(
+                "  {:.0} nm: efficiency (iris of diameter 3 FWHM) {:.4} -> {:.4}\n",
+                c.wavelength_m * 1e9,
+                c.efficiency_before,
+                c.efficiency_after
+            );
+        }
+        s += &format!(
+            "mean {:.4} -> {:.4} ({:+.1} %), {} cells changed, {} steps in {:.1} s: {}\n",
+            self.mean_before,
+            self.mean_after,
+            self.relative_gain * 100.0,
+            self.cells_changed,
+            self.history.len(),
+            self.ascent_s,
+            self.stopped
+        );
+        s += &format!("goal {}", self.goal);
+        s
+    }
+
+    /// Write `design.json`, `pillar_levels.npy` and `pillar_levels_before.npy` (uint8 per cell, 255 outside, row
+    /// 0 at the bottom), `history.csv` and `efficiency.png` (with its SVG) into `dir`.
+    pub fn write(&mut self, dir: &Path) -> Result<()> {
+        use optics_core::plot::{LineChart, Series};
+        crate::output::out_dir(dir)?;
+        let mut files = Vec::new();
+        for (name, a) in [("pillar_levels.npy", &self.pillar_levels), ("pillar_levels_before.npy", &self.pillar_levels_before)] {
+            let p = dir.join(name);
+            optics_core::io::write_npy(&p, a)?;
+            files.push(p);
+        }
+        files.push(crate::output::write_csv(
+            &dir.join("history.csv"),
+            "step,mean_efficiency,cells_switched,evaluations",
+            std::iter::once(vec![0.0, self.mean_before, 0.0, 1.0]).chain(
+                self.history.iter().enumerate().map(|(k, h)| vec![(k + 1) as f64, h.value, h.switched as f64, h.evaluations as f64]),
+            ),
+        )?);
+        let pts = |f: fn(&Colour) -> f64| self.colours.iter().map(|c| (c.wavelength_m * 1e9, f(c))).collect::<Vec<_>>();
+        let chart = LineChart::new(
+            "focal efficiency (iris of diameter 3 FWHM)",
+            "wavelength (nm)",
+            "efficiency (power through the iris / incident)",
+        )
+        .with(Series::line_points("nearest-phase rule", pts(|c| c.efficiency_before)))
+        .with(Series::line_points("RGB-aware assignment", pts(|c| c.efficiency_after)))
+        .ranges(Some((440.0, 650.0)), Some((0.0, 1.0)));
+        files.extend(chart.save(&dir.join("efficiency"))?);
+        self.files = files;
+        let json = dir.join("design.json");
+        crate::output::write_json(&json, self)?;
+        self.files.push(json);
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -546,6 +916,47 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// A toy library: 33 widths to 400 nm whose delay grows to 2.2 pi at 547 nm, scaling as 1 / lambda (a pillar's
+    /// optical path), with the transmission falling towards the widest; written as a CSV of `library`'s kind.
+    fn toy_library(dir: &Path) -> PathBuf {
+        let mut text = String::from("width_nm,wavelength_nm,amplitude,phase_rad\n");
+        for lambda in [460.0, 547.0, 630.0] {
+            for k in 0..=32 {
+                let w = 400.0 * k as f64 / 32.0;
+                let phase = 2.2 * std::f64::consts::PI * (w / 400.0).powf(1.5) * 547.0 / lambda;
+                text += &format!("{w},{lambda},{},{phase}\n", 1.0 - 0.2 * w / 400.0);
+            }
+        }
+        let p = dir.join("toy.csv");
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    #[test]
+    fn the_rgb_assignment_raises_the_mean_efficiency_monotonically() {
+        let dir = std::env::temp_dir().join(format!("metaii-pillars-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let req =
+            PillarsRequest { system: Some(small(&dir)), library: Some(toy_library(&dir)), iterations: 8, ..PillarsRequest::default() };
+        let mut r = pillars(&req, &Context::new()).unwrap();
+        assert_eq!(r.cells, 240);
+        assert!(r.mean_after > r.mean_before && r.cells_changed > 0, "{}", r.text());
+        let mut last = r.mean_before;
+        for h in &r.history {
+            assert!(h.value > last && h.switched > 0);
+            last = h.value;
+        }
+        assert!((r.mean_after - last).abs() < 1e-12 && r.colours.len() == 3);
+        for c in &r.colours {
+            assert!(c.efficiency_before > 0.0 && c.efficiency_before < 1.0 && c.efficiency_after < 1.0, "{c:?}");
+        }
+        r.write(&dir).unwrap();
+        for f in ["design.json", "pillar_levels.npy", "history.csv", "efficiency.png"] {
+            assert!(dir.join(f).is_file(), "{f}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     #[test]
     fn bad_requests_are_refused_in_one_line() {
         let ctx = Context::new();
@@ -560,5 +971,13 @@ mod tests {
             let e = field(&req, &ctx).unwrap_err();
             assert!(e.is_input() && e.to_string() == want, "{e}");
         }
+        let e = pillars(&PillarsRequest { levels: 300, ..PillarsRequest::default() }, &ctx).unwrap_err();
+        assert!(e.is_input() && e.to_string() == "--levels: expected 2 to 254, got 300", "{e}");
+        let e = pillars(
+            &PillarsRequest { library: Some("/nonexistent/lib.csv".into()), ..PillarsRequest::default() },
+            &Context::new().with_max_time(f64::INFINITY),
+        )
+        .unwrap_err();
+        assert!(e.is_input() && e.to_string().starts_with("--library /nonexistent/lib.csv"), "{e}");
     }
 }

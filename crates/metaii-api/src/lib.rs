@@ -13,7 +13,7 @@
 //! - [`render`]: elemental image arrays (and sequences); [`view`]: the retinal image; [`focus_cue`]: the
 //!   paper's focus-cue and parallax experiment; [`resolution`]: the ring target, through-focus modulation and
 //!   the eyebox;
-//! - [`design`]: the paper's next designs by optimisation (the field-corrected edge lens);
+//! - [`design`]: the paper's next designs by optimisation (the field-corrected edge lens, RGB-aware pillars);
 //! - [`study`] and [`bench`]: accuracy against time, and timings; [`demo`]: all of it on the paper's systems;
 //! - [`input`]: systems and scenes by file or built-in name (compiled in), quantities; [`output`]: atomic
 //!   writes; [`timing`]: medians and the CPU model; [`memory`] and [`work`]: memory and run-time estimates, refused

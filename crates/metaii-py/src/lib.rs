@@ -360,6 +360,20 @@ fn design_field<'py>(
     Ok((text, after.into_pyarray(py).into_any(), before.into_pyarray(py).into_any()))
 }
 
+/// `metaii design pillars`: the report's JSON, the optimised and the nearest-phase level per lattice cell.
+#[pyfunction]
+fn design_pillars<'py>(
+    py: Python<'py>,
+    request: &Bound<'py, PyAny>,
+    parallel: bool,
+) -> PyResult<(String, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+    let req: api::design::PillarsRequest = read_request(request)?;
+    let mut r = blocking(py, move || api::design::pillars(&req, &context(parallel)))?.map_err(py_err)?;
+    let text = json(&r)?;
+    let (after, before) = (std::mem::take(&mut r.pillar_levels), std::mem::take(&mut r.pillar_levels_before));
+    Ok((text, after.into_pyarray(py).into_any(), before.into_pyarray(py).into_any()))
+}
+
 /// A test hook: a call that takes `seconds` on the worker thread without the GIL, to show that other Python
 /// threads run meanwhile and that Ctrl-C interrupts the wait.
 #[pyfunction]
@@ -479,6 +493,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(focus_cue, m)?)?;
     m.add_function(wrap_pyfunction!(resolution, m)?)?;
     m.add_function(wrap_pyfunction!(design_field, m)?)?;
+    m.add_function(wrap_pyfunction!(design_pillars, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_shard, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_merge, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_prepare, m)?)?;

@@ -28,3 +28,25 @@ def test_design_field_equals_the_cli(cli, tmp_path):
     assert np.array_equal(np.load(out / "phase_before.npy"), got.phase_before)
     assert got.objective_after > got.objective_before and got.chief_strehl[1] > got.chief_strehl[0]
     assert got.phase.shape == (240, 240)
+
+
+def toy_library(tmp):
+    """33 widths to 400 nm whose delay grows to 2.2 pi at 547 nm, scaling as 1 / lambda (as the Rust test's)."""
+    rows = ["width_nm,wavelength_nm,amplitude,phase_rad"]
+    for lam in (460.0, 547.0, 630.0):
+        for k in range(33):
+            w = 400.0 * k / 32
+            rows.append(f"{w},{lam},{1.0 - 0.2 * w / 400.0},{2.2 * np.pi * (w / 400.0) ** 1.5 * 547.0 / lam}")
+    p = tmp / "toy.csv"
+    p.write_text("\n".join(rows) + "\n")
+    return p
+
+
+def test_design_pillars_equals_the_cli(cli, tmp_path):
+    system, library = small_system(tmp_path), toy_library(tmp_path)
+    out = tmp_path / "pillars"
+    want = cli("design", "pillars", "--system", system, "--library", library, "--iterations", "3", "--out", out, "--json")
+    got = metaii.design_pillars(str(system), library=str(library), iterations=3)
+    assert untimed(got.to_dict()) == untimed(want)
+    assert np.array_equal(np.load(out / "pillar_levels.npy"), got.pillar_levels) and got.pillar_levels.dtype == np.uint8
+    assert got.mean_after > got.mean_before and got.cells_changed > 0

@@ -73,7 +73,8 @@ enum Command {
     /// Resolution as the eye sees it: the ring target and PPD (Fig. 5a), through-focus modulation, the eyebox
     /// against lens F-number (Sec. S6).
     Resolution(view_study::ResolutionArgs),
-    /// The paper's next designs by optimisation (`metaii design field`: a field-corrected edge lens).
+    /// The paper's next designs by optimisation (`metaii design field`: a field-corrected edge lens;
+    /// `metaii design pillars`: every cell's pillar chosen for the three colours).
     Design {
         #[command(subcommand)]
         what: design::What,

@@ -52,6 +52,7 @@ __all__ = [
     "FocusCue",
     "Resolution",
     "FieldDesign",
+    "PillarsDesign",
     "fig2",
     "propagate",
     "rcwa",
@@ -62,6 +63,7 @@ __all__ = [
     "focus_cue",
     "resolution",
     "design_field",
+    "design_pillars",
     "quantity",
     "BUILTIN_SYSTEMS",
 ]
@@ -553,6 +555,24 @@ def design_field(
     )
     text, after, before = _native.design_field(req, bool(parallel))
     return FieldDesign(text, {"phase": after, "phase_before": before})
+
+
+class PillarsDesign(Report):
+    """RGB-aware pillar choice (``metaii design pillars``): ``pillar_levels`` and ``pillar_levels_before`` are the
+    optimised and the nearest-phase level of every lattice cell (uint8, 255 outside, row 0 at the bottom)."""
+
+
+def design_pillars(system: Any = None, *, library: Any = None, levels: int = _UNSET, iterations: int = _UNSET, parallel: bool = True) -> PillarsDesign:
+    """Every cell's pillar chosen for the mean focal efficiency at 460, 547 and 630 nm, warm-started from the
+    nearest-phase rule, as ``metaii design pillars``; ``library`` a CSV path (default: RCWA of the paper's cell)."""
+    req = request(
+        system=system_spec(system),
+        library=path_arg("library", library) if library is not None else _UNSET,
+        levels=integer("levels", levels),
+        iterations=integer("iterations", iterations),
+    )
+    text, after, before = _native.design_pillars(req, bool(parallel))
+    return PillarsDesign(text, {"pillar_levels": after, "pillar_levels_before": before})
 
 
 from . import rcwa, sweep  # noqa: E402  (the submodules need the names above)

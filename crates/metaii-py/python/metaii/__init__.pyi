@@ -271,3 +271,19 @@ def design_field(
     sweep: int = ...,
     parallel: bool = True,
 ) -> FieldDesign: ...
+
+class PillarsDesign(Report):
+    pillar_levels: npt.NDArray[np.uint8]
+    pillar_levels_before: npt.NDArray[np.uint8]
+    colours: List[Dict[str, Any]]
+    mean_before: float
+    mean_after: float
+    relative_gain: float
+    cells_changed: int
+    history: List[Dict[str, Any]]
+    goal: str
+    stopped: str
+
+def design_pillars(
+    system: SystemArg = None, *, library: Optional[PathLike] = None, levels: int = ..., iterations: int = ..., parallel: bool = True
+) -> PillarsDesign: ...
