@@ -188,7 +188,8 @@ impl Lens {
 
 /// The lens of `design` on a grid of one sample per lattice cell (an even fast FFT length), with every cell's
 /// ideal delay at its centre and its nearest of `levels` levels (255 outside the aperture). A cell belongs to
-/// the lens when its centre is inside the aperture, the layout's rule.
+/// the lens when its centre is inside the aperture, as [`LensDesign::cell_level`] counts it (1106 cells across
+/// the paper's lens, 0.1 um more than its 460 um pitch; `metaii gds` draws whole cells only).
 fn lattice_lens(design: &LensDesign, levels: usize, what: &str, ctx: &Context) -> Result<(Lens, Array2<f64>, Array2<u8>)> {
     let a = design.lattice;
     let range = design.cell_range();
@@ -241,7 +242,7 @@ fn direction(lens: &Lens, sines: (f64, f64), z: f64, plans: &Plans) -> Result<Di
     let offset = (lens.centre.0 + z * sines.0 / c, lens.centre.1 + z * sines.1 / c);
     let p = ShiftedAngularSpectrum::new(2, sines, offset);
     let (n, _) = lens.grid.shape();
-    let objective = FocalObjective::point(p, z, lens.grid, (n / 2, n / 2));
+    let objective = FocalObjective::point(p, z, lens.grid, (n / 2, n / 2)).map_err(failed)?;
     let bound = bound_at(lens, &p, z, (n / 2, n / 2), plans)?;
     Ok(Direction { objective, bound })
 }
@@ -346,7 +347,7 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     let run = ascend(objective, phase0.clone(), &settings).map_err(failed)?;
     ctx.progress.end();
     let ascent_s = t.elapsed().as_secs_f64();
-    let evaluations = run.history.last().map_or(1, |s| s.evaluations);
+    let evaluations = run.evaluations;
     let phase = run.phase.mapv(|p| p.rem_euclid(TAU)) * &lens.amplitude;
     let quantise =
         |p: &Array2<f64>| p.mapv(|v| ((v.rem_euclid(TAU) / TAU * req.levels as f64).round() % req.levels as f64) * TAU / req.levels as f64);
@@ -665,13 +666,13 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
     let plans = Plans::new(ctx.parallelism);
     let incident: f64 = lens.amplitude.sum() * lens.grid.dx * lens.grid.dy;
 
-    // Each colour's iris: 1.5 FWHM of the nearest-phase lens's x cut through its peak.
+    // Each colour's iris: 1.5 FWHM of the nearest-phase lens's x cut through the window's centre (the axis).
     let mut colours = Vec::new();
     for &w in &wavelengths {
         let z = design.focal_length_at(w);
         let p = ShiftedAngularSpectrum::new(2, (0.0, 0.0), lens.centre);
         let t = set.at(w).map_err(bad_input)?.to_vec();
-        let probe = FocalObjective::point(p, z, lens.grid, (n / 2, n / 2));
+        let probe = FocalObjective::point(p, z, lens.grid, (n / 2, n / 2)).map_err(failed)?;
         let mut model = ColourModel { wavelength: w, z, objective: probe, t, radius: 0.0 };
         let y = model.objective.focal_field(&model.field(&lens, &level0)?, &plans).map_err(failed)?;
         let row: Vec<f64> = y.data.row(n / 2).iter().map(|v| v.norm_sqr()).collect();
@@ -957,6 +958,33 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// The geometry: on axis the hyperbolic lens is aberration-free (Strehl near 1); at 5 deg its PSF peaks at the
+    /// chief-ray point the window is centred on, so the point and the peak Strehl ratios agree. A wrong offset or
+    /// direction would put the target off the peak and fail both.
+    #[test]
+    fn the_hyperbolic_lens_focuses_on_the_chief_ray_point() {
+        let dir = std::env::temp_dir().join(format!("metaii-design-geometry-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let system = Some(small(&dir));
+        let ctx = Context::new();
+        let on_axis = field(
+            &FieldRequest { system: system.clone(), angle: Some(0.0), pupil_points: 1, iterations: 0, sweep: 2, ..FieldRequest::default() },
+            &ctx,
+        )
+        .unwrap();
+        // 0.989, not 1: see docs/design.md (the bound is the band-limited propagator's own).
+        assert!(on_axis.points[0].strehl_before > 0.98, "{:?}", on_axis.points[0]);
+        let tilted = field(
+            &FieldRequest { system, angle: Some(5f64.to_radians()), pupil_points: 1, iterations: 0, sweep: 2, ..FieldRequest::default() },
+            &ctx,
+        )
+        .unwrap();
+        let p = &tilted.points[0];
+        assert!((p.angle_rad.to_degrees() - 5.0).abs() < 1e-9 && p.strehl_before > 0.9, "{p:?}");
+        assert!((p.peak_strehl_before - p.strehl_before).abs() < 0.01, "{p:?}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     #[test]
     fn bad_requests_are_refused_in_one_line() {
         let ctx = Context::new();
@@ -979,5 +1007,13 @@ mod tests {
         )
         .unwrap_err();
         assert!(e.is_input() && e.to_string().starts_with("--library /nonexistent/lib.csv"), "{e}");
+        let dir = std::env::temp_dir().join(format!("metaii-empty-library-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let empty = dir.join("empty.csv");
+        std::fs::write(&empty, "width_nm,wavelength_nm,amplitude,phase_rad\n").unwrap();
+        let unlimited = Context::new().with_max_time(f64::INFINITY);
+        let e = pillars(&PillarsRequest { library: Some(empty.clone()), ..PillarsRequest::default() }, &unlimited).unwrap_err();
+        assert!(e.is_input() && e.to_string() == format!("--library {}: expected at least one data row", empty.display()), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

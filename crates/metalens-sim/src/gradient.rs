@@ -23,7 +23,7 @@
 //!
 //! let grid = Grid::square(64, 0.5e-6).unwrap();
 //! let lens = Field::from_fn(grid, 0.5e-6, |x, y| if x.abs() < 12e-6 && y.abs() < 12e-6 { Complex64::new(1.0, 0.0) } else { Complex64::new(0.0, 0.0) }).unwrap();
-//! let objective = FocalObjective::point(ShiftedAngularSpectrum::new(2, (0.0, 0.0), (0.0, 0.0)), 40e-6, grid, (32, 32));
+//! let objective = FocalObjective::point(ShiftedAngularSpectrum::new(2, (0.0, 0.0), (0.0, 0.0)), 40e-6, grid, (32, 32)).unwrap();
 //! let plans = Plans::new(Parallelism::Rayon);
 //! let (j, grad) = objective.phase_gradient(&lens, &plans).unwrap();
 //! assert!(j > 0.0 && grad.dim() == (64, 64));
@@ -42,18 +42,22 @@ pub struct FocalObjective {
     pub propagator: ShiftedAngularSpectrum,
     /// Distance to the focal plane, metres.
     pub z: f64,
-    /// Weight of each focal-window sample (the field's shape; row `r`, column `c`), dimensionless.
+    /// The grid of the lens and of the focal window (the propagation keeps it).
+    pub grid: Grid,
+    /// Weight of each focal-window sample (`grid`'s shape; row `r`, column `c`), dimensionless.
     pub weights: Array2<f64>,
 }
 
 impl FocalObjective {
-    /// The intensity at sample `(row, col)` of the focal window on `grid`, times the sample area.
-    pub fn point(propagator: ShiftedAngularSpectrum, z: f64, grid: Grid, (row, col): (usize, usize)) -> Self {
+    /// The intensity at sample `(row, col)` of the focal window on `grid`, times the sample area (a sample
+    /// outside the grid is refused).
+    pub fn point(propagator: ShiftedAngularSpectrum, z: f64, grid: Grid, (row, col): (usize, usize)) -> Result<Self, Error> {
         let mut weights = Array2::zeros(grid.shape());
-        if let Some(w) = weights.get_mut((row, col)) {
-            *w = 1.0;
-        }
-        FocalObjective { propagator, z, weights }
+        let w = weights
+            .get_mut((row, col))
+            .ok_or_else(|| Error::invalid("point", format!("a sample of the {:?} window", grid.shape()), format!("({row}, {col})")))?;
+        *w = 1.0;
+        Ok(FocalObjective { propagator, z, grid, weights })
     }
 
     /// The power through a circular iris of `radius` (metres) centred at `centre` of the focal window on `grid`
@@ -64,11 +68,15 @@ impl FocalObjective {
             let (x, y) = (grid.x(c) - centre.0, grid.y(r) - centre.1);
             if x * x + y * y <= radius * radius { 1.0 } else { 0.0 }
         });
-        FocalObjective { propagator, z, weights }
+        FocalObjective { propagator, z, grid, weights }
     }
 
     fn check(&self, field: &Field) -> Result<(), Error> {
-        if self.weights.dim() != field.grid.shape() {
+        if field.grid != self.grid {
+            let g = |g: &Grid| format!("{} x {} at {:e} x {:e} m", g.nx, g.ny, g.dx, g.dy);
+            return Err(Error::invalid("field", format!("the objective's grid, {}", g(&self.grid)), g(&field.grid)));
+        }
+        if self.weights.dim() != self.grid.shape() {
             return Err(Error::invalid(
                 "weights",
                 format!("one weight per focal-window sample, {:?}", field.grid.shape()),
@@ -180,6 +188,8 @@ pub struct Ascent {
     pub history: Vec<AscentStep>,
     /// Why it stopped, one line.
     pub stopped: String,
+    /// Evaluations of `f` (value and gradient), the rejected line-search trials included.
+    pub evaluations: usize,
 }
 
 fn dot(a: &Array2<f64>, b: &Array2<f64>) -> f64 {
@@ -293,7 +303,7 @@ pub fn ascend(
             pairs.clear();
         }
     };
-    Ok(Ascent { phase, initial, history, stopped })
+    Ok(Ascent { phase, initial, history, stopped, evaluations })
 }
 
 #[cfg(test)]
@@ -350,7 +360,7 @@ mod tests {
         let zero = Array2::zeros((64, 64));
         let grid = lens(&zero).grid;
         let p = ShiftedAngularSpectrum::new(2, (0.0, 0.0), (0.0, 0.0));
-        let obj = FocalObjective::point(p, 30e-6, grid, (32, 32));
+        let obj = FocalObjective::point(p, 30e-6, grid, (32, 32)).unwrap();
         let run = ascend(|phi| obj.phase_gradient(&lens(phi), &plans), zero.clone(), &AscentSettings::default()).unwrap();
         assert!(!run.history.is_empty(), "{}", run.stopped);
         let mut last = run.initial;
@@ -388,8 +398,11 @@ mod tests {
     fn mismatched_weights_are_refused() {
         let field = lens(&Array2::zeros((64, 64)));
         let obj =
-            FocalObjective::point(ShiftedAngularSpectrum::new(2, (0.0, 0.0), (0.0, 0.0)), 30e-6, Grid::square(32, 0.5e-6).unwrap(), (0, 0));
+            FocalObjective::point(ShiftedAngularSpectrum::new(2, (0.0, 0.0), (0.0, 0.0)), 30e-6, Grid::square(32, 0.5e-6).unwrap(), (0, 0))
+                .unwrap();
         let e = obj.value(&field, &Plans::new(Parallelism::Sequential)).unwrap_err();
-        assert_eq!(e.to_string(), "weights: expected one weight per focal-window sample, (64, 64), got (32, 32)");
+        assert_eq!(e.to_string(), "field: expected the objective's grid, 32 x 32 at 5e-7 x 5e-7 m, got 64 x 64 at 5e-7 x 5e-7 m");
+        let e = FocalObjective::point(ShiftedAngularSpectrum::new(2, (0.0, 0.0), (0.0, 0.0)), 30e-6, field.grid, (64, 0)).unwrap_err();
+        assert_eq!(e.to_string(), "point: expected a sample of the (64, 64) window, got (64, 0)");
     }
 }

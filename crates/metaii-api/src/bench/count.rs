@@ -141,7 +141,7 @@ fn case(case: &str, reps: usize) -> Result<(f64, f64)> {
             .map_err(failed)?;
             let s = 10f64.to_radians().sin();
             let p = ShiftedAngularSpectrum::new(2, (s, 0.0), (f * s / (1.0 - s * s).sqrt(), 0.0));
-            let objective = FocalObjective::point(p, f, grid, (n / 2, n / 2));
+            let objective = FocalObjective::point(p, f, grid, (n / 2, n / 2)).map_err(failed)?;
             let plans = Plans::new(seq);
             objective.value(&field, &plans).map_err(failed)?;
             if case == "objective" {

@@ -82,7 +82,8 @@ impl ShiftedAngularSpectrum {
         }
     }
 
-    /// The envelope at distance `z` on the window centred at `offset` (z = 0 and a zero offset: the input).
+    /// The envelope at distance `z` on the window centred at `offset` (z = 0 and a zero offset give the input
+    /// back, less the plane waves that the carrier tilts beyond 1 / lambda, which are dropped).
     pub fn propagate(&self, field: &Field, z: f64, plans: &Plans) -> Result<Field, Error> {
         self.check(field, z)?;
         transfer_propagate(field, self.pad, plans, self.transfer(field, z, false))
