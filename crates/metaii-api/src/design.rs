@@ -237,10 +237,15 @@ struct Direction {
     bound: f64,
 }
 
-fn direction(lens: &Lens, sines: (f64, f64), z: f64, plans: &Plans) -> Result<Direction> {
+/// The shifted angular spectrum of plane waves of direction sines `sines` to a window centred on their chief-ray
+/// point at distance `z`.
+fn shifted(lens: &Lens, sines: (f64, f64), z: f64) -> ShiftedAngularSpectrum {
     let c = (1.0 - sines.0 * sines.0 - sines.1 * sines.1).sqrt();
-    let offset = (lens.centre.0 + z * sines.0 / c, lens.centre.1 + z * sines.1 / c);
-    let p = ShiftedAngularSpectrum::new(2, sines, offset);
+    ShiftedAngularSpectrum::new(2, sines, (lens.centre.0 + z * sines.0 / c, lens.centre.1 + z * sines.1 / c))
+}
+
+fn direction(lens: &Lens, sines: (f64, f64), z: f64, plans: &Plans) -> Result<Direction> {
+    let p = shifted(lens, sines, z);
     let (n, _) = lens.grid.shape();
     let objective = FocalObjective::point(p, z, lens.grid, (n / 2, n / 2)).map_err(failed)?;
     let bound = bound_at(lens, &p, z, (n / 2, n / 2), plans)?;
@@ -256,14 +261,21 @@ fn bound_at(lens: &Lens, p: &ShiftedAngularSpectrum, z: f64, t: (usize, usize), 
     Ok(s * s * lens.grid.dx * lens.grid.dy)
 }
 
-/// The peak Strehl ratio of `phase` for plane waves of direction sines `sines`: the PSF's peak over the bound
-/// at that sample.
-fn peak_strehl(lens: &Lens, phase: &Array2<f64>, sines: (f64, f64), z: f64, plans: &Plans) -> Result<f64> {
-    let d = direction(lens, sines, z, plans)?;
-    let y = d.objective.focal_field(&lens.field(phase)?, plans).map_err(failed)?;
+/// The focal-window field of `phase` through `p`, and its peak Strehl ratio: the PSF's peak over the bound at
+/// that sample (one forward and one backward propagation).
+fn peak_strehl(lens: &Lens, phase: &Array2<f64>, p: &ShiftedAngularSpectrum, z: f64, plans: &Plans) -> Result<(Field, f64)> {
+    let y = p.propagate(&lens.field(phase)?, z, plans).map_err(failed)?;
     let (t, v) =
         y.data.indexed_iter().map(|(i, v)| (i, v.norm_sqr())).max_by(|a, b| a.1.total_cmp(&b.1)).ok_or_else(|| failed("empty PSF"))?;
-    Ok(v * lens.grid.dx * lens.grid.dy / bound_at(lens, &d.objective.propagator, z, t, plans)?)
+    let strehl = v * lens.grid.dx * lens.grid.dy / bound_at(lens, p, z, t, plans)?;
+    Ok((y, strehl))
+}
+
+/// Seconds of one FFT of the `2n x 2n` padded grid by the estimate's rate (5 N log2 N flops at 1.5 GFLOP/s per
+/// thread), for the run-time checks.
+fn padded_fft_s(n: usize, ctx: &Context) -> f64 {
+    let points = (4 * n * n) as f64;
+    5.0 * points * points.log2() / 1.5e9 / crate::work::threads(ctx.parallelism)
 }
 
 fn check(req: &FieldRequest) -> Result<()> {
@@ -322,7 +334,7 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
         ]);
     }
     // The estimate: each evaluation is a forward and a backward propagation per pupil point, four padded FFTs.
-    let fft_s = 5.0 * (4 * n * n) as f64 * ((4 * n * n) as f64).log2() / 1.5e9 / crate::work::threads(ctx.parallelism);
+    let fft_s = padded_fft_s(n, ctx);
     let evals = (req.iterations as f64 * 1.3 + 2.0) * pupil.len() as f64 + (2 * req.sweep + 2 * pupil.len() + 4) as f64;
     crate::work::check("design field", evals * 4.0 * fft_s, ctx.max_time)?;
     let plans = Plans::new(ctx.parallelism);
@@ -352,35 +364,34 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     let quantise =
         |p: &Array2<f64>| p.mapv(|v| ((v.rem_euclid(TAU) / TAU * req.levels as f64).round() % req.levels as f64) * TAU / req.levels as f64);
 
-    let point_strehl = |phase: &Array2<f64>, d: &Direction| -> Result<f64> {
-        Ok(d.objective.value(&lens.field(phase)?, &plans).map_err(failed)? / d.bound)
+    // The point and the peak Strehl ratio from one focal field each.
+    let strehls = |phase: &Array2<f64>, d: &Direction| -> Result<(f64, f64)> {
+        let (y, peak) = peak_strehl(&lens, phase, &d.objective.propagator, f, &plans)?;
+        Ok((d.objective.value_of(&y) / d.bound, peak))
     };
     let mut points = Vec::new();
     for (&p, dir) in pupil.iter().zip(&dirs) {
         let s = sines(centre, p, d);
+        let ((strehl_before, peak_strehl_before), (strehl_after, peak_strehl_after)) = (strehls(&phase0, dir)?, strehls(&phase, dir)?);
         points.push(PupilPoint {
             pupil_m: [p.0, p.1],
             angle_rad: (s.0 * s.0 + s.1 * s.1).sqrt().asin(),
-            strehl_before: point_strehl(&phase0, dir)?,
-            strehl_after: point_strehl(&phase, dir)?,
-            peak_strehl_before: peak_strehl(&lens, &phase0, s, f, &plans)?,
-            peak_strehl_after: peak_strehl(&lens, &phase, s, f, &plans)?,
+            strehl_before,
+            strehl_after,
+            peak_strehl_before,
+            peak_strehl_after,
         });
     }
     let chief = sines(centre, (0.0, 0.0), d);
     let chief_strehl = [points[0].peak_strehl_before, points[0].peak_strehl_after];
-    let chief_strehl_quantised =
-        [peak_strehl(&lens, &quantise(&phase0), chief, f, &plans)?, peak_strehl(&lens, &quantise(&phase), chief, f, &plans)?];
+    let peak = |phase: &Array2<f64>, s: (f64, f64)| -> Result<f64> { Ok(peak_strehl(&lens, phase, &shifted(&lens, s, f), f, &plans)?.1) };
+    let chief_strehl_quantised = [peak(&quantise(&phase0), chief)?, peak(&quantise(&phase), chief)?];
     let widest = points.iter().map(|p| p.angle_rad).fold(0.0, f64::max);
     let mut sweep = Vec::new();
     for k in 0..req.sweep {
         let theta = 1.25 * widest * k as f64 / (req.sweep - 1) as f64;
         let s = (theta.sin() * radial.0, theta.sin() * radial.1);
-        sweep.push(SweepPoint {
-            angle_rad: theta,
-            strehl_before: peak_strehl(&lens, &phase0, s, f, &plans)?,
-            strehl_after: peak_strehl(&lens, &phase, s, f, &plans)?,
-        });
+        sweep.push(SweepPoint { angle_rad: theta, strehl_before: peak(&phase0, s)?, strehl_after: peak(&phase, s)? });
     }
     let chief_angle = (chief.0 * chief.0 + chief.1 * chief.1).sqrt().asin();
     let goal = if chief_strehl[1] >= 0.8 {
@@ -657,7 +668,7 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
     design.validate().map_err(bad_input)?;
     let (lens, _, level0) = lattice_lens(&design, req.levels, "design pillars", ctx)?;
     let n = lens.grid.nx;
-    let fft_s = 5.0 * (4 * n * n) as f64 * ((4 * n * n) as f64).log2() / 1.5e9 / crate::work::threads(ctx.parallelism);
+    let fft_s = padded_fft_s(n, ctx);
     crate::work::check("design pillars", (req.iterations as f64 * 1.5 + 4.0) * 3.0 * 4.0 * fft_s, ctx.max_time)?;
     let tl = Instant::now();
     let f2 = crate::fig2::Request { system: req.system.clone(), library: req.library.clone(), levels: req.levels, ..Default::default() };
@@ -672,37 +683,34 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
         let z = design.focal_length_at(w);
         let p = ShiftedAngularSpectrum::new(2, (0.0, 0.0), lens.centre);
         let t = set.at(w).map_err(bad_input)?.to_vec();
-        let probe = FocalObjective::point(p, z, lens.grid, (n / 2, n / 2)).map_err(failed)?;
-        let mut model = ColourModel { wavelength: w, z, objective: probe, t, radius: 0.0 };
-        let y = model.objective.focal_field(&model.field(&lens, &level0)?, &plans).map_err(failed)?;
+        let mut model = ColourModel { wavelength: w, z, objective: FocalObjective::iris(p, z, lens.grid, (0.0, 0.0), 0.0), t, radius: 0.0 };
+        let y = p.propagate(&model.field(&lens, &level0)?, z, &plans).map_err(failed)?;
         let row: Vec<f64> = y.data.row(n / 2).iter().map(|v| v.norm_sqr()).collect();
         let xs = lens.grid.xs();
         let fwhm = metalens_sim::analysis::fwhm(&xs, &row)
             .ok_or_else(|| failed(format!("design pillars: no half-maximum width of the focal spot at {:.0} nm", w * 1e9)))?;
         model.radius = 1.5 * fwhm;
         model.objective = FocalObjective::iris(p, z, lens.grid, (0.0, 0.0), model.radius);
-        colours.push(model);
+        colours.push((model, y));
     }
+    let (colours, focal): (Vec<ColourModel>, Vec<Field>) = colours.into_iter().unzip();
     let m = colours.len() as f64;
-    let efficiencies = |levels: &Array2<u8>| -> Result<Vec<f64>> {
-        colours.iter().map(|c| Ok(c.objective.value(&c.field(&lens, levels)?, &plans).map_err(failed)? / incident)).collect()
+    // Each colour's focal field of an assignment (one forward propagation each), its efficiencies, and the
+    // adjoint fields from focal fields already computed (one backward propagation each).
+    let focal_fields = |levels: &Array2<u8>| -> Result<Vec<Field>> {
+        colours.iter().map(|c| c.objective.focal_field(&c.field(&lens, levels)?, &plans).map_err(failed)).collect()
     };
-    let adjoints = |levels: &Array2<u8>| -> Result<(Vec<f64>, Vec<Field>)> {
-        let mut e = Vec::new();
-        let mut b = Vec::new();
-        for c in &colours {
-            let (j, f) = c.objective.adjoint_field(&c.field(&lens, levels)?, &plans).map_err(failed)?;
-            e.push(j / incident);
-            b.push(f);
-        }
-        Ok((e, b))
+    let efficiencies = |ys: &[Field]| -> Vec<f64> { colours.iter().zip(ys).map(|(c, y)| c.objective.value_of(y) / incident).collect() };
+    let adjoints = |ys: Vec<Field>| -> Result<Vec<Field>> {
+        colours.iter().zip(ys).map(|(c, y)| c.objective.adjoint_of(y, &plans).map_err(failed)).collect()
     };
 
     let ta = Instant::now();
     ctx.progress.begin("design pillars: assignment steps", req.iterations as u64);
-    let before = efficiencies(&level0)?;
+    let before = efficiencies(&focal);
     let mut current = level0.clone();
-    let (mut effs, mut bs) = adjoints(&current)?;
+    let mut effs = before.clone();
+    let mut bs = adjoints(focal)?;
     let mut value = effs.iter().sum::<f64>() / m;
     let (mut fraction, mut evaluations, mut small) = (0.05_f64, 1, 0);
     let mut history = Vec::new();
@@ -744,13 +752,15 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
             for &(_, cell, l) in &candidates[..take] {
                 trial[cell] = l;
             }
-            let e = efficiencies(&trial)?;
+            let ys = focal_fields(&trial)?;
+            let e = efficiencies(&ys);
             evaluations += 1;
             let v = e.iter().sum::<f64>() / m;
             if v > value {
                 let gain = (v - value) / value;
                 current = trial;
-                (effs, bs) = adjoints(&current)?;
+                effs = e;
+                bs = adjoints(ys)?;
                 value = v;
                 history.push(Switch { value, switched: take, evaluations });
                 ctx.progress.advance(1);

@@ -97,17 +97,33 @@ impl FocalObjective {
 
     /// `J` for the lens transmission `field`: one forward propagation.
     pub fn value(&self, field: &Field, plans: &Plans) -> Result<f64, Error> {
-        let y = self.focal_field(field, plans)?;
-        Ok(weighted_power(&y, &self.weights))
+        Ok(self.value_of(&self.focal_field(field, plans)?))
+    }
+
+    /// `J` of a focal-window field `y = A x` already computed by [`FocalObjective::focal_field`].
+    pub fn value_of(&self, y: &Field) -> f64 {
+        weighted_power(y, &self.weights)
     }
 
     /// `J` and the adjoint field `b = A^H (w y)`, so that `dJ = 2 Re sum conj(b_j) dx_j dA` (what a discrete
     /// choice of transmission per sample needs): one forward and one backward propagation.
     pub fn adjoint_field(&self, field: &Field, plans: &Plans) -> Result<(f64, Field), Error> {
-        let mut y = self.focal_field(field, plans)?;
-        let j = weighted_power(&y, &self.weights);
+        let y = self.focal_field(field, plans)?;
+        Ok((self.value_of(&y), self.adjoint_of(y, plans)?))
+    }
+
+    /// The adjoint field `b = A^H (w y)` of a focal-window field `y` already computed by
+    /// [`FocalObjective::focal_field`]: the backward propagation alone.
+    pub fn adjoint_of(&self, mut y: Field, plans: &Plans) -> Result<Field, Error> {
+        if y.data.dim() != self.weights.dim() {
+            return Err(Error::invalid(
+                "focal field",
+                format!("the objective's window, {:?}", self.weights.dim()),
+                format!("{:?}", y.data.dim()),
+            ));
+        }
         y.data.zip_mut_with(&self.weights, |v, &w| *v *= w);
-        Ok((j, self.propagator.adjoint(&y, self.z, plans)?))
+        self.propagator.adjoint(&y, self.z, plans)
     }
 
     /// `J` and `dJ / dphi_j = -2 Im(x_j conj(b_j)) dA` for every sample's phase (zero where the lens is opaque).
