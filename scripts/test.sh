@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# The README's test command: every Rust test, then the Python package's suite. The package is built from
+# The README's test command: every Rust test, then the Python package's suite, then the browser test of
+# `metaii serve` (scripts/browser_test.sh: headless Chromium, installed if missing, and a bounded load test). The package is built from
 # source by `pip install ./crates/metaii-py` (maturin, as a user installs it) into a virtual environment of its
 # own (target/py-venv, or $METAII_VENV), with numpy, pytest and the test-only packages: Pillow (PNG reader),
 # xarray, matplotlib (the example), pandas and pyarrow (the sweep's Parquet), Ray (the sweep's executor), gdstk and
@@ -19,3 +20,5 @@ echo "== pip install ./crates/metaii-py (into $venv)"
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --force-reinstall --no-deps ./crates/metaii-py
 echo "== pytest crates/metaii-py/tests"
 METAII_BIN="$PWD/target/release/metaii" "$venv/bin/python" -m pytest -q crates/metaii-py/tests
+echo "== browser test of metaii serve (scripts/browser_test.sh)"
+bash scripts/browser_test.sh

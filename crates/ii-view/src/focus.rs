@@ -10,7 +10,7 @@
 //! second between the first and the last view: predicted from the glyphs' light-weighted centres seen from
 //! the pupil centre, and measured on the simulated centroids.
 
-use crate::eye::Eye;
+use crate::eye::{Eye, Retina};
 use crate::image::{RetinalImage, ViewOptions, Viewer};
 use crate::metrics::{Window, centroid, gradient_energy, ideal_image, layer_centroid, seen_angle_x};
 use crate::{Error, Result};
@@ -83,6 +83,31 @@ pub fn render_eia(sys: &System, layers: Vec<Layer>) -> Result<Vec<u8>> {
     Ok(eia)
 }
 
+/// One glyph's window on the retina: its ideal (pinhole-eye) image's bounding box grown by [`GLYPH_MARGIN`]
+/// of its larger side, with that ideal image.
+pub fn glyph_window(layer: &Layer, eye: &Eye, retina: &Retina) -> (Window, Array2<f64>) {
+    let ideal = ideal_image(layer, eye, retina);
+    let win = Window::around(&ideal, 0.0, GLYPH_MARGIN).unwrap_or_else(|| Window::all(&ideal));
+    (win, ideal)
+}
+
+/// The figures of `layer` imaged alone (`single` is its elemental image array) by `viewer`: the sharpness
+/// against its ideal image and the centroid, over its [`glyph_window`] (`predicted_x` is left NaN).
+pub fn glyph_metrics(viewer: &mut Viewer, layer: &Layer, single: &[u8], retina: &Retina) -> Result<GlyphMetrics> {
+    let img = viewer.image(single)?.luminance();
+    let (win, ideal) = glyph_window(layer, viewer.eye(), retina);
+    let g_sim = gradient_energy(&img, retina.pitch, win);
+    let g_ideal = gradient_energy(&ideal, retina.pitch, win);
+    Ok(GlyphMetrics {
+        name: layer.source.clone(),
+        z: layer.z,
+        sharpness: if g_ideal > 0.0 { g_sim / g_ideal } else { 0.0 },
+        gradient_energy: g_sim,
+        centroid: centroid(&img, retina, win).unwrap_or((f64::NAN, f64::NAN)),
+        predicted_x: f64::NAN,
+    })
+}
+
 /// Run the experiment for `glyphs` (at least two layers; the first is "near"), at `accommodations` (plane z)
 /// and `angles` (at least two views).
 pub fn focus_cue(sys: &System, glyphs: &[Layer], accommodations: &[f64], angles: &[f64], opts: &ViewOptions) -> Result<FocusCue> {
@@ -105,20 +130,9 @@ pub fn focus_cue(sys: &System, glyphs: &[Layer], accommodations: &[f64], angles:
             let mut viewer = Viewer::new(sys, &eye, opts)?;
             let mut metrics = Vec::new();
             for (i, layer) in glyphs.iter().enumerate() {
-                let img = viewer.image(&single[i])?.luminance();
-                let ideal = ideal_image(layer, &eye, &opts.retina);
-                let win = Window::around(&ideal, 0.0, GLYPH_MARGIN).unwrap_or_else(|| Window::all(&ideal));
-                let g_sim = gradient_energy(&img, opts.retina.pitch, win);
-                let g_ideal = gradient_energy(&ideal, opts.retina.pitch, win);
-                let c = centroid(&img, &opts.retina, win).unwrap_or((f64::NAN, f64::NAN));
-                metrics.push(GlyphMetrics {
-                    name: layer.source.clone(),
-                    z: layer.z,
-                    sharpness: if g_ideal > 0.0 { g_sim / g_ideal } else { 0.0 },
-                    gradient_energy: g_sim,
-                    centroid: c,
-                    predicted_x: seen_angle_x(&eye, centres[i].0, layer.z),
-                });
+                let mut m = glyph_metrics(&mut viewer, layer, &single[i], &opts.retina)?;
+                m.predicted_x = seen_angle_x(&eye, centres[i].0, layer.z);
+                metrics.push(m);
             }
             let image = viewer.image(&both)?;
             cases.push(FocusCase { accommodation_z: z_acc, view_angle: angle, glyphs: metrics, image });

@@ -472,26 +472,48 @@ struct Channel {
     white: f64,
 }
 
+impl Channel {
+    fn heap_bytes(&self) -> u64 {
+        let axis = |m: &AxisMap| {
+            (m.range.len() * 8 + m.taps.len() * std::mem::size_of::<(u32, f64, bool)>() + (m.u.len() + m.field.len()) * 8) as u64
+        };
+        let maps: u64 = self.mapping.cols.iter().chain(&self.mapping.rows).map(axis).sum();
+        maps + (self.psf.data.len() * 8) as u64 + self.conv.heap_bytes()
+    }
+}
+
 /// A prepared eye: everything that does not depend on the image (per channel, built on first use), so
 /// many images seen by one eye cost one mapping and one convolution each.
-pub struct Viewer<'a> {
-    sys: &'a System,
+pub struct Viewer {
+    sys: System,
     eye: Eye,
     opts: ViewOptions,
     channels: [Option<Channel>; 3],
 }
 
-impl<'a> Viewer<'a> {
-    /// Check the eye and the sampling; channels are prepared when an image first needs them.
-    pub fn new(sys: &'a System, eye: &Eye, opts: &ViewOptions) -> Result<Self> {
+impl Viewer {
+    /// Check the eye and the sampling; channels are prepared when an image first needs them. The viewer keeps
+    /// its own copy of the system (a few hundred bytes), so it can be cached apart from it.
+    pub fn new(sys: &System, eye: &Eye, opts: &ViewOptions) -> Result<Self> {
         eye.validate()?;
         opts.retina.validate()?;
-        Ok(Viewer { sys, eye: *eye, opts: opts.clone(), channels: [None, None, None] })
+        Ok(Viewer { sys: sys.clone(), eye: *eye, opts: opts.clone(), channels: [None, None, None] })
+    }
+
+    /// The eye this viewer was prepared for.
+    pub fn eye(&self) -> &Eye {
+        &self.eye
+    }
+
+    /// The bytes its prepared channels hold (the mapping's taps, the kernel and its transform), for caches that
+    /// bound their memory.
+    pub fn heap_bytes(&self) -> u64 {
+        self.channels.iter().flatten().map(Channel::heap_bytes).sum()
     }
 
     fn channel(&mut self, ch: usize) -> Result<&Channel> {
         if self.channels[ch].is_none() {
-            let (sys, opts) = (self.sys, &self.opts);
+            let (sys, opts) = (&self.sys, &self.opts);
             let beam = Beam::new(sys, &self.eye, opts.wavelengths[ch])?;
             let psf = channel_psf(&beam, opts)?;
             let mapping = Mapping::new(sys, &self.eye, &beam, &opts.retina, opts.parallelism);
@@ -506,10 +528,19 @@ impl<'a> Viewer<'a> {
         Ok(self.channels[ch].as_ref().expect("prepared above"))
     }
 
+    /// Prepare the channels marked (R, G, B) now rather than when an image first needs them (a cache that
+    /// holds viewers counts their memory after this).
+    pub fn prepare(&mut self, channels: [bool; 3]) -> Result<()> {
+        for (ch, _) in channels.iter().enumerate().filter(|(_, on)| **on) {
+            self.channel(ch)?;
+        }
+        Ok(())
+    }
+
     /// The retinal image of `eia` (RGB bytes, `Nx x Ny`, row 0 at the top). Channels without content are
     /// not simulated (left zero).
     pub fn image(&mut self, eia: &[u8]) -> Result<RetinalImage> {
-        check_eia(self.sys, eia)?;
+        check_eia(&self.sys, eia)?;
         let n = self.opts.retina.n;
         let nx = self.sys.resolution[0];
         let retina = self.opts.retina;

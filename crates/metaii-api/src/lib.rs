@@ -13,6 +13,8 @@
 //! - [`render`]: elemental image arrays (and sequences); [`view`]: the retinal image; [`focus_cue`]: the
 //!   paper's focus-cue and parallax experiment; [`resolution`]: the ring target, through-focus modulation and
 //!   the eyebox;
+//! - [`live`]: the state a live viewer's controls set and the prepared eyes, tables and kernels behind it, in a
+//!   bounded cache (`metaii serve`);
 //! - [`design`]: the paper's next designs by optimisation (the field-corrected edge lens, RGB-aware pillars);
 //! - [`study`] and [`bench`]: accuracy against time, and timings; [`demo`]: all of it on the paper's systems;
 //! - [`input`]: systems and scenes by file or built-in name (compiled in), quantities; [`output`]: atomic
@@ -47,6 +49,7 @@ pub mod fig2;
 pub mod focus_cue;
 pub mod gds;
 pub mod library;
+pub mod live;
 pub mod propagate;
 pub mod rcwa;
 pub mod render;

@@ -392,7 +392,7 @@ pub fn run_eia(req: &Request, eia: &[u8], dims: (usize, usize), ctx: &Context) -
 }
 
 /// The request's eye, checked, and its warnings (scene-independent).
-fn eye_of(req: &Request, sys: &System) -> Result<(Eye, Vec<String>)> {
+pub(crate) fn eye_of(req: &Request, sys: &System) -> Result<(Eye, Vec<String>)> {
     let eye = Eye::of_system(sys, req.focus.unwrap_or(f64::NEG_INFINITY)).at_angle(req.angle);
     eye.validate().map_err(|e| bad_input(format!("--focus/--angle/--pupil: {e}")))?;
     let mut warnings = sys.warnings();

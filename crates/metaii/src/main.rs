@@ -15,6 +15,7 @@ mod propagate;
 mod rcwa;
 mod rcwa_study;
 mod render;
+mod serve;
 mod study;
 mod sweep;
 mod system;
@@ -79,6 +80,8 @@ enum Command {
         #[command(subcommand)]
         what: design::What,
     },
+    /// The display explored live in a browser: `metaii serve`, then open the printed address.
+    Serve(serve::Args),
     /// Everything on the built-in paper systems, with figures and a summary report.
     Demo(demo::Args),
     /// Accuracy-against-time studies (`metaii study propagation`).
@@ -170,6 +173,7 @@ fn main() -> ExitCode {
         Command::FocusCue(a) => view::focus_run(a),
         Command::Resolution(a) => view_study::resolution(a),
         Command::Design { what } => design::run(what),
+        Command::Serve(a) => serve::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Study { what } => study::run(what),
         Command::Sweep(a) => sweep::run(a),

@@ -52,6 +52,11 @@ pub struct FftConvolver {
 }
 
 impl FftConvolver {
+    /// The bytes its kernel spectrum holds (the plan's twiddles are shared through the planner's cache).
+    pub fn heap_bytes(&self) -> u64 {
+        (self.kernel_spectrum.len() * std::mem::size_of::<Complex64>()) as u64
+    }
+
     /// Prepare to convolve `(ih, iw)` images with `kernel`.
     pub fn new(kernel: ArrayView2<f64>, image_shape: (usize, usize), mode: ConvMode, par: Parallelism) -> Result<Self> {
         let (kh, kw) = kernel.dim();

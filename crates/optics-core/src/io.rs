@@ -153,6 +153,25 @@ pub fn write_png_rgb8_bytes(path: &Path, width: u32, height: u32, bytes: Vec<u8>
     save_dynamic(path, DynamicImage::ImageRgb8(buf))
 }
 
+/// Encode packed 8-bit RGB bytes (`w * h * 3`, row 0 at the top) as PNG in memory, with fast compression (for
+/// images sent over a network, where encoding time counts more than size).
+pub fn encode_png_rgb8(width: u32, height: u32, bytes: &[u8]) -> Result<Vec<u8>> {
+    use image::ImageEncoder;
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    if bytes.len() != width as usize * height as usize * 3 {
+        return Err(Error::Shape(format!(
+            "{width} x {height} RGB image needs {} bytes, got {}",
+            width as usize * height as usize * 3,
+            bytes.len()
+        )));
+    }
+    let mut out = Vec::with_capacity(bytes.len() / 2);
+    PngEncoder::new_with_quality(&mut out, CompressionType::Fast, FilterType::Sub)
+        .write_image(bytes, width, height, image::ExtendedColorType::Rgb8)
+        .map_err(|e| Error::format(Path::new("<memory>"), e))?;
+    Ok(out)
+}
+
 fn dim_u32(path: &Path, n: usize) -> Result<u32> {
     u32::try_from(n).ok().filter(|&n| n > 0).ok_or_else(|| Error::format(path, format!("image dimension {n} is not in 1..=u32::MAX")))
 }
