@@ -285,6 +285,35 @@ impl Beam {
     }
 }
 
+impl Beam {
+    /// [`Beam::clip_fraction`] with the footprint's edges precomputed (`x` for `ux -+ h`, `y` for `uy -+ h`;
+    /// the same value, bit for bit: tested).
+    pub fn clip_fraction_edges(&self, ux: f64, uy: f64, r: f64, x: &[DiscEdge; 2], y: &[DiscEdge; 2]) -> f64 {
+        match self.aperture {
+            Aperture::Square => {
+                let h = self.footprint_width() / 2.0;
+                let d2 = ux * ux + uy * uy;
+                let inner = r - h * std::f64::consts::SQRT_2;
+                if inner > 0.0 && d2 <= inner * inner {
+                    return 1.0;
+                }
+                let outer = r + h * std::f64::consts::SQRT_2;
+                if d2 >= outer * outer {
+                    return 0.0;
+                }
+                disc_rect_area_edges(r, &x[0], &x[1], &y[0], &y[1]) / (4.0 * h * h)
+            }
+            Aperture::Circle => self.clip_fraction(ux, uy, r),
+        }
+    }
+
+    /// The edges [`Beam::clip_fraction_edges`] takes for a footprint centred at `u` on one axis.
+    pub fn footprint_edges(&self, u: f64, r: f64) -> [DiscEdge; 2] {
+        let h = self.footprint_width() / 2.0;
+        [DiscEdge::new(r, u - h), DiscEdge::new(r, u + h)]
+    }
+}
+
 /// `int_0^s sqrt(r^2 - t^2) dt` for `|s| <= r`.
 fn half_chord_integral(r: f64, s: f64) -> f64 {
     let s = s.clamp(-r, r);
@@ -321,6 +350,68 @@ fn disc_quadrant(r: f64, x1: f64, y1: f64) -> f64 {
     area
 }
 
+/// One edge of a rectangle against the disc of radius `r`: what [`disc_quadrant`] needs of the edge, computed once
+/// for every rectangle that shares it. The mapping's rectangles are the beam footprints, whose x edges depend
+/// on a retinal column and whose y edges on a row: with these, a footprint's clipped area costs no
+/// transcendental function ([`disc_rect_area_edges`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DiscEdge {
+    /// The edge's coordinate.
+    pub v: f64,
+    /// As an x edge: `H(min(v, r))`, `H` the half-chord integral.
+    h_min: f64,
+    /// As a y edge: the half-chord `s* = sqrt(r^2 - v^2)` (0 outside the disc) and `H(s*)`.
+    s_star: f64,
+    h_s: f64,
+}
+
+impl DiscEdge {
+    /// The edge at `v` of the disc of radius `r`.
+    pub fn new(r: f64, v: f64) -> Self {
+        let s_star = (r * r - v * v).max(0.0).sqrt();
+        DiscEdge { v, h_min: half_chord_integral(r, v.min(r)), s_star, h_s: half_chord_integral(r, s_star) }
+    }
+}
+
+/// [`disc_quadrant`] from precomputed edges (the same terms; `H` is odd, so `H(-s*) = -H(s*)`).
+fn disc_quadrant_edges(r: f64, h_neg_r: f64, x: &DiscEdge, y: &DiscEdge) -> f64 {
+    let (x1, y1) = (x.v, y.v);
+    if y1 <= -r || x1 <= -r {
+        return 0.0;
+    }
+    let (xc, h_xc) = (x1.min(r), x.h_min);
+    if y1 >= r {
+        return 2.0 * (h_xc - h_neg_r);
+    }
+    let (s, h_s) = (y.s_star, y.h_s);
+    let mut area = 0.0;
+    // [-r, -s*] (clipped at xc), whole chords when y1 >= 0.
+    let b = (-s).min(xc);
+    if b > -r && y1 >= 0.0 {
+        let h_b = if -s <= xc { -h_s } else { h_xc };
+        area += 2.0 * (h_b - h_neg_r);
+    }
+    // [-s*, s*]: the chord below y1.
+    let b = s.min(xc);
+    if b > -s {
+        let h_b = if s <= xc { h_s } else { h_xc };
+        area += y1 * (b + s) + (h_b + h_s);
+    }
+    // [s*, r]: whole chords when y1 >= 0.
+    if xc > s && y1 >= 0.0 {
+        area += 2.0 * (h_xc - h_s);
+    }
+    area
+}
+
+/// [`disc_rect_area`] of the rectangle `[x0, x1] x [y0, y1]` from its edges' [`DiscEdge`]s (equal to it to
+/// rounding: tested against it).
+pub fn disc_rect_area_edges(r: f64, x0: &DiscEdge, x1: &DiscEdge, y0: &DiscEdge, y1: &DiscEdge) -> f64 {
+    let h = half_chord_integral(r, -r);
+    let q = |x: &DiscEdge, y: &DiscEdge| disc_quadrant_edges(r, h, x, y);
+    (q(x1, y1) - q(x0, y1) - q(x1, y0) + q(x0, y0)).max(0.0)
+}
+
 /// Area of the rectangle `[x0, x1] x [y0, y1]` inside the disc of radius `r` centred at the origin (exact).
 pub fn disc_rect_area(r: f64, x0: f64, x1: f64, y0: f64, y1: f64) -> f64 {
     (disc_quadrant(r, x1, y1) - disc_quadrant(r, x0, y1) - disc_quadrant(r, x1, y0) + disc_quadrant(r, x0, y0)).max(0.0)
@@ -345,6 +436,27 @@ pub fn disc_disc_area(r1: f64, r2: f64, d: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The precomputed-edge area is the direct one, bit for bit, over rectangles inside, across and outside
+    /// the disc (the same terms in the same order).
+    #[test]
+    fn the_edge_area_equals_the_direct_area() {
+        let r = 1.7;
+        let vals: Vec<f64> = (0..41).map(|i| -2.2 + 4.4 * i as f64 / 40.0).chain([-r, r, 0.0, -1e-300]).collect();
+        let mut n = 0;
+        for &x0 in &vals {
+            for &w in &[0.05, 0.6, 2.5] {
+                for &y0 in &vals {
+                    let (x1, y1) = (x0 + w, y0 + 0.7 * w);
+                    let e = |v: f64| DiscEdge::new(r, v);
+                    let fast = disc_rect_area_edges(r, &e(x0), &e(x1), &e(y0), &e(y1));
+                    assert_eq!(fast.to_bits(), disc_rect_area(r, x0, x1, y0, y1).to_bits(), "[{x0}, {x1}] x [{y0}, {y1}]");
+                    n += 1;
+                }
+            }
+        }
+        assert!(n > 5000);
+    }
 
     /// The closed-form areas against a fine midpoint count, whose error is at most the boundary's length
     /// (under 10 here) times half a cell.

@@ -19,7 +19,7 @@
 //! - the first-order lens: beams from pixels far off a lens's axis (crosstalk at large field angles) meet
 //!   the hyperbolic lens's off-axis aberrations, which the on-axis kernel does not have.
 
-use crate::eye::{Beam, Eye, Retina};
+use crate::eye::{Beam, DiscEdge, Eye, Retina};
 use crate::psf::{FocalPsf, Psf, geometric_psf, measured_psf, wave_psf};
 use crate::{Error, Result};
 use ii_render::system::System;
@@ -161,6 +161,8 @@ struct AxisMap {
     /// that lies on the panel.
     taps: Vec<(u32, f64, bool)>,
     u: Vec<f64>,
+    /// The footprint's edges against the pupil at each sample (the clip fraction's per-axis part).
+    edges: Vec<[DiscEdge; 2]>,
     field: Vec<f64>,
     span: (usize, usize),
 }
@@ -183,7 +185,7 @@ struct Axis {
 /// Each retinal sample integrates the panel over its own footprint (the box the sample's edges map to),
 /// so a pixel's image carries exactly its area whatever the sampling: point sampling would snap every pixel
 /// to a whole number of samples.
-fn axis_map(axis: &Axis, beam: &Beam, c: f64, reach: f64) -> AxisMap {
+fn axis_map(axis: &Axis, beam: &Beam, c: f64, reach: f64, r_pupil: f64) -> AxisMap {
     let n = axis.q.len();
     let mut range = vec![(0, 0); n];
     let mut taps = Vec::with_capacity(2 * n);
@@ -227,7 +229,8 @@ fn axis_map(axis: &Axis, beam: &Beam, c: f64, reach: f64) -> AxisMap {
             hi = hi.max(j + 1);
         }
     }
-    AxisMap { range, taps, u, field, span: (lo, hi.max(lo)) }
+    let edges = u.iter().map(|&v| beam.footprint_edges(if v.is_finite() { v } else { 0.0 }, r_pupil)).collect();
+    AxisMap { range, taps, u, edges, field, span: (lo, hi.max(lo)) }
 }
 
 /// Lens centres along one axis, centred: `(a + 0.5 - M/2) p`.
@@ -255,6 +258,8 @@ struct Mapping {
     r_pupil: f64,
     beam: Beam,
     par: Parallelism,
+    /// Panel columns.
+    panel_cols: usize,
 }
 
 impl Mapping {
@@ -285,14 +290,15 @@ impl Mapping {
             cell: sys.lens_pitch,
         };
         Mapping {
-            cols: centres(sys.lens_count[0], sys.lens_pitch).iter().map(|&c| axis_map(&ax, beam, c, reach)).collect(),
-            rows: centres(sys.lens_count[1], sys.lens_pitch).iter().map(|&c| axis_map(&ay, beam, c, reach)).collect(),
+            cols: centres(sys.lens_count[0], sys.lens_pitch).iter().map(|&c| axis_map(&ax, beam, c, reach, r_pupil)).collect(),
+            rows: centres(sys.lens_count[1], sys.lens_pitch).iter().map(|&c| axis_map(&ay, beam, c, reach, r_pupil)).collect(),
             n,
             gain: beam.gain(r_pupil),
             inner: (r_pupil - h * std::f64::consts::SQRT_2).max(0.0),
             r_pupil,
             beam: *beam,
             par,
+            panel_cols: sys.resolution[0],
         }
     }
 
@@ -317,7 +323,11 @@ impl Mapping {
             return None;
         }
         let (ux, uy) = (cm.u[j], rm.u[r]);
-        let f = if ux * ux + uy * uy <= self.inner * self.inner { 1.0 } else { self.beam.clip_fraction(ux, uy, self.r_pupil) };
+        let f = if ux * ux + uy * uy <= self.inner * self.inner {
+            1.0
+        } else {
+            self.beam.clip_fraction_edges(ux, uy, self.r_pupil, &cm.edges[j], &rm.edges[r])
+        };
         (f > 0.0).then_some((v, own, f))
     }
 
@@ -355,17 +365,66 @@ impl Mapping {
         let tan_max = MAX_FIELD_ANGLE.tan();
         let (cols, rows) = (&self.cols, &self.rows);
         let mut image = Array2::zeros((n, n));
+        let px = self.panel_cols;
         let one_row = |(r, mut line): (usize, ndarray::ArrayViewMut1<f64>)| {
             let (mut energy, mut clipped, mut off_axis, mut max_field, mut crosstalk) = (0.0, 0.0, 0.0, 0.0f64, 0.0);
             let mut lens_mask = vec![false; rows.len() * cols.len()];
+            // The panel rows this sample row sees through lens row b, blended by their taps once (all, and
+            // those of the lens's own cell): each sample then reads its column taps alone. The mapping is
+            // separable, so this is the per-sample double sum of `beam_at` regrouped.
+            let (mut all, mut own_line) = (vec![0.0; px], vec![0.0; px]);
             for (b, rm) in rows.iter().enumerate() {
-                if rm.range[r].0 == rm.range[r].1 {
+                let (r0, r1) = rm.range[r];
+                if r0 == r1 {
                     continue;
                 }
+                all.fill(0.0);
+                own_line.fill(0.0);
+                let (mut lo, mut hi) = (px, 0);
+                for &(pr, wr, own_r) in &rm.taps[r0 as usize..r1 as usize] {
+                    for pc in 0..px {
+                        let x = wr * value(pr as usize, pc);
+                        if x != 0.0 {
+                            all[pc] += x;
+                            if own_r {
+                                own_line[pc] += x;
+                            }
+                            lo = lo.min(pc);
+                            hi = hi.max(pc + 1);
+                        }
+                    }
+                }
+                if lo >= hi {
+                    continue; // a dark panel row: nothing arrives from this lens row
+                }
                 let fy = rm.field[r];
+                let uy = rm.u[r];
                 for (a, cm) in cols.iter().enumerate() {
                     for j in cm.span.0..cm.span.1 {
-                        let Some((v, own, f)) = self.beam_at(value, rm, cm, r, j) else { continue };
+                        let (c0, c1) = cm.range[j];
+                        if c0 == c1 {
+                            continue;
+                        }
+                        let (mut v, mut own) = (0.0, 0.0);
+                        for &(pc, wc, own_c) in &cm.taps[c0 as usize..c1 as usize] {
+                            let pc = pc as usize;
+                            v += wc * all[pc];
+                            if own_c {
+                                own += wc * own_line[pc];
+                            }
+                        }
+                        if v == 0.0 {
+                            continue;
+                        }
+                        let ux = cm.u[j];
+                        let f = if ux * ux + uy * uy <= self.inner * self.inner {
+                            1.0
+                        } else {
+                            self.beam.clip_fraction_edges(ux, uy, self.r_pupil, &cm.edges[j], &rm.edges[r])
+                        };
+                        if f <= 0.0 {
+                            continue;
+                        }
                         let e = v * f * self.gain;
                         line[j] += e;
                         energy += e;
@@ -378,7 +437,7 @@ impl Mapping {
                         if t2 > tan_max * tan_max {
                             off_axis += e;
                         }
-                        max_field = max_field.max(t2.sqrt().atan());
+                        max_field = max_field.max(t2);
                         lens_mask[b * cols.len() + a] = true;
                     }
                 }
@@ -400,6 +459,8 @@ impl Mapping {
             used.iter_mut().zip(&t.4).for_each(|(u, &l)| *u |= l);
             crosstalk += t.5;
         }
+        // The largest tan^2 of the field angle, as an angle (atan is monotonic: taken once).
+        let max_field = max_field.sqrt().atan();
         Warp { image, energy, clipped, off_axis, max_field, lenses: used.iter().filter(|&&u| u).count(), crosstalk }
     }
 }
@@ -475,7 +536,10 @@ struct Channel {
 impl Channel {
     fn heap_bytes(&self) -> u64 {
         let axis = |m: &AxisMap| {
-            (m.range.len() * 8 + m.taps.len() * std::mem::size_of::<(u32, f64, bool)>() + (m.u.len() + m.field.len()) * 8) as u64
+            (m.range.len() * 8
+                + m.taps.len() * std::mem::size_of::<(u32, f64, bool)>()
+                + (m.u.len() + m.field.len()) * 8
+                + m.edges.len() * std::mem::size_of::<[DiscEdge; 2]>()) as u64
         };
         let maps: u64 = self.mapping.cols.iter().chain(&self.mapping.rows).map(axis).sum();
         maps + (self.psf.data.len() * 8) as u64 + self.conv.heap_bytes()
@@ -614,4 +678,38 @@ fn diagnose(w: &Warp, beam: &Beam, psf: &Psf, eye: &Eye, retina: &Retina) -> Dia
         d.warnings.push("empty retina".into());
     }
     d
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    /// The row-blended accumulation equals the per-sample sum over every lens and tap (`Mapping::at`, the
+    /// obviously correct form) to rounding, for an eye the pupil clips (off the central depth plane, a
+    /// small pupil, off axis).
+    #[test]
+    fn the_accumulation_equals_the_per_sample_sum() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data");
+        let sys = System::from_file(&root.join("systems/paper-real.toml")).unwrap().with_pupil(1.5e-3).unwrap();
+        let scene = ii_render::scene::Scene::from_file(&root.join("scenes/paper-real.toml"), &sys, u64::MAX).unwrap();
+        let eia = crate::focus::render_eia(&sys, scene.layers).unwrap();
+        let eye = Eye::of_system(&sys, -46.25e-3).at_angle(1.5f64.to_radians());
+        let beam = Beam::new(&sys, &eye, 547e-9).unwrap();
+        let retina = Retina::spanning(72, 0.13).unwrap();
+        let m = Mapping::new(&sys, &eye, &beam, &retina, Parallelism::Rayon);
+        let nx = sys.resolution[0];
+        let value = |r: usize, c: usize| eia[(r * nx + c) * 3 + 1] as f64 / 255.0;
+        let w = m.apply(&value);
+        let max = w.image.iter().fold(0.0f64, |a, &b| a.max(b));
+        assert!(max > 0.1 && w.clipped > 0.0, "a lit image the pupil clips: {max}, {}", w.clipped);
+        for r in 0..retina.n {
+            for j in 0..retina.n {
+                let direct = m.at(&value, r, j);
+                assert!((w.image[[r, j]] - direct).abs() <= 1e-12 * max, "({r}, {j}): {} against {direct}", w.image[[r, j]]);
+            }
+        }
+        let total: f64 = w.image.sum();
+        assert!((w.energy - total).abs() <= 1e-12 * total);
+    }
 }

@@ -412,3 +412,30 @@ fn through_focus_peaks_at_the_layer() {
     assert!((vergences[i] - intended).abs() <= 0.25, "peak at {} D, layer at {intended:.3} D: {m:?}", vergences[i]);
     assert!(m[i] > 2.0 * m[0].max(m[m.len() - 1]), "the peak stands out 2 D either side: {m:?}");
 }
+
+/// The mapping's clip fraction from precomputed footprint edges is the direct one, bit for bit, for footprints
+/// inside, across and outside the pupil (square and circular apertures).
+#[test]
+fn the_clip_fraction_from_edges_is_the_direct_one() {
+    for aperture in ["square", "circle"] {
+        let text = std::fs::read_to_string(data("systems/paper-real.toml"))
+            .unwrap()
+            .replace("aperture = \"square\"", &format!("aperture = \"{aperture}\""));
+        let sys = System::from_toml(&text, Path::new("paper-real.toml")).unwrap();
+        let eye = Eye::of_system(&sys, -46.25e-3);
+        let beam = Beam::new(&sys, &eye, 547e-9).unwrap();
+        let r = eye.pupil_radius();
+        let h = beam.footprint_width() / 2.0;
+        let mut clipped = 0;
+        for i in 0..61 {
+            for j in 0..61 {
+                let (ux, uy) = (-1.5 * (r + h) + 3.0 * (r + h) * i as f64 / 60.0, -1.5 * (r + h) + 3.0 * (r + h) * j as f64 / 60.0);
+                let (x, y) = (beam.footprint_edges(ux, r), beam.footprint_edges(uy, r));
+                let direct = beam.clip_fraction(ux, uy, r);
+                assert_eq!(beam.clip_fraction_edges(ux, uy, r, &x, &y).to_bits(), direct.to_bits(), "{aperture} at ({ux}, {uy})");
+                clipped += usize::from(direct > 0.0 && direct < 1.0);
+            }
+        }
+        assert!(clipped > 100, "{aperture}: {clipped} footprints cross the pupil's edge");
+    }
+}

@@ -264,6 +264,9 @@ impl State {
             _ => format!("{:?}|{:?}|{}", self.system, self.lens, self.levels),
         }
     }
+    fn viewer_key(&self, retina: usize) -> String {
+        format!("{}|{}|{}|{}|{retina}", self.system_key(), self.kernel_key(), self.focus.to_bits(), self.angle.to_bits())
+    }
     fn eye_key(&self, retina: usize) -> String {
         format!("{}|{}|{}|{}|{retina}|{:?}", self.system_key(), self.kernel_key(), self.focus.to_bits(), self.angle.to_bits(), self.colour)
     }
@@ -540,16 +543,28 @@ impl Cache {
         }
     }
 
-    /// The value under `key` if it is held (counted as a hit, and as used).
-    fn peek<T: Send + Sync + 'static>(&self, key: &str) -> Option<Arc<T>> {
+    /// Count the entry under `key` (if held) at `bytes` now, evicting others to stay within the limit.
+    fn resize(&self, key: &str, bytes: u64) {
         let mut g = self.lock();
-        g.tick += 1;
-        let tick = g.tick;
-        let e = g.entries.get_mut(key)?;
-        e.2 = tick;
-        let v = e.0.clone().downcast::<T>().ok()?;
-        g.hits += 1;
-        Some(v)
+        let Some(e) = g.entries.get_mut(key) else { return };
+        let old = std::mem::replace(&mut e.1, bytes);
+        g.bytes = g.bytes - old + bytes;
+        while g.bytes > self.limit {
+            // The entry itself goes last: it is in use.
+            let Some(oldest) = g.entries.iter().filter(|(k, _)| *k != key).min_by_key(|(_, e)| e.2).map(|(k, _)| k.clone()) else {
+                break;
+            };
+            if let Some(e) = g.entries.remove(&oldest) {
+                g.bytes -= e.1;
+                g.evictions += 1;
+            }
+        }
+        if g.bytes > self.limit
+            && let Some(e) = g.entries.remove(key)
+        {
+            g.bytes -= e.1;
+            g.evictions += 1;
+        }
     }
 
     fn stats(&self) -> CacheStats {
@@ -802,25 +817,24 @@ impl Explorer {
             .map_err(|e| bad_input(e.to_string().replace("--focus/--angle/--pupil", "focus_mm/angle_deg/pupil_mm")))
     }
 
-    /// A prepared eye for the state at `retina` samples, its channels for the state's colours prepared
-    /// (cached); whether it was held, and the seconds it took.
-    fn viewer(&self, s: &State, sys: &System, eye: &Eye, retina: usize) -> Result<(Arc<Mutex<Viewer>>, bool, f64)> {
+    /// A prepared eye for the state at `retina` samples (cached; whether it was held, and the seconds it took).
+    /// One eye serves every colour and scene: it is made with the channels `lit` prepared, prepares others
+    /// when an image first needs them, and [`Explorer::recount`] then updates its bytes in the cache.
+    fn viewer(&self, s: &State, sys: &System, eye: &Eye, retina: usize, lit: [bool; 3]) -> Result<(Arc<Mutex<Viewer>>, bool, f64)> {
         let t = Instant::now();
-        // A white eye has every channel prepared: one colour reuses it.
-        if s.colour != Colour::White
-            && let Some(v) =
-                self.cache.peek::<Mutex<Viewer>>(&format!("eye|{}", State { colour: Colour::White, ..s.clone() }.eye_key(retina)))
-        {
-            return Ok((v, true, 0.0));
-        }
-        let (v, hit) = self.cache.get(format!("eye|{}", s.eye_key(retina)), || {
+        let (v, hit) = self.cache.get(format!("eye|{}", s.viewer_key(retina)), || {
             let opts = self.options(s, sys, retina)?;
             let mut v = Viewer::new(sys, eye, &opts).map_err(|e| bad_input(format!("focus_mm/angle_deg/pupil_mm: {e}")))?;
-            v.prepare(s.colour.channels()).map_err(|e| bad_input(format!("focus_mm/angle_deg/pupil_mm: {e}")))?;
+            v.prepare(lit).map_err(|e| bad_input(format!("focus_mm/angle_deg/pupil_mm: {e}")))?;
             let bytes = v.heap_bytes() + 4096;
             Ok((Mutex::new(v), bytes))
         })?;
         Ok((v, hit, if hit { 0.0 } else { t.elapsed().as_secs_f64() }))
+    }
+
+    /// Count a cached eye's bytes again (after an image that prepared another channel).
+    fn recount(&self, s: &State, retina: usize, v: &Viewer) {
+        self.cache.resize(&format!("eye|{}", s.viewer_key(retina)), v.heap_bytes() + 4096);
     }
 
     /// The retinal image of the state (cached). `cancelled` is asked before the work starts: a superseded
@@ -847,9 +861,14 @@ impl Explorer {
     fn fast(&self, s: &State, sys: &System) -> Result<View> {
         let (eia, _) = self.eia_on(s, sys)?;
         let (eye, mut warnings) = self.eye(s, sys)?;
-        let (viewer, eye_cached, prepare_s) = self.viewer(s, sys, &eye, s.retina)?;
+        let (viewer, eye_cached, prepare_s) = self.viewer(s, sys, &eye, s.retina, lit(&eia.rgb))?;
         let t = Instant::now();
-        let img = viewer.lock().unwrap_or_else(|p| p.into_inner()).image(&eia.rgb).map_err(bad_input)?;
+        let img = {
+            let mut v = viewer.lock().unwrap_or_else(|p| p.into_inner());
+            let img = v.image(&eia.rgb).map_err(bad_input)?;
+            self.recount(s, s.retina, &v);
+            img
+        };
         let image_s = t.elapsed().as_secs_f64();
         warnings.extend(self.scene(s, sys)?.warnings.iter().cloned());
         self.finish(s, sys, &eye, img, warnings, eye_cached, prepare_s, image_s, None)
@@ -943,9 +962,12 @@ impl Explorer {
             };
             if cached {
                 // The current accommodation's eye is kept: dragging back to it costs nothing.
-                let (v, _, _) = self.viewer(&st, &sys, &eye, CURVE_RETINA)?;
+                let lit = singles.iter().map(|e| lit(e)).fold([false; 3], |a, b| [a[0] | b[0], a[1] | b[1], a[2] | b[2]]);
+                let (v, _, _) = self.viewer(&st, &sys, &eye, CURVE_RETINA, lit)?;
                 let mut v = v.lock().unwrap_or_else(|p| p.into_inner());
-                run(&mut v)
+                let out = run(&mut v);
+                self.recount(&st, CURVE_RETINA, &v);
+                out
             } else {
                 // One thread: the curve runs behind the images, and leaves the rayon pool to them.
                 let opts = ViewOptions { parallelism: optics_core::fft::Parallelism::Sequential, ..opts.clone() };
@@ -1053,6 +1075,20 @@ fn scene_files(root: &Path) -> Vec<String> {
 
 fn layer_name(l: &Layer) -> String {
     Path::new(&l.source).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| l.source.clone())
+}
+
+/// The channels (R, G, B) an RGB buffer has any light in.
+fn lit(rgb: &[u8]) -> [bool; 3] {
+    let mut on = [false; 3];
+    for px in rgb.chunks_exact(3) {
+        for (o, &v) in on.iter_mut().zip(px) {
+            *o |= v != 0;
+        }
+        if on == [true; 3] {
+            break;
+        }
+    }
+    on
 }
 
 /// Zero the channels a colour leaves out.
@@ -1169,6 +1205,10 @@ mod tests {
         assert!(c.get("k4".into(), || Ok((99, 30))).unwrap().1, "the newest is held");
         assert!(!c.get("k0".into(), || Ok((0, 30))).unwrap().1, "the oldest was evicted");
         assert!(!c.get("big".into(), || Ok((0, 1000))).unwrap().1);
+        // An entry that grows is recounted, and the others make room.
+        c.resize("k4", 80);
+        let st = c.stats();
+        assert!(st.bytes <= 100 && c.get("k4".into(), || Ok((0, 1))).unwrap().1, "{st:?}");
         assert!(c.stats().bytes <= 100);
         let e = c.get::<i32>("bad".into(), || Err(bad_input("x: no"))).unwrap_err();
         assert!(e.is_input());

@@ -96,11 +96,13 @@ function ticks(el, half, unit, digits) {
 
 function requestView(control, t0) {
   const key = stateQuery().toString();
+  const sent = performance.now();
   latest('view', '/api/view', {}, async (r) => {
+    const answered = performance.now();
     await draw($('retina'), r);
     const ms = performance.now() - t0;
     metaii.drawn = key;
-    metaii.timings.push({ control, ms, server_ms: serverMs(r) });
+    metaii.timings.push({ control, ms, server_ms: serverMs(r), before_send_ms: sent - t0, answer_ms: answered - sent, draw_ms: performance.now() - answered });
     $('latency').textContent = `${control}: ${ms.toFixed(0)} ms`;
     // The focus-cue figures after the image: their through-focus curve must not slow the image down.
     requestFocus();
@@ -244,16 +246,18 @@ async function changed(control) {
   if (control === 'angle_range') $('angle_deg').value = $('angle_range').value;
   if (control === 'angle_deg') $('angle_range').value = $('angle_deg').value;
   if (['angle_deg', 'angle_range', 'relief_mm'].includes(control)) setAccommodation('focus_mm');
+  // The URL first, synchronously: the page is not settled until the new state's answers are drawn.
+  updateUrl();
   if (control === 'system' || control === 'scene') {
     for (const e of document.querySelectorAll('.depth')) e.remove();
     for (const k of ['pupil_mm', 'relief_mm', 'gap_mm']) $(k).value = '';
     history.replaceState(null, '', `?${stateQuery()}`);
     if (!(await requestSystem())) return;
     fillFromSystem(true);
+    updateUrl();
   } else if (SYSTEM_KEYS.includes(control) || control.startsWith('depth_')) {
-    await requestSystem();
+    requestSystem(); // beside the image, not before it: the controls already hold the new values
   }
-  updateUrl();
   $('status').textContent = '';
   requestView(control, t0);
   requestEia();

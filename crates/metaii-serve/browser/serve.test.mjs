@@ -194,8 +194,13 @@ async function latency(url) {
     await page.goto(`${url}/?focus_mm=-36.25`);
     await settled(page);
     for (const [name, [id, values]] of Object.entries(steps)) {
-      if (name.startsWith('revisit')) await setControl(page, 'colour', 'white');
-      const ms = [];
+      if (name.startsWith('revisit')) {
+        // Back to the accommodation step's state: its images are cached.
+        await page.selectOption('#colour', 'white');
+        await settled(page);
+        await setControl(page, 'angle_deg', 0);
+      }
+      const ms = [], server = [], parts = [];
       for (const v of values) {
         const before = await page.evaluate(() => window.metaii.timings.length);
         if (id === 'lens' || id === 'colour') {
@@ -205,10 +210,13 @@ async function latency(url) {
           await setControl(page, id, v);
         }
         const t = await page.evaluate((n) => window.metaii.timings.slice(n), before);
+        if (!t.length) throw new Error(`${name}: no image was drawn after setting ${id} to ${v}`);
         ms.push(t[t.length - 1].ms);
+        server.push(t[t.length - 1].server_ms);
+        parts.push(t[t.length - 1]);
       }
       const sorted = [...ms].sort((a, b) => a - b);
-      rows.push({ control: name, median_ms: sorted[Math.floor(sorted.length / 2)], min_ms: sorted[0], max_ms: sorted[sorted.length - 1], runs: ms });
+      rows.push({ control: name, median_ms: sorted[Math.floor(sorted.length / 2)], min_ms: sorted[0], max_ms: sorted[sorted.length - 1], runs: ms, server_ms: server, parts });
       if (name.startsWith('lens')) await page.selectOption('#lens', 'ideal');
       if (name.startsWith('lens')) await settled(page);
     }
@@ -221,7 +229,7 @@ async function latency(url) {
   writeFileSync(join(out, 'latency.json'), JSON.stringify(report, null, 1));
   console.log(`CPU: ${cpu} (${cpus().length} cores); 512 x 512 retinal image, change to drawn, performance.now()`);
   for (const r of rows) {
-    console.log(`${r.control.padEnd(40)} median ${r.median_ms.toFixed(0).padStart(5)} ms  (min ${r.min_ms.toFixed(0)}, max ${r.max_ms.toFixed(0)})  runs ${r.runs.map((x) => x.toFixed(0)).join(', ')}`);
+    console.log(`${r.control.padEnd(40)} median ${r.median_ms.toFixed(0).padStart(5)} ms  (min ${r.min_ms.toFixed(0)}, max ${r.max_ms.toFixed(0)})  runs ${r.runs.map((x) => x.toFixed(0)).join(', ')}; server ${r.server_ms.map((x) => x.toFixed(0)).join(', ')}`);
   }
 }
 
