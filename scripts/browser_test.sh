@@ -10,7 +10,7 @@ if ! command -v chromium >/dev/null; then
   echo "== installing Debian's chromium (for the browser test)"
   sudo=""; [ "$(id -u)" = 0 ] || sudo="sudo"
   $sudo apt-get update -q >/dev/null
-  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -q --no-install-recommends chromium >/dev/null
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -q chromium >/dev/null
 fi
 command -v node >/dev/null && command -v npm >/dev/null || { echo "browser test: node and npm are needed (Node.js 18 or later)" >&2; exit 1; }
 work=target/serve-browser

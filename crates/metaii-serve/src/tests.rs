@@ -191,3 +191,16 @@ fn internal_errors_and_timeouts_leave_the_server_up() {
         assert!(error_of(&body).starts_with("request: took longer than the server's limit of 0.001 s"), "{}", error_of(&body));
     });
 }
+
+/// The OpenAPI description names every query key the explorer reads, and every path the router serves.
+#[test]
+fn the_openapi_description_covers_the_api() {
+    let spec: serde_json::Value = serde_json::from_str(OPENAPI_JSON).unwrap();
+    let params = spec["components"]["parameters"].as_object().unwrap();
+    for k in metaii_api::live::KEYS {
+        assert!(params.contains_key(*k), "{k} is described");
+    }
+    for (path, methods) in [("/api/system", 2), ("/api/render", 2), ("/api/view", 2), ("/api/focus-cue", 2), ("/api/stats", 1)] {
+        assert_eq!(spec["paths"][path].as_object().map(|m| m.len()), Some(methods), "{path}");
+    }
+}
