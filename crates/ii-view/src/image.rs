@@ -323,7 +323,7 @@ impl Mapping {
             return None;
         }
         let (ux, uy) = (cm.u[j], rm.u[r]);
-        let f = if ux * ux + uy * uy <= self.inner * self.inner {
+        let f = if self.inner > 0.0 && ux * ux + uy * uy <= self.inner * self.inner {
             1.0
         } else {
             self.beam.clip_fraction_edges(ux, uy, self.r_pupil, &cm.edges[j], &rm.edges[r])
@@ -417,7 +417,7 @@ impl Mapping {
                             continue;
                         }
                         let ux = cm.u[j];
-                        let f = if ux * ux + uy * uy <= self.inner * self.inner {
+                        let f = if self.inner > 0.0 && ux * ux + uy * uy <= self.inner * self.inner {
                             1.0
                         } else {
                             self.beam.clip_fraction_edges(ux, uy, self.r_pupil, &cm.edges[j], &rm.edges[r])
@@ -572,7 +572,12 @@ impl Viewer {
     /// The bytes its prepared channels hold (the mapping's taps, the kernel and its transform), for caches that
     /// bound their memory.
     pub fn heap_bytes(&self) -> u64 {
-        self.channels.iter().flatten().map(Channel::heap_bytes).sum()
+        let kernel = match &self.opts.psf {
+            PsfModel::Measured(f) => f.data.len() as u64 * 8,
+            PsfModel::PerChannel(c) => c.iter().map(|c| c.focal.data.len() as u64 * 8).sum(),
+            _ => 0,
+        };
+        kernel + self.channels.iter().flatten().map(Channel::heap_bytes).sum::<u64>()
     }
 
     fn channel(&mut self, ch: usize) -> Result<&Channel> {

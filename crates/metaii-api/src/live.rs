@@ -841,7 +841,8 @@ impl Explorer {
     /// request returns an error without computing.
     pub fn view(&self, s: &State, cancelled: &dyn Fn() -> bool) -> Result<Arc<View>> {
         let (sys, _) = self.load_system(s)?;
-        let key = format!("view|{}|{}|{:?}|{}|{:?}", s.scene_key(), s.eye_key(s.retina), s.method, s.rays, s.solo);
+        let rays = if s.method == Method::Reference { s.rays } else { 0 }; // the fast image has no rays
+        let key = format!("view|{}|{}|{:?}|{rays}|{:?}", s.scene_key(), s.eye_key(s.retina), s.method, s.solo);
         Ok(self
             .cache
             .get(key, || {

@@ -56,7 +56,8 @@ async function latest(channel, path, extra, handle) {
   inflight[channel] = ac;
   const q = stateQuery();
   for (const [k, v] of Object.entries(extra || {})) q.set(k, v);
-  q.set('client', client); q.set('seq', String(++seq));
+  // One client id per channel: a reference never supersedes the live image, nor the image the reference.
+  q.set('client', `${client}.${channel}`); q.set('seq', String(++seq));
   try {
     const r = await fetch(`${path}?${q}`, { signal: ac.signal });
     if (r.status === 409) return; // superseded: a newer request is on its way
@@ -172,8 +173,14 @@ function showView(v) {
 
 function showFocus(f) {
   const t = $('glyphs');
-  t.innerHTML = '<tr><th>glyph</th><th>z (mm)</th><th>D</th><th>sharpness</th></tr>' +
-    f.glyphs.map((g) => `<tr><th>${g.name}</th><td>${fmt(g.z_m * 1e3, 2)}</td><td>${fmt(g.vergence_per_m, 2)}</td><td>${fmt(g.sharpness, 3)}</td></tr>`).join('');
+  t.innerHTML = '<tr><th>glyph</th><th>z (mm)</th><th>D</th><th>sharpness</th></tr>';
+  for (const g of f.glyphs) {
+    const tr = document.createElement('tr');
+    for (const [tag, text] of [['th', g.name], ['td', fmt(g.z_m * 1e3, 2)], ['td', fmt(g.vergence_per_m, 2)], ['td', fmt(g.sharpness, 3)]]) {
+      const c = document.createElement(tag); c.textContent = text; tr.appendChild(c);
+    }
+    t.appendChild(tr);
+  }
   $('ratio').textContent = f.ratio ? `sharper: ${f.sharper}; focus-cue ratio ${fmt(f.ratio, 2)}` : `sharper: ${f.sharper}`;
   $('curve_def').textContent = f.definition;
   drawCurve(f);
@@ -227,7 +234,8 @@ function buildDepths() {
   lab.textContent = 'show layer';
   const sel = document.createElement('select');
   sel.id = 'solo';
-  sel.innerHTML = '<option value="">all</option>' + sys.layers.map((l) => `<option>${l.name}</option>`).join('');
+  sel.appendChild(new Option('all', ''));
+  for (const l of sys.layers) sel.appendChild(new Option(l.name, l.name));
   const given_solo = new URLSearchParams(location.search).get('solo');
   if (given_solo) sel.value = given_solo;
   sel.addEventListener('change', () => changed('solo'));
@@ -283,8 +291,11 @@ async function start() {
   const r0 = await fetch(`/api/system?${q.has('system') ? `system=${encodeURIComponent(q.get('system'))}` : ''}`);
   const first = await r0.json();
   if (!r0.ok) { showError(first.error); return; }
-  $('system').innerHTML = '<option value="">(served)</option>' + first.systems.map((s) => `<option>${s}</option>`).join('');
-  $('scene').innerHTML = '<option value="">(served)</option>' + first.scenes.map((s) => `<option>${s}</option>`).join('');
+  // Names from the scene folder are text, never markup.
+  for (const [id, names] of [['system', first.systems], ['scene', first.scenes]]) {
+    $(id).appendChild(new Option('(served)', ''));
+    for (const n of names) $(id).appendChild(new Option(n, n));
+  }
   if (q.has('system')) $('system').value = q.get('system');
   if (q.has('scene')) $('scene').value = q.get('scene');
   if (!(await requestSystem())) return;

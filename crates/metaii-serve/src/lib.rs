@@ -159,6 +159,13 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/api/render", get(render).post(render))
         .route("/api/view", get(view).post(view))
         .route("/api/focus-cue", get(focus).post(focus))
+        .method_not_allowed_fallback(|Shared(app): Shared<Arc<App>>, req: Request| async move {
+            app.errors.fetch_add(1, Ordering::Relaxed);
+            error(
+                StatusCode::METHOD_NOT_ALLOWED,
+                format!("{} {}: not allowed (GET, or POST for /api/system, render, view and focus-cue)", req.method(), req.uri().path()),
+            )
+        })
         .fallback(|Shared(app): Shared<Arc<App>>, req: Request| async move {
             app.errors.fetch_add(1, Ordering::Relaxed);
             error(StatusCode::NOT_FOUND, format!("{}: no such page or endpoint", req.uri().path()))
@@ -215,9 +222,13 @@ async fn pairs_of(req: Request, limit: usize) -> Result<Vec<(String, String)>, R
     let mut pairs: Vec<(String, String)> =
         req.uri().query().map(|q| form_urlencoded::parse(q.as_bytes()).into_owned().collect()).unwrap_or_default();
     if req.method() == Method::POST {
-        let bytes = axum::body::to_bytes(req.into_body(), limit)
-            .await
-            .map_err(|_| error(StatusCode::PAYLOAD_TOO_LARGE, format!("body: larger than the limit of {limit} bytes")))?;
+        let bytes = axum::body::to_bytes(req.into_body(), limit).await.map_err(|e| {
+            if e.into_inner().downcast_ref::<http_body_util::LengthLimitError>().is_some() {
+                error(StatusCode::PAYLOAD_TOO_LARGE, format!("body: larger than the limit of {limit} bytes"))
+            } else {
+                error(StatusCode::BAD_REQUEST, "body: could not be read to its end")
+            }
+        })?;
         if !bytes.is_empty() {
             let bad =
                 || error(StatusCode::BAD_REQUEST, "body: expected a JSON object of the query keys (strings, numbers or lists of numbers)");
@@ -383,7 +394,9 @@ async fn answer(app: Arc<App>, req: Request, ep: Endpoint) -> Response {
     match work.await {
         Ok(Ok(Answer::Json(v))) => json(&v, seconds()),
         Ok(Ok(Answer::Png(b))) => png(b, seconds()),
-        Ok(Err(_)) if superseded() => error(StatusCode::CONFLICT, "superseded by a newer request from this client"),
+        Ok(Err(e)) if e.to_string() == metaii_api::live::SUPERSEDED => {
+            error(StatusCode::CONFLICT, "superseded by a newer request from this client")
+        }
         Ok(Err(e)) if e.is_input() => error(StatusCode::BAD_REQUEST, e.to_string()),
         Ok(Err(e)) => {
             tracing::error!("{} failed: {e}", ep.name());

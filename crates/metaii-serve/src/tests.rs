@@ -108,6 +108,9 @@ fn bad_requests_are_refused_with_one_line_and_the_server_stays_up() {
         let (s, _, body) = call(&app, post).await;
         assert_eq!(s, StatusCode::PAYLOAD_TOO_LARGE);
         assert_eq!(error_of(&body), "body: larger than the limit of 65536 bytes");
+        let put = Request::builder().method(Method::PUT).uri("/api/view").body(Body::empty()).unwrap();
+        let (s, _, body) = call(&app, put).await;
+        assert!(s == StatusCode::METHOD_NOT_ALLOWED && error_of(&body).starts_with("PUT /api/view: not allowed"), "{s}");
         let post = Request::builder().method(Method::POST).uri("/api/system").body(Body::from("[1, 2]")).unwrap();
         let (s, _, body) = call(&app, post).await;
         assert!(s == StatusCode::BAD_REQUEST && error_of(&body).starts_with("body: expected a JSON object"));
@@ -115,7 +118,7 @@ fn bad_requests_are_refused_with_one_line_and_the_server_stays_up() {
         let (s, _, _) = call(&app, get_request("/api/system")).await;
         assert_eq!(s, StatusCode::OK);
         let st: serde_json::Value = serde_json::from_slice(&call(&app, get_request("/api/stats")).await.2).unwrap();
-        assert_eq!(st["errors"].as_u64().unwrap(), 16, "{st}");
+        assert_eq!(st["errors"].as_u64().unwrap(), 17, "{st}");
     });
 }
 
