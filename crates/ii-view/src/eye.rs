@@ -266,45 +266,38 @@ impl Beam {
     /// Fraction of the footprint centred `(ux, uy)` from the pupil centre that lies inside the pupil of
     /// radius `r` (exact areas: the disc against a square or a disc).
     pub fn clip_fraction(&self, ux: f64, uy: f64, r: f64) -> f64 {
-        let h = self.footprint_width() / 2.0;
-        let d2 = ux * ux + uy * uy;
         match self.aperture {
-            Aperture::Square => {
-                let inner = r - h * std::f64::consts::SQRT_2;
-                if inner > 0.0 && d2 <= inner * inner {
-                    return 1.0;
-                }
-                let outer = r + h * std::f64::consts::SQRT_2;
-                if d2 >= outer * outer {
-                    return 0.0;
-                }
-                disc_rect_area(r, ux - h, ux + h, uy - h, uy + h) / (4.0 * h * h)
+            Aperture::Square => self.square_clip(ux, uy, r, |h| disc_rect_area(r, ux - h, ux + h, uy - h, uy + h)),
+            Aperture::Circle => {
+                let h = self.footprint_width() / 2.0;
+                disc_disc_area(r, h, (ux * ux + uy * uy).sqrt()) / (std::f64::consts::PI * h * h)
             }
-            Aperture::Circle => disc_disc_area(r, h, d2.sqrt()) / (std::f64::consts::PI * h * h),
         }
     }
-}
 
-impl Beam {
     /// [`Beam::clip_fraction`] with the footprint's edges precomputed (`x` for `ux -+ h`, `y` for `uy -+ h`;
     /// the same value, bit for bit: tested).
     pub fn clip_fraction_edges(&self, ux: f64, uy: f64, r: f64, x: &[DiscEdge; 2], y: &[DiscEdge; 2]) -> f64 {
         match self.aperture {
-            Aperture::Square => {
-                let h = self.footprint_width() / 2.0;
-                let d2 = ux * ux + uy * uy;
-                let inner = r - h * std::f64::consts::SQRT_2;
-                if inner > 0.0 && d2 <= inner * inner {
-                    return 1.0;
-                }
-                let outer = r + h * std::f64::consts::SQRT_2;
-                if d2 >= outer * outer {
-                    return 0.0;
-                }
-                disc_rect_area_edges(r, &x[0], &x[1], &y[0], &y[1]) / (4.0 * h * h)
-            }
+            Aperture::Square => self.square_clip(ux, uy, r, |_| disc_rect_area_edges(r, &x[0], &x[1], &y[0], &y[1])),
             Aperture::Circle => self.clip_fraction(ux, uy, r),
         }
+    }
+
+    /// The square footprint's clip fraction: wholly inside or outside the pupil by its half-diagonal, else
+    /// `area(h)` (the footprint's area inside the pupil, `h` its half-width) over the footprint's.
+    fn square_clip(&self, ux: f64, uy: f64, r: f64, area: impl FnOnce(f64) -> f64) -> f64 {
+        let h = self.footprint_width() / 2.0;
+        let d2 = ux * ux + uy * uy;
+        let inner = r - h * std::f64::consts::SQRT_2;
+        if inner > 0.0 && d2 <= inner * inner {
+            return 1.0;
+        }
+        let outer = r + h * std::f64::consts::SQRT_2;
+        if d2 >= outer * outer {
+            return 0.0;
+        }
+        area(h) / (4.0 * h * h)
     }
 
     /// The edges [`Beam::clip_fraction_edges`] takes for a footprint centred at `u` on one axis.
@@ -363,13 +356,21 @@ pub struct DiscEdge {
     /// As a y edge: the half-chord `s* = sqrt(r^2 - v^2)` (0 outside the disc) and `H(s*)`.
     s_star: f64,
     h_s: f64,
+    /// `H(-r)`, the same for every edge of the disc: kept here so that no area computes it again.
+    h_neg_r: f64,
 }
 
 impl DiscEdge {
     /// The edge at `v` of the disc of radius `r`.
     pub fn new(r: f64, v: f64) -> Self {
         let s_star = (r * r - v * v).max(0.0).sqrt();
-        DiscEdge { v, h_min: half_chord_integral(r, v.min(r)), s_star, h_s: half_chord_integral(r, s_star) }
+        DiscEdge {
+            v,
+            h_min: half_chord_integral(r, v.min(r)),
+            s_star,
+            h_s: half_chord_integral(r, s_star),
+            h_neg_r: half_chord_integral(r, -r),
+        }
     }
 }
 
@@ -407,8 +408,7 @@ fn disc_quadrant_edges(r: f64, h_neg_r: f64, x: &DiscEdge, y: &DiscEdge) -> f64 
 /// [`disc_rect_area`] of the rectangle `[x0, x1] x [y0, y1]` from its edges' [`DiscEdge`]s (equal to it to
 /// rounding: tested against it).
 pub fn disc_rect_area_edges(r: f64, x0: &DiscEdge, x1: &DiscEdge, y0: &DiscEdge, y1: &DiscEdge) -> f64 {
-    let h = half_chord_integral(r, -r);
-    let q = |x: &DiscEdge, y: &DiscEdge| disc_quadrant_edges(r, h, x, y);
+    let q = |x: &DiscEdge, y: &DiscEdge| disc_quadrant_edges(r, x0.h_neg_r, x, y);
     (q(x1, y1) - q(x0, y1) - q(x1, y0) + q(x0, y0)).max(0.0)
 }
 

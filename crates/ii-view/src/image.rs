@@ -322,13 +322,17 @@ impl Mapping {
         if v == 0.0 {
             return None;
         }
-        let (ux, uy) = (cm.u[j], rm.u[r]);
-        let f = if self.inner > 0.0 && ux * ux + uy * uy <= self.inner * self.inner {
-            1.0
-        } else {
-            self.beam.clip_fraction_edges(ux, uy, self.r_pupil, &cm.edges[j], &rm.edges[r])
-        };
+        let f = self.clip_at(rm, cm, r, j);
         (f > 0.0).then_some((v, own, f))
+    }
+
+    /// The share of lens `(rm, cm)`'s beam at sample `(r, j)` that the pupil passes.
+    fn clip_at(&self, rm: &AxisMap, cm: &AxisMap, r: usize, j: usize) -> f64 {
+        let (ux, uy) = (cm.u[j], rm.u[r]);
+        if self.inner > 0.0 && ux * ux + uy * uy <= self.inner * self.inner {
+            return 1.0;
+        }
+        self.beam.clip_fraction_edges(ux, uy, self.r_pupil, &cm.edges[j], &rm.edges[r])
     }
 
     /// One sample's irradiance from every lens (no statistics).
@@ -398,7 +402,6 @@ impl Mapping {
                     continue; // a dark panel row: nothing arrives from this lens row
                 }
                 let fy = rm.field[r];
-                let uy = rm.u[r];
                 for (a, cm) in cols.iter().enumerate() {
                     for j in cm.span.0..cm.span.1 {
                         let (c0, c1) = cm.range[j];
@@ -416,12 +419,7 @@ impl Mapping {
                         if v == 0.0 {
                             continue;
                         }
-                        let ux = cm.u[j];
-                        let f = if self.inner > 0.0 && ux * ux + uy * uy <= self.inner * self.inner {
-                            1.0
-                        } else {
-                            self.beam.clip_fraction_edges(ux, uy, self.r_pupil, &cm.edges[j], &rm.edges[r])
-                        };
+                        let f = self.clip_at(rm, cm, r, j);
                         if f <= 0.0 {
                             continue;
                         }

@@ -755,31 +755,34 @@ impl Explorer {
     /// The elemental image array of the state's scene, with only the state's colours lit (cached).
     pub fn eia(&self, s: &State) -> Result<Arc<Eia>> {
         let (sys, _) = self.load_system(s)?;
-        self.eia_on(s, &sys).map(|e| e.0)
+        self.eia_on(s, &sys)
     }
 
-    fn eia_on(&self, s: &State, sys: &System) -> Result<(Arc<Eia>, bool)> {
+    fn eia_on(&self, s: &State, sys: &System) -> Result<Arc<Eia>> {
         let scene = self.scene(s, sys)?;
-        self.cache.get(format!("eia|{}|{:?}|{:?}", s.scene_key(), s.colour, s.solo), || {
-            let t = Instant::now();
-            let [nx, ny] = sys.resolution;
-            let layers = match &s.solo {
-                None => scene.layers.clone(),
-                Some(name) => match scene.layers.iter().find(|l| layer_name(l) == *name) {
-                    Some(l) => vec![l.clone()],
-                    None => {
-                        let names: Vec<String> = scene.layers.iter().map(layer_name).collect();
-                        return Err(bad_input(format!("solo: `{name}` is not a layer of the scene ({})", names.join(", "))));
-                    }
-                },
-            };
-            crate::memory::check("render", nx as u64 * ny as u64 * 3 + sys.lut_bytes(layers.len()), self.max_memory)?;
-            let mut rgb = render_eia(sys, layers).map_err(bad_input)?;
-            mask(&mut rgb, s.colour);
-            let png = optics_core::io::encode_png_rgb8(nx as u32, ny as u32, &rgb)?;
-            let bytes = (rgb.len() + png.len()) as u64;
-            Ok((Eia { dims: (ny, nx), rgb, png, render_s: t.elapsed().as_secs_f64() }, bytes))
-        })
+        Ok(self
+            .cache
+            .get(format!("eia|{}|{:?}|{:?}", s.scene_key(), s.colour, s.solo), || {
+                let t = Instant::now();
+                let [nx, ny] = sys.resolution;
+                let layers = match &s.solo {
+                    None => scene.layers.clone(),
+                    Some(name) => match scene.layers.iter().find(|l| layer_name(l) == *name) {
+                        Some(l) => vec![l.clone()],
+                        None => {
+                            let names: Vec<String> = scene.layers.iter().map(layer_name).collect();
+                            return Err(bad_input(format!("solo: `{name}` is not a layer of the scene ({})", names.join(", "))));
+                        }
+                    },
+                };
+                crate::memory::check("render", nx as u64 * ny as u64 * 3 + sys.lut_bytes(layers.len()), self.max_memory)?;
+                let mut rgb = render_eia(sys, layers).map_err(bad_input)?;
+                mask(&mut rgb, s.colour);
+                let png = optics_core::io::encode_png_rgb8(nx as u32, ny as u32, &rgb)?;
+                let bytes = (rgb.len() + png.len()) as u64;
+                Ok((Eia { dims: (ny, nx), rgb, png, render_s: t.elapsed().as_secs_f64() }, bytes))
+            })?
+            .0)
     }
 
     /// The view options of the state on `sys`: the retina over the default field, the kernel (cached).
@@ -860,8 +863,8 @@ impl Explorer {
     }
 
     fn fast(&self, s: &State, sys: &System) -> Result<View> {
-        let (eia, _) = self.eia_on(s, sys)?;
-        let (eye, mut warnings) = self.eye(s, sys)?;
+        let eia = self.eia_on(s, sys)?;
+        let (eye, warnings) = self.eye(s, sys)?;
         let (viewer, eye_cached, prepare_s) = self.viewer(s, sys, &eye, s.retina, lit(&eia.rgb))?;
         let t = Instant::now();
         let img = {
@@ -871,13 +874,12 @@ impl Explorer {
             img
         };
         let image_s = t.elapsed().as_secs_f64();
-        warnings.extend(self.scene(s, sys)?.warnings.iter().cloned());
         self.finish(s, sys, &eye, img, warnings, eye_cached, prepare_s, image_s, None)
     }
 
     fn reference(&self, s: &State, sys: &System) -> Result<View> {
-        let (eia, _) = self.eia_on(s, sys)?;
-        let (eye, mut warnings) = self.eye(s, sys)?;
+        let eia = self.eia_on(s, sys)?;
+        let (eye, warnings) = self.eye(s, sys)?;
         let opts = self.options(s, sys, s.retina)?;
         let samples = (s.retina as f64).powi(2);
         crate::work::check(
@@ -891,7 +893,6 @@ impl Explorer {
         let fast = self.view(&State { method: Method::Fast, ..s.clone() }, &|| false)?;
         let lum = |d: &Array3<f64>| d.sum_axis(ndarray::Axis(0));
         let err = ii_view::metrics::relative_l2(&lum(&fast.image), &lum(&img.data));
-        warnings.extend(self.scene(s, sys)?.warnings.iter().cloned());
         self.finish(s, sys, &eye, img, warnings, false, 0.0, image_s, Some(err))
     }
 
@@ -908,10 +909,11 @@ impl Explorer {
         image_s: f64,
         err: Option<f64>,
     ) -> Result<View> {
+        let scene = self.scene(s, sys)?;
+        warnings.extend(scene.warnings.iter().cloned());
         warnings.extend(img.warnings());
         warnings.sort();
         warnings.dedup();
-        let scene = self.scene(s, sys)?;
         let retina = img.retina;
         let glyphs = scene
             .layers
