@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Instruction counts of metaii's hot paths under valgrind's callgrind: numbers that a busy machine does not move.
 
-Each case of `metaii bench count` (fft, propagation, rcwa, render, view, objective, gradient) is run twice under
+Each case of `metaii bench count` (fft, propagation, rcwa, rcwa-circle, rcwa-reference, render, view, objective,
+gradient) is run twice under
 `valgrind --tool=callgrind`: once with `--reps 0` (the set-up alone) and once with `--reps 2`. Half the
 difference is the instructions of one run, with the set-up and the process's start cancelled. Both runs are
 on one thread (the cases run sequentially; RAYON_NUM_THREADS=1 besides).
@@ -21,7 +22,7 @@ import re
 import subprocess
 import sys
 
-CASES = ["fft", "propagation", "rcwa", "render", "view", "objective", "gradient"]
+CASES = ["fft", "propagation", "rcwa", "rcwa-circle", "rcwa-reference", "render", "view", "objective", "gradient"]
 REPS = 2
 
 
@@ -36,10 +37,12 @@ def cpu_model():
     return "unknown"
 
 
-def collected(binary, case, reps):
+def collected(binary, case, reps, optional=False):
     env = dict(os.environ, RAYON_NUM_THREADS="1")
     cmd = ["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", binary, "bench", "count", case, "--reps", str(reps), "--max-time", "none"]
     p = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    if optional and p.returncode == 2:
+        return None
     if p.returncode != 0:
         sys.exit(f"bench_counts: {' '.join(cmd)} failed ({p.returncode}): {p.stderr.strip().splitlines()[-1] if p.stderr.strip() else ''}")
     m = re.search(r"Collected : (\d+)", p.stderr)
@@ -48,8 +51,13 @@ def collected(binary, case, reps):
     return int(m.group(1))
 
 
-def per_run(binary, case):
-    base, runs = collected(binary, case, 0), collected(binary, case, REPS)
+def per_run(binary, case, optional=False):
+    """Instructions of one run and of the set-up; `None` when `optional` and the binary has no such case (an
+    older baseline: exit code 2, the refusal of bad input)."""
+    base = collected(binary, case, 0, optional)
+    if base is None:
+        return None, None
+    runs = collected(binary, case, REPS)
     return (runs - base) / REPS, base
 
 
@@ -75,12 +83,15 @@ def main():
     for c in a.cases:
         n, setup = per_run(a.bin, c)
         row = {"instructions": n, "setup_instructions": setup}
-        line = f"{c:12s} {n:16,.0f}"
+        line = f"{c:15s} {n:16,.0f}"
         if a.baseline:
-            old, _ = per_run(a.baseline, c)
-            row["baseline_instructions"] = old
-            row["ratio"] = n / old
-            line += f"   baseline {old:16,.0f}   ratio {n / old:.4f}"
+            old, _ = per_run(a.baseline, c, optional=True)
+            if old is None:
+                line += "   baseline has no such case"
+            else:
+                row["baseline_instructions"] = old
+                row["ratio"] = n / old
+                line += f"   baseline {old:16,.0f}   ratio {n / old:.4f}"
         out["cases"][c] = row
         print(line, flush=True)
     if a.json:

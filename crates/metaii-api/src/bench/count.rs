@@ -18,6 +18,11 @@ pub const CASES: &[(&str, &str)] = &[
     ("fft", "forward 2-D complex FFT of 512 x 512 f64, in place (plan made in the set-up)"),
     ("propagation", "the paper's lens sampled at the planner's pitch, one angular spectrum and its focal-plane x cut (201 points)"),
     ("rcwa", "one solve of the paper's cell, 300 nm square pillar, 547 nm, 197 orders, Li's rule (no solver cache)"),
+    (
+        "rcwa-circle",
+        "the same with a 300 nm circular pillar, Li's normal-vector rule (the normal field cached by the solver in the set-up, as a sweep has it)",
+    ),
+    ("rcwa-reference", "the square pillar's solve by the reference path: complex arithmetic, S-matrices and star products"),
     ("render", "one 400 x 400 x 8 frame of the bench scene by the separable plan, portable kernel"),
     ("view", "one 512 x 512 retinal image of the paper's focus-cue scene through a prepared eye"),
     ("objective", "a point objective of a 100 um lens on 256 x 256 cells lit at 10 deg: one shifted angular spectrum, padded 2x"),
@@ -97,12 +102,19 @@ fn case(case: &str, reps: usize) -> Result<(f64, f64)> {
                 Ok(())
             })
         }
-        "rcwa" => {
+        "rcwa" | "rcwa-circle" | "rcwa-reference" => {
             use metalens_sim::library::LibrarySpec;
             use metalens_sim::rcwa::{Incidence, Settings, solve};
             let lambda = ii_render::system::paper::DESIGN_WAVELENGTH;
-            let cell = LibrarySpec::paper().cell(Some(300e-9), lambda).map_err(failed)?;
-            let (inc, settings) = (Incidence::normal_x(lambda), Settings::new(197));
+            let spec = LibrarySpec { circular: case == "rcwa-circle", ..LibrarySpec::paper() };
+            let cell = spec.cell(Some(300e-9), lambda).map_err(failed)?;
+            let settings = if case == "rcwa-reference" { Settings::new(197).reference() } else { Settings::new(197) };
+            let inc = Incidence::normal_x(lambda);
+            if case == "rcwa-circle" {
+                let solver = metalens_sim::rcwa::Solver::new();
+                solver.solve(&cell, &inc, &settings).map_err(failed)?;
+                return repeat(t, reps, || solver.solve(&cell, &inc, &settings).map(|s| drop(std::hint::black_box(s))).map_err(failed));
+            }
             repeat(t, reps, || solve(&cell, &inc, &settings).map(|s| drop(std::hint::black_box(s))).map_err(failed))
         }
         "render" => {
@@ -196,7 +208,8 @@ mod tests {
         }
         let e = run(&Request { case: "fig3".into(), reps: 1 }, &ctx).unwrap_err();
         assert!(
-            e.is_input() && e.to_string().starts_with("case: expected one of fft, propagation, rcwa, render, view, objective, gradient"),
+            e.is_input()
+                && e.to_string().starts_with("case: expected one of fft, propagation, rcwa, rcwa-circle, rcwa-reference, render, view"),
             "{e}"
         );
         let e = run(&Request { case: "fft".into(), reps: 5000 }, &ctx).unwrap_err();

@@ -1,5 +1,5 @@
 //! `metaii bench rcwa`: one solve of the paper's cell (300 nm square and circle, 547 nm) under Li's and
-//! Laurent's rules, the same without the parity-sector reduction and with the dense algebra on the rayon pool,
+//! Laurent's rules, by the default path and the reference one (complex arithmetic, S-matrices), the same without the parity-sector reduction and with the dense algebra on the rayon pool,
 //! and the default library of `metaii library` end to end (docs/benchmarks.md).
 
 use crate::context::Context;
@@ -37,8 +37,20 @@ pub struct Case {
     pub shape: PillarShape,
     /// Width, m.
     pub width_m: f64,
-    /// Median solve time, Li's rule, parity sectors, sequential dense algebra (the default), s.
+    /// Median solve time, Li's rule, parity sectors, real arithmetic and the direct one-layer solve,
+    /// sequential dense algebra (the default), s.
     pub solve_median_s: f64,
+    /// The reference path (`Settings::reference`: complex arithmetic, S-matrices and star products), s.
+    pub reference_median_s: f64,
+    /// Real arithmetic with the S-matrices composed (the direct solve off), s.
+    pub real_smatrix_median_s: f64,
+    /// The direct solve in complex arithmetic (the real path off), s.
+    pub complex_direct_median_s: f64,
+    /// `reference / solve`.
+    pub reference_speedup: f64,
+    /// Largest difference between the default and the reference solve: zero-order fields, total and
+    /// per-order powers.
+    pub reference_max_difference: f64,
     /// The same under Laurent's rule, s.
     pub laurent_median_s: f64,
     /// The same as the default with the dense algebra on the rayon pool, s.
@@ -105,6 +117,9 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         };
         let fast = Settings::new(req.harmonics);
         let (li_s, li) = time(&seq, fast, req.runs)?;
+        let (reference_s, reference) = time(&seq, fast.reference(), req.runs)?;
+        let (real_s, _) = time(&seq, Settings { direct: false, ..fast }, req.runs)?;
+        let (direct_s, _) = time(&seq, Settings { real: false, ..fast }, req.runs)?;
         let (laurent_s, _) = time(&seq, fast.with(Factorization::Laurent), req.runs)?;
         let (dense_par_s, _) = time(&par, fast, req.runs)?;
         ctx.progress.advance(1);
@@ -114,6 +129,11 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
             shape,
             width_m: 300e-9,
             solve_median_s: li_s,
+            reference_median_s: reference_s,
+            real_smatrix_median_s: real_s,
+            complex_direct_median_s: direct_s,
+            reference_speedup: reference_s / li_s,
+            reference_max_difference: li.max_difference(&reference),
             laurent_median_s: laurent_s,
             dense_parallel_median_s: dense_par_s,
             full_space_median_s: full_s,
@@ -157,14 +177,19 @@ impl Report {
         let mut s = String::new();
         for c in &self.cases {
             s += &format!(
-                "{} 300 nm, {} orders: {:.4} s (Li), {:.4} s (Laurent), {:.4} s with parallel dense algebra, {:.4} s without the symmetry ({:.0}x)\n",
+                "{} 300 nm, {} orders: {:.4} s (Li), against {:.4} s by the reference path ({:.1}x, differing by {:.1e}); {:.4} s real with S-matrices, {:.4} s direct in complex\n",
                 c.shape.name(),
                 self.orders,
                 c.solve_median_s,
-                c.laurent_median_s,
-                c.dense_parallel_median_s,
-                c.full_space_median_s,
-                c.symmetry_speedup
+                c.reference_median_s,
+                c.reference_speedup,
+                c.reference_max_difference,
+                c.real_smatrix_median_s,
+                c.complex_direct_median_s,
+            );
+            s += &format!(
+                "  {:.4} s (Laurent), {:.4} s with parallel dense algebra, {:.4} s without the symmetry ({:.0}x)\n",
+                c.laurent_median_s, c.dense_parallel_median_s, c.full_space_median_s, c.symmetry_speedup
             );
         }
         if let (Some(a), Some(b)) = (self.library_s, self.library_49_s) {
@@ -188,6 +213,7 @@ mod tests {
         for c in &r.cases {
             assert!(c.symmetry_max_t00_difference < 1e-9, "{}", c.symmetry_max_t00_difference);
             assert!(c.symmetry_speedup > 1.0, "{}", c.symmetry_speedup);
+            assert!(c.reference_max_difference < 1e-12 && c.reference_max_difference > 0.0, "{}", c.reference_max_difference);
         }
         assert!(r.library_s.is_none() && !r.cpu.is_empty());
         let back: Report = serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();

@@ -23,12 +23,13 @@
 //! The z component (tangential to every side wall) keeps Laurent's rule under both.
 
 use faer::Mat;
-use faer::c64;
 use num_complex::Complex64;
 use std::f64::consts::PI;
 
 use super::dense::Dense;
-use super::{Layer, Shape, scaled};
+use super::dense::Scalar;
+use super::symmetry::Basis;
+use super::{Layer, Shape};
 use std::sync::{Arc, Mutex};
 
 /// How the permittivity's Fourier series is factorised against the fields.
@@ -92,45 +93,134 @@ pub fn eps_coefficient(layer: &Layer, period: (f64, f64), m: i32, n: i32) -> Com
     coefficient(layer, period, m, n, |e| e)
 }
 
-/// The permittivity tensor of one layer in the retained orders, in Rumpf's convention (conjugated).
-pub(crate) struct EpsTensor {
+/// The permittivity tensor of one layer in the retained orders, in Rumpf's convention (conjugated), with
+/// entries of type `T`: `c64`, or `f64` for a lossless layer, whose centred pattern makes every coefficient
+/// real.
+pub(crate) struct EpsTensor<T> {
     /// `eps_xx`, `eps_xy`, `eps_yx`, `eps_yy` (in-plane, `D = eps E`).
-    pub xx: Mat<c64>,
-    pub xy: Option<Mat<c64>>,
-    pub yx: Option<Mat<c64>>,
-    pub yy: Mat<c64>,
+    pub xx: Mat<T>,
+    pub xy: Option<Mat<T>>,
+    pub yx: Option<Mat<T>>,
+    pub yy: Mat<T>,
     /// The inverse of Laurent's `eps_zz` matrix (what `P` needs).
-    pub zz_inv: Mat<c64>,
+    pub zz_inv: Mat<T>,
 }
 
-fn conj(a: Mat<c64>) -> Mat<c64> {
+fn conj<T: Scalar>(a: Mat<T>) -> Mat<T> {
     Mat::from_fn(a.nrows(), a.ncols(), |i, j| a[(i, j)].conj())
 }
 
-/// The convolution matrix of a function from its coefficients (the module's index convention). Each
-/// coefficient is evaluated once per difference `(p, q)`, not once per matrix entry.
-fn toeplitz(ords: &[(i32, i32)], f: impl Fn(i32, i32) -> Complex64) -> Mat<c64> {
-    let mp = 2 * ords.iter().map(|o| o.0.abs()).max().unwrap_or(0);
-    let mq = 2 * ords.iter().map(|o| o.1.abs()).max().unwrap_or(0);
-    let w = (2 * mp + 1) as usize;
-    let table: Vec<Complex64> = (0..(2 * mq + 1) as usize * w).map(|k| f((k % w) as i32 - mp, (k / w) as i32 - mq)).collect();
-    Mat::from_fn(ords.len(), ords.len(), |i, j| {
-        let (p, q) = (ords[j].0 - ords[i].0, ords[j].1 - ords[i].1);
-        table[(q + mq) as usize * w + (p + mp) as usize]
-    })
+fn sub<T: Scalar>(a: &Mat<T>, b: &Mat<T>) -> Mat<T> {
+    Mat::from_fn(a.nrows(), a.ncols(), |i, j| a[(i, j)] - b[(i, j)])
 }
 
-/// Build the tensor of a patterned layer under `rule`.
-pub(crate) fn tensor(
+/// A function's Fourier coefficients at every difference of two retained orders, each evaluated once.
+pub(crate) struct Table<T> {
+    mp: i32,
+    mq: i32,
+    values: Vec<T>,
+}
+
+impl<T: Scalar> Table<T> {
+    fn new(ords: &[(i32, i32)], f: impl Fn(i32, i32) -> Complex64) -> Self {
+        let mp = 2 * ords.iter().map(|o| o.0.abs()).max().unwrap_or(0);
+        let mq = 2 * ords.iter().map(|o| o.1.abs()).max().unwrap_or(0);
+        let w = (2 * mp + 1) as usize;
+        let values = (0..(2 * mq + 1) as usize * w).map(|k| T::of(f((k % w) as i32 - mp, (k / w) as i32 - mq))).collect();
+        Table { mp, mq, values }
+    }
+
+    /// The coefficient of the difference `(p, q)`.
+    fn at(&self, p: i32, q: i32) -> T {
+        self.values[(q + self.mq) as usize * (2 * self.mp + 1) as usize + (p + self.mp) as usize]
+    }
+
+    /// Entry `(i, j)` of the convolution matrix (the module's index convention).
+    fn entry(&self, ords: &[(i32, i32)], i: usize, j: usize) -> T {
+        self.at(ords[j].0 - ords[i].0, ords[j].1 - ords[i].1)
+    }
+
+    /// The whole convolution matrix.
+    fn matrix(&self, ords: &[(i32, i32)]) -> Mat<T> {
+        Mat::from_fn(ords.len(), ords.len(), |i, j| self.entry(ords, i, j))
+    }
+}
+
+/// The four parity classes of scalar functions on the retained orders, even or odd under `m -> -m` and under
+/// `n -> -n` (class `2 odd_m + odd_n`), each an orthonormal basis of mirror-image combinations. The
+/// convolution matrix of a function even under `(x, y) -> (-x, -y)` about both axes maps each class to itself,
+/// so its inverse and products are those of four blocks of about `N / 4` orders (1/16 of the work); one odd
+/// about both axes (`n_x n_y`) maps class `k` to class `3 - k`.
+pub(crate) struct Classes {
+    bases: [Basis; 4],
+    /// Per order, per class: its column and coefficient there.
+    member: Vec<[Option<(usize, f64)>; 4]>,
+}
+
+impl Classes {
+    pub(crate) fn new(ords: &[(i32, i32)]) -> Self {
+        let bases = [(true, true), (true, false), (false, true), (false, false)].map(|(m, n)| Basis::scalar(ords, m, n));
+        let mut member = vec![[None; 4]; ords.len()];
+        for (k, b) in bases.iter().enumerate() {
+            for (c, col) in b.cols.iter().enumerate() {
+                for &(i, u) in col {
+                    member[i][k] = Some((c, u));
+                }
+            }
+        }
+        Classes { bases, member }
+    }
+
+    /// Block `(a, b)` of a convolution matrix (class `a`'s rows, `b`'s columns), for a function whose matrix
+    /// maps class `b` into class `a`.
+    fn block<T: Scalar>(&self, ords: &[(i32, i32)], f: &Table<T>, a: usize, b: usize) -> Mat<T> {
+        Basis::project_invariant_with(&self.bases[a], &self.bases[b], |i, j| f.entry(ords, i, j))
+    }
+
+    /// The `N x N` matrix whose blocks are `blocks` (`(a, b, M)`: `M` maps class `b` into class `a`).
+    fn assemble<T: Scalar>(&self, blocks: &[(usize, usize, Mat<T>)]) -> Mat<T> {
+        let n = self.member.len();
+        Mat::from_fn(n, n, |i, j| {
+            let mut acc = T::of(Complex64::new(0.0, 0.0));
+            for (a, b, m) in blocks {
+                if let (Some((r, u)), Some((c, v))) = (self.member[i][*a], self.member[j][*b]) {
+                    acc = acc + m[(r, c)] * (u * v);
+                }
+            }
+            acc
+        })
+    }
+
+    /// The inverse of an even function's convolution matrix, class by class.
+    fn inverse<T: Scalar>(&self, ords: &[(i32, i32)], f: &Table<T>, la: &Dense) -> Mat<T> {
+        self.assemble(&self.even_blocks(ords, f).iter().map(|(k, m)| (*k, *k, la.inv(m))).collect::<Vec<_>>())
+    }
+
+    /// An even function's non-empty diagonal blocks.
+    fn even_blocks<T: Scalar>(&self, ords: &[(i32, i32)], f: &Table<T>) -> Vec<(usize, Mat<T>)> {
+        (0..4).filter(|&k| self.bases[k].len() > 0).map(|k| (k, self.block(ords, f, k, k))).collect()
+    }
+}
+
+/// Whether a layer's tensor is real: lossless background and pillar (the pattern is centred, so each
+/// coefficient of an even function is real, and the normal field's products are even or odd in both axes).
+pub(crate) fn is_real(layer: &Layer) -> bool {
+    layer.index.im == 0.0 && layer.pillar.is_none_or(|(_, ip)| ip.im == 0.0)
+}
+
+/// Build the tensor of a patterned layer under `rule`, in `T` (`f64` only when [`is_real`]).
+pub(crate) fn tensor<T: Scalar>(
     layer: &Layer,
     period: (f64, f64),
     ords: &[(i32, i32)],
     rule: Factorization,
     la: &Dense,
     normals: &NormalCache,
-) -> EpsTensor {
-    let laurent = toeplitz(ords, |p, q| coefficient(layer, period, p, q, |e| e));
-    let zz_inv = conj(la.inv(&laurent));
+) -> EpsTensor<T> {
+    let eps = Table::new(ords, |p, q| coefficient(layer, period, p, q, |e| e));
+    let classes = Classes::new(ords);
+    let laurent: Mat<T> = eps.matrix(ords);
+    let zz_inv = conj(classes.inverse(ords, &eps, la));
     let Some((shape, ip)) = layer.pillar else {
         let l = conj(laurent);
         return EpsTensor { xx: l.clone(), xy: None, yx: None, yy: l, zz_inv };
@@ -154,15 +244,35 @@ pub(crate) fn tensor(
             EpsTensor { xx: conj(xx), xy: None, yx: None, yy: conj(yy), zz_inv }
         }
         (Factorization::Li, Shape::Ellipse { dx, dy }) => {
-            let inverse = toeplitz(ords, |p, q| coefficient(layer, period, p, q, |e| 1.0 / e));
-            let delta = &laurent - la.inv(&inverse);
-            let (nxx, nxy, nyy) = normal_field(ords, dx, dy, period, normals);
+            // Every factor class by class: Delta = [[eps]] - [[1 / eps]]^-1 per class.
+            let inverse = Table::new(ords, |p, q| coefficient(layer, period, p, q, |e| 1.0 / e));
+            let inverse_blocks = classes.even_blocks(ords, &inverse);
+            let delta: Vec<Option<Mat<T>>> = (0..4)
+                .map(|k| {
+                    let (_, b) = inverse_blocks.iter().find(|(c, _)| *c == k)?;
+                    Some(sub(&classes.block(ords, &eps, k, k), &la.inv(b)))
+                })
+                .collect();
+            let (nxx, nxy, nyy) = normal_field::<T>(ords, dx, dy, period, normals);
             // The symmetrised product (Delta N + N Delta) / 2 keeps the tensor Hermitian for lossless
-            // media, so energy is conserved at every truncation (Delta N alone loses a few 1e-3).
-            let sym = |n: &Mat<c64>| scaled(&(la.mul(&delta, n) + la.mul(n, &delta)), 0.5);
-            let xx = &laurent - sym(&nxx);
-            let xy = -sym(&nxy);
-            let yy = &laurent - sym(&nyy);
+            // media, so energy is conserved at every truncation (Delta N alone loses a few 1e-3). For
+            // n_x n_y, odd about both axes, the block from class k goes to class 3 - k.
+            let sym = |n: &Table<T>, odd: bool| -> Mat<T> {
+                let blocks: Vec<(usize, usize, Mat<T>)> = (0..4)
+                    .filter_map(|k| {
+                        let to = if odd { 3 - k } else { k };
+                        let (d_to, d_from) = (delta[to].as_ref()?, delta[k].as_ref()?);
+                        let nb = classes.block(ords, n, to, k);
+                        let (dn, nd) = (la.mul(d_to, &nb), la.mul(&nb, d_from));
+                        Some((to, k, Mat::from_fn(dn.nrows(), dn.ncols(), |i, j| (dn[(i, j)] + nd[(i, j)]) * 0.5)))
+                    })
+                    .collect();
+                classes.assemble(&blocks)
+            };
+            let xx = sub(&laurent, &sym(&nxx, false));
+            let xy = sym(&nxy, true);
+            let xy = Mat::from_fn(xy.nrows(), xy.ncols(), |i, j| -xy[(i, j)]);
+            let yy = sub(&laurent, &sym(&nyy, false));
             let yx = xy.clone();
             EpsTensor { xx: conj(xx), xy: Some(conj(xy)), yx: Some(conj(yx)), yy: conj(yy), zz_inv }
         }
@@ -176,7 +286,7 @@ pub(crate) fn tensor(
 /// corner one (the same profile shifted by half the period, coefficients times `(-1)^p`), and background
 /// (`eps_b I`). `swap` says `a` is y.
 #[allow(clippy::too_many_arguments)]
-fn zigzag(ords: &[(i32, i32)], eb: Complex64, ep: Complex64, fa: f64, fb: f64, swap: bool, corner: bool, la: &Dense) -> Mat<c64> {
+fn zigzag<T: Scalar>(ords: &[(i32, i32)], eb: Complex64, ep: Complex64, fa: f64, fb: f64, swap: bool, corner: bool, la: &Dense) -> Mat<T> {
     let a_idx = |o: (i32, i32)| if swap { o.1 } else { o.0 };
     let b_idx = |o: (i32, i32)| if swap { o.0 } else { o.1 };
     let ma = ords.iter().map(|&o| a_idx(o).abs()).max().unwrap_or(0);
@@ -185,25 +295,31 @@ fn zigzag(ords: &[(i32, i32)], eb: Complex64, ep: Complex64, fa: f64, fb: f64, s
         let g = |p: i32| {
             let d = if p == 0 { 1.0 / eb } else { Complex64::new(0.0, 0.0) };
             let sign = if shift && p.rem_euclid(2) == 1 { -1.0 } else { 1.0 };
-            d + (1.0 / ep - 1.0 / eb) * fa * sinc(PI * p as f64 * fa) * sign
+            T::of(d + (1.0 / ep - 1.0 / eb) * fa * sinc(PI * p as f64 * fa) * sign)
         };
         la.inv(&Mat::from_fn(size, size, |i, j| g(j as i32 - i as i32)))
     };
     let centred = line(false);
     let shifted = if corner { Some(line(true)) } else { None };
     // The bands of lines along `b`: the centred band's indicator, and the corner band's (shifted by half a period).
-    let s = |q: i32| fb * sinc(PI * q as f64 * fb);
-    let s_corner = |q: i32| if corner { s(q) * if q.rem_euclid(2) == 1 { -1.0 } else { 1.0 } } else { 0.0 };
+    // Tabulated by q (each sine once, not once per entry).
+    let mb = ords.iter().map(|&o| b_idx(o).abs()).max().unwrap_or(0);
+    let band = |q: i32| fb * sinc(PI * q as f64 * fb);
+    let table: Vec<(f64, f64)> =
+        (-2 * mb..=2 * mb).map(|q| (band(q), if corner { band(q) * if q.rem_euclid(2) == 1 { -1.0 } else { 1.0 } } else { 0.0 })).collect();
+    let s = |q: i32| table[(q + 2 * mb) as usize].0;
+    let s_corner = |q: i32| table[(q + 2 * mb) as usize].1;
+    let eb = T::of(eb);
     Mat::from_fn(ords.len(), ords.len(), |i, j| {
         let (ai, aj) = (a_idx(ords[i]), a_idx(ords[j]));
         let q = b_idx(ords[j]) - b_idx(ords[i]);
         let (ri, rj) = ((ai + ma) as usize, (aj + ma) as usize);
         let mut v = centred[(ri, rj)] * s(q);
         if let Some(m) = &shifted {
-            v += m[(ri, rj)] * s_corner(q);
+            v = v + m[(ri, rj)] * s_corner(q);
         }
         if ai == aj {
-            v += eb * (if q == 0 { 1.0 } else { 0.0 } - s(q) - s_corner(q));
+            v = v + eb * (if q == 0 { 1.0 } else { 0.0 } - s(q) - s_corner(q));
         }
         v
     })
@@ -214,7 +330,13 @@ fn zigzag(ords: &[(i32, i32)], eb: Complex64, ep: Complex64, fa: f64, fb: f64, s
 /// cell-centred points (the field is smooth except at the centre, which no sample hits, and the cell edge,
 /// where `n_x n_y` changes sign in the background; an inexact normal field only slows convergence, it does
 /// not change the limit).
-fn normal_field(ords: &[(i32, i32)], dx: f64, dy: f64, period: (f64, f64), cache: &NormalCache) -> (Mat<c64>, Mat<c64>, Mat<c64>) {
+fn normal_field<T: Scalar>(
+    ords: &[(i32, i32)],
+    dx: f64,
+    dy: f64,
+    period: (f64, f64),
+    cache: &NormalCache,
+) -> (Table<T>, Table<T>, Table<T>) {
     let mp = 2 * ords.iter().map(|o| o.0.abs()).max().unwrap_or(0);
     let mq = 2 * ords.iter().map(|o| o.1.abs()).max().unwrap_or(0);
     // In cell fractions u = x / Lx, v = y / Ly the normal is along (u Lx / a^2, v Ly / b^2): its direction
@@ -225,7 +347,7 @@ fn normal_field(ords: &[(i32, i32)], dx: f64, dy: f64, period: (f64, f64), cache
     let coef = cache.get_or_insert((beta.to_bits(), mp, mq), || normal_coefficients(mp, mq, beta));
     let np = (2 * mp + 1) as usize;
     let at = |c: usize, p: i32, q: i32| coef[c][((q + mq) as usize) * np + (p + mp) as usize];
-    (toeplitz(ords, |p, q| at(0, p, q)), toeplitz(ords, |p, q| at(1, p, q)), toeplitz(ords, |p, q| at(2, p, q)))
+    (Table::new(ords, |p, q| at(0, p, q)), Table::new(ords, |p, q| at(1, p, q)), Table::new(ords, |p, q| at(2, p, q)))
 }
 
 type NormalCoefficients = Arc<Vec<Vec<Complex64>>>;
@@ -340,4 +462,64 @@ fn normal_coefficients(mp: i32, mq: i32, beta: f64) -> Vec<Vec<Complex64>> {
     let scale = 1.0 / (g * g) as f64;
     coef.iter_mut().for_each(|c| c.iter_mut().for_each(|v| *v *= scale));
     coef
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rcwa::orders;
+    use faer::Par;
+
+    /// The tensor as the whole-space algebra gives it (the reference for the class-by-class one): full
+    /// convolution matrices, their inverses and the two products of the symmetrised rule.
+    fn whole_space<T: Scalar>(layer: &Layer, period: (f64, f64), ords: &[(i32, i32)], la: &Dense) -> (Mat<T>, Mat<T>, Mat<T>) {
+        let laurent: Mat<T> = Table::new(ords, |p, q| coefficient(layer, period, p, q, |e| e)).matrix(ords);
+        let zz_inv = conj(la.inv(&laurent));
+        let Some((Shape::Ellipse { dx, dy }, _)) = layer.pillar else { unreachable!("an ellipse") };
+        let inverse: Mat<T> = Table::new(ords, |p, q| coefficient(layer, period, p, q, |e| 1.0 / e)).matrix(ords);
+        let delta = sub(&laurent, &la.inv(&inverse));
+        let (nxx, nxy, _) = normal_field::<T>(ords, dx, dy, period, &NormalCache::new(0));
+        let sym = |n: &Mat<T>| {
+            let (dn, nd) = (la.mul(&delta, n), la.mul(n, &delta));
+            Mat::from_fn(dn.nrows(), dn.ncols(), |i, j| (dn[(i, j)] + nd[(i, j)]) * 0.5)
+        };
+        let xx = conj(sub(&laurent, &sym(&nxx.matrix(ords))));
+        let xy = sym(&nxy.matrix(ords));
+        (zz_inv, xx, conj(Mat::from_fn(xy.nrows(), xy.ncols(), |i, j| -xy[(i, j)])))
+    }
+
+    fn max_abs<T: Scalar>(a: &Mat<T>, b: &Mat<T>) -> (f64, f64) {
+        let d = (0..a.nrows()).flat_map(|i| (0..a.ncols()).map(move |j| (i, j)));
+        d.fold((0.0, 0.0), |(diff, size), (i, j)| {
+            let (x, y) = (a[(i, j)].to_c64(), b[(i, j)].to_c64());
+            (f64::max(diff, (x - y).norm()), f64::max(size, y.norm()))
+        })
+    }
+
+    /// The class-by-class inverse and products give the whole-space tensor to rounding, in real and complex
+    /// arithmetic (a lossy ellipse), for truncations whose classes differ in size.
+    #[test]
+    fn class_blocks_give_the_whole_space_tensor() {
+        let la = Dense { par: Par::Seq };
+        let period = (416e-9, 416e-9);
+        for (harmonics, pillar) in [(49, Complex64::new(1.9, 0.0)), (97, Complex64::new(1.9, 0.0)), (21, Complex64::new(2.4, 0.3))] {
+            let ords = orders(period, harmonics);
+            let layer = Layer::patterned(500e-9, Complex64::new(1.0, 0.0), Shape::Ellipse { dx: 300e-9, dy: 220e-9 }, pillar);
+            let check = |name: &str, (diff, size): (f64, f64)| {
+                assert!(diff < 1e-13 * size.max(1.0), "{harmonics} orders, {pillar}: {name} differs by {diff:e} (of {size:e})");
+            };
+            if pillar.im == 0.0 {
+                let t: EpsTensor<f64> = tensor(&layer, period, &ords, Factorization::Li, &la, &NormalCache::new(0));
+                let (zz, xx, xy) = whole_space::<f64>(&layer, period, &ords, &la);
+                check("zz_inv", max_abs(&t.zz_inv, &zz));
+                check("xx", max_abs(&t.xx, &xx));
+                check("xy", max_abs(t.xy.as_ref().unwrap(), &xy));
+            }
+            let t: EpsTensor<Complex64> = tensor(&layer, period, &ords, Factorization::Li, &la, &NormalCache::new(0));
+            let (zz, xx, xy) = whole_space::<Complex64>(&layer, period, &ords, &la);
+            check("complex zz_inv", max_abs(&t.zz_inv, &zz));
+            check("complex xx", max_abs(&t.xx, &xx));
+            check("complex xy", max_abs(t.xy.as_ref().unwrap(), &xy));
+        }
+    }
 }

@@ -22,6 +22,13 @@
 //! **Symmetry.** At normal incidence the centred pattern's two mirror symmetries split the problem into
 //! parity sectors about a quarter the size ([`Settings::symmetry`]); the `symmetry` module explains it.
 //!
+//! **Real arithmetic and the direct solve.** A lossless layer's tensor, `P`, `Q` and eigenproblem are real
+//! (the centred pattern's coefficients are) and are solved in `f64` ([`Settings::real`]; a repeated
+//! eigenvalue falls back to the complex decomposition); a one-layer stack is solved for the incident wave
+//! alone as one `2r x 2r` system ([`Settings::direct`]). Both are tested against [`Settings::reference`]
+//! (complex arithmetic, S-matrices and star products) to 1e-12 and make a library solve about 5x faster
+//! (docs/rcwa.md).
+//!
 //! ```
 //! use metalens_sim::rcwa::{Layer, Stack, Incidence, Settings, solve};
 //! use num_complex::Complex64;
@@ -45,7 +52,7 @@ mod dense;
 mod fourier;
 mod symmetry;
 
-use dense::Dense;
+use dense::{Dense, Scalar};
 pub use fourier::{Factorization, eps_coefficient, indicator_coefficient};
 use symmetry::Basis;
 
@@ -61,17 +68,33 @@ pub struct Settings {
     /// `metaii bench rcwa`; the same answer to 1e-13); off solves the whole `2N` space, the reference the
     /// reduction is tested against. Oblique incidence always solves the whole space.
     pub symmetry: bool,
+    /// Build and solve a lossless patterned layer's mode problem in real arithmetic: its permittivity
+    /// tensor, `P`, `Q`, `Omega^2 = P Q` and the eigendecomposition (faer's real Schur path), which are real
+    /// for a centred pattern of real indices at any incidence; the modes then enter the complex algebra. Off
+    /// (or for a lossy layer) everything is complex.
+    pub real: bool,
+    /// Solve a stack of one layer for the incident wave alone: one `2r x 2r` linear system in the layer's
+    /// mode amplitudes, with the half-spaces' matrices applied as the sparse matrices they are, instead of the
+    /// layer's whole S-matrix and two Redheffer star products. Off (or with other than one layer) the
+    /// S-matrices are composed.
+    pub direct: bool,
 }
 
 impl Settings {
-    /// `harmonics` orders, Li's rules, symmetry on.
+    /// `harmonics` orders, Li's rules, symmetry, real arithmetic and the direct one-layer solve on.
     pub fn new(harmonics: usize) -> Self {
-        Settings { harmonics, factorization: Factorization::Li, symmetry: true }
+        Settings { harmonics, factorization: Factorization::Li, symmetry: true, real: true, direct: true }
     }
 
     /// The same settings under another factorisation rule.
     pub fn with(self, factorization: Factorization) -> Self {
         Settings { factorization, ..self }
+    }
+
+    /// The same settings solved the reference way: complex arithmetic throughout and the S-matrices composed
+    /// by star products (Rumpf's algorithm as written), what the real and direct paths are tested against.
+    pub fn reference(self) -> Self {
+        Settings { real: false, direct: false, ..self }
     }
 }
 
@@ -180,6 +203,19 @@ pub struct Solution {
     pub t_orders: Vec<f64>,
 }
 
+impl Solution {
+    /// The largest difference from `other` in the zero-order fields, the total powers and every order's power
+    /// (the measure the fast paths are tested by against [`Settings::reference`]). Both must have the same
+    /// orders.
+    pub fn max_difference(&self, other: &Solution) -> f64 {
+        assert_eq!(self.orders, other.orders, "solutions of different truncations");
+        let fields = (0..3).map(|k| (self.t00[k] - other.t00[k]).norm().max((self.r00[k] - other.r00[k]).norm()));
+        let orders = self.t_orders.iter().zip(&other.t_orders).map(|(x, y)| (x - y).abs());
+        let totals = [(self.t_total - other.t_total).abs(), (self.r_total - other.r_total).abs()];
+        fields.chain(orders).chain(totals).fold(0.0, f64::max)
+    }
+}
+
 fn bad(field: &str, expected: String) -> Error {
     Error::invalid(field, expected, "")
 }
@@ -276,11 +312,6 @@ fn check(stack: &Stack, inc: &Incidence, harmonics: usize) -> Result<(), Error> 
     Ok(())
 }
 
-/// A 2x2 block matrix of N x N blocks, from the entry functions of the four blocks.
-fn blocks(n: usize, f: impl Fn(usize, usize, usize) -> c64) -> Mat<c64> {
-    Mat::from_fn(2 * n, 2 * n, |i, j| f((i >= n) as usize * 2 + (j >= n) as usize, i % n, j % n))
-}
-
 fn diag(v: &[c64]) -> Mat<c64> {
     Mat::from_fn(v.len(), v.len(), |i, j| if i == j { v[i] } else { c64::new(0.0, 0.0) })
 }
@@ -319,25 +350,51 @@ fn kz(eps: Complex64, kx: &[f64], ky: &[f64]) -> Vec<c64> {
 }
 
 /// `V = Q LAM^-1` of a uniform medium of permittivity `eps` (ours; conjugated for Rumpf's equations), with
-/// its diagonal mode matrix `LAM = j Kz` (both polarisation blocks), in the full `2N` space.
-fn v_uniform(eps: Complex64, kx: &[f64], ky: &[f64]) -> (Mat<c64>, Vec<c64>) {
+/// its diagonal mode matrix `LAM = j Kz` (both polarisation blocks), in the full `2N` space. `V` is
+/// block-diagonal per order (each `2 x 2` block couples an order's x and y components), so it is kept as those
+/// blocks and read entry by entry ([`UniformV::entry`]) when projected onto a sector.
+fn v_uniform(eps: Complex64, kx: &[f64], ky: &[f64]) -> (UniformV, Vec<c64>) {
     let e = eps.conj();
     let kzs = kz(eps, kx, ky);
     let lam: Vec<c64> = kzs.iter().chain(&kzs).map(|k| c64::new(0.0, 1.0) * k).collect();
-    let n = kx.len();
-    let v = blocks(n, |b, i, j| {
-        if i != j {
-            return c64::new(0.0, 0.0);
+    let blocks = (0..kx.len())
+        .map(|i| {
+            let q = [c64::new(kx[i] * ky[i], 0.0), e - kx[i] * kx[i], ky[i] * ky[i] - e, c64::new(-kx[i] * ky[i], 0.0)];
+            q.map(|q| q / lam[i])
+        })
+        .collect();
+    (UniformV { blocks }, lam)
+}
+
+/// A uniform medium's `V`: per order `i`, the entries `(i, i)`, `(i, N + i)`, `(N + i, i)`, `(N + i, N + i)`.
+struct UniformV {
+    blocks: Vec<[c64; 4]>,
+}
+
+impl UniformV {
+    /// `rows^T V cols`, visiting only `V`'s nonzero entries: row `i` of `V` has its entries in columns `i mod N`
+    /// and `N + i mod N`, and each full-space index belongs to at most one column of a basis.
+    fn project(&self, rows: &Basis, cols: &Basis) -> Mat<c64> {
+        let n = self.blocks.len();
+        let mut column = vec![None; 2 * n];
+        for (c, members) in cols.cols.iter().enumerate() {
+            for &(j, v) in members {
+                column[j] = Some((c, v));
+            }
         }
-        let q = match b {
-            0 => c64::new(kx[i] * ky[i], 0.0),
-            1 => e - kx[i] * kx[i],
-            2 => ky[i] * ky[i] - e,
-            _ => c64::new(-kx[i] * ky[i], 0.0),
-        };
-        q / lam[i]
-    });
-    (v, lam)
+        let mut out = Mat::<c64>::zeros(rows.len(), cols.len());
+        for (r, members) in rows.cols.iter().enumerate() {
+            for &(i, u) in members {
+                let (order, upper) = if i >= n { (i - n, 2) } else { (i, 0) };
+                for (j, part) in [(order, 0), (order + n, 1)] {
+                    if let Some((c, v)) = column[j] {
+                        out[(r, c)] += self.blocks[order][upper + part] * (u * v);
+                    }
+                }
+            }
+        }
+        out
+    }
 }
 
 /// The gap medium's modes in one sector (`W0 = I`).
@@ -366,9 +423,11 @@ fn layer_s(gap: &Gap, w: &Mat<c64>, v: &Mat<c64>, lam: &[c64], k0l: f64, la: &De
 /// One layer's mode problem in the full `2N` space, shared by the sectors.
 enum LayerModes {
     /// Analytic modes: `W = I`, `V`, eigenvalues per row.
-    Uniform { v: Mat<c64>, lam: Vec<c64> },
-    /// `dE/dz = P H`, `dH/dz = Q E`.
-    Patterned { p: Mat<c64>, q: Mat<c64> },
+    Uniform { v: UniformV, lam: Vec<c64> },
+    /// The permittivity tensor, from which `P` and `Q` (`dE/dz = P H`, `dH/dz = Q E`) are projected.
+    Patterned(fourier::EpsTensor<c64>),
+    /// The same for a lossless layer, in real arithmetic.
+    Real(fourier::EpsTensor<f64>),
 }
 
 fn layer_modes(
@@ -377,7 +436,7 @@ fn layer_modes(
     ords: &[(i32, i32)],
     kx: &[f64],
     ky: &[f64],
-    rule: Factorization,
+    settings: &Settings,
     solver: &Solver,
 ) -> LayerModes {
     if layer.pillar.is_none() || ords.len() == 1 {
@@ -386,61 +445,171 @@ fn layer_modes(
         let (v, lam) = v_uniform(eps, kx, ky);
         return LayerModes::Uniform { v, lam };
     }
-    let t = fourier::tensor(layer, period, ords, rule, &solver.dense(), &solver.normals);
-    let ei = &t.zz_inv;
-    let zero = c64::new(0.0, 0.0);
-    let one = c64::new(1.0, 0.0);
-    let n = ords.len();
-    let p = blocks(n, |b, i, j| {
-        let d = if i == j { one } else { zero };
-        match b {
-            0 => ei[(i, j)] * (kx[i] * ky[j]),
-            1 => d - ei[(i, j)] * (kx[i] * kx[j]),
-            2 => ei[(i, j)] * (ky[i] * ky[j]) - d,
-            _ => -ei[(i, j)] * (ky[i] * kx[j]),
+    let (la, rule) = (solver.dense(), settings.factorization);
+    if settings.real && fourier::is_real(layer) {
+        LayerModes::Real(fourier::tensor(layer, period, ords, rule, &la, &solver.normals))
+    } else {
+        LayerModes::Patterned(fourier::tensor(layer, period, ords, rule, &la, &solver.normals))
+    }
+}
+
+/// Entry `(r, c)` of `P` (`dE/dz = P H`, Rumpf's eq. 11, normalised wavevectors) in the full `2N` space.
+fn p_entry<T: Scalar>(t: &fourier::EpsTensor<T>, kx: &[f64], ky: &[f64], r: usize, c: usize) -> T {
+    let n = kx.len();
+    let (i, j) = (if r >= n { r - n } else { r }, if c >= n { c - n } else { c });
+    let (ei, d) = (t.zz_inv[(i, j)], T::of(c64::new(if i == j { 1.0 } else { 0.0 }, 0.0)));
+    match (r >= n, c >= n) {
+        (false, false) => ei * (kx[i] * ky[j]),
+        (false, true) => d - ei * (kx[i] * kx[j]),
+        (true, false) => ei * (ky[i] * ky[j]) - d,
+        (true, true) => -(ei * (ky[i] * kx[j])),
+    }
+}
+
+/// Entry `(r, c)` of `Q` (`dH/dz = Q E`, Rumpf's eq. 12).
+fn q_entry<T: Scalar>(t: &fourier::EpsTensor<T>, kx: &[f64], ky: &[f64], r: usize, c: usize) -> T {
+    let n = kx.len();
+    let (i, j) = (if r >= n { r - n } else { r }, if c >= n { c - n } else { c });
+    let d = T::of(c64::new(if i == j { 1.0 } else { 0.0 }, 0.0));
+    let off = |m: &Option<Mat<T>>| m.as_ref().map_or(T::of(c64::new(0.0, 0.0)), |m| m[(i, j)]);
+    match (r >= n, c >= n) {
+        (false, false) => d * (kx[i] * ky[i]) + off(&t.yx),
+        (false, true) => t.yy[(i, j)] - d * (kx[i] * kx[i]),
+        (true, false) => d * (ky[i] * ky[i]) - t.xx[(i, j)],
+        (true, true) => -(d * (kx[i] * ky[i])) - off(&t.xy),
+    }
+}
+
+/// `P` and `Q` of a patterned layer in one sector, projected entry by entry (never formed in the `2N` space).
+fn sector_p_q<T: Scalar>(t: &fourier::EpsTensor<T>, kx: &[f64], ky: &[f64], e: &Basis, h: &Basis) -> (Mat<T>, Mat<T>) {
+    (
+        Basis::project_invariant_with(e, h, |r, c| p_entry(t, kx, ky, r, c)),
+        Basis::project_invariant_with(h, e, |r, c| q_entry(t, kx, ky, r, c)),
+    )
+}
+
+/// One layer's modes in one sector: `W` (`None` for the identity of a uniform layer), `V = Q W LAM^-1` and
+/// the forward eigenvalues `LAM`.
+struct Modes {
+    w: Option<Mat<c64>>,
+    v: Mat<c64>,
+    lam: Vec<c64>,
+}
+
+/// The forward branch of `sqrt(l2)`: decaying (Re > 0) or, for a propagating mode, Im > 0. The tolerance
+/// allows for the non-Hermitian eigensolver's rounding on lossless modes.
+fn forward_root(l2: c64) -> c64 {
+    let l = l2.sqrt();
+    if l.re < -1e-8 * l.norm() || (l.re.abs() <= 1e-8 * l.norm() && l.im < 0.0) { -l } else { l }
+}
+
+/// Whether two eigenvalues coincide to `1e-8` of their size. The real Schur path's eigenvectors of a repeated
+/// eigenvalue are not independent (the x and y modes of a cell with a square's symmetry, in the whole space,
+/// lost 5e-6 of the energy at 49 orders in a trial), where the complex path's are; such a layer is solved
+/// again by the complex path (`real_path_falls_back_on_repeated_eigenvalues`).
+fn repeated(s: &[c64]) -> bool {
+    (0..s.len()).any(|i| (i + 1..s.len()).any(|j| (s[i] - s[j]).norm() <= 1e-8 * s[i].norm().max(s[j].norm())))
+}
+
+/// The layer's modes in one sector.
+fn sector_modes(modes: &LayerModes, kx: &[f64], ky: &[f64], e: &Basis, h: &Basis, la: &Dense) -> Result<Modes, Error> {
+    let failed = |e| bad("rcwa", format!("a converged eigendecomposition of the layer's mode matrix ({e:?})"));
+    let scale_columns = |qw: Mat<c64>, lam: &[c64]| Mat::from_fn(qw.nrows(), qw.ncols(), |i, j| qw[(i, j)] / lam[j]);
+    match modes {
+        LayerModes::Uniform { v, lam } => {
+            let lam: Vec<c64> = e.cols.iter().map(|c| lam[c[0].0]).collect();
+            Ok(Modes { w: None, v: v.project(h, e), lam })
         }
-    });
-    let off = |m: &Option<Mat<c64>>, i: usize, j: usize| m.as_ref().map_or(zero, |m| m[(i, j)]);
-    let q = blocks(n, |b, i, j| {
-        let d = if i == j { one } else { zero };
-        match b {
-            0 => d * (kx[i] * ky[i]) + off(&t.yx, i, j),
-            1 => t.yy[(i, j)] - d * (kx[i] * kx[i]),
-            2 => d * (ky[i] * ky[i]) - t.xx[(i, j)],
-            _ => -(d * (kx[i] * ky[i])) - off(&t.xy, i, j),
+        LayerModes::Patterned(t) => {
+            let (p, q) = sector_p_q(t, kx, ky, e, h);
+            let (w, s) = la.eigen(&la.mul(&p, &q)).map_err(failed)?;
+            let lam: Vec<c64> = s.into_iter().map(forward_root).collect();
+            let v = scale_columns(la.mul(&q, &w), &lam);
+            Ok(Modes { w: Some(w), v, lam })
         }
-    });
-    LayerModes::Patterned { p, q }
+        LayerModes::Real(t) => {
+            let (p, q) = sector_p_q(t, kx, ky, e, h);
+            let omega2 = la.mul(&p, &q);
+            let (w, s) = match la.eigen_real(&omega2) {
+                Ok((w, s)) if !repeated(&s) => (w, s),
+                _ => la.eigen(&Mat::from_fn(omega2.nrows(), omega2.ncols(), |i, j| c64::new(omega2[(i, j)], 0.0))).map_err(failed)?,
+            };
+            let lam: Vec<c64> = s.into_iter().map(forward_root).collect();
+            // Q W in real products: of W's real part, and of its imaginary part when a complex pair is present.
+            let part = |f: fn(c64) -> f64| Mat::from_fn(w.nrows(), w.ncols(), |i, j| f(w[(i, j)]));
+            let re = la.mul(&q, &part(|c| c.re));
+            let qw = if w.col_iter().flat_map(|c| c.iter()).any(|c| c.im != 0.0) {
+                let im = la.mul(&q, &part(|c| c.im));
+                Mat::from_fn(re.nrows(), re.ncols(), |i, j| c64::new(re[(i, j)], im[(i, j)]))
+            } else {
+                Mat::from_fn(re.nrows(), re.ncols(), |i, j| c64::new(re[(i, j)], 0.0))
+            };
+            let v = scale_columns(qw, &lam);
+            Ok(Modes { w: Some(w), v, lam })
+        }
+    }
 }
 
 /// The layer's S-matrix in one sector.
-fn sector_layer_s(gap: &Gap, modes: &LayerModes, e: &Basis, h: &Basis, k0l: f64, la: &Dense) -> Result<SMatrix, Error> {
-    match modes {
-        LayerModes::Uniform { v, lam } => {
-            let r = e.len();
-            let lam_r: Vec<c64> = e.cols.iter().map(|c| lam[c[0].0]).collect();
-            Ok(layer_s(gap, &Mat::identity(r, r), &Basis::project(v, h, e), &lam_r, k0l, la))
-        }
-        LayerModes::Patterned { p, q } => {
-            let p = Basis::project(p, e, h);
-            let q = Basis::project(q, h, e);
-            let omega2 = la.mul(&p, &q);
-            let (w, s) =
-                la.eigen(&omega2).map_err(|e| bad("rcwa", format!("a converged eigendecomposition of the layer's mode matrix ({e:?})")))?;
-            let lam: Vec<c64> = s
-                .iter()
-                .map(|&l2| {
-                    let l = l2.sqrt();
-                    // The forward branch: decaying (Re > 0) or, for a propagating mode, Im > 0. The
-                    // tolerance allows for the non-Hermitian eigensolver's rounding on lossless modes.
-                    if l.re < -1e-8 * l.norm() || (l.re.abs() <= 1e-8 * l.norm() && l.im < 0.0) { -l } else { l }
-                })
-                .collect();
-            let qw = la.mul(&q, &w);
-            let v = Mat::from_fn(qw.nrows(), qw.ncols(), |i, j| qw[(i, j)] / lam[j]);
-            Ok(layer_s(gap, &w, &v, &lam, k0l, la))
+fn sector_layer_s(gap: &Gap, modes: &Modes, k0l: f64, la: &Dense) -> SMatrix {
+    match &modes.w {
+        Some(w) => layer_s(gap, w, &modes.v, &modes.lam, k0l, la),
+        None => {
+            let r = modes.lam.len();
+            layer_s(gap, &Mat::identity(r, r), &modes.v, &modes.lam, k0l, la)
         }
     }
+}
+
+/// `a b` for an `a` that is mostly zeros (a uniform medium's `V` in a sector: at most two entries per row),
+/// skipping its zero entries.
+fn sparse_mul(a: &Mat<c64>, b: &Mat<c64>) -> Mat<c64> {
+    let mut out = Mat::<c64>::zeros(a.nrows(), b.ncols());
+    for i in 0..a.nrows() {
+        for k in 0..a.ncols() {
+            let v = a[(i, k)];
+            if v != c64::new(0.0, 0.0) {
+                for j in 0..b.ncols() {
+                    out[(i, j)] += v * b[(k, j)];
+                }
+            }
+        }
+    }
+    out
+}
+
+/// A one-layer stack solved for the source `s` alone (the reflected and transmitted amplitudes): Rumpf's
+/// fields `psi = [W W; -V V] [c+; c-]` in every region, the layer's `c-` referred to its far side so that only
+/// decaying factors `X = exp(-LAM k0 L)` appear, and the half-spaces' `W = I`. Continuity of `E` and `H` at
+/// the two interfaces, with `r = W (c+ + X c-) - s` and `t = W (X c+ + c-)` substituted, leaves
+/// `[[Vr W + V, (Vr W - V) X], [(Vt W - V) X, Vt W + V]] [c+; c-] = [2 Vr s; 0]`.
+fn direct(modes: &Modes, v_ref: &Mat<c64>, v_trn: &Mat<c64>, k0l: f64, s: &Mat<c64>, la: &Dense) -> (Mat<c64>, Mat<c64>) {
+    let r = modes.lam.len();
+    let x: Vec<c64> = modes.lam.iter().map(|l| (-l * k0l).exp()).collect();
+    let (vr_w, vt_w) = match &modes.w {
+        Some(w) => (sparse_mul(v_ref, w), sparse_mul(v_trn, w)),
+        None => (v_ref.clone(), v_trn.clone()),
+    };
+    let v = &modes.v;
+    let m = Mat::from_fn(2 * r, 2 * r, |i, j| {
+        let (ii, jj) = (i % r, j % r);
+        match ((i >= r) as usize, (j >= r) as usize) {
+            (0, 0) => vr_w[(ii, jj)] + v[(ii, jj)],
+            (0, _) => (vr_w[(ii, jj)] - v[(ii, jj)]) * x[jj],
+            (_, 0) => (vt_w[(ii, jj)] - v[(ii, jj)]) * x[jj],
+            _ => vt_w[(ii, jj)] + v[(ii, jj)],
+        }
+    });
+    let vr_s = sparse_mul(v_ref, s);
+    let rhs = Mat::from_fn(2 * r, 1, |i, _| if i < r { vr_s[(i, 0)] * 2.0 } else { c64::new(0.0, 0.0) });
+    let c = la.solve(&m, &rhs);
+    let near = Mat::from_fn(r, 1, |i, _| c[(i, 0)] + x[i] * c[(r + i, 0)]);
+    let far = Mat::from_fn(r, 1, |i, _| x[i] * c[(i, 0)] + c[(r + i, 0)]);
+    let (near, t) = match &modes.w {
+        Some(w) => (la.mul(w, &near), la.mul(w, &far)),
+        None => (near, far),
+    };
+    (Mat::from_fn(r, 1, |i, _| near[(i, 0)] - s[(i, 0)]), t)
 }
 
 /// The RCWA solver the caller holds: how its dense linear algebra uses threads, and the cache of the
@@ -559,8 +728,7 @@ fn solve_on(solver: &Solver, stack: &Stack, inc: &Incidence, settings: &Settings
     let eps2 = Complex64::new(stack.exit_index.powi(2), 0.0);
     let (v_trn, _) = v_uniform(eps2, &kx, &ky);
     let kz_trn = kz(eps2, &kx, &ky);
-    let layers: Vec<LayerModes> =
-        stack.layers.iter().map(|l| layer_modes(l, stack.period, &ords, &kx, &ky, settings.factorization, solver)).collect();
+    let layers: Vec<LayerModes> = stack.layers.iter().map(|l| layer_modes(l, stack.period, &ords, &kx, &ky, settings, solver)).collect();
     // Source: the incident polarisation in the zero order.
     let (ate, atm) = if inc.theta.abs() < 1e-12 {
         ([-sp, cp, 0.0], [cp, sp, 0.0])
@@ -603,11 +771,19 @@ fn solve_on(solver: &Solver, stack: &Stack, inc: &Incidence, settings: &Settings
     let mut c_ref = Mat::<c64>::zeros(2 * nh, 1);
     let mut c_trn = Mat::<c64>::zeros(2 * nh, 1);
     for (e, h, src) in &sectors {
+        let s = e.restrict(src);
+        if settings.direct && stack.layers.len() == 1 {
+            let modes = sector_modes(&layers[0], &kx, &ky, e, h, &la)?;
+            let (r, t) = direct(&modes, &v_ref.project(h, e), &v_trn.project(h, e), k0 * stack.layers[0].thickness, &s, &la);
+            c_ref += e.expand(&r, 2 * nh);
+            c_trn += e.expand(&t, 2 * nh);
+            continue;
+        }
         let r = e.len();
-        let gap = Gap { v0: Basis::project(&v0, h, e) };
+        let gap = Gap { v0: v0.project(h, e) };
         let id = Mat::<c64>::identity(r, r);
-        let half_space = |v: &Mat<c64>| {
-            let vi = la.solve(&gap.v0, &Basis::project(v, h, e));
+        let half_space = |v: &UniformV| {
+            let vi = la.solve(&gap.v0, &v.project(h, e));
             let (a, b) = (&id + &vi, &id - &vi);
             let ai = la.inv(&a);
             let mid = scaled(&(&a - la.mul(&la.mul(&b, &ai), &b)), 0.5);
@@ -616,11 +792,10 @@ fn solve_on(solver: &Solver, stack: &Stack, inc: &Incidence, settings: &Settings
         let (ai, b, mid) = half_space(&v_ref);
         let mut global = SMatrix { s11: -la.mul(&ai, &b), s12: scaled(&ai, 2.0), s21: mid, s22: la.mul(&b, &ai) };
         for (layer, modes) in stack.layers.iter().zip(&layers) {
-            global = global.star(&sector_layer_s(&gap, modes, e, h, k0 * layer.thickness, &la)?, &la);
+            global = global.star(&sector_layer_s(&gap, &sector_modes(modes, &kx, &ky, e, h, &la)?, k0 * layer.thickness, &la), &la);
         }
         let (ai, b, mid) = half_space(&v_trn);
         let global = global.star(&SMatrix { s11: la.mul(&b, &ai), s12: mid, s21: scaled(&ai, 2.0), s22: -la.mul(&ai, &b) }, &la);
-        let s = e.restrict(src);
         c_ref += e.expand(&la.mul(&global.s11, &s), 2 * nh);
         c_trn += e.expand(&la.mul(&global.s21, &s), 2 * nh);
     }
@@ -825,6 +1000,141 @@ mod tests {
             exit_index: 1.0,
             layers: vec![Layer::patterned(500e-9, Complex64::new(1.0, 0.0), shape, Complex64::new(1.9, 0.0))],
         }
+    }
+
+    fn max_difference(a: &Solution, b: &Solution) -> f64 {
+        a.max_difference(b)
+    }
+
+    /// A cell's normal-incidence orders, wavevectors at 547 nm and real Li-rule tensor at `harmonics`.
+    fn real_tensor(cell: &Stack, harmonics: usize) -> (Vec<(i32, i32)>, Vec<f64>, Vec<f64>, fourier::EpsTensor<f64>) {
+        let ords = orders(cell.period, harmonics);
+        let kx: Vec<f64> = ords.iter().map(|&(m, _)| -(m as f64) * 547e-9 / cell.period.0).collect();
+        let ky: Vec<f64> = ords.iter().map(|&(_, n)| -(n as f64) * 547e-9 / cell.period.1).collect();
+        let la = Solver::new().dense();
+        let t = fourier::tensor(&cell.layers[0], cell.period, &ords, Factorization::Li, &la, &fourier::NormalCache::new(0));
+        (ords, kx, ky, t)
+    }
+
+    /// The real arithmetic and the direct one-layer solve, alone and together, give the reference solver's
+    /// answer (complex arithmetic, S-matrices composed by star products) to 1e-12: every shape and rule, both
+    /// polarisations and their mixture, normal and oblique incidence, lossless and lossy pillars, a uniform
+    /// layer, and a two-layer stack (where only the real arithmetic applies).
+    #[test]
+    fn real_and_direct_paths_match_the_reference() {
+        let oblique = Incidence { theta: 0.2, phi: 0.7, te: Complex64::new(0.6, 0.1), ..Incidence::normal_x(547e-9) };
+        let y_pol = Incidence { te: Complex64::new(1.0, 0.0), tm: Complex64::new(0.0, 0.0), ..Incidence::normal_x(460e-9) };
+        let mixed = Incidence { te: Complex64::new(0.3, -0.4), ..Incidence::normal_x(630e-9) };
+        let lossy = |shape| {
+            let mut c = paper_cell(shape);
+            c.layers[0].pillar = Some((shape, Complex64::new(1.9, 0.05)));
+            c
+        };
+        let two = |shape| {
+            let mut c = paper_cell(shape);
+            c.layers.push(Layer::patterned(
+                200e-9,
+                Complex64::new(1.46, 0.0),
+                Shape::Rectangle { wx: 150e-9, wy: 250e-9 },
+                Complex64::new(2.0, 0.0),
+            ));
+            c
+        };
+        let uniform =
+            Stack { layers: vec![Layer::uniform(500e-9, Complex64::new(1.9, 0.0))], ..paper_cell(Shape::Ellipse { dx: 0.0, dy: 0.0 }) };
+        let mut worst: f64 = 0.0;
+        for shape in [
+            Shape::Rectangle { wx: 300e-9, wy: 300e-9 },
+            Shape::Ellipse { dx: 300e-9, dy: 300e-9 },
+            Shape::Rectangle { wx: 250e-9, wy: 180e-9 },
+            Shape::Ellipse { dx: 300e-9, dy: 220e-9 },
+            Shape::Checkerboard { wx: 150e-9, wy: 200e-9 },
+        ] {
+            for rule in [Factorization::Laurent, Factorization::Li] {
+                for stack in [paper_cell(shape), lossy(shape), two(shape), uniform.clone()] {
+                    for inc in [Incidence::normal_x(547e-9), y_pol, mixed, oblique] {
+                        let fast = Settings::new(49).with(rule);
+                        let reference = solve(&stack, &inc, &fast.reference()).unwrap();
+                        for settings in [fast, Settings { direct: false, ..fast }, Settings { real: false, ..fast }] {
+                            let d = max_difference(&solve(&stack, &inc, &settings).unwrap(), &reference);
+                            assert!(d < 1e-12, "{shape:?} {rule:?} {inc:?} {settings:?} layers {}: {d:e}", stack.layers.len());
+                            worst = worst.max(d);
+                        }
+                    }
+                }
+            }
+        }
+        assert!(worst > 0.0, "the paths are different arithmetic: some rounding must differ");
+    }
+
+    /// The one-row projection of `P` and `Q` onto a sector equals the full double sum over the basis
+    /// members, for a rectangle (Li's zigzag rule) and an ellipse (the normal-vector rule, with off-diagonal
+    /// terms), in both sectors.
+    #[test]
+    fn invariant_projection_equals_the_full_sum() {
+        for shape in [Shape::Rectangle { wx: 250e-9, wy: 180e-9 }, Shape::Ellipse { dx: 300e-9, dy: 220e-9 }] {
+            let cell = paper_cell(shape);
+            let (ords, kx, ky, t) = real_tensor(&cell, 49);
+            for x_even in [true, false] {
+                let (e, h) = Basis::sector(&ords, x_even);
+                let (p, q) = sector_p_q(&t, &kx, &ky, &e, &h);
+                let p_full = Basis::project_with(&e, &h, |r, c| p_entry(&t, &kx, &ky, r, c));
+                let q_full = Basis::project_with(&h, &e, |r, c| q_entry(&t, &kx, &ky, r, c));
+                let scale = p_full.norm_max().max(q_full.norm_max());
+                let diff = (&p - &p_full).norm_max().max((&q - &q_full).norm_max());
+                assert!(diff < 1e-13 * scale, "{shape:?} x_even {x_even}: {diff:e} of {scale:e}");
+            }
+        }
+    }
+
+    /// A square or circular pillar solved in the whole space (no symmetry reduction) has doubly repeated
+    /// mode eigenvalues (its x and y modes): the real path detects them and solves that layer by the complex
+    /// eigendecomposition, so the answer still equals the reference to 1e-12 and conserves energy. Without the
+    /// fallback it lost 5e-6 of the energy at 49 orders.
+    #[test]
+    fn real_path_falls_back_on_repeated_eigenvalues() {
+        for shape in [Shape::Rectangle { wx: 300e-9, wy: 300e-9 }, Shape::Ellipse { dx: 300e-9, dy: 300e-9 }] {
+            let cell = paper_cell(shape);
+            let inc = Incidence::normal_x(547e-9);
+            let whole = Settings { symmetry: false, ..Settings::new(49) };
+            let (fast, reference) = (solve(&cell, &inc, &whole).unwrap(), solve(&cell, &inc, &whole.reference()).unwrap());
+            assert!(max_difference(&fast, &reference) < 1e-12, "{shape:?}: {:e}", max_difference(&fast, &reference));
+            assert!((fast.r_total + fast.t_total - 1.0).abs() < 1e-12, "{shape:?}: R + T = {}", fast.r_total + fast.t_total);
+            // The whole-space mode matrix really has repeated eigenvalues, and the sector's does not.
+            let (ords, kx, ky, t) = real_tensor(&cell, 49);
+            let la = Solver::new().dense();
+            let eigenvalues = |e: &Basis, h: &Basis| {
+                let (p, q) = sector_p_q(&t, &kx, &ky, e, h);
+                la.eigen_real(&la.mul(&p, &q)).unwrap().1
+            };
+            let id = Basis::identity(2 * ords.len());
+            assert!(repeated(&eigenvalues(&id, &id)), "{shape:?}: the whole space");
+            let (e, h) = Basis::sector(&ords, true);
+            assert!(!repeated(&eigenvalues(&e, &h)), "{shape:?}: the x-polarised sector");
+        }
+    }
+
+    /// The real path is taken exactly where the layer is lossless: a lossy pillar or background keeps the
+    /// complex one; off, every patterned layer is complex.
+    #[test]
+    fn real_arithmetic_only_where_the_problem_is_real() {
+        let cell = paper_cell(Shape::Rectangle { wx: 300e-9, wy: 300e-9 });
+        let ords = orders(cell.period, 21);
+        let k = vec![0.0; ords.len()];
+        let kind = |layer: &Layer, settings: &Settings| match layer_modes(layer, cell.period, &ords, &k, &k, settings, &Solver::new()) {
+            LayerModes::Uniform { .. } => "uniform",
+            LayerModes::Patterned(_) => "complex",
+            LayerModes::Real(_) => "real",
+        };
+        let fast = Settings::new(21);
+        assert_eq!(kind(&cell.layers[0], &fast), "real");
+        assert_eq!(kind(&cell.layers[0], &fast.reference()), "complex");
+        let mut lossy = cell.layers[0];
+        lossy.pillar = Some((Shape::Rectangle { wx: 300e-9, wy: 300e-9 }, Complex64::new(1.9, 1e-3)));
+        assert_eq!(kind(&lossy, &fast), "complex");
+        let lossy_background = Layer { index: Complex64::new(1.0, 1e-3), ..cell.layers[0] };
+        assert_eq!(kind(&lossy_background, &fast), "complex");
+        assert_eq!(kind(&Layer::uniform(1e-7, Complex64::new(1.5, 0.0)), &fast), "uniform");
     }
 
     /// The parity-sector reduction is exact: it gives the whole-space solve's fields and powers to rounding,

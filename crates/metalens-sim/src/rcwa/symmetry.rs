@@ -13,6 +13,7 @@
 //! parity-adapted combination of the (up to four) orders `(+-m, +-n)`; the identity basis serves the general
 //! case, so one code path solves both.
 
+use super::dense::Scalar;
 use faer::{Mat, c64};
 
 /// Orthonormal columns, each a sparse list of `(row, coefficient)`.
@@ -34,7 +35,8 @@ impl Basis {
 
     /// Columns of one component (rows offset by `offset`) with parity `even_m`, `even_n` over the orders.
     fn component(ords: &[(i32, i32)], offset: usize, even_m: bool, even_n: bool, cols: &mut Vec<Vec<(usize, f64)>>) {
-        let index = |o: (i32, i32)| ords.iter().position(|&p| p == o);
+        let lookup: std::collections::HashMap<(i32, i32), usize> = ords.iter().enumerate().map(|(i, &o)| (o, i)).collect();
+        let index = |o: (i32, i32)| lookup.get(&o).copied();
         for &(m, n) in ords {
             if m < 0 || n < 0 || (!even_m && m == 0) || (!even_n && n == 0) {
                 continue;
@@ -54,6 +56,14 @@ impl Basis {
         }
     }
 
+    /// The scalar functions on the orders with parity `even_m` under `m -> -m` and `even_n` under `n -> -n`:
+    /// one class of the four into which every convolution matrix of a centred pattern splits.
+    pub fn scalar(ords: &[(i32, i32)], even_m: bool, even_n: bool) -> Basis {
+        let mut cols = Vec::new();
+        Self::component(ords, 0, even_m, even_n, &mut cols);
+        Basis { cols }
+    }
+
     /// The E and H bases of one normal-incidence sector: `x_even` picks the x-polarised sector (`e_x`
     /// even-even), otherwise the y-polarised one (`e_x` odd-odd).
     pub fn sector(ords: &[(i32, i32)], x_even: bool) -> (Basis, Basis) {
@@ -66,16 +76,35 @@ impl Basis {
         (Basis { cols: e }, Basis { cols: h })
     }
 
-    /// `rows^T a cols`: the operator `a` restricted to the two bases.
-    pub fn project(a: &Mat<c64>, rows: &Basis, cols: &Basis) -> Mat<c64> {
+    /// `rows^T a cols`: the operator whose entry `(i, j)` is `a(i, j)` restricted to the two bases (the
+    /// operator is never formed whole).
+    #[cfg(test)]
+    pub fn project_with<T: Scalar>(rows: &Basis, cols: &Basis, a: impl Fn(usize, usize) -> T) -> Mat<T> {
         Mat::from_fn(rows.len(), cols.len(), |r, c| {
-            let mut acc = c64::new(0.0, 0.0);
+            let mut acc = T::of(c64::new(0.0, 0.0));
             for &(i, u) in &rows.cols[r] {
                 for &(j, v) in &cols.cols[c] {
-                    acc += a[(i, j)] * (u * v);
+                    acc = acc + a(i, j) * (u * v);
                 }
             }
             acc
+        })
+    }
+
+    /// [`Basis::project_with`] for an operator that commutes with the mirrors (every layer's `P` and `Q` at
+    /// normal incidence): `a cols[c]` then lies in `cols[c]`'s parity class, so it is `rows[r]` times its own
+    /// value at `rows[r]`'s first member `i0` over that member's coefficient `u0`, and
+    /// `rows[r]^T a cols[c] = (a cols[c])_i0 / u0`: one row of each column's sum, not all of them (four terms
+    /// an entry instead of up to sixteen). Equal to `project_with` up to the rounding of `a`'s symmetry
+    /// (tested).
+    pub fn project_invariant_with<T: Scalar>(rows: &Basis, cols: &Basis, a: impl Fn(usize, usize) -> T) -> Mat<T> {
+        Mat::from_fn(rows.len(), cols.len(), |r, c| {
+            let (i0, u0) = rows.cols[r][0];
+            let mut acc = T::of(c64::new(0.0, 0.0));
+            for &(j, v) in &cols.cols[c] {
+                acc = acc + a(i0, j) * v;
+            }
+            acc * (1.0 / u0)
         })
     }
 
