@@ -1006,8 +1006,11 @@ mod tests {
         a.max_difference(b)
     }
 
+    /// Orders, `kx`, `ky` and a layer's real tensor.
+    type RealSetup = (Vec<(i32, i32)>, Vec<f64>, Vec<f64>, fourier::EpsTensor<f64>);
+
     /// A cell's normal-incidence orders, wavevectors at 547 nm and real Li-rule tensor at `harmonics`.
-    fn real_tensor(cell: &Stack, harmonics: usize) -> (Vec<(i32, i32)>, Vec<f64>, Vec<f64>, fourier::EpsTensor<f64>) {
+    fn real_tensor(cell: &Stack, harmonics: usize) -> RealSetup {
         let ords = orders(cell.period, harmonics);
         let kx: Vec<f64> = ords.iter().map(|&(m, _)| -(m as f64) * 547e-9 / cell.period.0).collect();
         let ky: Vec<f64> = ords.iter().map(|&(_, n)| -(n as f64) * 547e-9 / cell.period.1).collect();
