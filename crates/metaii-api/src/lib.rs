@@ -43,6 +43,7 @@ pub mod timing;
 pub mod work;
 
 pub mod bench;
+pub mod birefringent;
 pub mod demo;
 pub mod design;
 pub mod fig2;

@@ -148,6 +148,10 @@ pub struct LibraryArgs {
     /// Fourier factorisation rule (default li).
     #[arg(long, value_enum)]
     pub factorization: Option<Factorization>,
+    /// Rectangular pillars: every (wx, wy) of the widths at both linear polarisations, at the wavelength
+    /// nearest 547 nm, with the coverage of the (phi_x, phi_y) plane (docs/rcwa.md).
+    #[arg(long)]
+    pub rectangular: bool,
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
@@ -182,8 +186,17 @@ impl LibraryArgs {
     }
 }
 
-/// Run `metaii library`.
+/// Run `metaii library` (or `metaii library --rectangular`).
 pub fn library(a: LibraryArgs) -> Result<()> {
+    if a.rectangular {
+        let req = a.request()?;
+        library::check(&req)?;
+        let out = crate::inputs::OutDir::create(&a.out)?;
+        let mut report = metaii_api::birefringent::run(&req, &crate::context(&metaii_api::Silent))?;
+        report.write(out.path())?;
+        out.keep();
+        return finish(a.json, &report, &[], || report.text());
+    }
     let report = library_compute(&a)?;
     finish(a.json, &report, &[], || report.text())
 }

@@ -17,6 +17,8 @@
 //! - [`rcwa`]: scattering-matrix RCWA of periodic pillar layers (Li's factorisation rules by default,
 //!   Laurent's on request; the normal-incidence mirror-symmetry reduction), tested against published
 //!   gratings; [`library`]: the pillar width sweep, its discrete set, and import of libraries made elsewhere.
+//! - [`birefringent`]: rectangular pillars `(wx, wy)` at both linear polarisations, the pillar for a target
+//!   phase pair and the coverage of the `(phi_x, phi_y)` plane.
 //!
 //! ```no_run
 //! use metalens_sim::analysis::lens::{Settings, characterise};
@@ -37,6 +39,7 @@
 #![deny(missing_docs)]
 
 pub mod analysis;
+pub mod birefringent;
 pub mod design;
 pub mod gradient;
 pub mod library;
