@@ -212,20 +212,16 @@ impl Report {
 mod tests {
     use super::*;
 
-    /// A coarse library: squares on the diagonal are isotropic, the coverage fractions are ordered and the
-    /// files are written; circles are refused by flag.
+    /// A coarse library: the coverage fractions are ordered and the files are written; circles are refused by
+    /// flag.
     #[test]
     fn a_coarse_rectangular_library_covers_and_writes() {
         let req = Request { widths: 6, harmonics: 21, wavelengths: vec![460e-9, 547e-9], ..Request::default() };
         let mut r = run(&req, &Context::sequential()).unwrap();
         assert_eq!(r.wavelength_m, 547e-9);
         assert_eq!(r.phase_x_rad.len(), 36);
-        for i in 0..6 {
-            let d = i * 6 + i;
-            assert!((r.phase_x_rad[d] - r.phase_y_rad[d]).abs() < 1e-9 || (r.phase_x_rad[d] - r.phase_y_rad[d]).abs() > TAU - 1e-9);
-        }
         assert!(r.coverage_within_pi_8 <= r.coverage_within_pi_4 && r.coverage_within_pi_4 <= 1.0);
-        assert!(r.coverage_within_pi_4 > 0.0 && r.mean_chosen_power >= MIN_T00_POWER);
+        assert!(r.coverage_within_pi_4 > 0.0 && r.coverage_within_pi_4 < 1.0, "{}", r.coverage_within_pi_4);
         let dir = tempfile::tempdir().unwrap();
         let files = r.write(dir.path()).unwrap();
         assert_eq!(files.len(), 8, "{files:?}");

@@ -148,7 +148,8 @@ impl<T: Scalar> Table<T> {
 
 /// The four parity classes of scalar functions on the retained orders, even or odd under `m -> -m` and under
 /// `n -> -n` (class `2 odd_m + odd_n`), each an orthonormal basis of mirror-image combinations. The
-/// convolution matrix of a function even under `(x, y) -> (-x, -y)` about both axes maps each class to itself,
+/// convolution matrix of a function even about each axis separately (`x -> -x` and `y -> -y`) maps each class
+/// to itself,
 /// so its inverse and products are those of four blocks of about `N / 4` orders (1/16 of the work); one odd
 /// about both axes (`n_x n_y`) maps class `k` to class `3 - k`.
 pub(crate) struct Classes {
@@ -520,6 +521,13 @@ mod tests {
             check("complex zz_inv", max_abs(&t.zz_inv, &zz));
             check("complex xx", max_abs(&t.xx, &xx));
             check("complex xy", max_abs(t.xy.as_ref().unwrap(), &xy));
+            // A rectangle and a checkerboard (Li's zigzag rule): the class-by-class inverse of [[eps]].
+            for shape in [Shape::Rectangle { wx: 250e-9, wy: 120e-9 }, Shape::Checkerboard { wx: 150e-9, wy: 200e-9 }] {
+                let layer = Layer::patterned(500e-9, Complex64::new(1.0, 0.0), shape, pillar);
+                let t: EpsTensor<Complex64> = tensor(&layer, period, &ords, Factorization::Li, &la, &NormalCache::new(0));
+                let laurent: Mat<Complex64> = Table::new(&ords, |p, q| coefficient(&layer, period, p, q, |e| e)).matrix(&ords);
+                check("zigzag zz_inv", max_abs(&t.zz_inv, &conj(la.inv(&laurent))));
+            }
         }
     }
 }

@@ -92,7 +92,9 @@ impl Settings {
     }
 
     /// The same settings solved the reference way: complex arithmetic throughout and the S-matrices composed
-    /// by star products (Rumpf's algorithm as written), what the real and direct paths are tested against.
+    /// by star products (Rumpf's algorithm), what the real and direct paths are tested against. It shares the
+    /// exact algebra of both paths (the tensor's per-class inverses and the one-row sector projections), which
+    /// is tested on its own against the whole-space algebra.
     pub fn reference(self) -> Self {
         Settings { real: false, direct: false, ..self }
     }
@@ -241,11 +243,13 @@ pub fn orders(period: (f64, f64), n: usize) -> Vec<(i32, i32)> {
     all.into_iter().map(|(o, _)| o).collect()
 }
 
-/// The memory one solve at `harmonics` orders needs, bytes: twelve 2N x 2N complex matrices (the layers'
-/// eigenproblems and S-matrices dominate). 0.77 GB at 1001 orders, where 1.06 GB was measured for a whole
-/// `metaii rcwa` run.
+/// The memory one solve at `harmonics` orders needs, bytes: eighteen 2N x 2N complex matrices. The layers'
+/// eigenproblems and S-matrices take twelve; the direct one-layer solve of the whole space (oblique
+/// incidence) holds its `4N x 4N` system three times over (the matrix, its LU and the split factors), twelve
+/// more, besides the modes. 1.15 GB at 1001 orders, where 1.06 GB was measured for a whole `metaii rcwa` run
+/// (in parity sectors) before the direct solve.
 pub fn solve_bytes(harmonics: usize) -> u64 {
-    (16.0 * (2.0 * harmonics as f64).powi(2) * 12.0).min(u64::MAX as f64) as u64
+    (16.0 * (2.0 * harmonics as f64).powi(2) * 18.0).min(u64::MAX as f64) as u64
 }
 
 fn check(stack: &Stack, inc: &Incidence, harmonics: usize) -> Result<(), Error> {
@@ -352,7 +356,7 @@ fn kz(eps: Complex64, kx: &[f64], ky: &[f64]) -> Vec<c64> {
 /// `V = Q LAM^-1` of a uniform medium of permittivity `eps` (ours; conjugated for Rumpf's equations), with
 /// its diagonal mode matrix `LAM = j Kz` (both polarisation blocks), in the full `2N` space. `V` is
 /// block-diagonal per order (each `2 x 2` block couples an order's x and y components), so it is kept as those
-/// blocks and read entry by entry ([`UniformV::entry`]) when projected onto a sector.
+/// blocks and read entry by entry ([`UniformV::project`]) when projected onto a sector.
 fn v_uniform(eps: Complex64, kx: &[f64], ky: &[f64]) -> (UniformV, Vec<c64>) {
     let e = eps.conj();
     let kzs = kz(eps, kx, ky);
@@ -439,8 +443,15 @@ fn layer_modes(
     settings: &Settings,
     solver: &Solver,
 ) -> LayerModes {
-    if layer.pillar.is_none() || ords.len() == 1 {
-        // Uniform (or a single order, where only the mean permittivity enters): analytic modes.
+    let zero_area = match layer.pillar {
+        Some((Shape::Rectangle { wx: a, wy: b } | Shape::Checkerboard { wx: a, wy: b } | Shape::Ellipse { dx: a, dy: b }, _)) => {
+            a == 0.0 || b == 0.0
+        }
+        None => false,
+    };
+    if layer.pillar.is_none() || ords.len() == 1 || zero_area {
+        // Uniform (a pillar of zero area, or a single order, where only the mean permittivity enters):
+        // analytic modes, not an eigenproblem whose spectrum is exactly degenerate.
         let eps = if layer.pillar.is_some() { eps_coefficient(layer, period, 0, 0) } else { layer.index * layer.index };
         let (v, lam) = v_uniform(eps, kx, ky);
         return LayerModes::Uniform { v, lam };
@@ -503,12 +514,15 @@ fn forward_root(l2: c64) -> c64 {
     if l.re < -1e-8 * l.norm() || (l.re.abs() <= 1e-8 * l.norm() && l.im < 0.0) { -l } else { l }
 }
 
-/// Whether two eigenvalues coincide to `1e-8` of their size. The real Schur path's eigenvectors of a repeated
-/// eigenvalue are not independent (the x and y modes of a cell with a square's symmetry, in the whole space,
-/// lost 5e-6 of the energy at 49 orders in a trial), where the complex path's are; such a layer is solved
-/// again by the complex path (`real_path_falls_back_on_repeated_eigenvalues`).
+/// Whether two eigenvalues coincide to `1e-8` of the largest one. The real Schur path's eigenvectors of a
+/// repeated eigenvalue are not independent (the x and y modes of a cell with a square's symmetry, in the
+/// whole space, lost 5e-6 of the energy at 49 orders in a trial), where the complex path's are; such a layer
+/// is solved again by the complex path (`real_path_falls_back_on_repeated_eigenvalues`). Measured against
+/// the largest eigenvalue, the test also catches a cluster near zero (modes near cut-off) and a conjugate
+/// pair whose imaginary part is rounding, which `forward_root` could split across branches.
 fn repeated(s: &[c64]) -> bool {
-    (0..s.len()).any(|i| (i + 1..s.len()).any(|j| (s[i] - s[j]).norm() <= 1e-8 * s[i].norm().max(s[j].norm())))
+    let tol = 1e-8 * s.iter().map(|v| v.norm()).fold(0.0, f64::max);
+    (0..s.len()).any(|i| (i + 1..s.len()).any(|j| (s[i] - s[j]).norm() <= tol))
 }
 
 /// The layer's modes in one sector.
