@@ -8,7 +8,7 @@
 
 use crate::context::Context;
 use crate::error::{Result, bad_input};
-use crate::library::{MIN_T00_POWER, Request, check, spec};
+use crate::library::{MIN_T00_POWER, Request, check, design_wavelength, spec};
 use crate::output::{out_dir, write_json};
 use crate::rcwa::PillarShape;
 use metalens_sim::birefringent::{Coverage, Library, coverage, sweep};
@@ -79,8 +79,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     }
     crate::work::check_rcwa("rectangular library", req.widths.saturating_mul(req.widths), req.harmonics, ctx)?;
     let spec = spec(req)?;
-    let wavelength =
-        *req.wavelengths.iter().min_by(|a, b| (*a - 547e-9).abs().total_cmp(&(*b - 547e-9).abs())).expect("check: one wavelength at least");
+    let wavelength = design_wavelength(&req.wavelengths).ok_or_else(|| bad_input("--wavelengths: expected at least one wavelength"))?;
     let lib = sweep(&spec, wavelength, &Solver::new(), ctx.parallelism).map_err(bad_input)?;
     let cov = coverage(&lib, TARGETS, MIN_T00_POWER);
     let chosen: Vec<_> = cov.choices.iter().flatten().collect();
@@ -227,6 +226,8 @@ mod tests {
         assert_eq!(files.len(), 8, "{files:?}");
         assert!(files.iter().all(|f| f.exists()));
         assert_eq!(std::fs::read_to_string(dir.path().join("birefringent.csv")).unwrap().lines().count(), 37);
+        let e = run(&Request { wavelengths: vec![], ..req.clone() }, &Context::sequential()).unwrap_err();
+        assert!(e.is_input() && e.to_string() == "--wavelengths: expected at least one wavelength", "{e}");
         let e = run(&Request { shape: PillarShape::Circle, ..req }, &Context::sequential()).unwrap_err();
         assert!(e.is_input() && e.to_string().starts_with("--shape: expected square"), "{e}");
     }

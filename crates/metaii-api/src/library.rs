@@ -248,6 +248,11 @@ pub struct Report {
     pub dir: Option<PathBuf>,
 }
 
+/// The design wavelength of a list: the one nearest 547 nm (the first of equals); `None` for an empty list.
+pub fn design_wavelength(wavelengths: &[f64]) -> Option<f64> {
+    wavelengths.iter().copied().min_by(|a, b| (a - 547e-9).abs().total_cmp(&(b - 547e-9).abs()))
+}
+
 /// Check the request's ranges (the messages of `metaii library`).
 pub fn check(req: &Request) -> Result<()> {
     if req.widths < 2 || req.levels < 2 {
@@ -289,8 +294,8 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let spec = spec(req)?;
     let curves = sweep_with(&spec, &Solver::new(), ctx.parallelism).map_err(bad_input)?;
     // The discrete set at the design wavelength (the one nearest 547 nm).
-    let design =
-        curves.iter().min_by(|a, b| (a.wavelength - 547e-9).abs().total_cmp(&(b.wavelength - 547e-9).abs())).expect("one curve at least");
+    let wavelength = design_wavelength(&req.wavelengths).expect("one curve at least");
+    let design = curves.iter().find(|c| c.wavelength == wavelength).expect("a curve per wavelength");
     let set = choose(design, req.levels, MIN_T00_POWER);
     let design_wavelength = design.wavelength;
     let rms = (set.iter().map(|s| s.error * s.error).sum::<f64>() / set.len().max(1) as f64).sqrt();

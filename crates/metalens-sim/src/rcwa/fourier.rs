@@ -226,10 +226,7 @@ pub(crate) fn tensor<T: Scalar>(
         let l = conj(laurent);
         return EpsTensor { xx: l.clone(), xy: None, yx: None, yy: l, zz_inv };
     };
-    let (a, b) = match shape {
-        Shape::Rectangle { wx, wy } | Shape::Checkerboard { wx, wy } => (wx, wy),
-        Shape::Ellipse { dx, dy } => (dx, dy),
-    };
+    let (a, b) = shape.widths();
     // A pillar of zero area (or no contrast) leaves a uniform layer, where every rule is Laurent's.
     let rule = if a == 0.0 || b == 0.0 || ip == layer.index { Factorization::Laurent } else { rule };
     match (rule, shape) {

@@ -127,6 +127,16 @@ pub enum Shape {
     },
 }
 
+impl Shape {
+    /// The widths along x and y (a rectangle's sides, an ellipse's diameters), metres.
+    pub fn widths(self) -> (f64, f64) {
+        match self {
+            Shape::Rectangle { wx, wy } | Shape::Checkerboard { wx, wy } => (wx, wy),
+            Shape::Ellipse { dx, dy } => (dx, dy),
+        }
+    }
+}
+
 /// One layer of the stack.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Layer {
@@ -295,11 +305,8 @@ fn check(stack: &Stack, inc: &Incidence, harmonics: usize) -> Result<(), Error> 
                     format!("a finite index with real part > 0 and imaginary part >= 0, got {ip}"),
                 ));
             }
-            let (a, b, frac) = match shape {
-                Shape::Rectangle { wx, wy } => (wx, wy, 1.0),
-                Shape::Ellipse { dx, dy } => (dx, dy, 1.0),
-                Shape::Checkerboard { wx, wy } => (wx, wy, 0.5),
-            };
+            let (a, b) = shape.widths();
+            let frac = if matches!(shape, Shape::Checkerboard { .. }) { 0.5 } else { 1.0 };
             if !(a.is_finite() && b.is_finite() && a >= 0.0 && b >= 0.0 && a <= frac * lx && b <= frac * ly) {
                 return Err(bad(
                     &format!("layer {i} pillar width"),
@@ -443,12 +450,7 @@ fn layer_modes(
     settings: &Settings,
     solver: &Solver,
 ) -> LayerModes {
-    let zero_area = match layer.pillar {
-        Some((Shape::Rectangle { wx: a, wy: b } | Shape::Checkerboard { wx: a, wy: b } | Shape::Ellipse { dx: a, dy: b }, _)) => {
-            a == 0.0 || b == 0.0
-        }
-        None => false,
-    };
+    let zero_area = layer.pillar.is_some_and(|(shape, _)| shape.widths().0 == 0.0 || shape.widths().1 == 0.0);
     if layer.pillar.is_none() || ords.len() == 1 || zero_area {
         // Uniform (a pillar of zero area, or a single order, where only the mean permittivity enters):
         // analytic modes, not an eigenproblem whose spectrum is exactly degenerate.
@@ -1016,10 +1018,6 @@ mod tests {
         }
     }
 
-    fn max_difference(a: &Solution, b: &Solution) -> f64 {
-        a.max_difference(b)
-    }
-
     /// Orders, `kx`, `ky` and a layer's real tensor.
     type RealSetup = (Vec<(i32, i32)>, Vec<f64>, Vec<f64>, fourier::EpsTensor<f64>);
 
@@ -1073,7 +1071,7 @@ mod tests {
                         let fast = Settings::new(49).with(rule);
                         let reference = solve(&stack, &inc, &fast.reference()).unwrap();
                         for settings in [fast, Settings { direct: false, ..fast }, Settings { real: false, ..fast }] {
-                            let d = max_difference(&solve(&stack, &inc, &settings).unwrap(), &reference);
+                            let d = solve(&stack, &inc, &settings).unwrap().max_difference(&reference);
                             assert!(d < 1e-12, "{shape:?} {rule:?} {inc:?} {settings:?} layers {}: {d:e}", stack.layers.len());
                             worst = worst.max(d);
                         }
@@ -1115,7 +1113,7 @@ mod tests {
             let inc = Incidence::normal_x(547e-9);
             let whole = Settings { symmetry: false, ..Settings::new(49) };
             let (fast, reference) = (solve(&cell, &inc, &whole).unwrap(), solve(&cell, &inc, &whole.reference()).unwrap());
-            assert!(max_difference(&fast, &reference) < 1e-12, "{shape:?}: {:e}", max_difference(&fast, &reference));
+            assert!(fast.max_difference(&reference) < 1e-12, "{shape:?}: {:e}", fast.max_difference(&reference));
             assert!((fast.r_total + fast.t_total - 1.0).abs() < 1e-12, "{shape:?}: R + T = {}", fast.r_total + fast.t_total);
             // The whole-space mode matrix really has repeated eigenvalues, and the sector's does not.
             let (ords, kx, ky, t) = real_tensor(&cell, 49);
