@@ -11,8 +11,9 @@
 //! the pupil centre, and measured on the simulated centroids.
 
 use crate::eye::{Eye, Retina};
-use crate::image::{RetinalImage, ViewOptions, Viewer};
+use crate::image::{RetinalImage, ViewOptions};
 use crate::metrics::{Window, centroid, gradient_energy, ideal_image, layer_centroid, seen_angle_x};
+use crate::multiplex::{Imager, Multiplexed, Part};
 use crate::{Error, Result};
 use ii_render::lut::{Calibration, SeparableLut};
 use ii_render::scene::{Layer, Scene};
@@ -93,24 +94,36 @@ pub fn glyph_window(layer: &Layer, eye: &Eye, retina: &Retina) -> (Window, Array
 
 /// The figures of `layer` imaged alone (`single` is its elemental image array) by `viewer`: the sharpness
 /// against its ideal image and the centroid, over its [`glyph_window`] (`predicted_x` is left NaN).
-pub fn glyph_metrics(viewer: &mut Viewer, layer: &Layer, single: &[u8], retina: &Retina) -> Result<GlyphMetrics> {
+pub fn glyph_metrics(viewer: &mut impl Imager, layer: &Layer, single: &[u8], retina: &Retina) -> Result<GlyphMetrics> {
     let img = viewer.image(single)?.luminance();
-    let (win, ideal) = glyph_window(layer, viewer.eye(), retina);
-    let g_sim = gradient_energy(&img, retina.pitch, win);
+    Ok(glyph_metrics_of(&img, layer, viewer.eye(), retina))
+}
+
+/// [`glyph_metrics`] of `img`, the luminance of `layer` imaged alone for `eye`.
+pub fn glyph_metrics_of(img: &Array2<f64>, layer: &Layer, eye: &Eye, retina: &Retina) -> GlyphMetrics {
+    let (win, ideal) = glyph_window(layer, eye, retina);
+    let g_sim = gradient_energy(img, retina.pitch, win);
     let g_ideal = gradient_energy(&ideal, retina.pitch, win);
-    Ok(GlyphMetrics {
+    GlyphMetrics {
         name: layer.source.clone(),
         z: layer.z,
         sharpness: if g_ideal > 0.0 { g_sim / g_ideal } else { 0.0 },
         gradient_energy: g_sim,
-        centroid: centroid(&img, retina, win).unwrap_or((f64::NAN, f64::NAN)),
+        centroid: centroid(img, retina, win).unwrap_or((f64::NAN, f64::NAN)),
         predicted_x: f64::NAN,
-    })
+    }
 }
 
 /// Run the experiment for `glyphs` (at least two layers; the first is "near"), at `accommodations` (plane z)
 /// and `angles` (at least two views).
 pub fn focus_cue(sys: &System, glyphs: &[Layer], accommodations: &[f64], angles: &[f64], opts: &ViewOptions) -> Result<FocusCue> {
+    focus_cue_multiplexed(&[Part { system: sys.clone(), options: opts.clone(), weight: 1.0 }], glyphs, accommodations, angles)
+}
+
+/// [`focus_cue`] through a multiplexed array ([`crate::multiplex`]); one part is the single array, bit for bit.
+pub fn focus_cue_multiplexed(parts: &[Part], glyphs: &[Layer], accommodations: &[f64], angles: &[f64]) -> Result<FocusCue> {
+    crate::multiplex::check_parts(parts)?;
+    let (sys, opts) = (&parts[0].system, &parts[0].options);
     if glyphs.len() < 2 {
         return Err(Error::invalid("glyphs", "at least two layers", format!("{}", glyphs.len())));
     }
@@ -127,7 +140,7 @@ pub fn focus_cue(sys: &System, glyphs: &[Layer], accommodations: &[f64], angles:
     for &z_acc in accommodations {
         for &angle in angles {
             let eye = Eye::of_system(sys, z_acc).at_angle(angle);
-            let mut viewer = Viewer::new(sys, &eye, opts)?;
+            let mut viewer = Multiplexed::new(parts, &eye)?;
             let mut metrics = Vec::new();
             for (i, layer) in glyphs.iter().enumerate() {
                 let mut m = glyph_metrics(&mut viewer, layer, &single[i], &opts.retina)?;

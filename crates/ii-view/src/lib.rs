@@ -14,7 +14,10 @@
 //! - [`reference`]: the ray-sampled eye (exact rays over the pupil through the metalens's grating equation
 //!   to the panel, diffraction added) and per-pixel wave optics for small cases.
 //! - [`metrics`], [`focus`]: sharpness, centroids, the paper's focus-cue and parallax experiment.
-//! - [`resolution`]: the ring target and PPD, through-focus modulation, the eyebox against F-number.
+//! - [`resolution`]: the ring target and PPD, through-focus modulation, the depth of field, the eyebox
+//!   against F-number.
+//! - [`multiplex`]: polarisation-multiplexed arrays (a focal length per polarisation), their retinal image the
+//!   incoherent sum of the polarisations'.
 //!
 //! Conventions: SI units; the array in z = 0, the panel at z = -g, the pupil at z = d cos(a); retinal
 //! images in the camera's angles, row 0 at the top, linear irradiance normalised so that an in-focus white
@@ -41,6 +44,7 @@ pub mod eye;
 pub mod focus;
 pub mod image;
 pub mod metrics;
+pub mod multiplex;
 pub mod psf;
 pub mod reference;
 pub mod resolution;

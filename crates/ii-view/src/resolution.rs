@@ -19,10 +19,17 @@
 //!   which a white panel is seen with less than [`MAX_CROSSTALK`] of its light from neighbouring elemental
 //!   images and at least `1 - MAX_CROSSTALK` of the light the centred eye gets from the lenses' own ones
 //!   (the first-order eyebox asks both of each lens's chief ray: its own image, and not off the panel).
+//! - **Depth of field.** The same grating moved through depth with the eye accommodated on it
+//!   ([`in_focus_scan`]): the depth range over which its modulation stays at or above a threshold
+//!   ([`depth_range`]). The display forms a voxel off its central depth plane from several lenses' beams, each
+//!   still focused on that plane, so the modulation falls with the dioptric distance from it. The scan keeps
+//!   each depth's [`Fundamental`], which is linear in the image: the modulation of any mixture of
+//!   polarisations ([`crate::multiplex`]) follows from its parts' scans without imaging it again.
 
 use crate::eye::{Eye, Retina};
 use crate::focus::render_eia;
-use crate::image::{ViewOptions, Viewer};
+use crate::image::{RetinalImage, ViewOptions, Viewer};
+use crate::multiplex::{Multiplexed, Part};
 use crate::{Error, Result};
 use ii_render::scene::Layer;
 use ii_render::system::System;
@@ -136,31 +143,173 @@ pub fn grating_layer(sys: &System, z: f64, freq: f64, half_field: f64) -> Result
     Ok(Layer::new(z, pitch, n, n, rgb, "grating")?)
 }
 
-/// Modulation of the fundamental at `freq` cycles/rad along x over the central band of `img`
-/// (the middle half of the field), relative to the mean.
-pub fn modulation_at(img: &Array2<f64>, retina: &Retina, freq: f64) -> f64 {
-    let n = retina.n;
-    // At least one whole period must fit the central half of the field.
-    if !(freq.is_finite() && freq * (n / 2) as f64 * retina.pitch >= 1.0) || img.dim() != (n, n) {
-        return f64::NAN;
+/// The sums behind [`modulation_at`]: the fundamental's sine and cosine sums and the plain sum of the image
+/// over the central band, and the samples summed. They are linear in the image, so the fundamental of a
+/// weighted sum of images is the same weighted sum of theirs ([`Fundamental::mix`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Fundamental {
+    /// `sum v sin(2 pi freq psi_x)`.
+    pub sin: f64,
+    /// `sum v cos(2 pi freq psi_x)`.
+    pub cos: f64,
+    /// `sum v`.
+    pub sum: f64,
+    /// Samples summed.
+    pub samples: usize,
+}
+
+impl Fundamental {
+    /// The sums of `img` at `freq` cycles/rad along x over the central band (the middle half of the field, cut to
+    /// whole periods so the fundamental is orthogonal to the mean); `None` when not one period fits or the image
+    /// is not the retina's.
+    pub fn of(img: &Array2<f64>, retina: &Retina, freq: f64) -> Option<Self> {
+        let n = retina.n;
+        if !(freq.is_finite() && freq * (n / 2) as f64 * retina.pitch >= 1.0) || img.dim() != (n, n) {
+            return None;
+        }
+        let (lo, hi) = (n / 4, 3 * n / 4);
+        let span = (hi - lo) as f64 * retina.pitch;
+        let periods = (span * freq).floor().max(1.0);
+        let hi = lo + ((periods / freq) / retina.pitch).round() as usize;
+        let (mut s, mut c, mut m, mut k) = (0.0, 0.0, 0.0, 0usize);
+        for r in n / 4..3 * n / 4 {
+            for j in lo..hi.min(n) {
+                let v = img[[r, j]];
+                let ph = 2.0 * std::f64::consts::PI * freq * retina.psi_x(j);
+                s += v * ph.sin();
+                c += v * ph.cos();
+                m += v;
+                k += 1;
+            }
+        }
+        Some(Fundamental { sin: s, cos: c, sum: m, samples: k })
     }
-    let (lo, hi) = (n / 4, 3 * n / 4);
-    // Whole periods only, so the fundamental is orthogonal to the mean.
-    let span = (hi - lo) as f64 * retina.pitch;
-    let periods = (span * freq).floor().max(1.0);
-    let hi = lo + ((periods / freq) / retina.pitch).round() as usize;
-    let (mut s, mut c, mut m, mut k) = (0.0, 0.0, 0.0, 0usize);
-    for r in n / 4..3 * n / 4 {
-        for j in lo..hi.min(n) {
-            let v = img[[r, j]];
-            let ph = 2.0 * std::f64::consts::PI * freq * retina.psi_x(j);
-            s += v * ph.sin();
-            c += v * ph.cos();
-            m += v;
-            k += 1;
+
+    /// The modulation: the fundamental's amplitude over the mean (0 for an image without light).
+    pub fn modulation(&self) -> f64 {
+        let (s, c, m, k) = (self.sin, self.cos, self.sum, self.samples as f64);
+        if m <= 0.0 { 0.0 } else { 2.0 * s.hypot(c) / k / (m / k) }
+    }
+
+    /// `sum_k w_k F_k` for fundamentals over the same samples (`None` for none, or for different samples).
+    pub fn mix(parts: &[(Fundamental, f64)]) -> Option<Self> {
+        let samples = parts.first()?.0.samples;
+        if parts.iter().any(|(f, _)| f.samples != samples) {
+            return None;
+        }
+        let (mut sin, mut cos, mut sum) = (0.0, 0.0, 0.0);
+        for (f, w) in parts {
+            sin += w * f.sin;
+            cos += w * f.cos;
+            sum += w * f.sum;
+        }
+        Some(Fundamental { sin, cos, sum, samples })
+    }
+}
+
+/// Modulation of the fundamental at `freq` cycles/rad along x over the central band of `img`
+/// (the middle half of the field), relative to the mean ([`Fundamental`]; NaN when not one period fits).
+pub fn modulation_at(img: &Array2<f64>, retina: &Retina, freq: f64) -> f64 {
+    Fundamental::of(img, retina, freq).map_or(f64::NAN, |f| f.modulation())
+}
+
+/// The modulation of the grating layers themselves (`128 +- 127` of 255): scans report the retinal modulation
+/// over it.
+pub const GRATING_MODULATION: f64 = 127.0 / 128.0;
+
+/// A retinal image's unnormalised luminance, `sum_ch data_ch white_ch`: the irradiance in the units the parts
+/// of a mixture share (normalised images of two focal lengths do not).
+pub fn irradiance(img: &RetinalImage) -> Array2<f64> {
+    let (_, rows, cols) = img.data.dim();
+    let mut out = Array2::zeros((rows, cols));
+    for ch in 0..3 {
+        let w = img.white_peak[ch];
+        if w > 0.0 {
+            out.zip_mut_with(&img.data.index_axis(ndarray::Axis(0), ch), |o, &v| *o += w * v);
         }
     }
-    if m <= 0.0 { 0.0 } else { 2.0 * s.hypot(c) / k as f64 / (m / k as f64) }
+    out
+}
+
+/// The grating of `freq` cycles/rad at each vergence `a` of `vergences` (dioptres from the eye, > 0: depth
+/// `z = d - 1 / a`), seen by the on-axis eye accommodated on it through the (multiplexed) array of `parts`:
+/// the [`Fundamental`] of each image's [`irradiance`].
+pub fn in_focus_scan(parts: &[Part], freq: f64, vergences: &[f64]) -> Result<Vec<Fundamental>> {
+    crate::multiplex::check_parts(parts)?;
+    let (sys, opts) = (&parts[0].system, &parts[0].options);
+    if !(freq.is_finite() && freq * opts.retina.half_field() >= 1.0) {
+        return Err(Error::invalid(
+            "grating frequency",
+            format!("at least one period over the central half of the field (>= {:.3e} cycles/rad)", 1.0 / opts.retina.half_field()),
+            format!("{freq}"),
+        ));
+    }
+    vergences
+        .iter()
+        .map(|&a| {
+            if !(a.is_finite() && a > 1.0 / (sys.eye_relief * 1e3) && 1.0 / a > sys.eye_relief) {
+                return Err(Error::invalid("vergence", "a depth behind the array (0 < 1 / a - d < 1000 d)", format!("{a} D")));
+            }
+            let z = sys.eye_relief - 1.0 / a;
+            let eia = render_eia(sys, vec![grating_layer(sys, z, freq, opts.retina.half_field())?])?;
+            let img = Multiplexed::new(parts, &Eye::of_system(sys, z))?.image(&eia)?;
+            Fundamental::of(&irradiance(&img), &opts.retina, freq).ok_or_else(|| Error::invalid("retina", "a retina the grating fits", ""))
+        })
+        .collect()
+}
+
+/// A depth range in vergence (dioptres from the eye): where a modulation curve stays at or above a threshold.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DepthRange {
+    /// The smaller vergence (the far end), dioptres.
+    pub far_vergence: f64,
+    /// The larger vergence (the near end), dioptres.
+    pub near_vergence: f64,
+    /// Whether the range runs to the scan's first or last vergence, so it may be wider than reported.
+    pub clipped: bool,
+}
+
+impl DepthRange {
+    /// The range's width, dioptres.
+    pub fn width(&self) -> f64 {
+        self.near_vergence - self.far_vergence
+    }
+}
+
+/// The widest run of consecutive samples of `modulation` (at increasing `vergences`) at or above `threshold`,
+/// each end placed where the straight line to the next sample below crosses the threshold; `None` when no
+/// sample reaches it. A NaN sample counts as below.
+pub fn depth_range(vergences: &[f64], modulation: &[f64], threshold: f64) -> Option<DepthRange> {
+    let n = vergences.len().min(modulation.len());
+    let above = |i: usize| modulation[i] >= threshold;
+    let cross = |i: usize, j: usize| {
+        // Sample i is above, j below (or NaN): where the line between them meets the threshold.
+        let (mi, mj) = (modulation[i], modulation[j]);
+        if !mj.is_finite() || mi == mj {
+            return vergences[i];
+        }
+        vergences[i] + (vergences[j] - vergences[i]) * (mi - threshold) / (mi - mj)
+    };
+    let mut best: Option<DepthRange> = None;
+    let mut i = 0;
+    while i < n {
+        if !above(i) {
+            i += 1;
+            continue;
+        }
+        let start = i;
+        while i + 1 < n && above(i + 1) {
+            i += 1;
+        }
+        let far = if start == 0 { vergences[0] } else { cross(start, start - 1) };
+        let near = if i + 1 == n { vergences[n - 1] } else { cross(i, i + 1) };
+        let r = DepthRange { far_vergence: far, near_vergence: near, clipped: start == 0 || i + 1 == n };
+        if best.is_none_or(|b| r.width() > b.width()) {
+            best = Some(r);
+        }
+        i += 1;
+    }
+    best
 }
 
 /// The retinal modulation of a grating at depth `z` for each accommodation vergence in `vergences`
@@ -235,4 +384,42 @@ pub fn eyebox_width(positions: &[f64], scan: &[(f64, f64)], limit: f64) -> f64 {
         best = best.max(positions[positions.len() - 1] - positions[a]);
     }
     best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_depth_range_is_the_widest_run_with_interpolated_ends() {
+        let v = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
+        // Two runs: samples 1-2 (1.5 to 3.5 D once interpolated, 2 D) and 4-5 (4.25 to 6.5 D, 2.25 D).
+        let m = [0.1, 0.5, 0.4, 0.2, 0.6, 0.6, 0.0];
+        let r = depth_range(&v, &m, 0.3).unwrap();
+        assert!((r.far_vergence - 4.25).abs() < 1e-12 && (r.near_vergence - 6.5).abs() < 1e-12 && !r.clipped, "{r:?}");
+        assert!((r.width() - 2.25).abs() < 1e-12);
+        let first = depth_range(&v[..4], &m[..4], 0.3).unwrap();
+        assert!((first.far_vergence - 1.5).abs() < 1e-12 && (first.near_vergence - 3.5).abs() < 1e-12, "{first:?}");
+        // A run to the scan's end is clipped there; NaN counts as below; nothing above is None.
+        let r = depth_range(&v, &[0.9, 0.9, f64::NAN, 0.0, 0.0, 0.0, 0.0], 0.3).unwrap();
+        assert!(r.clipped && r.far_vergence == 1.0 && r.near_vergence == 2.0, "{r:?}");
+        assert!(depth_range(&v, &[0.1; 7], 0.3).is_none());
+    }
+
+    #[test]
+    fn fundamentals_mix_linearly_and_give_the_modulation() {
+        let retina = Retina::spanning(64, 0.05).unwrap();
+        let freq = 8.0 / retina.half_field();
+        let grating = |amp: f64, shift: f64| {
+            Array2::from_shape_fn((64, 64), |(_, j)| 1.0 + amp * (2.0 * std::f64::consts::PI * freq * retina.psi_x(j) + shift).cos())
+        };
+        let (a, b) = (grating(0.8, 0.0), grating(0.4, std::f64::consts::PI));
+        let fa = Fundamental::of(&a, &retina, freq).unwrap();
+        assert!((fa.modulation() - 0.8).abs() < 1e-9, "{}", fa.modulation());
+        let mixed = Fundamental::mix(&[(fa, 0.5), (Fundamental::of(&b, &retina, freq).unwrap(), 0.5)]).unwrap();
+        let direct = modulation_at(&(0.5 * &a + 0.5 * &b), &retina, freq);
+        // Out of phase: (0.8 - 0.4) / 2 over a mean of 1.
+        assert!((mixed.modulation() - direct).abs() < 1e-12 && (direct - 0.2).abs() < 1e-9, "{} {direct}", mixed.modulation());
+        assert!(modulation_at(&a, &retina, 0.1).is_nan());
+    }
 }

@@ -439,3 +439,45 @@ fn the_clip_fraction_from_edges_is_the_direct_one() {
         assert!(clipped > 100, "{aperture}: {clipped} footprints cross the pupil's edge");
     }
 }
+
+/// The grating moved through depth with the eye on it is sharpest at the central depth plane and loses its
+/// modulation away from it (the beams stay focused on that plane), within the scanned range.
+#[test]
+fn in_focus_modulation_peaks_at_the_central_depth_plane() {
+    use ii_view::multiplex::Part;
+    use ii_view::resolution::{GRATING_MODULATION, depth_range, in_focus_scan};
+    let sys = paper();
+    let o = opts(&sys, 192, 0.1);
+    let freq = 3.0 * 180.0 / std::f64::consts::PI;
+    let vergences: Vec<f64> = (0..=20).map(|i| 4.0 + 2.0 * i as f64).collect();
+    let part = Part { system: sys.clone(), options: o, weight: 1.0 };
+    let m: Vec<f64> = in_focus_scan(&[part], freq, &vergences).unwrap().iter().map(|f| f.modulation() / GRATING_MODULATION).collect();
+    let cdp = 1.0 / (sys.eye_relief - cdp(&sys));
+    let (i, peak) = m.iter().enumerate().fold((0, f64::NEG_INFINITY), |b, (i, &v)| if v > b.1 { (i, v) } else { b });
+    assert!((vergences[i] - cdp).abs() <= 2.0 && peak > 0.6, "peak {peak} at {} D, CDP at {cdp:.2} D: {m:?}", vergences[i]);
+    let r = depth_range(&vergences, &m, 0.3).unwrap();
+    assert!(!r.clipped && r.far_vergence < cdp && r.near_vergence > cdp, "{r:?}: {m:?}");
+}
+
+/// The modulation of an unpolarised bifocal array follows from its two polarisations' scans, mixed by their
+/// fundamentals, as imaging the mixture gives it.
+#[test]
+fn a_bifocal_scan_follows_from_its_polarisations_scans() {
+    use ii_render::system::System as S;
+    use ii_view::multiplex::Part;
+    use ii_view::resolution::{Fundamental, in_focus_scan};
+    let sys = paper();
+    let o = opts(&sys, 128, 0.1);
+    let freq = 3.0 * 180.0 / std::f64::consts::PI;
+    let vergences = [8.0, 14.0, 20.0, 30.0];
+    let x = Part { system: S { focal_length: 5.6e-3, ..sys.clone() }, options: o.clone(), weight: 0.5 };
+    let y = Part { system: S { focal_length: 6.1e-3, ..sys.clone() }, options: o, weight: 0.5 };
+    let alone = |p: &Part| in_focus_scan(&[Part { weight: 1.0, ..p.clone() }], freq, &vergences).unwrap();
+    let (fx, fy) = (alone(&x), alone(&y));
+    let both = in_focus_scan(&[x, y], freq, &vergences).unwrap();
+    for k in 0..vergences.len() {
+        let mixed = Fundamental::mix(&[(fx[k], 0.5), (fy[k], 0.5)]).unwrap();
+        assert!((mixed.modulation() - both[k].modulation()).abs() < 1e-12, "{k}: {mixed:?} {:?}", both[k]);
+        assert!((fx[k].modulation() - fy[k].modulation()).abs() > 0.02, "the two focal lengths differ at {} D", vergences[k]);
+    }
+}

@@ -16,6 +16,7 @@
 //! - [`live`]: the state a live viewer's controls set and the prepared eyes, tables and kernels behind it, in a
 //!   bounded cache (`metaii serve`);
 //! - [`design`]: the paper's next designs by optimisation (the field-corrected edge lens, RGB-aware pillars);
+//!   [`bifocal`]: the polarisation-multiplexed bifocal array for an extended depth of field;
 //! - [`study`] and [`bench`]: accuracy against time, and timings; [`demo`]: all of it on the paper's systems;
 //! - [`input`]: systems and scenes by file or built-in name (compiled in), quantities; [`output`]: atomic
 //!   writes; [`timing`]: medians and the CPU model; [`memory`] and [`work`]: memory and run-time estimates, refused
@@ -43,6 +44,7 @@ pub mod timing;
 pub mod work;
 
 pub mod bench;
+pub mod bifocal;
 pub mod birefringent;
 pub mod demo;
 pub mod design;

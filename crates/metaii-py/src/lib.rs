@@ -374,6 +374,21 @@ fn design_pillars<'py>(
     Ok((text, after.into_pyarray(py).into_any(), before.into_pyarray(py).into_any()))
 }
 
+/// `metaii design bifocal`: the report's JSON and the chosen rectangle's widths `wx`, `wy` per lattice cell.
+#[pyfunction]
+fn design_bifocal<'py>(
+    py: Python<'py>,
+    request: &Bound<'py, PyAny>,
+    parallel: bool,
+) -> PyResult<(String, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+    let req: api::bifocal::BifocalRequest = read_request(request)?;
+    let mut r = blocking(py, move || api::bifocal::bifocal(&req, &context(parallel)))?.map_err(py_err)?;
+    let text = json(&r)?;
+    let mut widths = std::mem::take(&mut r.pillar_widths).into_iter();
+    let (wx, wy) = (widths.next().unwrap_or_default(), widths.next().unwrap_or_default());
+    Ok((text, wx.into_pyarray(py).into_any(), wy.into_pyarray(py).into_any()))
+}
+
 /// A test hook: a call that takes `seconds` on the worker thread without the GIL, to show that other Python
 /// threads run meanwhile and that Ctrl-C interrupts the wait.
 #[pyfunction]
@@ -494,6 +509,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(resolution, m)?)?;
     m.add_function(wrap_pyfunction!(design_field, m)?)?;
     m.add_function(wrap_pyfunction!(design_pillars, m)?)?;
+    m.add_function(wrap_pyfunction!(design_bifocal, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_shard, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_merge, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_prepare, m)?)?;

@@ -13,7 +13,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[3]
 
 #: Keys that hold wall-clock times or the files written: they differ between any two runs.
-TIMING_KEYS = {"seconds", "stages_s", "first_lens_stages_s", "dispersion_stages_s", "files", "lut_build_s", "render_s", "image_s", "cue_s", "sweep_s", "ascent_s", "evaluation_s", "total_s", "library_s"}
+TIMING_KEYS = {"seconds", "stages_s", "first_lens_stages_s", "dispersion_stages_s", "files", "lut_build_s", "render_s", "image_s", "cue_s", "sweep_s", "ascent_s", "evaluation_s", "total_s", "library_s", "scan_s", "realise_s"}
 
 
 @pytest.fixture(scope="session")

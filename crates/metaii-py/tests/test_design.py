@@ -2,6 +2,7 @@
 files the CLI writes."""
 
 import numpy as np
+import pytest
 
 import metaii
 from conftest import REPO, untimed
@@ -50,3 +51,15 @@ def test_design_pillars_equals_the_cli(cli, tmp_path):
     assert untimed(got.to_dict()) == untimed(want)
     assert np.array_equal(np.load(out / "pillar_levels.npy"), got.pillar_levels) and got.pillar_levels.dtype == np.uint8
     assert got.mean_after > got.mean_before and got.cells_changed > 0
+
+
+def test_design_bifocal_equals_the_cli(cli, tmp_path):
+    out = tmp_path / "bifocal"
+    args = ["--focal-lengths", "5.6mm,6.1mm", "--scan", "6,12,18,24,30", "--retina", "64", "--widths", "3"]
+    want = cli("design", "bifocal", *args, "--out", out, "--json")
+    got = metaii.design_bifocal(focal_lengths=("5.6mm", "6.1mm"), scan=[6, 12, 18, 24, 30], retina=64, widths=3)
+    assert untimed(got.to_dict()) == untimed(want)
+    assert np.array_equal(np.load(out / "pillar_wx.npy"), got.pillar_wx, equal_nan=True)
+    assert got.bifocal["focal_length_x_m"] == 5.6e-3 and got.search["stopped"] == "the requested pair (no search)"
+    with pytest.raises(ValueError, match="focal_lengths: expected two lengths"):
+        metaii.design_bifocal(focal_lengths=("5.6mm",))

@@ -1,9 +1,10 @@
-//! `metaii design field|pillars`: flags to [`metaii_api::design::FieldRequest`] and
-//! [`metaii_api::design::PillarsRequest`]; the design's files written under `--out`, the report printed.
+//! `metaii design field|pillars|bifocal`: flags to [`metaii_api::design::FieldRequest`],
+//! [`metaii_api::design::PillarsRequest`] and [`metaii_api::bifocal::BifocalRequest`]; the design's files written
+//! under `--out`, the report printed.
 
 use crate::inputs::{finish, quantity};
 use anyhow::Result;
-use metaii_api::design;
+use metaii_api::{bifocal, design};
 use optics_core::units::Dimension;
 use std::path::PathBuf;
 
@@ -16,6 +17,72 @@ pub enum What {
     /// Every cell's pillar chosen for the mean focal efficiency at 460, 547 and 630 nm, warm-started from the
     /// nearest-phase rule; both compared at the three wavelengths.
     Pillars(PillarsArgs),
+    /// A polarisation-multiplexed bifocal array (a focal length per linear polarisation) for an extended depth
+    /// of field: the pair chosen by its depth of field under the focus-cue constraint, realised with
+    /// rectangular pillars; both arrays compared through the same depth scan.
+    Bifocal(BifocalArgs),
+}
+
+/// Arguments of `metaii design bifocal`.
+#[derive(clap::Args, Debug)]
+pub struct BifocalArgs {
+    /// System file (TOML), or a built-in name (default paper-real).
+    #[arg(long)]
+    pub system: Option<String>,
+    /// Candidate central-depth-plane vergences, dioptres from the eye, comma-separated (default 4 to 38 in
+    /// steps of 2; the system's own focal length is always a candidate).
+    #[arg(long, value_delimiter = ',')]
+    pub candidates: Option<Vec<f64>>,
+    /// Evaluate this pair `FX,FY` (e.g. `5.6mm,6.1mm`) instead of searching.
+    #[arg(long, value_delimiter = ',')]
+    pub focal_lengths: Option<Vec<String>>,
+    /// Vergences of the depth scan, dioptres, comma-separated (default 2 to 46 in steps of 1).
+    #[arg(long, value_delimiter = ',')]
+    pub scan: Option<Vec<f64>>,
+    /// The grating's frequency at the eye, cycles/deg.
+    #[arg(long, default_value_t = 3.0)]
+    pub cycles_per_deg: f64,
+    /// The modulation the depth of field keeps.
+    #[arg(long, default_value_t = 0.3)]
+    pub threshold: f64,
+    /// The focus-cue ratio both ends of the paper's experiment keep.
+    #[arg(long, default_value_t = 1.2)]
+    pub min_cue_ratio: f64,
+    /// Retinal samples per side.
+    #[arg(long, default_value_t = 256)]
+    pub retina: usize,
+    /// Widths per axis of the rectangular pillar library.
+    #[arg(long, default_value_t = 16)]
+    pub widths: usize,
+    /// Directory for design.json, the pillar maps and the figures (nothing is written without it).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl BifocalArgs {
+    /// The request these flags ask for.
+    pub fn request(&self) -> Result<bifocal::BifocalRequest> {
+        let d = bifocal::BifocalRequest::default();
+        let focal_lengths = match self.focal_lengths.as_deref() {
+            None => None,
+            Some([x, y]) => Some((quantity("--focal-lengths", x, Dimension::Length)?, quantity("--focal-lengths", y, Dimension::Length)?)),
+            Some(v) => anyhow::bail!(metaii_api::error::bad_input(format!("--focal-lengths: expected two lengths FX,FY, got {}", v.len()))),
+        };
+        Ok(bifocal::BifocalRequest {
+            system: self.system.clone(),
+            candidates: self.candidates.clone().unwrap_or(d.candidates),
+            focal_lengths,
+            scan: self.scan.clone().unwrap_or(d.scan),
+            frequency: self.cycles_per_deg * 180.0 / std::f64::consts::PI,
+            threshold: self.threshold,
+            min_cue_ratio: self.min_cue_ratio,
+            retina: self.retina,
+            widths: self.widths,
+        })
+    }
 }
 
 /// Arguments of `metaii design pillars`.
@@ -109,6 +176,16 @@ pub fn run(what: What) -> Result<()> {
             let warnings = report.warnings.clone();
             finish(a.json, &report, &warnings, || report.text())
         }
+        What::Bifocal(a) => {
+            let req = a.request()?;
+            let bar = crate::progress::Bar::new(!a.json);
+            let mut report = bifocal::bifocal(&req, &crate::context(&bar))?;
+            if let Some(dir) = &a.out {
+                report.write(dir)?;
+            }
+            let warnings = report.warnings.clone();
+            finish(a.json, &report, &warnings, || report.text())
+        }
         What::Pillars(a) => {
             let bar = crate::progress::Bar::new(!a.json);
             let mut report = design::pillars(&a.request(), &crate::context(&bar))?;
@@ -138,6 +215,18 @@ mod tests {
         assert_eq!(a.request().unwrap(), design::FieldRequest::default());
         let Cli { what: What::Pillars(a) } = Cli::parse_from(["design", "pillars"]) else { panic!("pillars") };
         assert_eq!(a.request(), design::PillarsRequest::default());
+        let Cli { what: What::Bifocal(a) } = Cli::parse_from(["design", "bifocal"]) else { panic!("bifocal") };
+        let r = a.request().unwrap();
+        assert!((r.frequency / bifocal::BifocalRequest::default().frequency - 1.0).abs() < 1e-12);
+        assert_eq!(
+            bifocal::BifocalRequest { frequency: bifocal::BifocalRequest::default().frequency, ..r },
+            bifocal::BifocalRequest::default()
+        );
+        let Cli { what: What::Bifocal(a) } = Cli::parse_from(["design", "bifocal", "--focal-lengths", "5.6mm,6.1mm"]) else {
+            panic!("bifocal")
+        };
+        let (x, y) = a.request().unwrap().focal_lengths.unwrap();
+        assert!((x - 5.6e-3).abs() < 1e-15 && (y - 6.1e-3).abs() < 1e-15);
         let Cli { what: What::Field(a) } = Cli::parse_from(["design", "field", "--angle", "10deg"]) else { panic!("field") };
         assert!((a.request().unwrap().angle.unwrap() - 10f64.to_radians()).abs() < 1e-15);
     }

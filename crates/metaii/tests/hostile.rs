@@ -324,3 +324,24 @@ fn sigterm_during_a_large_write_leaves_no_partial_file() {
     }
     assert!(caught >= 1, "no run was stopped while writing (the write was too quick to catch)");
 }
+
+/// `design bifocal` refuses an unreachable focal length, a malformed pair and an empty library in one line each,
+/// before any work, and leaves no `--out` folder.
+#[test]
+fn unreachable_bifocal_designs_are_refused_in_one_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    refused(
+        &["design", "bifocal", "--focal-lengths", "4mm,6mm", "--out", "bf"],
+        d,
+        "--focal-lengths (x): expected a focal length longer than the 5.000 mm gap",
+    );
+    refused(&["design", "bifocal", "--focal-lengths", "6mm", "--out", "bf"], d, "--focal-lengths: expected two lengths FX,FY, got 1");
+    refused(
+        &["design", "bifocal", "--focal-lengths", "6mm,0.2mm", "--out", "bf"],
+        d,
+        "--focal-lengths (y): expected a focal length longer than the 5.000 mm gap",
+    );
+    refused(&["design", "bifocal", "--widths", "1", "--out", "bf"], d, "--widths: expected a library of 2 to 64 widths per axis, got 1");
+    assert!(!d.join("bf").exists());
+}

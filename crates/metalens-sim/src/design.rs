@@ -66,6 +66,46 @@ impl PillarSet {
     }
 }
 
+/// One complex transmission per lattice cell, at one wavelength: a lens whose cells are chosen one by one
+/// rather than by a rule of the design phase (an optimised assignment, or one polarisation of a birefringent
+/// pillar lens, each cell's pillar chosen for a pair of phases).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CellMap {
+    /// The wavelength the transmissions hold at, metres (the only one the map can be simulated at).
+    pub wavelength: f64,
+    /// The integer coordinates `(i, j)` of the cell in column 0 and row 0; cell `(i, j)` is centred at
+    /// `((i + 1/2) a, (j + 1/2) a)` from the lens centre.
+    pub first: (i64, i64),
+    /// `t[[j - first.1, i - first.0]]`: rows run along y, columns along x. Cells outside it transmit nothing.
+    pub t: ndarray::Array2<Complex64>,
+}
+
+impl CellMap {
+    /// The transmission of cell `(i, j)` (zero outside the map).
+    pub fn at(&self, i: i64, j: i64) -> Complex64 {
+        let (c, r) = (i - self.first.0, j - self.first.1);
+        let (rows, cols) = self.t.dim();
+        if c < 0 || r < 0 || c as usize >= cols || r as usize >= rows {
+            return Complex64::new(0.0, 0.0);
+        }
+        self.t[[r as usize, c as usize]]
+    }
+
+    /// Check the map: a finite positive wavelength, at least one cell, finite transmissions.
+    pub fn validate(&self) -> Result<(), Error> {
+        if !(self.wavelength.is_finite() && self.wavelength > 0.0) {
+            return Err(Error::invalid("cell map wavelength", "a finite value > 0 m", format!("{}", self.wavelength)));
+        }
+        if self.t.is_empty() {
+            return Err(Error::invalid("cell map", "at least one cell", ""));
+        }
+        if let Some(((r, c), v)) = self.t.indexed_iter().find(|(_, v)| !(v.re.is_finite() && v.im.is_finite())) {
+            return Err(Error::invalid("cell map", "finite transmissions", format!("{v} at row {r}, column {c}")));
+        }
+        Ok(())
+    }
+}
+
 /// How the lens phase is realised.
 #[derive(Clone, Debug, PartialEq)]
 pub enum PhaseModel {
@@ -80,6 +120,9 @@ pub enum PhaseModel {
     /// The wrapped phase rounded to the set's levels per lattice cell, each cell transmitting its pillar's
     /// RCWA transmission at the simulated wavelength (amplitude and real phase, not the ideal level).
     Pillars(std::sync::Arc<PillarSet>),
+    /// Every cell's transmission given ([`CellMap`]), at the map's wavelength only; the aperture still
+    /// clips the cells it straddles, as for the other models.
+    Cells(std::sync::Arc<CellMap>),
 }
 
 impl PhaseModel {
@@ -89,6 +132,7 @@ impl PhaseModel {
             PhaseModel::Ideal => None,
             PhaseModel::Quantized { levels } => Some(*levels),
             PhaseModel::Pillars(set) => Some(set.levels()),
+            PhaseModel::Cells(_) => None,
         }
     }
 
@@ -102,6 +146,10 @@ impl PhaseModel {
                 set.levels(),
                 set.widths.iter().map(|w| format!("{:.0}", w * 1e9)).collect::<Vec<_>>().join(", ")
             ),
+            PhaseModel::Cells(map) => {
+                let (rows, cols) = map.t.dim();
+                format!("cell map ({cols} x {rows} cells at {:.1} nm)", map.wavelength * 1e9)
+            }
         }
     }
 }
@@ -153,8 +201,10 @@ impl LensDesign {
         {
             return Err(Error::invalid("levels", "at least 2 phase levels", format!("{levels}")));
         }
-        if let PhaseModel::Pillars(set) = &self.model {
-            set.validate()?;
+        match &self.model {
+            PhaseModel::Pillars(set) => set.validate()?,
+            PhaseModel::Cells(map) => map.validate()?,
+            _ => {}
         }
         Ok(())
     }
@@ -205,13 +255,19 @@ impl LensDesign {
     /// away from the design wavelength the wrapped phase's 2 pi jumps no longer vanish, so both must be
     /// sampled at the lattice; the ideal phase at the design wavelength is smooth and needs only its bandwidth.
     pub fn needs_lattice(&self, wavelength: f64) -> bool {
-        self.model.levels().is_some() || (wavelength / self.design_wavelength - 1.0).abs() > 1e-9
+        self.model.levels().is_some()
+            || matches!(self.model, PhaseModel::Cells(_))
+            || (wavelength / self.design_wavelength - 1.0).abs() > 1e-9
     }
 
     /// The design delay (radians in `[0, 2 pi)`) at `(x, y)` relative to the lens centre, as realised by the
     /// model: continuous, or the value at the centre of the lattice cell rounded to the nearest level.
     pub fn delay(&self, x: f64, y: f64) -> f64 {
         let two_pi = 2.0 * std::f64::consts::PI;
+        if let PhaseModel::Cells(map) = &self.model {
+            let a = self.lattice;
+            return map.at((x / a).floor() as i64, (y / a).floor() as i64).arg().rem_euclid(two_pi);
+        }
         match self.model.levels() {
             None => self.wrapped(x, y),
             Some(levels) => self.level(x, y, levels) as f64 * two_pi / levels as f64,
@@ -298,16 +354,28 @@ impl LensDesign {
             PhaseModel::Pillars(set) => Some((set.at(wavelength)?, set.levels())),
             _ => None,
         };
+        let cells = match &self.model {
+            PhaseModel::Cells(map) if (map.wavelength / wavelength - 1.0).abs() < 1e-9 => Some(map),
+            PhaseModel::Cells(map) => {
+                return Err(Error::invalid(
+                    "wavelength",
+                    format!("the cell map's {:.1} nm (its transmissions hold there only)", map.wavelength * 1e9),
+                    format!("{:.1} nm", wavelength * 1e9),
+                ));
+            }
+            _ => None,
+        };
         let sample = |x: f64, y: f64| {
             let c = self.cover(x, y, dx);
             if c == 0.0 {
                 return Complex64::new(0.0, 0.0);
             }
             let error = phase_error.map_or(0.0, |e| e.at((x / a).floor() as i64, (y / a).floor() as i64));
-            match pillars {
+            match (pillars, cells) {
                 // The pillar's own transmission at this wavelength (its dispersion is in the library).
-                Some((t, levels)) => c * t[self.level(x, y, levels)] * Complex64::from_polar(1.0, error * scale),
-                None => Complex64::from_polar(c, (self.delay(x, y) + error) * scale),
+                (Some((t, levels)), _) => c * t[self.level(x, y, levels)] * Complex64::from_polar(1.0, error * scale),
+                (None, Some(map)) => c * map.at((x / a).floor() as i64, (y / a).floor() as i64) * Complex64::from_polar(1.0, error * scale),
+                (None, None) => Complex64::from_polar(c, (self.delay(x, y) + error) * scale),
             }
         };
         // Rows in parallel: a lattice-sampled lens is millions of samples.
@@ -538,6 +606,35 @@ mod tests {
         let (cx, cy) = (((x / a).floor() + 0.1) * a, ((y / a).floor() + 0.9) * a);
         assert_eq!(q.delay(cx, cy), v);
         assert!(LensDesign { model: PhaseModel::Quantized { levels: 1 }, ..d }.validate().is_err());
+    }
+
+    /// A cell map holding the quantised lens's own transmissions samples to the same field, bit for bit, and
+    /// refuses any other wavelength.
+    #[test]
+    fn a_cell_map_of_the_quantised_lens_is_the_quantised_lens() {
+        let q = LensDesign { width: 12e-6, focal_length: 40e-6, model: PhaseModel::Quantized { levels: 8 }, ..LensDesign::paper() };
+        let range = q.cell_range();
+        let n = range.clone().count();
+        let mut t = ndarray::Array2::zeros((n, n));
+        // Every cell of the range, those straddling the aperture's edge included (the field counts their part
+        // inside): the quantised delay at the cell's centre.
+        let a = q.lattice;
+        for (r, j) in range.clone().enumerate() {
+            for (c, i) in range.clone().enumerate() {
+                t[[r, c]] = Complex64::from_polar(1.0, q.delay((i as f64 + 0.5) * a, (j as f64 + 0.5) * a));
+            }
+        }
+        let map = CellMap { wavelength: q.design_wavelength, first: (range.start, range.start), t };
+        let m = LensDesign { model: PhaseModel::Cells(std::sync::Arc::new(map)), ..q.clone() };
+        for (samples, dx) in [(64, q.lattice / 2.0), (40, q.lattice)] {
+            let a = q.field(q.design_wavelength, samples, dx, None).unwrap();
+            let b = m.field(q.design_wavelength, samples, dx, None).unwrap();
+            assert!(a.data.iter().zip(&b.data).all(|(u, v)| u.re.to_bits() == v.re.to_bits() && u.im.to_bits() == v.im.to_bits()));
+            assert!(a.data.iter().any(|u| u.norm() > 0.0));
+        }
+        assert!(m.needs_lattice(q.design_wavelength) && m.model.describe().starts_with("cell map"));
+        let e = m.field(630e-9, 64, q.lattice, None).unwrap_err().to_string();
+        assert!(e.contains("cell map's 547.0 nm"), "{e}");
     }
 
     #[test]

@@ -53,6 +53,7 @@ __all__ = [
     "Resolution",
     "FieldDesign",
     "PillarsDesign",
+    "BifocalDesign",
     "fig2",
     "propagate",
     "rcwa",
@@ -64,6 +65,7 @@ __all__ = [
     "resolution",
     "design_field",
     "design_pillars",
+    "design_bifocal",
     "quantity",
     "BUILTIN_SYSTEMS",
 ]
@@ -573,6 +575,50 @@ def design_pillars(system: Any = None, *, library: Any = None, levels: int = _UN
     )
     text, after, before = _native.design_pillars(req, bool(parallel))
     return PillarsDesign(text, {"pillar_levels": after, "pillar_levels_before": before})
+
+
+class BifocalDesign(Report):
+    """A polarisation-multiplexed bifocal array (``metaii design bifocal``): ``pillar_wx`` and ``pillar_wy`` are
+    the chosen rectangle's widths per lattice cell (m, NaN outside, row 0 at the bottom); ``single``,
+    ``bifocal``, ``realised`` and ``by_threshold`` as in the JSON."""
+
+
+def design_bifocal(
+    system: Any = None,
+    *,
+    candidates: Any = _UNSET,
+    focal_lengths: Any = _UNSET,
+    scan: Any = _UNSET,
+    cycles_per_degree: float = _UNSET,
+    threshold: float = _UNSET,
+    min_cue_ratio: float = _UNSET,
+    retina: int = _UNSET,
+    widths: int = _UNSET,
+    parallel: bool = True,
+) -> BifocalDesign:
+    """The bifocal array whose two central depth planes give the widest depth of field that keeps the paper's
+    focus cue, as ``metaii design bifocal``: ``candidates`` and ``scan`` are vergences (dioptres from the eye),
+    ``focal_lengths`` a pair ``(f_x, f_y)`` to evaluate instead of searching."""
+    vergences = lambda name, v: v if v is _UNSET else [number(f"{name}[{i}]", x) for i, x in enumerate(v)]  # noqa: E731
+    pair = _UNSET
+    if focal_lengths is not _UNSET:
+        fl = quantities("focal_lengths", focal_lengths)
+        if len(fl) != 2:
+            raise ValueError(f"focal_lengths: expected two lengths (f_x, f_y), got {len(fl)}")
+        pair = fl
+    req = request(
+        system=system_spec(system),
+        candidates=vergences("candidates", candidates),
+        focal_lengths=pair,
+        scan=vergences("scan", scan),
+        frequency=_UNSET if cycles_per_degree is _UNSET else number("cycles_per_degree", cycles_per_degree) * 180.0 / np.pi,
+        threshold=number("threshold", threshold),
+        min_cue_ratio=number("min_cue_ratio", min_cue_ratio),
+        retina=integer("retina", retina),
+        widths=integer("widths", widths),
+    )
+    text, wx, wy = _native.design_bifocal(req, bool(parallel))
+    return BifocalDesign(text, {"pillar_wx": wx, "pillar_wy": wy})
 
 
 from . import rcwa, sweep  # noqa: E402  (the submodules need the names above)

@@ -287,3 +287,28 @@ class PillarsDesign(Report):
 def design_pillars(
     system: SystemArg = None, *, library: Optional[PathLike] = None, levels: int = ..., iterations: int = ..., parallel: bool = True
 ) -> PillarsDesign: ...
+
+class BifocalDesign(Report):
+    pillar_wx: npt.NDArray[np.float64]
+    pillar_wy: npt.NDArray[np.float64]
+    single: Dict[str, Any]
+    bifocal: Dict[str, Any]
+    realised: Dict[str, Any]
+    by_threshold: List[Dict[str, Any]]
+    dof_ratio: float
+    contrast_cost: float
+    goal: str
+
+def design_bifocal(
+    system: SystemArg = None,
+    *,
+    candidates: Sequence[float] = ...,
+    focal_lengths: Sequence[Union[float, str]] = ...,
+    scan: Sequence[float] = ...,
+    cycles_per_degree: float = ...,
+    threshold: float = ...,
+    min_cue_ratio: float = ...,
+    retina: int = ...,
+    widths: int = ...,
+    parallel: bool = True,
+) -> BifocalDesign: ...

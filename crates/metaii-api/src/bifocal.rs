@@ -1,0 +1,1098 @@
+//! `metaii design bifocal`: a polarisation-multiplexed bifocal lens array for an extended depth of field, the
+//! paper's closing proposal, chosen by optimisation over the two focal lengths and realised with rectangular
+//! pillars (docs/design.md).
+//!
+//! Each lens focuses x-polarised light at `f_x` and y-polarised light at `f_y`, so the display has two central
+//! depth planes. Unpolarised display light sends half its power through each ([`ii_view::multiplex`]): the
+//! retinal image is the incoherent sum of the two polarisations' images.
+//!
+//! **The depth of field.** A 3 cycles/deg sinusoidal grating at depth `z`, seen on axis by the eye accommodated
+//! on it. Its retinal modulation, over the grating's own, is scanned over depth, and the depth of field is the
+//! widest range of vergences (dioptres from the eye) over which that modulation stays at or above 0.3
+//! ([`ii_view::resolution::depth_range`]). The single array and the bifocal one are measured the same way.
+//!
+//! **The optimisation.** The candidates are focal lengths whose central depth plane lies at a list of
+//! vergences, plus the paper's own. Each candidate's scan is made once. Because the scan keeps each image's
+//! fundamental, which is linear in the image, every pair's unpolarised scan follows exactly from its two
+//! polarisations' scans. The search is therefore exhaustive over the pairs. The objective is the depth of field
+//! in dioptres, subject to the focus cue: in the paper's experiment (the "3" and the "D" of the paper-real scene,
+//! the eye on each in turn), each glyph must stay at least `min_cue_ratio` times as sharp as the other when the
+//! eye is on it. The pairs are taken in decreasing depth of field until one keeps both ratios.
+//!
+//! **The realisation.** Every cell of the chosen lens takes the rectangular pillar `(wx, wy)` that best
+//! realises its two hyperbolic phases ([`metalens_sim::birefringent::choose`], from a library solved by RCWA
+//! at the design wavelength with the system's materials). Each polarisation's cell map is then simulated by
+//! fig2's lens characterisation, and its focal-plane PSF, dimmed by its efficiency against the ideal lens's,
+//! becomes that polarisation's kernel for the same depth scan.
+
+use crate::Context;
+use crate::error::{Result, bad_input, failed};
+use crate::input::{builtin_scene, lens_of, load_system};
+use ii_render::scene::Layer;
+use ii_render::system::System;
+use ii_view::eye::{Eye, Retina};
+use ii_view::focus::{glyph_metrics_of, render_eia};
+use ii_view::image::{PsfModel, RetinalImage, ViewOptions, Viewer};
+use ii_view::multiplex::{Part, mixture};
+use ii_view::psf::FocalPsf;
+use ii_view::resolution::{DepthRange, Fundamental, GRATING_MODULATION, depth_range, in_focus_scan};
+use metalens_sim::birefringent::{Library, choose};
+use metalens_sim::design::{CellMap, LensDesign, PhaseModel};
+use ndarray::Array2;
+use num_complex::Complex64;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// What `metaii design bifocal` is asked for (SI units; vergences in dioptres).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BifocalRequest {
+    /// System file or built-in name (`None`: paper-real).
+    pub system: Option<String>,
+    /// The candidates' central-depth-plane vergences, dioptres from the eye (the paper's own focal length is
+    /// always a candidate besides).
+    pub candidates: Vec<f64>,
+    /// The focal lengths `(f_x, f_y)` to evaluate instead of searching (`None`: search).
+    pub focal_lengths: Option<(f64, f64)>,
+    /// The vergences of the depth scan, dioptres, increasing (the paper's central depth plane is added).
+    pub scan: Vec<f64>,
+    /// The grating's frequency at the eye, cycles/rad.
+    pub frequency: f64,
+    /// The modulation the depth of field keeps.
+    pub threshold: f64,
+    /// The focus-cue ratio each end of the paper's experiment keeps.
+    pub min_cue_ratio: f64,
+    /// Retinal samples per side.
+    pub retina: usize,
+    /// Widths per axis of the rectangular pillar library (`widths x widths` rectangles).
+    pub widths: usize,
+}
+
+impl Default for BifocalRequest {
+    fn default() -> Self {
+        BifocalRequest {
+            system: None,
+            candidates: (0..18).map(|k| 4.0 + 2.0 * k as f64).collect(),
+            focal_lengths: None,
+            scan: (0..45).map(|k| 2.0 + k as f64).collect(),
+            frequency: 3.0 * 180.0 / std::f64::consts::PI,
+            threshold: 0.3,
+            min_cue_ratio: 1.2,
+            retina: 256,
+            widths: 16,
+        }
+    }
+}
+
+/// A depth of field, in vergence and in depth.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Dof {
+    /// The far end, dioptres from the eye.
+    pub far_vergence_d: f64,
+    /// The near end, dioptres.
+    pub near_vergence_d: f64,
+    /// The width, dioptres (0 when nothing reaches the threshold).
+    pub width_d: f64,
+    /// The far end's depth (signed z, behind the array < 0), m.
+    pub far_z_m: f64,
+    /// The near end's depth, m.
+    pub near_z_m: f64,
+    /// Whether the range reaches the scan's end, so it may be wider.
+    pub clipped: bool,
+}
+
+impl Dof {
+    fn of(r: Option<DepthRange>, relief: f64) -> Dof {
+        let z = |a: f64| relief - 1.0 / a;
+        match r {
+            Some(r) => Dof {
+                far_vergence_d: r.far_vergence,
+                near_vergence_d: r.near_vergence,
+                width_d: r.width(),
+                far_z_m: z(r.far_vergence),
+                near_z_m: z(r.near_vergence),
+                clipped: r.clipped,
+            },
+            None => Dof {
+                far_vergence_d: f64::NAN,
+                near_vergence_d: f64::NAN,
+                width_d: 0.0,
+                far_z_m: f64::NAN,
+                near_z_m: f64::NAN,
+                clipped: false,
+            },
+        }
+    }
+}
+
+/// One array's figures: the single array (`f_x = f_y`) or a bifocal one.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ArrayFigures {
+    /// `f_x`, m.
+    pub focal_length_x_m: f64,
+    /// `f_y`, m.
+    pub focal_length_y_m: f64,
+    /// The central depth planes' vergences, dioptres from the eye (x, y).
+    pub cdp_vergence_d: [f64; 2],
+    /// The depth of field by the module's measure.
+    pub dof: Dof,
+    /// The modulation at the paper's central depth plane.
+    pub modulation_at_paper_cdp: f64,
+    /// The highest modulation of the scan.
+    pub peak_modulation: f64,
+    /// The sharpness ratios of the paper's experiment: eye on the near glyph (near over far), eye on the far
+    /// one (far over near).
+    pub cue_ratio_near: f64,
+    /// See `cue_ratio_near`.
+    pub cue_ratio_far: f64,
+    /// The modulation at each scan vergence.
+    pub modulation: Vec<f64>,
+}
+
+/// The search over the pairs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Search {
+    /// Pairs `f_x <= f_y` of candidates.
+    pub pairs: usize,
+    /// Pairs whose focus cue was checked, in decreasing depth of field.
+    pub cue_checked: usize,
+    /// Of those, refused by the focus cue.
+    pub cue_refused: usize,
+    /// Why it stopped.
+    pub stopped: String,
+}
+
+/// The modulation thresholds of [`BifocalReport::by_threshold`].
+pub const THRESHOLDS: [f64; 4] = [0.1, 0.2, 0.3, 0.4];
+
+/// The best pair at one modulation threshold.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ThresholdRow {
+    /// The modulation the depth of field keeps.
+    pub threshold: f64,
+    /// The single array's depth of field there, dioptres.
+    pub single_dof_d: f64,
+    /// The best bifocal pair's that keeps the cue, dioptres.
+    pub bifocal_dof_d: f64,
+    /// Their ratio.
+    pub dof_ratio: f64,
+    /// The pair, m.
+    pub focal_lengths_m: [f64; 2],
+    /// Its central depth planes, dioptres.
+    pub cdp_vergence_d: [f64; 2],
+}
+
+/// One polarisation of the pillar-realised lens, by fig2's characterisation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Polarisation {
+    /// `x` or `y`.
+    pub name: String,
+    /// Its design focal length, m.
+    pub design_focal_length_m: f64,
+    /// The focal length found (on-axis peak), m.
+    pub focal_length_m: f64,
+    /// FWHM of the focal spot's x cut, m.
+    pub fwhm_m: f64,
+    /// Power through an iris of diameter 3 FWHM over the incident power (the usual definition).
+    pub efficiency_iris: Option<f64>,
+    /// Power inside a circle of radius 3 FWHM over the incident power ("3 FWHM circle").
+    pub efficiency_circle: Option<f64>,
+    /// The same two for the ideal lens of that focal length.
+    pub ideal_efficiency_iris: Option<f64>,
+    /// See `ideal_efficiency_iris`.
+    pub ideal_efficiency_circle: Option<f64>,
+    /// Strehl ratio of the focal spot.
+    pub strehl: f64,
+    /// RMS of the cells' phase errors for this polarisation, rad.
+    pub rms_phase_error_rad: f64,
+    /// Mean zero-order power of the chosen pillars for this polarisation.
+    pub mean_power: f64,
+}
+
+/// The pillar-realised designs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Realised {
+    /// The library's rectangles.
+    pub rectangles: usize,
+    /// Their widths per axis, m.
+    pub widths_m: Vec<f64>,
+    /// The lens's cells.
+    pub cells: usize,
+    /// Per polarisation.
+    pub polarisations: Vec<Polarisation>,
+    /// The paper's single array realised by its 8-level pillar lens: `efficiency_iris` and the depth figures.
+    pub single_efficiency_iris: Option<f64>,
+    /// The single pillar array through the same scan.
+    pub single: ArrayFigures,
+    /// The bifocal pillar array through the same scan.
+    pub bifocal: ArrayFigures,
+}
+
+/// What `metaii design bifocal` computed.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct BifocalReport {
+    /// The system file or built-in name.
+    pub system: String,
+    /// The depth of field's definition.
+    pub measure: String,
+    /// The objective and its constraint.
+    pub objective: String,
+    /// The grating's frequency, cycles/deg.
+    pub frequency_cpd: f64,
+    /// The modulation threshold.
+    pub threshold: f64,
+    /// The focus-cue floor.
+    pub min_cue_ratio: f64,
+    /// The scan's vergences, dioptres.
+    pub scan_d: Vec<f64>,
+    /// The candidates' focal lengths, m.
+    pub candidates_m: Vec<f64>,
+    /// Their central depth planes' vergences, dioptres.
+    pub candidates_d: Vec<f64>,
+    /// The depth of field of every pair `[i][j]` (dioptres; symmetric).
+    pub dof_pairs_d: Vec<Vec<f64>>,
+    /// The paper's single array (ideal lenses).
+    pub single: ArrayFigures,
+    /// The chosen bifocal array (ideal lenses).
+    pub bifocal: ArrayFigures,
+    /// `bifocal.dof.width_d / single.dof.width_d`.
+    pub dof_ratio: f64,
+    /// `1 - bifocal / single` modulation at the paper's central depth plane: the contrast the extension costs.
+    pub contrast_cost: f64,
+    /// The search.
+    pub search: Search,
+    /// The same search at the thresholds [`THRESHOLDS`] (empty for a requested pair).
+    pub by_threshold: Vec<ThresholdRow>,
+    /// The goal (a depth of field at least 2x the single array's, cue ratios >= 1.2 at both ends) and whether it
+    /// is met.
+    pub goal: String,
+    /// The pillar realisation.
+    pub realised: Realised,
+    /// Seconds of the ideal-lens scans.
+    pub scan_s: f64,
+    /// Seconds of the realisation (library, cell choice, characterisation, scans).
+    pub realise_s: f64,
+    /// Seconds of the whole run.
+    pub total_s: f64,
+    /// Conditions that make the result doubtful.
+    pub warnings: Vec<String>,
+    /// Files written by [`BifocalReport::write`].
+    pub files: Vec<PathBuf>,
+    /// The chosen rectangle's widths per cell (`[wx, wy]`, m; NaN outside), row 0 at the bottom (not in JSON).
+    #[serde(skip)]
+    pub pillar_widths: Vec<Array2<f64>>,
+    /// Each polarisation's focal plane (image order) and its half-width, m (not in JSON).
+    #[serde(skip)]
+    pub focal_planes: Vec<(Array2<f64>, f64)>,
+    /// Retinal images of the paper's scene, eye on the near and the far glyph: single, bifocal (not in JSON).
+    #[serde(skip)]
+    pub pictures: Vec<(String, Array2<f64>)>,
+    /// The retina's half field, rad (not in JSON).
+    #[serde(skip)]
+    pub half_field: f64,
+    /// The candidates on the requested grid of vergences, for the map of pairs (not in JSON).
+    #[serde(skip)]
+    pub regular: Vec<usize>,
+}
+
+/// The focal length whose central depth plane lies at vergence `a` (dioptres from the eye at `relief`), by the
+/// lens equation `1/g - 1/L = 1/f` for the virtual image `L = 1/a - relief` behind the array.
+pub fn focal_length_for(sys: &System, a: f64) -> Option<f64> {
+    let l = 1.0 / a - sys.eye_relief;
+    let inv = 1.0 / sys.gap - 1.0 / l;
+    (a.is_finite() && a > 0.0 && l > sys.gap && inv > 0.0).then(|| 1.0 / inv)
+}
+
+/// The vergence of the central depth plane of focal length `f` (`None` unless `f > g`: a virtual image).
+pub fn cdp_vergence(sys: &System, f: f64) -> Option<f64> {
+    let inv = 1.0 / sys.gap - 1.0 / f;
+    (f.is_finite() && f > sys.gap && inv > 0.0).then(|| 1.0 / (sys.eye_relief + 1.0 / inv))
+}
+
+/// Refuse a focal length the array cannot have: not a virtual central depth plane (`f <= g`), or a lens whose
+/// marginal ray bends more than the lattice can (the local period of its phase below two cells).
+fn reachable(sys: &System, f: f64, what: &str) -> Result<()> {
+    if !(f.is_finite() && f > sys.gap) {
+        return Err(bad_input(format!(
+            "{what}: expected a focal length longer than the {:.3} mm gap (a virtual central depth plane behind the array), got {:.4} mm",
+            sys.gap * 1e3,
+            f * 1e3
+        )));
+    }
+    let h = sys.aperture_width / std::f64::consts::SQRT_2;
+    let sine = h / (h * h + f * f).sqrt();
+    let limit = sys.design_wavelength / (2.0 * sys.lattice);
+    if sine > limit {
+        return Err(bad_input(format!(
+            "{what}: expected a focal length the {:.0} nm lattice can realise (marginal sine <= lambda / 2a = {limit:.3}), got {:.4} mm (sine {sine:.3})",
+            sys.lattice * 1e9,
+            f * 1e3
+        )));
+    }
+    Ok(())
+}
+
+fn check(req: &BifocalRequest) -> Result<()> {
+    let increasing = |v: &[f64]| v.windows(2).all(|w| w[1] > w[0]) && v.iter().all(|a| a.is_finite() && *a > 0.0);
+    if req.scan.len() < 3 || !increasing(&req.scan) {
+        return Err(bad_input("--scan: expected at least 3 increasing vergences > 0 (dioptres)"));
+    }
+    if req.focal_lengths.is_none() && (req.candidates.is_empty() || !increasing(&req.candidates)) {
+        return Err(bad_input("--candidates: expected at least one increasing vergence > 0 (dioptres)"));
+    }
+    if !(req.frequency.is_finite() && req.frequency > 0.0) {
+        return Err(bad_input(format!("--frequency: expected a grating frequency > 0, got {}", req.frequency)));
+    }
+    if !(req.threshold > 0.0 && req.threshold < 1.0) {
+        return Err(bad_input(format!("--threshold: expected a modulation between 0 and 1, got {}", req.threshold)));
+    }
+    if !(req.min_cue_ratio.is_finite() && req.min_cue_ratio >= 1.0) {
+        return Err(bad_input(format!("--min-cue-ratio: expected a ratio >= 1, got {}", req.min_cue_ratio)));
+    }
+    if !(32..=1024).contains(&req.retina) {
+        return Err(bad_input(format!("--retina: expected 32 to 1024 samples, got {}", req.retina)));
+    }
+    if !(2..=64).contains(&req.widths) {
+        return Err(bad_input(format!("--widths: expected a library of 2 to 64 widths per axis, got {}", req.widths)));
+    }
+    Ok(())
+}
+
+/// The paper's focus-cue glyph images of one part: `[eye on glyph e][glyph g]`, each imaged alone.
+type GlyphImages = [[RetinalImage; 2]; 2];
+
+struct Experiment<'a> {
+    glyphs: &'a [Layer],
+    single_eias: &'a [Vec<u8>; 2],
+    base: &'a System,
+}
+
+impl Experiment<'_> {
+    fn images(&self, part: &Part) -> Result<GlyphImages> {
+        let one = |e: usize| -> Result<[RetinalImage; 2]> {
+            let eye = Eye::of_system(self.base, self.glyphs[e].z);
+            let mut v = Viewer::new(&part.system, &eye, &part.options).map_err(bad_input)?;
+            Ok([v.image(&self.single_eias[0]).map_err(bad_input)?, v.image(&self.single_eias[1]).map_err(bad_input)?])
+        };
+        Ok([one(0)?, one(1)?])
+    }
+
+    /// The cue ratios (near, far) of an equal mixture of `a` and `b`.
+    fn ratios(&self, a: &GlyphImages, b: &GlyphImages, retina: &Retina) -> Result<(f64, f64)> {
+        let sharp = |e: usize, g: usize| -> Result<f64> {
+            let img = mixture(&[(a[e][g].clone(), 0.5), (b[e][g].clone(), 0.5)]).map_err(failed)?.luminance();
+            let eye = Eye::of_system(self.base, self.glyphs[e].z);
+            Ok(glyph_metrics_of(&img, &self.glyphs[g], &eye, retina).sharpness)
+        };
+        Ok((sharp(0, 0)? / sharp(0, 1)?, sharp(1, 1)? / sharp(1, 0)?))
+    }
+}
+
+/// The modulation curve of an equal mixture of two scans, over the grating's own.
+fn curve(a: &[Fundamental], b: &[Fundamental]) -> Vec<f64> {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| Fundamental::mix(&[(*x, 0.5), (*y, 0.5)]).map_or(f64::NAN, |f| f.modulation() / GRATING_MODULATION))
+        .collect()
+}
+
+/// The figures of the pair `(fa, fb)` from their scans and glyph images.
+#[allow(clippy::too_many_arguments)]
+fn figures(
+    sys: &System,
+    f: (f64, f64),
+    scans: (&[Fundamental], &[Fundamental]),
+    scan: &[f64],
+    threshold: f64,
+    paper_cdp: usize,
+    cue: (f64, f64),
+) -> ArrayFigures {
+    let modulation = curve(scans.0, scans.1);
+    let dof = Dof::of(depth_range(scan, &modulation, threshold), sys.eye_relief);
+    ArrayFigures {
+        focal_length_x_m: f.0,
+        focal_length_y_m: f.1,
+        cdp_vergence_d: [cdp_vergence(sys, f.0).unwrap_or(f64::NAN), cdp_vergence(sys, f.1).unwrap_or(f64::NAN)],
+        dof,
+        modulation_at_paper_cdp: modulation[paper_cdp],
+        peak_modulation: modulation.iter().copied().fold(0.0, f64::max),
+        cue_ratio_near: cue.0,
+        cue_ratio_far: cue.1,
+        modulation,
+    }
+}
+
+/// Design, search and realise the bifocal array (writes nothing; [`BifocalReport::write`] does).
+pub fn bifocal(req: &BifocalRequest, ctx: &Context) -> Result<BifocalReport> {
+    let t0 = Instant::now();
+    check(req)?;
+    let (sys, source) = load_system(req.system.as_deref(), "paper-real")?;
+    reachable(&sys, sys.focal_length, "lens_array.focal_length")?;
+    let paper_a =
+        cdp_vergence(&sys, sys.focal_length).ok_or_else(|| bad_input("lens_array.focal_length: expected a virtual central depth plane"))?;
+    // The candidates: the requested pair, or every listed vergence's focal length and the paper's.
+    let mut candidates: Vec<f64> = match req.focal_lengths {
+        Some((fx, fy)) => {
+            reachable(&sys, fx, "--focal-lengths (x)")?;
+            reachable(&sys, fy, "--focal-lengths (y)")?;
+            vec![fx, fy]
+        }
+        None => req
+            .candidates
+            .iter()
+            .map(|&a| {
+                let f = focal_length_for(&sys, a).ok_or_else(|| {
+                    bad_input(format!(
+                        "--candidates: expected vergences whose central depth plane lies behind the array beyond the gap (below {:.2} D), got {a} D",
+                        1.0 / (sys.eye_relief + sys.gap)
+                    ))
+                })?;
+                reachable(&sys, f, &format!("--candidates ({a} D)"))?;
+                Ok(f)
+            })
+            .collect::<Result<_>>()?,
+    };
+    candidates.push(sys.focal_length);
+    candidates.sort_by(f64::total_cmp);
+    candidates.dedup_by(|a, b| (*a / *b - 1.0).abs() < 1e-12);
+    let mut scan = req.scan.clone();
+    if !scan.iter().any(|&a| (a / paper_a - 1.0).abs() < 1e-12) {
+        scan.push(paper_a);
+        scan.sort_by(f64::total_cmp);
+    }
+    let paper_cdp = scan.iter().position(|&a| (a / paper_a - 1.0).abs() < 1e-12).expect("added above");
+    let max_a = 1.0 / (sys.eye_relief * 1.001);
+    if let Some(a) = scan.iter().find(|&&a| a >= max_a) {
+        return Err(bad_input(format!("--scan: expected vergences of depths behind the array (below {max_a:.1} D), got {a} D")));
+    }
+
+    let mut opts = ViewOptions::default_for(&sys).map_err(bad_input)?;
+    opts.retina = Retina::spanning(req.retina, Retina::default_for(&sys).map_err(bad_input)?.half_field() * 2.0).map_err(bad_input)?;
+    opts.parallelism = ctx.parallelism;
+    // Measured on the paper's system (AMD EPYC, 2 threads): about 0.12 thread-seconds per retinal image of
+    // 256 x 256 (fewer samples cost less, down to about a quarter), and 15 s for the realisation (the RCWA
+    // libraries and five lens characterisations). The images: every candidate's scan, the three realised
+    // scans, four glyph images per candidate and the pictures.
+    let images = ((candidates.len() + 3) * scan.len() + 4 * candidates.len() + 8) as f64;
+    let per_image = 0.12 * (req.retina as f64 / 256.0).powi(2).max(0.25);
+    crate::work::check("design bifocal", 15.0 + images * per_image / crate::work::threads(ctx.parallelism), ctx.max_time)?;
+    let part = |f: f64, psf: PsfModel, weight: f64| Part {
+        system: System { focal_length: f, ..sys.clone() },
+        options: ViewOptions { psf, ..opts.clone() },
+        weight,
+    };
+
+    // Each candidate's depth scan (one polarisation alone carries all the light: weight 1).
+    let ts = Instant::now();
+    ctx.progress.begin("design bifocal: depth scans", candidates.len() as u64);
+    let scans: Vec<Vec<Fundamental>> = candidates
+        .iter()
+        .map(|&f| {
+            let s = in_focus_scan(&[part(f, PsfModel::Wave, 1.0)], req.frequency, &scan).map_err(bad_input);
+            ctx.progress.advance(1);
+            s
+        })
+        .collect::<Result<_>>()?;
+    ctx.progress.end();
+
+    // The paper's focus-cue experiment.
+    let scene = builtin_scene("paper-real", &sys)?;
+    let glyphs = scene.layers.clone();
+    if glyphs.len() != 2 {
+        return Err(failed("the paper-real scene should hold two glyphs"));
+    }
+    let single_eias =
+        [render_eia(&sys, vec![glyphs[0].clone()]).map_err(failed)?, render_eia(&sys, vec![glyphs[1].clone()]).map_err(failed)?];
+    let exp = Experiment { glyphs: &glyphs, single_eias: &single_eias, base: &sys };
+    let mut cache: HashMap<usize, GlyphImages> = HashMap::new();
+    let mut glyph_images = |k: usize| -> Result<GlyphImages> {
+        if let Some(g) = cache.get(&k) {
+            return Ok(g.clone());
+        }
+        let g = exp.images(&part(candidates[k], PsfModel::Wave, 1.0))?;
+        cache.insert(k, g.clone());
+        Ok(g)
+    };
+
+    // Every pair's depth of field, then the widest that keeps the focus cue.
+    let nc = candidates.len();
+    let pair_dof = |i: usize, j: usize, t: f64| Dof::of(depth_range(&scan, &curve(&scans[i], &scans[j]), t), sys.eye_relief).width_d;
+    let dof_pairs: Vec<Vec<f64>> = (0..nc).map(|i| (0..nc).map(|j| pair_dof(i.min(j), i.max(j), req.threshold)).collect()).collect();
+    let i0 = candidates.iter().position(|&f| f == sys.focal_length).expect("the paper's focal length is a candidate");
+    // The candidates on the requested grid (the paper's own may sit between them), for the map of pairs.
+    let regular: Vec<usize> = match req.focal_lengths {
+        Some(_) => Vec::new(),
+        None => (0..nc)
+            .filter(|&k| req.candidates.iter().any(|&a| cdp_vergence(&sys, candidates[k]).is_some_and(|c| (c / a - 1.0).abs() < 1e-9)))
+            .collect(),
+    };
+    let mut cues: HashMap<(usize, usize), (f64, f64)> = HashMap::new();
+    let mut cue_of = |i: usize, j: usize| -> Result<(f64, f64)> {
+        if let Some(c) = cues.get(&(i, j)) {
+            return Ok(*c);
+        }
+        let (a, b) = (glyph_images(i)?, glyph_images(j)?);
+        let c = exp.ratios(&a, &b, &opts.retina)?;
+        cues.insert((i, j), c);
+        Ok(c)
+    };
+    // The widest pair at threshold `t` that keeps the cue: pairs in decreasing depth of field, the first that
+    // keeps both ratios. Returns it (if any), the pairs checked and the pairs refused.
+    const MAX_CHECKS: usize = 60;
+    type Cue<'c> = &'c mut dyn FnMut(usize, usize) -> Result<(f64, f64)>;
+    type Found = (Option<(usize, usize, (f64, f64))>, usize, usize);
+    let search = |t: f64, cue_of: Cue| -> Result<Found> {
+        let mut order: Vec<(f64, usize, usize)> =
+            (0..nc).flat_map(|i| (i..nc).map(move |j| (i, j))).map(|(i, j)| (pair_dof(i, j, t), i, j)).collect();
+        order.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let (mut checked, mut refused) = (0, 0);
+        for &(_, i, j) in order.iter().take(MAX_CHECKS) {
+            let cue = cue_of(i, j)?;
+            checked += 1;
+            if cue.0 >= req.min_cue_ratio && cue.1 >= req.min_cue_ratio {
+                return Ok((Some((i, j, cue)), checked, refused));
+            }
+            refused += 1;
+        }
+        Ok((None, checked, refused))
+    };
+    let pairs = nc * (nc + 1) / 2;
+    let at = |f: f64| candidates.iter().position(|&c| (c / f - 1.0).abs() < 1e-12).expect("a candidate");
+    let (chosen, checked, refused, stopped) = if let Some((fx, fy)) = req.focal_lengths {
+        let (i, j) = (at(fx), at(fy));
+        let (i, j) = (i.min(j), i.max(j));
+        (Some((i, j, cue_of(i, j)?)), 1, 0, "the requested pair (no search)".to_string())
+    } else {
+        let (chosen, checked, refused) = search(req.threshold, &mut cue_of)?;
+        let stopped = match chosen {
+            Some(_) => format!(
+                "exhaustive: the widest of {pairs} pairs that keeps both cue ratios >= {} ({refused} wider pairs refused by the cue)",
+                req.min_cue_ratio
+            ),
+            None => format!("no pair among the {checked} widest keeps both cue ratios >= {}: the single array is kept", req.min_cue_ratio),
+        };
+        (chosen, checked, refused, stopped)
+    };
+    // The same search at other thresholds: how the gain depends on the modulation asked for.
+    let mut by_threshold = Vec::new();
+    if req.focal_lengths.is_none() {
+        for t in THRESHOLDS {
+            let (best, _, _) = search(t, &mut cue_of)?;
+            let single_d = pair_dof(i0, i0, t);
+            let (i, j) = best.map_or((i0, i0), |(i, j, _)| (i, j));
+            let bifocal_d = pair_dof(i, j, t);
+            by_threshold.push(ThresholdRow {
+                threshold: t,
+                single_dof_d: single_d,
+                bifocal_dof_d: bifocal_d,
+                dof_ratio: bifocal_d / single_d,
+                focal_lengths_m: [candidates[i], candidates[j]],
+                cdp_vergence_d: [
+                    cdp_vergence(&sys, candidates[i]).unwrap_or(f64::NAN),
+                    cdp_vergence(&sys, candidates[j]).unwrap_or(f64::NAN),
+                ],
+            });
+        }
+    }
+    let single_cue = cue_of(i0, i0)?;
+    let (ci, cj, cue) = chosen.unwrap_or((i0, i0, single_cue));
+    let single = figures(&sys, (sys.focal_length, sys.focal_length), (&scans[i0], &scans[i0]), &scan, req.threshold, paper_cdp, single_cue);
+    let bif = figures(&sys, (candidates[ci], candidates[cj]), (&scans[ci], &scans[cj]), &scan, req.threshold, paper_cdp, cue);
+    let scan_s = ts.elapsed().as_secs_f64();
+
+    // Pictures of the paper's scene through both arrays, the eye on each glyph.
+    let both = render_eia(&sys, glyphs.clone()).map_err(failed)?;
+    let mut pictures = Vec::new();
+    for (e, g) in glyphs.iter().enumerate() {
+        let eye = Eye::of_system(&sys, g.z);
+        // The single array as one part carrying all the light; the bifocal one as two halves.
+        let single_parts = vec![part(sys.focal_length, PsfModel::Wave, 1.0)];
+        let bifocal_parts = vec![part(candidates[ci], PsfModel::Wave, 0.5), part(candidates[cj], PsfModel::Wave, 0.5)];
+        for (name, parts) in [("single", single_parts), ("bifocal", bifocal_parts)] {
+            let img = ii_view::multiplex::Multiplexed::new(&parts, &eye).map_err(failed)?.image(&both).map_err(bad_input)?.luminance();
+            pictures.push((format!("{name}, eye on {} ({:.2} mm)", ["near", "far"][e], g.z * 1e3), img));
+        }
+    }
+
+    let tr = Instant::now();
+    let (realised, pillar_widths, focal_planes) = realise(&sys, req, (candidates[ci], candidates[cj]), &scan, paper_cdp, &exp, &part, ctx)?;
+    let realise_s = tr.elapsed().as_secs_f64();
+
+    let dof_ratio = bif.dof.width_d / single.dof.width_d;
+    let contrast_cost = 1.0 - bif.modulation_at_paper_cdp / single.modulation_at_paper_cdp;
+    let cue_ok = bif.cue_ratio_near >= 1.2 && bif.cue_ratio_far >= 1.2;
+    let goal = if dof_ratio >= 2.0 && cue_ok {
+        format!(
+            "met: a depth of field {dof_ratio:.2}x the single array's (>= 2x), cue ratios {:.2} and {:.2} (>= 1.2)",
+            bif.cue_ratio_near, bif.cue_ratio_far
+        )
+    } else {
+        format!(
+            "not met: a depth of field {dof_ratio:.2}x the single array's (goal >= 2x), cue ratios {:.2} and {:.2} (goal >= 1.2)",
+            bif.cue_ratio_near, bif.cue_ratio_far
+        )
+    };
+    let mut warnings = Vec::new();
+    for (name, f) in [("single", &single), ("bifocal", &bif)] {
+        if f.dof.clipped {
+            warnings.push(format!("{name}: the depth of field reaches the end of the scan, so it may be wider than reported"));
+        }
+    }
+    Ok(BifocalReport {
+        system: source,
+        measure: format!(
+            "the widest range of vergences (dioptres from the eye) over which a {:.1} cycles/deg grating, seen on axis by the eye accommodated on it, keeps a retinal modulation (over the grating's own) of at least {}",
+            req.frequency * std::f64::consts::PI / 180.0,
+            req.threshold
+        ),
+        objective: format!(
+            "maximise that depth of field over pairs (f_x, f_y) of candidate focal lengths, unpolarised light (half the power in each polarisation), subject to the paper's focus-cue ratios (eye on the \"3\" and on the \"D\") >= {}",
+            req.min_cue_ratio
+        ),
+        frequency_cpd: req.frequency * std::f64::consts::PI / 180.0,
+        threshold: req.threshold,
+        min_cue_ratio: req.min_cue_ratio,
+        candidates_d: candidates.iter().map(|&f| cdp_vergence(&sys, f).unwrap_or(f64::NAN)).collect(),
+        candidates_m: candidates,
+        scan_d: scan,
+        dof_pairs_d: dof_pairs,
+        single,
+        bifocal: bif,
+        dof_ratio,
+        contrast_cost,
+        search: Search { pairs, cue_checked: checked, cue_refused: refused, stopped },
+        by_threshold,
+        goal,
+        realised,
+        scan_s,
+        realise_s,
+        total_s: t0.elapsed().as_secs_f64(),
+        warnings,
+        files: Vec::new(),
+        pillar_widths,
+        focal_planes,
+        pictures,
+        half_field: opts.retina.half_field(),
+        regular,
+    })
+}
+
+type Realisation = (Realised, Vec<Array2<f64>>, Vec<(Array2<f64>, f64)>);
+
+/// The chosen pair realised with rectangular pillars, each polarisation characterised and scanned.
+#[allow(clippy::too_many_arguments)]
+fn realise(
+    sys: &System,
+    req: &BifocalRequest,
+    f: (f64, f64),
+    scan: &[f64],
+    paper_cdp: usize,
+    exp: &Experiment,
+    part: &dyn Fn(f64, PsfModel, f64) -> Part,
+    ctx: &Context,
+) -> Result<Realisation> {
+    use metalens_sim::analysis::lens::{Settings, characterise};
+    use metalens_sim::library::LibrarySpec;
+    let lambda = sys.design_wavelength;
+    let widest = sys.lattice - 30e-9;
+    let spec = LibrarySpec {
+        period: sys.lattice,
+        height: sys.pillar_height,
+        n_pillar: sys.pillar_index.clone(),
+        n_substrate: sys.substrate_index.clone(),
+        widths: (0..req.widths).map(|i| widest * i as f64 / (req.widths - 1) as f64).collect(),
+        wavelengths: vec![lambda],
+        ..LibrarySpec::paper()
+    };
+    crate::work::check_rcwa("design bifocal: rectangular library", req.widths * req.widths, spec.harmonics, ctx)?;
+    let lib = metalens_sim::birefringent::sweep(&spec, lambda, &metalens_sim::rcwa::Solver::new(), ctx.parallelism).map_err(bad_input)?;
+    let (maps, widths, errors) = choose_cells(sys, &lib, f)?;
+    let plans = metalens_sim::propagation::Plans::new(ctx.parallelism);
+    let settings = Settings::default();
+    let mut pols = Vec::new();
+    let mut focal_planes = Vec::new();
+    let mut parts = Vec::new();
+    for (k, (map, fk)) in maps.into_iter().zip([f.0, f.1]).enumerate() {
+        let name = ["x", "y"][k].to_string();
+        let ideal = LensDesign { focal_length: fk, ..lens_of(sys, PhaseModel::Ideal) };
+        let lens = LensDesign { model: PhaseModel::Cells(Arc::new(map)), ..ideal.clone() };
+        let r = characterise(&lens, lambda, None, &settings, &plans).map_err(failed)?;
+        let ri = characterise(&ideal, lambda, None, &settings, &plans).map_err(failed)?;
+        let power = match (r.efficiency, ri.efficiency) {
+            (Some(a), Some(b)) if b > 0.0 => Some(a / b),
+            _ => None,
+        };
+        let pitch = r.window[1] - r.window[0];
+        let data = r.focal_plane.slice(ndarray::s![..;-1, ..]).to_owned();
+        focal_planes.push((data.clone(), r.window[r.window.len() - 1].abs().max(r.window[0].abs())));
+        let psf = FocalPsf { data, pitch, source: format!("bifocal pillar lens, {name} polarisation"), power };
+        let (e, p) = &errors[k];
+        pols.push(Polarisation {
+            name,
+            design_focal_length_m: fk,
+            focal_length_m: r.focal_length,
+            fwhm_m: r.fwhm_x,
+            efficiency_iris: r.efficiency_iris,
+            efficiency_circle: r.efficiency,
+            ideal_efficiency_iris: ri.efficiency_iris,
+            ideal_efficiency_circle: ri.efficiency,
+            strehl: r.strehl,
+            rms_phase_error_rad: *e,
+            mean_power: *p,
+        });
+        parts.push(part(r.focal_length.max(sys.gap * 1.0001), PsfModel::Measured(psf), 0.5));
+    }
+    // The kernels are the realised spots at the focal lengths found; the mapping uses the same.
+    let tx = in_focus_scan(&[Part { weight: 1.0, ..parts[0].clone() }], req.frequency, scan).map_err(bad_input)?;
+    let ty = in_focus_scan(&[Part { weight: 1.0, ..parts[1].clone() }], req.frequency, scan).map_err(bad_input)?;
+    let (gx, gy) = (exp.images(&Part { weight: 1.0, ..parts[0].clone() })?, exp.images(&Part { weight: 1.0, ..parts[1].clone() })?);
+    let cue = exp.ratios(&gx, &gy, &parts[0].options.retina)?;
+    let bifocal = figures(sys, (pols[0].focal_length_m, pols[1].focal_length_m), (&tx, &ty), scan, req.threshold, paper_cdp, cue);
+    // The paper's single array, realised by its 8-level pillar lens (fig2's library, the system's materials).
+    let psfs = crate::view::pillar_psfs(sys, 8, &[lambda], ctx)?;
+    let single_part = part(psfs[0].focal_length, PsfModel::Measured(psfs[0].focal.clone()), 1.0);
+    let ts = in_focus_scan(std::slice::from_ref(&single_part), req.frequency, scan).map_err(bad_input)?;
+    let gs = exp.images(&single_part)?;
+    let single_cue = exp.ratios(&gs, &gs, &single_part.options.retina)?;
+    let single = figures(sys, (psfs[0].focal_length, psfs[0].focal_length), (&ts, &ts), scan, req.threshold, paper_cdp, single_cue);
+    let single_lens = characterise(
+        &lens_of(sys, PhaseModel::Pillars(Arc::new(crate::fig2::pillar_set(&crate::fig2::Request::default(), sys, &[lambda], ctx)?.0))),
+        lambda,
+        None,
+        &settings,
+        &plans,
+    )
+    .map_err(failed)?;
+    let cells = widths[0].iter().filter(|v| v.is_finite()).count();
+    Ok((
+        Realised {
+            rectangles: lib.cells.len(),
+            widths_m: lib.widths.clone(),
+            cells,
+            polarisations: pols,
+            single_efficiency_iris: single_lens.efficiency_iris,
+            single,
+            bifocal,
+        },
+        widths,
+        focal_planes,
+    ))
+}
+
+type Choices = (Vec<CellMap>, Vec<Array2<f64>>, Vec<(f64, f64)>);
+
+/// Every cell's rectangle for its two hyperbolic phases: the x and y cell maps, the widths per cell (row 0 at
+/// the bottom, NaN outside) and each polarisation's RMS phase error and mean power.
+fn choose_cells(sys: &System, lib: &Library, f: (f64, f64)) -> Result<Choices> {
+    use rayon::prelude::*;
+    let lx = LensDesign { focal_length: f.0, ..lens_of(sys, PhaseModel::Ideal) };
+    let ly = LensDesign { focal_length: f.1, ..lens_of(sys, PhaseModel::Ideal) };
+    let range = lx.cell_range();
+    let n = range.clone().count();
+    let a = sys.lattice;
+    let floor = crate::library::MIN_T00_POWER;
+    if !lib.cells.iter().any(|c| c.tx_power >= floor && c.ty_power >= floor) {
+        return Err(bad_input(format!(
+            "--widths: the rectangular library is empty: no rectangle transmits at least {floor} in both polarisations"
+        )));
+    }
+    let rows: Vec<Vec<Option<metalens_sim::birefringent::Choice>>> = range
+        .clone()
+        .collect::<Vec<_>>()
+        .par_iter()
+        .map(|&j| {
+            range
+                .clone()
+                .map(|i| {
+                    lx.cell_level(i, j, 2)?;
+                    let (x, y) = ((i as f64 + 0.5) * a, (j as f64 + 0.5) * a);
+                    choose(lib, (lx.delay(x, y), ly.delay(x, y)), floor)
+                })
+                .collect()
+        })
+        .collect();
+    let zero = Complex64::new(0.0, 0.0);
+    let (mut tx, mut ty) = (Array2::from_elem((n, n), zero), Array2::from_elem((n, n), zero));
+    let (mut wx, mut wy) = (Array2::from_elem((n, n), f64::NAN), Array2::from_elem((n, n), f64::NAN));
+    let (mut ex, mut ey, mut px, mut py, mut count) = (0.0, 0.0, 0.0, 0.0, 0usize);
+    for (r, row) in rows.iter().enumerate() {
+        for (c, choice) in row.iter().enumerate() {
+            let Some(ch) = choice else { continue };
+            tx[[r, c]] = ch.cell.tx;
+            ty[[r, c]] = ch.cell.ty;
+            wx[[r, c]] = ch.cell.wx;
+            wy[[r, c]] = ch.cell.wy;
+            ex += ch.error.0 * ch.error.0;
+            ey += ch.error.1 * ch.error.1;
+            px += ch.cell.tx_power;
+            py += ch.cell.ty_power;
+            count += 1;
+        }
+    }
+    let m = count.max(1) as f64;
+    let first = (range.start, range.start);
+    Ok((
+        vec![CellMap { wavelength: sys.design_wavelength, first, t: tx }, CellMap { wavelength: sys.design_wavelength, first, t: ty }],
+        vec![wx, wy],
+        vec![((ex / m).sqrt(), px / m), ((ey / m).sqrt(), py / m)],
+    ))
+}
+
+impl BifocalReport {
+    /// What `metaii design bifocal` prints.
+    pub fn text(&self) -> String {
+        let line = |name: &str, a: &ArrayFigures| {
+            format!(
+                "  {name}: f = ({:.4}, {:.4}) mm, CDPs at ({:.2}, {:.2}) D; depth of field {:.2} D ({:.2} to {:.2} D); modulation at the paper's CDP {:.3}, peak {:.3}; cue ratios {:.2}, {:.2}\n",
+                a.focal_length_x_m * 1e3,
+                a.focal_length_y_m * 1e3,
+                a.cdp_vergence_d[0],
+                a.cdp_vergence_d[1],
+                a.dof.width_d,
+                a.dof.far_vergence_d,
+                a.dof.near_vergence_d,
+                a.modulation_at_paper_cdp,
+                a.peak_modulation,
+                a.cue_ratio_near,
+                a.cue_ratio_far
+            )
+        };
+        let mut s = format!("Bifocal array ({}), {} candidates, {} pairs\n", self.system, self.candidates_m.len(), self.search.pairs);
+        s += "ideal lenses:\n";
+        s += &line("single", &self.single);
+        s += &line("bifocal", &self.bifocal);
+        s += &format!(
+            "  depth of field x{:.2}, contrast cost at the paper's CDP {:.1} %; {}\n",
+            self.dof_ratio,
+            self.contrast_cost * 100.0,
+            self.search.stopped
+        );
+        for t in &self.by_threshold {
+            s += &format!(
+                "  at threshold {}: single {:.2} D, bifocal {:.2} D (x{:.2}), CDPs at ({:.2}, {:.2}) D\n",
+                t.threshold, t.single_dof_d, t.bifocal_dof_d, t.dof_ratio, t.cdp_vergence_d[0], t.cdp_vergence_d[1]
+            );
+        }
+        s += &format!("pillar-realised ({} rectangles, {} cells):\n", self.realised.rectangles, self.realised.cells);
+        for p in &self.realised.polarisations {
+            s += &format!(
+                "  {} polarisation: f {:.4} mm found ({:.4} designed), efficiency {:.3} (iris of diameter 3 FWHM; ideal {:.3}), {:.3} (3 FWHM circle), RMS phase error {:.3} rad\n",
+                p.name,
+                p.focal_length_m * 1e3,
+                p.design_focal_length_m * 1e3,
+                p.efficiency_iris.unwrap_or(f64::NAN),
+                p.ideal_efficiency_iris.unwrap_or(f64::NAN),
+                p.efficiency_circle.unwrap_or(f64::NAN),
+                p.rms_phase_error_rad
+            );
+        }
+        s += &line("single (8 pillars)", &self.realised.single);
+        s += &line("bifocal (rectangles)", &self.realised.bifocal);
+        s += &format!("goal {}", self.goal);
+        s
+    }
+
+    /// Write `design.json`, `pillar_wx.npy` and `pillar_wy.npy` (m per cell, NaN outside, row 0 at the bottom),
+    /// `modulation.png`, `dof_pairs.png`, `focal_planes.png` and `retina.png` (each with its SVG) into `dir`.
+    pub fn write(&mut self, dir: &Path) -> Result<()> {
+        use optics_core::plot::{Colormap, Heatmap, HeatmapGrid, LineChart, Origin, Series};
+        crate::output::out_dir(dir)?;
+        let mut files = Vec::new();
+        for (name, a) in ["pillar_wx.npy", "pillar_wy.npy"].iter().zip(&self.pillar_widths) {
+            let p = dir.join(name);
+            optics_core::io::write_npy(&p, a)?;
+            files.push(p);
+        }
+        let pts = |m: &[f64]| self.scan_d.iter().zip(m).filter(|(_, v)| v.is_finite()).map(|(&a, &v)| (a, v)).collect::<Vec<_>>();
+        let (lo, hi) = (self.scan_d[0], self.scan_d[self.scan_d.len() - 1]);
+        let chart = LineChart::new(
+            format!("{:.0} cycles/deg grating, eye accommodated on it", self.frequency_cpd),
+            "grating vergence from the eye (D)",
+            "retinal modulation / grating modulation",
+        )
+        .with(Series::line("single array, ideal lenses", pts(&self.single.modulation)))
+        .with(Series::line("bifocal array, ideal lenses (unpolarised)", pts(&self.bifocal.modulation)))
+        .with(Series::dashed("single array, 8 pillars", pts(&self.realised.single.modulation)))
+        .with(Series::dashed("bifocal array, rectangular pillars", pts(&self.realised.bifocal.modulation)))
+        .with(Series::dashed(format!("threshold {}", self.threshold), vec![(lo, self.threshold), (hi, self.threshold)]))
+        .ranges(Some((lo, hi)), Some((0.0, 1.0)));
+        files.extend(chart.save(&dir.join("modulation"))?);
+        // The map of pairs over the requested candidates, by vergence, when they are evenly spaced.
+        let mut idx = self.regular.clone();
+        idx.sort_by(|&a, &b| self.candidates_d[a].total_cmp(&self.candidates_d[b]));
+        let steps: Vec<f64> = idx.windows(2).map(|w| self.candidates_d[w[1]] - self.candidates_d[w[0]]).collect();
+        let even = !steps.is_empty() && steps.iter().all(|s| (s / steps[0] - 1.0).abs() < 1e-6);
+        if even {
+            let nc = idx.len();
+            let data = Array2::from_shape_fn((nc, nc), |(r, c)| self.dof_pairs_d[idx[c]][idx[r]]);
+            let (a0, a1) = (self.candidates_d[idx[0]], self.candidates_d[idx[nc - 1]]);
+            let half = 0.5 * steps[0];
+            let map = Heatmap::new(
+                "depth of field of each pair of central depth planes, ideal lenses",
+                data,
+                (a0 - half, a1 + half),
+                (a0 - half, a1 + half),
+            )
+            .labels(
+                "x polarisation's central depth plane (D from the eye)",
+                "y polarisation's (D from the eye)",
+                "depth of field (D)",
+            );
+            files.extend(map.save(&dir.join("dof_pairs"))?);
+        }
+        if let Some(((_, h), _)) = self.focal_planes.first().map(|p| (p, ())) {
+            let h = h * 1e6;
+            let peak = self.focal_planes.iter().map(|(d, _)| d.iter().copied().fold(0.0, f64::max)).fold(0.0, f64::max);
+            let grid = HeatmapGrid {
+                title: "focal planes of the rectangular-pillar lens, per polarisation".into(),
+                panels: self
+                    .focal_planes
+                    .iter()
+                    .zip(["x", "y"])
+                    .map(|((d, _), n)| (format!("{n} polarisation"), d / peak.max(f64::MIN_POSITIVE)))
+                    .collect(),
+                columns: 2,
+                x_extent: (-h, h),
+                y_extent: (-h, h),
+                origin: Origin::Upper,
+                x_label: "x (um)".into(),
+                y_label: "y (um)".into(),
+                value_label: "intensity / brightest".into(),
+                colormap: Colormap::Inferno,
+                value_range: (0.0, 1.0),
+                size: (1100, 560),
+            };
+            files.extend(grid.save(&dir.join("focal_planes"))?);
+        }
+        if !self.pictures.is_empty() {
+            let hf = self.half_field.to_degrees();
+            let peak = self.pictures.iter().map(|(_, d)| d.iter().copied().fold(0.0, f64::max)).fold(0.0, f64::max);
+            let grid = HeatmapGrid {
+                title: "the paper's scene, unpolarised light, ideal lenses".into(),
+                panels: self.pictures.clone(),
+                columns: 2,
+                x_extent: (-hf, hf),
+                y_extent: (-hf, hf),
+                origin: Origin::Upper,
+                x_label: "field angle x (deg)".into(),
+                y_label: "field angle y (deg)".into(),
+                value_label: "luminance (R + G + B, each 1 for in-focus white)".into(),
+                colormap: Colormap::Gray,
+                value_range: (0.0, peak.max(1e-9)),
+                size: (1100, 1100),
+            };
+            files.extend(grid.save(&dir.join("retina"))?);
+        }
+        self.files = files;
+        let json = dir.join("design.json");
+        crate::output::write_json(&json, self)?;
+        self.files.push(json);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_lens_equation_round_trips_and_refuses_unreachable_focal_lengths() {
+        let (sys, _) = load_system(None, "paper-real").unwrap();
+        let a = cdp_vergence(&sys, sys.focal_length).unwrap();
+        // The paper's CDP is 36.25 mm behind the array, 56.25 mm from the eye.
+        assert!((1.0 / a - 56.25e-3).abs() < 1e-9, "{a}");
+        assert!((focal_length_for(&sys, a).unwrap() / sys.focal_length - 1.0).abs() < 1e-12);
+        assert!(focal_length_for(&sys, 45.0).is_none() && cdp_vergence(&sys, 4e-3).is_none());
+        let ctx = Context::new();
+        for (req, want) in [
+            (
+                BifocalRequest { focal_lengths: Some((4e-3, 6e-3)), ..BifocalRequest::default() },
+                "--focal-lengths (x): expected a focal length longer than the 5.000 mm gap (a virtual central depth plane behind the array), got 4.0000 mm",
+            ),
+            (
+                BifocalRequest { candidates: vec![10.0, 45.0], ..BifocalRequest::default() },
+                "--candidates: expected vergences whose central depth plane lies behind the array beyond the gap (below 40.00 D), got 45 D",
+            ),
+            (BifocalRequest { widths: 1, ..BifocalRequest::default() }, "--widths: expected a library of 2 to 64 widths per axis, got 1"),
+            (
+                BifocalRequest { scan: vec![3.0, 2.0, 4.0], ..BifocalRequest::default() },
+                "--scan: expected at least 3 increasing vergences > 0 (dioptres)",
+            ),
+        ] {
+            let e = bifocal(&req, &ctx).unwrap_err();
+            assert!(e.is_input() && e.to_string() == want, "{e}");
+        }
+        // The default search needs more than the default minute by its estimate on one thread: refused before it
+        // starts.
+        let e = bifocal(&BifocalRequest::default(), &Context::sequential()).unwrap_err();
+        assert!(e.is_input() && e.to_string().starts_with("design bifocal: would take about"), "{e}");
+    }
+
+    /// An empty library (no rectangle passes the power floor) is refused in one line.
+    #[test]
+    fn an_empty_library_is_refused() {
+        let (sys, _) = load_system(None, "paper-real").unwrap();
+        let lib = Library { wavelength: 547e-9, widths: vec![0.0, 1e-7], cells: Vec::new() };
+        let e = choose_cells(&sys, &lib, (5.8e-3, 6e-3)).err().unwrap();
+        assert!(e.is_input() && e.to_string().starts_with("--widths: the rectangular library is empty"), "{e}");
+    }
+
+    /// A small run end to end: the search keeps the cue, beats the single array or equals it, and the files are
+    /// written; then f_x = f_y = f reproduces the single array bit for bit.
+    #[test]
+    fn the_bifocal_design_runs_and_equal_focal_lengths_are_the_single_array() {
+        let ctx = Context::new().with_max_time(f64::INFINITY);
+        let small = BifocalRequest {
+            candidates: vec![10.0, 24.0],
+            scan: vec![4.0, 8.0, 12.0, 16.0, 20.0, 24.0, 28.0, 32.0, 36.0],
+            retina: 96,
+            widths: 4,
+            ..BifocalRequest::default()
+        };
+        let mut r = bifocal(&small, &ctx).unwrap();
+        assert_eq!(r.candidates_m.len(), 3);
+        assert_eq!(r.search.pairs, 6);
+        for i in 0..3 {
+            for j in 0..3 {
+                assert_eq!(r.dof_pairs_d[i][j].to_bits(), r.dof_pairs_d[j][i].to_bits());
+            }
+        }
+        let (b, s) = (&r.bifocal, &r.single);
+        assert!(s.cue_ratio_near >= 1.2 && s.cue_ratio_far >= 1.2, "{}", r.text());
+        assert!(b.dof.width_d >= s.dof.width_d && b.cue_ratio_near >= 1.2 && b.cue_ratio_far >= 1.2, "{}", r.text());
+        assert!(r.search.cue_checked >= 1 && r.search.stopped.starts_with("exhaustive"), "{}", r.search.stopped);
+        assert_eq!(r.by_threshold.len(), THRESHOLDS.len());
+        for t in &r.by_threshold {
+            assert!(t.bifocal_dof_d >= t.single_dof_d && t.single_dof_d > 0.0, "{t:?}");
+        }
+        for p in &r.realised.polarisations {
+            let e = p.efficiency_iris.unwrap();
+            assert!(e > 0.0 && e < p.ideal_efficiency_iris.unwrap() && p.rms_phase_error_rad.is_finite(), "{p:?}");
+        }
+        let dir = std::env::temp_dir().join(format!("metaii-bifocal-{}", std::process::id()));
+        r.write(&dir).unwrap();
+        for f in ["design.json", "pillar_wx.npy", "modulation.png", "dof_pairs.png", "focal_planes.png", "retina.png"] {
+            assert!(dir.join(f).is_file(), "{f}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+
+        let (sys, _) = load_system(None, "paper-real").unwrap();
+        let f = sys.focal_length;
+        let same = bifocal(&BifocalRequest { focal_lengths: Some((f, f)), ..small.clone() }, &ctx).unwrap();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&same.bifocal.modulation), bits(&same.single.modulation));
+        assert_eq!(same.bifocal.cue_ratio_near.to_bits(), same.single.cue_ratio_near.to_bits());
+        // Against the single array imaged on its own: one part carrying all the light.
+        let mut opts = ViewOptions::default_for(&sys).unwrap();
+        opts.retina = Retina::spanning(96, Retina::default_for(&sys).unwrap().half_field() * 2.0).unwrap();
+        let alone = in_focus_scan(&[Part { system: sys, options: opts, weight: 1.0 }], small.frequency, &same.scan_d).unwrap();
+        assert_eq!(bits(&same.single.modulation), bits(&alone.iter().map(|f| f.modulation() / GRATING_MODULATION).collect::<Vec<_>>()));
+        for e in 0..2 {
+            let (single, both) = (&same.pictures[2 * e].1, &same.pictures[2 * e + 1].1);
+            assert!(single.iter().zip(both).all(|(a, b)| a.to_bits() == b.to_bits()) && single.iter().any(|&v| v > 0.1));
+        }
+    }
+}
