@@ -100,13 +100,21 @@ pub fn check_parts(parts: &[Part]) -> Result<()> {
 
 /// The retinal image of a mixture: `sum_k w_k white_k data_k / sum_k w_k white_k` per channel (see the module
 /// docs), with each channel's diagnostics weighted the same way (fractions averaged, extremes the largest,
-/// energies summed, warnings all kept once). One image is returned unchanged.
+/// energies summed, warnings all kept once). One image keeps its data and diagnostics; its white peaks are
+/// scaled by its share, as in any mixture (so its [`crate::resolution::irradiance`] is its share of the light).
 pub fn mixture(images: &[(RetinalImage, f64)]) -> Result<RetinalImage> {
-    let Some((first, _)) = images.first() else {
+    let Some((first, w0)) = images.first() else {
         return Err(Error::invalid("mixture", "at least one image", ""));
     };
+    if let Some((k, (_, w))) = images.iter().enumerate().find(|(_, (_, w))| !(w.is_finite() && *w > 0.0)) {
+        return Err(Error::invalid(format!("mixture share {k}"), "a finite share > 0", format!("{w}")));
+    }
     if images.len() == 1 {
-        return Ok(first.clone());
+        let mut one = first.clone();
+        for w in &mut one.white_peak {
+            *w *= w0;
+        }
+        return Ok(one);
     }
     if images.iter().any(|(i, _)| i.data.dim() != first.data.dim() || i.retina != first.retina) {
         return Err(Error::invalid("mixture", "images on the same retina", ""));
@@ -261,5 +269,12 @@ mod tests {
         let e = Multiplexed::new(&[Part { weight: 0.0, ..ok.clone() }], &eye).err().unwrap().to_string();
         assert_eq!(e, "part 0 weight: expected a finite share > 0, got 0");
         assert!(Multiplexed::new(&[], &eye).is_err() && mixture(&[]).is_err());
+        let img = retinal_image(&sys, &eye, &stripes(&sys), &opts).unwrap();
+        let e = mixture(&[(img.clone(), f64::NAN)]).err().unwrap().to_string();
+        assert_eq!(e, "mixture share 0: expected a finite share > 0, got NaN");
+        // One image at half the light: the same picture, half the irradiance.
+        let half = mixture(&[(img.clone(), 0.5)]).unwrap();
+        assert_eq!(half.data, img.data);
+        assert_eq!(half.white_peak.map(|w| w * 2.0), img.white_peak);
     }
 }

@@ -191,6 +191,12 @@ impl Fundamental {
         if m <= 0.0 { 0.0 } else { 2.0 * s.hypot(c) / k / (m / k) }
     }
 
+    /// The modulation in phase with a grating `cos(2 pi freq psi_x)` (peak on the axis): `2 cos / sum`, negative
+    /// where the image is contrast reversed (0 for an image without light).
+    pub fn signed_modulation(&self) -> f64 {
+        if self.sum <= 0.0 { 0.0 } else { 2.0 * self.cos / self.sum }
+    }
+
     /// `sum_k w_k F_k` for fundamentals over the same samples (`None` for none, or for different samples).
     pub fn mix(parts: &[(Fundamental, f64)]) -> Option<Self> {
         let samples = parts.first()?.0.samples;
@@ -421,5 +427,9 @@ mod tests {
         // Out of phase: (0.8 - 0.4) / 2 over a mean of 1.
         assert!((mixed.modulation() - direct).abs() < 1e-12 && (direct - 0.2).abs() < 1e-9, "{} {direct}", mixed.modulation());
         assert!(modulation_at(&a, &retina, 0.1).is_nan());
+        // In phase with the cosine: signed; the reversed grating is negative.
+        assert!((fa.signed_modulation() - 0.8).abs() < 1e-9 && (mixed.signed_modulation() - 0.2).abs() < 1e-9);
+        let fb = Fundamental::of(&b, &retina, freq).unwrap();
+        assert!((fb.signed_modulation() + 0.4).abs() < 1e-9 && (fb.modulation() - 0.4).abs() < 1e-9);
     }
 }

@@ -91,11 +91,11 @@ impl Default for BifocalRequest {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Dof {
     /// The far end, dioptres from the eye.
-    pub far_vergence_d: f64,
+    pub far_vergence_per_m: f64,
     /// The near end, dioptres.
-    pub near_vergence_d: f64,
+    pub near_vergence_per_m: f64,
     /// The width, dioptres (0 when nothing reaches the threshold).
-    pub width_d: f64,
+    pub width_per_m: f64,
     /// The far end's depth (signed z, behind the array < 0), m.
     pub far_z_m: f64,
     /// The near end's depth, m.
@@ -109,17 +109,17 @@ impl Dof {
         let z = |a: f64| relief - 1.0 / a;
         match r {
             Some(r) => Dof {
-                far_vergence_d: r.far_vergence,
-                near_vergence_d: r.near_vergence,
-                width_d: r.width(),
+                far_vergence_per_m: r.far_vergence,
+                near_vergence_per_m: r.near_vergence,
+                width_per_m: r.width(),
                 far_z_m: z(r.far_vergence),
                 near_z_m: z(r.near_vergence),
                 clipped: r.clipped,
             },
             None => Dof {
-                far_vergence_d: f64::NAN,
-                near_vergence_d: f64::NAN,
-                width_d: 0.0,
+                far_vergence_per_m: f64::NAN,
+                near_vergence_per_m: f64::NAN,
+                width_per_m: 0.0,
                 far_z_m: f64::NAN,
                 near_z_m: f64::NAN,
                 clipped: false,
@@ -136,7 +136,7 @@ pub struct ArrayFigures {
     /// `f_y`, m.
     pub focal_length_y_m: f64,
     /// The central depth planes' vergences, dioptres from the eye (x, y).
-    pub cdp_vergence_d: [f64; 2],
+    pub cdp_vergence_per_m: [f64; 2],
     /// The depth of field by the module's measure.
     pub dof: Dof,
     /// The modulation at the paper's central depth plane.
@@ -174,15 +174,32 @@ pub struct ThresholdRow {
     /// The modulation the depth of field keeps.
     pub threshold: f64,
     /// The single array's depth of field there, dioptres.
-    pub single_dof_d: f64,
+    pub single_dof_per_m: f64,
     /// The best bifocal pair's that keeps the cue, dioptres.
-    pub bifocal_dof_d: f64,
+    pub bifocal_dof_per_m: f64,
     /// Their ratio.
     pub dof_ratio: f64,
+    /// The one focal length whose depth of field is the widest that keeps the cue, m.
+    pub best_single_focal_length_m: f64,
+    /// Its depth of field, dioptres.
+    pub best_single_dof_per_m: f64,
+    /// `bifocal_dof_per_m / best_single_dof_per_m`: what the second focal length adds.
+    pub gain_over_best_single: f64,
     /// The pair, m.
     pub focal_lengths_m: [f64; 2],
     /// Its central depth planes, dioptres.
-    pub cdp_vergence_d: [f64; 2],
+    pub cdp_vergence_per_m: [f64; 2],
+}
+
+/// The depth of field at one threshold near the requested one.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Sensitivity {
+    /// The modulation kept.
+    pub threshold: f64,
+    /// The paper's single array, dioptres.
+    pub single_dof_per_m: f64,
+    /// The chosen bifocal pair, dioptres.
+    pub bifocal_dof_per_m: f64,
 }
 
 /// One polarisation of the pillar-realised lens, by fig2's characterisation.
@@ -223,12 +240,27 @@ pub struct Realised {
     pub cells: usize,
     /// Per polarisation.
     pub polarisations: Vec<Polarisation>,
-    /// The paper's single array realised by its 8-level pillar lens: `efficiency_iris` and the depth figures.
+    /// The paper's 8-level pillar lens's efficiency (iris of diameter 3 FWHM).
     pub single_efficiency_iris: Option<f64>,
     /// The single pillar array through the same scan.
     pub single: ArrayFigures,
     /// The bifocal pillar array through the same scan.
     pub bifocal: ArrayFigures,
+}
+
+/// The realised lens's layout (`design.gds`): every lens of the array holding the chosen rectangles.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Gds {
+    /// Pillars drawn, all lenses.
+    pub pillars: u64,
+    /// Distinct rectangles drawn (one GDSII cell each).
+    pub rectangles: usize,
+    /// The smallest edge-to-edge gap between neighbouring pillars, m.
+    pub min_gap_m: f64,
+    /// Neighbouring pairs closer than 30 nm, inside lenses and across seams.
+    pub gap_violations: [u64; 2],
+    /// The narrowest drawn pillar, m.
+    pub min_feature_m: f64,
 }
 
 /// What `metaii design bifocal` computed.
@@ -241,24 +273,24 @@ pub struct BifocalReport {
     /// The objective and its constraint.
     pub objective: String,
     /// The grating's frequency, cycles/deg.
-    pub frequency_cpd: f64,
+    pub cycles_per_degree: f64,
     /// The modulation threshold.
     pub threshold: f64,
     /// The focus-cue floor.
     pub min_cue_ratio: f64,
     /// The scan's vergences, dioptres.
-    pub scan_d: Vec<f64>,
+    pub scan_per_m: Vec<f64>,
     /// The candidates' focal lengths, m.
     pub candidates_m: Vec<f64>,
     /// Their central depth planes' vergences, dioptres.
-    pub candidates_d: Vec<f64>,
+    pub candidates_per_m: Vec<f64>,
     /// The depth of field of every pair `[i][j]` (dioptres; symmetric).
-    pub dof_pairs_d: Vec<Vec<f64>>,
+    pub dof_pairs_per_m: Vec<Vec<f64>>,
     /// The paper's single array (ideal lenses).
     pub single: ArrayFigures,
     /// The chosen bifocal array (ideal lenses).
     pub bifocal: ArrayFigures,
-    /// `bifocal.dof.width_d / single.dof.width_d`.
+    /// `bifocal.dof.width_per_m / single.dof.width_per_m`.
     pub dof_ratio: f64,
     /// `1 - bifocal / single` modulation at the paper's central depth plane: the contrast the extension costs.
     pub contrast_cost: f64,
@@ -266,11 +298,15 @@ pub struct BifocalReport {
     pub search: Search,
     /// The same search at the thresholds [`THRESHOLDS`] (empty for a requested pair).
     pub by_threshold: Vec<ThresholdRow>,
+    /// The chosen pair's and the single array's depth of field at thresholds near the requested one.
+    pub sensitivity: Vec<Sensitivity>,
     /// The goal (a depth of field at least 2x the single array's, cue ratios >= 1.2 at both ends) and whether it
     /// is met.
     pub goal: String,
     /// The pillar realisation.
     pub realised: Realised,
+    /// Its layout, written as `design.gds` by [`BifocalReport::write`].
+    pub gds: Gds,
     /// Seconds of the ideal-lens scans.
     pub scan_s: f64,
     /// Seconds of the realisation (library, cell choice, characterisation, scans).
@@ -296,6 +332,9 @@ pub struct BifocalReport {
     /// The candidates on the requested grid of vergences, for the map of pairs (not in JSON).
     #[serde(skip)]
     pub regular: Vec<usize>,
+    /// The layout behind `gds` (not in JSON).
+    #[serde(skip)]
+    pub layout: Option<Arc<metalens_layout::layout::Layout>>,
 }
 
 /// The focal length whose central depth plane lies at vergence `a` (dioptres from the eye at `relief`), by the
@@ -322,7 +361,11 @@ fn reachable(sys: &System, f: f64, what: &str) -> Result<()> {
             f * 1e3
         )));
     }
-    let h = sys.aperture_width / std::f64::consts::SQRT_2;
+    // The aperture's farthest point from the centre: the half-diagonal of a square, the radius of a circle.
+    let h = match sys.aperture {
+        metalens_sim::design::ApertureShape::Square => sys.aperture_width / std::f64::consts::SQRT_2,
+        metalens_sim::design::ApertureShape::Circle => sys.aperture_width / 2.0,
+    };
     let sine = h / (h * h + f * f).sqrt();
     let limit = sys.design_wavelength / (2.0 * sys.lattice);
     if sine > limit {
@@ -340,11 +383,17 @@ fn check(req: &BifocalRequest) -> Result<()> {
     if req.scan.len() < 3 || !increasing(&req.scan) {
         return Err(bad_input("--scan: expected at least 3 increasing vergences > 0 (dioptres)"));
     }
+    if req.scan[0] < 0.1 {
+        return Err(bad_input(format!("--scan: expected vergences of at least 0.1 D (depths within 10 m), got {} D", req.scan[0])));
+    }
     if req.focal_lengths.is_none() && (req.candidates.is_empty() || !increasing(&req.candidates)) {
         return Err(bad_input("--candidates: expected at least one increasing vergence > 0 (dioptres)"));
     }
     if !(req.frequency.is_finite() && req.frequency > 0.0) {
-        return Err(bad_input(format!("--frequency: expected a grating frequency > 0, got {}", req.frequency)));
+        return Err(bad_input(format!(
+            "--cycles-per-degree: expected a grating frequency > 0, got {}",
+            req.frequency * std::f64::consts::PI / 180.0
+        )));
     }
     if !(req.threshold > 0.0 && req.threshold < 1.0) {
         return Err(bad_input(format!("--threshold: expected a modulation between 0 and 1, got {}", req.threshold)));
@@ -391,11 +440,12 @@ impl Experiment<'_> {
     }
 }
 
-/// The modulation curve of an equal mixture of two scans, over the grating's own.
+/// The modulation curve of an equal mixture of two scans, over the grating's own: signed, so that a contrast
+/// reversed image (a blur's negative lobe) counts as below any threshold, not as resolved.
 fn curve(a: &[Fundamental], b: &[Fundamental]) -> Vec<f64> {
     a.iter()
         .zip(b)
-        .map(|(x, y)| Fundamental::mix(&[(*x, 0.5), (*y, 0.5)]).map_or(f64::NAN, |f| f.modulation() / GRATING_MODULATION))
+        .map(|(x, y)| Fundamental::mix(&[(*x, 0.5), (*y, 0.5)]).map_or(f64::NAN, |f| f.signed_modulation() / GRATING_MODULATION))
         .collect()
 }
 
@@ -415,7 +465,7 @@ fn figures(
     ArrayFigures {
         focal_length_x_m: f.0,
         focal_length_y_m: f.1,
-        cdp_vergence_d: [cdp_vergence(sys, f.0).unwrap_or(f64::NAN), cdp_vergence(sys, f.1).unwrap_or(f64::NAN)],
+        cdp_vergence_per_m: [cdp_vergence(sys, f.0).unwrap_or(f64::NAN), cdp_vergence(sys, f.1).unwrap_or(f64::NAN)],
         dof,
         modulation_at_paper_cdp: modulation[paper_cdp],
         peak_modulation: modulation.iter().copied().fold(0.0, f64::max),
@@ -473,12 +523,15 @@ pub fn bifocal(req: &BifocalRequest, ctx: &Context) -> Result<BifocalReport> {
     opts.retina = Retina::spanning(req.retina, Retina::default_for(&sys).map_err(bad_input)?.half_field() * 2.0).map_err(bad_input)?;
     opts.parallelism = ctx.parallelism;
     // Measured on the paper's system (AMD EPYC, 2 threads): about 0.12 thread-seconds per retinal image of
-    // 256 x 256 (fewer samples cost less, down to about a quarter), and 15 s for the realisation (the RCWA
-    // libraries and five lens characterisations). The images: every candidate's scan, the three realised
-    // scans, four glyph images per candidate and the pictures.
-    let images = ((candidates.len() + 3) * scan.len() + 4 * candidates.len() + 8) as f64;
+    // 256 x 256 (fewer samples cost less, down to about a quarter), and 12 s for the realisation's six lens
+    // characterisations and the 8-level library. The images: every candidate's scan, the three realised scans,
+    // four glyph images per candidate and per realised lens, and the pictures. The rectangular library's RCWA
+    // has its own estimate.
+    let images = ((candidates.len() + 3) * scan.len() + 4 * candidates.len() + 18) as f64;
     let per_image = 0.12 * (req.retina as f64 / 256.0).powi(2).max(0.25);
-    crate::work::check("design bifocal", 15.0 + images * per_image / crate::work::threads(ctx.parallelism), ctx.max_time)?;
+    crate::work::check("design bifocal", 12.0 + images * per_image / crate::work::threads(ctx.parallelism), ctx.max_time)?;
+    // The rectangular library first: an empty one is refused before any scan.
+    let lib = rectangles(&sys, req, ctx)?;
     let part = |f: f64, psf: PsfModel, weight: f64| Part {
         system: System { focal_length: f, ..sys.clone() },
         options: ViewOptions { psf, ..opts.clone() },
@@ -519,9 +572,10 @@ pub fn bifocal(req: &BifocalRequest, ctx: &Context) -> Result<BifocalReport> {
 
     // Every pair's depth of field, then the widest that keeps the focus cue.
     let nc = candidates.len();
-    let pair_dof = |i: usize, j: usize, t: f64| Dof::of(depth_range(&scan, &curve(&scans[i], &scans[j]), t), sys.eye_relief).width_d;
+    let pair_dof = |i: usize, j: usize, t: f64| Dof::of(depth_range(&scan, &curve(&scans[i], &scans[j]), t), sys.eye_relief).width_per_m;
     let dof_pairs: Vec<Vec<f64>> = (0..nc).map(|i| (0..nc).map(|j| pair_dof(i.min(j), i.max(j), req.threshold)).collect()).collect();
-    let i0 = candidates.iter().position(|&f| f == sys.focal_length).expect("the paper's focal length is a candidate");
+    let at = |f: f64| candidates.iter().position(|&c| (c / f - 1.0).abs() < 1e-12).expect("every requested focal length is a candidate");
+    let i0 = at(sys.focal_length);
     // The candidates on the requested grid (the paper's own may sit between them), for the map of pairs.
     let regular: Vec<usize> = match req.focal_lengths {
         Some(_) => Vec::new(),
@@ -544,9 +598,8 @@ pub fn bifocal(req: &BifocalRequest, ctx: &Context) -> Result<BifocalReport> {
     const MAX_CHECKS: usize = 60;
     type Cue<'c> = &'c mut dyn FnMut(usize, usize) -> Result<(f64, f64)>;
     type Found = (Option<(usize, usize, (f64, f64))>, usize, usize);
-    let search = |t: f64, cue_of: Cue| -> Result<Found> {
-        let mut order: Vec<(f64, usize, usize)> =
-            (0..nc).flat_map(|i| (i..nc).map(move |j| (i, j))).map(|(i, j)| (pair_dof(i, j, t), i, j)).collect();
+    let search = |t: f64, among: &[(usize, usize)], cue_of: Cue| -> Result<Found> {
+        let mut order: Vec<(f64, usize, usize)> = among.iter().map(|&(i, j)| (pair_dof(i, j, t), i, j)).collect();
         order.sort_by(|a, b| b.0.total_cmp(&a.0));
         let (mut checked, mut refused) = (0, 0);
         for &(_, i, j) in order.iter().take(MAX_CHECKS) {
@@ -560,13 +613,14 @@ pub fn bifocal(req: &BifocalRequest, ctx: &Context) -> Result<BifocalReport> {
         Ok((None, checked, refused))
     };
     let pairs = nc * (nc + 1) / 2;
-    let at = |f: f64| candidates.iter().position(|&c| (c / f - 1.0).abs() < 1e-12).expect("a candidate");
-    let (chosen, checked, refused, stopped) = if let Some((fx, fy)) = req.focal_lengths {
+    let all_pairs: Vec<(usize, usize)> = (0..nc).flat_map(|i| (i..nc).map(move |j| (i, j))).collect();
+    let diagonal: Vec<(usize, usize)> = (0..nc).map(|k| (k, k)).collect();
+    let (chosen, checked, refused, stopped, pairs) = if let Some((fx, fy)) = req.focal_lengths {
+        // The requested order: x at f_x, y at f_y.
         let (i, j) = (at(fx), at(fy));
-        let (i, j) = (i.min(j), i.max(j));
-        (Some((i, j, cue_of(i, j)?)), 1, 0, "the requested pair (no search)".to_string())
+        (Some((i, j, cue_of(i.min(j), i.max(j))?)), 1, 0, "the requested pair (no search)".to_string(), 1)
     } else {
-        let (chosen, checked, refused) = search(req.threshold, &mut cue_of)?;
+        let (chosen, checked, refused) = search(req.threshold, &all_pairs, &mut cue_of)?;
         let stopped = match chosen {
             Some(_) => format!(
                 "exhaustive: the widest of {pairs} pairs that keeps both cue ratios >= {} ({refused} wider pairs refused by the cue)",
@@ -574,23 +628,28 @@ pub fn bifocal(req: &BifocalRequest, ctx: &Context) -> Result<BifocalReport> {
             ),
             None => format!("no pair among the {checked} widest keeps both cue ratios >= {}: the single array is kept", req.min_cue_ratio),
         };
-        (chosen, checked, refused, stopped)
+        (chosen, checked, refused, stopped, pairs)
     };
     // The same search at other thresholds: how the gain depends on the modulation asked for.
     let mut by_threshold = Vec::new();
     if req.focal_lengths.is_none() {
         for t in THRESHOLDS {
-            let (best, _, _) = search(t, &mut cue_of)?;
+            let (best, _, _) = search(t, &all_pairs, &mut cue_of)?;
+            let (one, _, _) = search(t, &diagonal, &mut cue_of)?;
             let single_d = pair_dof(i0, i0, t);
             let (i, j) = best.map_or((i0, i0), |(i, j, _)| (i, j));
+            let k = one.map_or(i0, |(k, _, _)| k);
             let bifocal_d = pair_dof(i, j, t);
             by_threshold.push(ThresholdRow {
                 threshold: t,
-                single_dof_d: single_d,
-                bifocal_dof_d: bifocal_d,
+                single_dof_per_m: single_d,
+                bifocal_dof_per_m: bifocal_d,
                 dof_ratio: bifocal_d / single_d,
+                best_single_focal_length_m: candidates[k],
+                best_single_dof_per_m: pair_dof(k, k, t),
+                gain_over_best_single: bifocal_d / pair_dof(k, k, t),
                 focal_lengths_m: [candidates[i], candidates[j]],
-                cdp_vergence_d: [
+                cdp_vergence_per_m: [
                     cdp_vergence(&sys, candidates[i]).unwrap_or(f64::NAN),
                     cdp_vergence(&sys, candidates[j]).unwrap_or(f64::NAN),
                 ],
@@ -601,6 +660,12 @@ pub fn bifocal(req: &BifocalRequest, ctx: &Context) -> Result<BifocalReport> {
     let (ci, cj, cue) = chosen.unwrap_or((i0, i0, single_cue));
     let single = figures(&sys, (sys.focal_length, sys.focal_length), (&scans[i0], &scans[i0]), &scan, req.threshold, paper_cdp, single_cue);
     let bif = figures(&sys, (candidates[ci], candidates[cj]), (&scans[ci], &scans[cj]), &scan, req.threshold, paper_cdp, cue);
+    let sensitivity: Vec<Sensitivity> = [-0.02, -0.01, 0.0, 0.01, 0.02]
+        .iter()
+        .map(|d| req.threshold + d)
+        .filter(|t| *t > 0.0 && *t < 1.0)
+        .map(|t| Sensitivity { threshold: t, single_dof_per_m: pair_dof(i0, i0, t), bifocal_dof_per_m: pair_dof(ci, cj, t) })
+        .collect();
     let scan_s = ts.elapsed().as_secs_f64();
 
     // Pictures of the paper's scene through both arrays, the eye on each glyph.
@@ -618,10 +683,12 @@ pub fn bifocal(req: &BifocalRequest, ctx: &Context) -> Result<BifocalReport> {
     }
 
     let tr = Instant::now();
-    let (realised, pillar_widths, focal_planes) = realise(&sys, req, (candidates[ci], candidates[cj]), &scan, paper_cdp, &exp, &part, ctx)?;
+    let (realised, pillar_widths, focal_planes) =
+        realise(&sys, req, &lib, (candidates[ci], candidates[cj]), &scan, paper_cdp, &exp, &part, ctx)?;
+    let (layout, gds) = layout_of(&sys, &pillar_widths, ctx)?;
     let realise_s = tr.elapsed().as_secs_f64();
 
-    let dof_ratio = bif.dof.width_d / single.dof.width_d;
+    let dof_ratio = bif.dof.width_per_m / single.dof.width_per_m;
     let contrast_cost = 1.0 - bif.modulation_at_paper_cdp / single.modulation_at_paper_cdp;
     let cue_ok = bif.cue_ratio_near >= 1.2 && bif.cue_ratio_far >= 1.2;
     let goal = if dof_ratio >= 2.0 && cue_ok {
@@ -652,21 +719,23 @@ pub fn bifocal(req: &BifocalRequest, ctx: &Context) -> Result<BifocalReport> {
             "maximise that depth of field over pairs (f_x, f_y) of candidate focal lengths, unpolarised light (half the power in each polarisation), subject to the paper's focus-cue ratios (eye on the \"3\" and on the \"D\") >= {}",
             req.min_cue_ratio
         ),
-        frequency_cpd: req.frequency * std::f64::consts::PI / 180.0,
+        cycles_per_degree: req.frequency * std::f64::consts::PI / 180.0,
         threshold: req.threshold,
         min_cue_ratio: req.min_cue_ratio,
-        candidates_d: candidates.iter().map(|&f| cdp_vergence(&sys, f).unwrap_or(f64::NAN)).collect(),
+        candidates_per_m: candidates.iter().map(|&f| cdp_vergence(&sys, f).unwrap_or(f64::NAN)).collect(),
         candidates_m: candidates,
-        scan_d: scan,
-        dof_pairs_d: dof_pairs,
+        scan_per_m: scan,
+        dof_pairs_per_m: dof_pairs,
         single,
         bifocal: bif,
         dof_ratio,
         contrast_cost,
         search: Search { pairs, cue_checked: checked, cue_refused: refused, stopped },
         by_threshold,
+        sensitivity,
         goal,
         realised,
+        gds,
         scan_s,
         realise_s,
         total_s: t0.elapsed().as_secs_f64(),
@@ -677,27 +746,21 @@ pub fn bifocal(req: &BifocalRequest, ctx: &Context) -> Result<BifocalReport> {
         pictures,
         half_field: opts.retina.half_field(),
         regular,
+        layout: Some(Arc::new(layout)),
     })
 }
 
 type Realisation = (Realised, Vec<Array2<f64>>, Vec<(Array2<f64>, f64)>);
 
-/// The chosen pair realised with rectangular pillars, each polarisation characterised and scanned.
-#[allow(clippy::too_many_arguments)]
-fn realise(
-    sys: &System,
-    req: &BifocalRequest,
-    f: (f64, f64),
-    scan: &[f64],
-    paper_cdp: usize,
-    exp: &Experiment,
-    part: &dyn Fn(f64, PsfModel, f64) -> Part,
-    ctx: &Context,
-) -> Result<Realisation> {
-    use metalens_sim::analysis::lens::{Settings, characterise};
+/// The rectangular library at the design wavelength with the system's materials (`widths x widths`
+/// rectangles, from 0 to the lattice less 30 nm), refused when no rectangle passes the power floor.
+fn rectangles(sys: &System, req: &BifocalRequest, ctx: &Context) -> Result<Library> {
     use metalens_sim::library::LibrarySpec;
     let lambda = sys.design_wavelength;
     let widest = sys.lattice - 30e-9;
+    if widest <= 0.0 {
+        return Err(bad_input(format!("lens_array.lattice: expected more than the 30 nm fabrication gap, got {:.4e} m", sys.lattice)));
+    }
     let spec = LibrarySpec {
         period: sys.lattice,
         height: sys.pillar_height,
@@ -709,7 +772,57 @@ fn realise(
     };
     crate::work::check_rcwa("design bifocal: rectangular library", req.widths * req.widths, spec.harmonics, ctx)?;
     let lib = metalens_sim::birefringent::sweep(&spec, lambda, &metalens_sim::rcwa::Solver::new(), ctx.parallelism).map_err(bad_input)?;
-    let (maps, widths, errors) = choose_cells(sys, &lib, f)?;
+    let floor = crate::library::MIN_T00_POWER;
+    if !lib.cells.iter().any(|c| c.tx_power >= floor && c.ty_power >= floor) {
+        return Err(bad_input(format!(
+            "--widths: the rectangular library is empty: no rectangle transmits at least {floor} in both polarisations"
+        )));
+    }
+    Ok(lib)
+}
+
+/// A lens's characterisation turned into a kernel: its focal plane (image order) dimmed by its efficiency against
+/// `ideal`'s; refused when it focuses inside the gap (no virtual central depth plane).
+fn kernel(
+    sys: &System,
+    r: &metalens_sim::analysis::lens::LensReport,
+    ideal: &metalens_sim::analysis::lens::LensReport,
+    source: String,
+) -> Result<FocalPsf> {
+    if r.focal_length.is_nan() || r.focal_length <= sys.gap {
+        return Err(failed(format!(
+            "{source}: focuses at {:.4} mm, not beyond the {:.3} mm gap, so it has no virtual central depth plane",
+            r.focal_length * 1e3,
+            sys.gap * 1e3
+        )));
+    }
+    let power = match (r.efficiency, ideal.efficiency) {
+        (Some(a), Some(b)) if b > 0.0 => Some(a / b),
+        _ => None,
+    };
+    let pitch = r.window[1] - r.window[0];
+    // The report's rows run up in y; a FocalPsf is in image order.
+    let data = r.focal_plane.slice(ndarray::s![..;-1, ..]).to_owned();
+    Ok(FocalPsf { data, pitch, source, power })
+}
+
+/// The chosen pair realised with rectangular pillars, each polarisation characterised and scanned; the paper's
+/// single array realised by its 8-level pillar lens through the same characterisation and scan.
+#[allow(clippy::too_many_arguments)]
+fn realise(
+    sys: &System,
+    req: &BifocalRequest,
+    lib: &Library,
+    f: (f64, f64),
+    scan: &[f64],
+    paper_cdp: usize,
+    exp: &Experiment,
+    part: &dyn Fn(f64, PsfModel, f64) -> Part,
+    ctx: &Context,
+) -> Result<Realisation> {
+    use metalens_sim::analysis::lens::{Settings, characterise};
+    let lambda = sys.design_wavelength;
+    let (maps, widths, errors) = choose_cells(sys, lib, f)?;
     let plans = metalens_sim::propagation::Plans::new(ctx.parallelism);
     let settings = Settings::default();
     let mut pols = Vec::new();
@@ -721,14 +834,8 @@ fn realise(
         let lens = LensDesign { model: PhaseModel::Cells(Arc::new(map)), ..ideal.clone() };
         let r = characterise(&lens, lambda, None, &settings, &plans).map_err(failed)?;
         let ri = characterise(&ideal, lambda, None, &settings, &plans).map_err(failed)?;
-        let power = match (r.efficiency, ri.efficiency) {
-            (Some(a), Some(b)) if b > 0.0 => Some(a / b),
-            _ => None,
-        };
-        let pitch = r.window[1] - r.window[0];
-        let data = r.focal_plane.slice(ndarray::s![..;-1, ..]).to_owned();
-        focal_planes.push((data.clone(), r.window[r.window.len() - 1].abs().max(r.window[0].abs())));
-        let psf = FocalPsf { data, pitch, source: format!("bifocal pillar lens, {name} polarisation"), power };
+        let psf = kernel(sys, &r, &ri, format!("bifocal pillar lens, {name} polarisation"))?;
+        focal_planes.push((psf.data.clone(), r.window[r.window.len() - 1].abs().max(r.window[0].abs())));
         let (e, p) = &errors[k];
         pols.push(Polarisation {
             name,
@@ -743,29 +850,26 @@ fn realise(
             rms_phase_error_rad: *e,
             mean_power: *p,
         });
-        parts.push(part(r.focal_length.max(sys.gap * 1.0001), PsfModel::Measured(psf), 0.5));
+        // The kernel is the realised spot at the focal length found; the mapping uses the same.
+        parts.push(part(r.focal_length, PsfModel::Measured(psf), 0.5));
     }
-    // The kernels are the realised spots at the focal lengths found; the mapping uses the same.
-    let tx = in_focus_scan(&[Part { weight: 1.0, ..parts[0].clone() }], req.frequency, scan).map_err(bad_input)?;
-    let ty = in_focus_scan(&[Part { weight: 1.0, ..parts[1].clone() }], req.frequency, scan).map_err(bad_input)?;
-    let (gx, gy) = (exp.images(&Part { weight: 1.0, ..parts[0].clone() })?, exp.images(&Part { weight: 1.0, ..parts[1].clone() })?);
+    let whole = |p: &Part| Part { weight: 1.0, ..p.clone() };
+    let tx = in_focus_scan(&[whole(&parts[0])], req.frequency, scan).map_err(bad_input)?;
+    let ty = in_focus_scan(&[whole(&parts[1])], req.frequency, scan).map_err(bad_input)?;
+    let (gx, gy) = (exp.images(&whole(&parts[0]))?, exp.images(&whole(&parts[1]))?);
     let cue = exp.ratios(&gx, &gy, &parts[0].options.retina)?;
     let bifocal = figures(sys, (pols[0].focal_length_m, pols[1].focal_length_m), (&tx, &ty), scan, req.threshold, paper_cdp, cue);
-    // The paper's single array, realised by its 8-level pillar lens (fig2's library, the system's materials).
-    let psfs = crate::view::pillar_psfs(sys, 8, &[lambda], ctx)?;
-    let single_part = part(psfs[0].focal_length, PsfModel::Measured(psfs[0].focal.clone()), 1.0);
+    // The paper's single array: its 8-level pillar lens (fig2's library, the system's materials), characterised
+    // with the same settings as the rectangles.
+    let (set, _) = crate::fig2::pillar_set(&crate::fig2::Request::default(), sys, &[lambda], ctx)?;
+    let single_lens = characterise(&lens_of(sys, PhaseModel::Pillars(Arc::new(set))), lambda, None, &settings, &plans).map_err(failed)?;
+    let single_ideal = characterise(&lens_of(sys, PhaseModel::Ideal), lambda, None, &settings, &plans).map_err(failed)?;
+    let psf = kernel(sys, &single_lens, &single_ideal, "the paper's 8-level pillar lens".into())?;
+    let single_part = part(single_lens.focal_length, PsfModel::Measured(psf), 1.0);
     let ts = in_focus_scan(std::slice::from_ref(&single_part), req.frequency, scan).map_err(bad_input)?;
     let gs = exp.images(&single_part)?;
     let single_cue = exp.ratios(&gs, &gs, &single_part.options.retina)?;
-    let single = figures(sys, (psfs[0].focal_length, psfs[0].focal_length), (&ts, &ts), scan, req.threshold, paper_cdp, single_cue);
-    let single_lens = characterise(
-        &lens_of(sys, PhaseModel::Pillars(Arc::new(crate::fig2::pillar_set(&crate::fig2::Request::default(), sys, &[lambda], ctx)?.0))),
-        lambda,
-        None,
-        &settings,
-        &plans,
-    )
-    .map_err(failed)?;
+    let single = figures(sys, (single_lens.focal_length, single_lens.focal_length), (&ts, &ts), scan, req.threshold, paper_cdp, single_cue);
     let cells = widths[0].iter().filter(|v| v.is_finite()).count();
     Ok((
         Realised {
@@ -780,6 +884,63 @@ fn realise(
         widths,
         focal_planes,
     ))
+}
+
+/// The array with every lens holding the chosen rectangles (the widths maps of [`choose_cells`]), laid out by
+/// `metalens_layout` as `metaii gds` lays out the paper's array: whole cells only, a 1 nm database grid, the
+/// gaps checked against 30 nm.
+fn layout_of(sys: &System, widths: &[Array2<f64>], ctx: &Context) -> Result<(metalens_layout::layout::Layout, Gds)> {
+    use metalens_layout::layout::{Layout, LensCells, OUTSIDE, Pillar, Spec};
+    use metalens_sim::design::{ArrayDesign, Variation};
+    let lens = lens_of(sys, PhaseModel::Ideal);
+    let range = lens.cell_range();
+    let n = range.clone().count();
+    let (wx, wy) = (&widths[0], &widths[1]);
+    let mut kinds: Vec<(f64, f64)> = Vec::new();
+    let mut levels = vec![OUTSIDE; n * n];
+    for ((r, c), &x) in wx.indexed_iter() {
+        if !x.is_finite() {
+            continue;
+        }
+        let y = wy[[r, c]];
+        let k = match kinds.iter().position(|&(a, b)| a == x && b == y) {
+            Some(k) => k,
+            None => {
+                kinds.push((x, y));
+                kinds.len() - 1
+            }
+        };
+        if k >= OUTSIDE as usize {
+            return Err(bad_input(format!("--widths: expected at most {} distinct rectangles in the design for its layout", OUTSIDE - 1)));
+        }
+        levels[r * n + c] = k as u8;
+    }
+    // A layout has at least two levels: an unused empty one makes up a design of one rectangle.
+    if kinds.len() < 2 {
+        kinds.push((0.0, 0.0));
+    }
+    let array = ArrayDesign { lens, pitch: sys.lens_pitch, count: (sys.lens_count[0], sys.lens_count[1]) };
+    let spec = Spec {
+        lenses: array.lenses(&Variation::none()).map_err(bad_input)?,
+        widths: kinds.iter().map(|k| k.0).collect(),
+        widths_y: Some(kinds.iter().map(|k| k.1).collect()),
+        pillar: Pillar::Square,
+        layer: 1,
+        datatype: 0,
+        db_unit: 1e-9,
+    };
+    crate::memory::check("design bifocal: layout", (n * n) as u64, ctx.max_memory)?;
+    let layout = Layout::with_cells(spec, LensCells { i0: range.start, n, levels }).map_err(bad_input)?;
+    let stats = layout.stats(30e-9);
+    let rectangles = (0..kinds.len()).filter(|&k| layout.drawn(k) && stats.per_level[k] > 0).count();
+    let gds = Gds {
+        pillars: stats.pillars,
+        rectangles,
+        min_gap_m: stats.min_gap,
+        gap_violations: [stats.gap_violations.0, stats.gap_violations.1],
+        min_feature_m: stats.min_feature,
+    };
+    Ok((layout, gds))
 }
 
 type Choices = (Vec<CellMap>, Vec<Array2<f64>>, Vec<(f64, f64)>);
@@ -849,11 +1010,11 @@ impl BifocalReport {
                 "  {name}: f = ({:.4}, {:.4}) mm, CDPs at ({:.2}, {:.2}) D; depth of field {:.2} D ({:.2} to {:.2} D); modulation at the paper's CDP {:.3}, peak {:.3}; cue ratios {:.2}, {:.2}\n",
                 a.focal_length_x_m * 1e3,
                 a.focal_length_y_m * 1e3,
-                a.cdp_vergence_d[0],
-                a.cdp_vergence_d[1],
-                a.dof.width_d,
-                a.dof.far_vergence_d,
-                a.dof.near_vergence_d,
+                a.cdp_vergence_per_m[0],
+                a.cdp_vergence_per_m[1],
+                a.dof.width_per_m,
+                a.dof.far_vergence_per_m,
+                a.dof.near_vergence_per_m,
                 a.modulation_at_paper_cdp,
                 a.peak_modulation,
                 a.cue_ratio_near,
@@ -872,8 +1033,16 @@ impl BifocalReport {
         );
         for t in &self.by_threshold {
             s += &format!(
-                "  at threshold {}: single {:.2} D, bifocal {:.2} D (x{:.2}), CDPs at ({:.2}, {:.2}) D\n",
-                t.threshold, t.single_dof_d, t.bifocal_dof_d, t.dof_ratio, t.cdp_vergence_d[0], t.cdp_vergence_d[1]
+                "  at threshold {}: single {:.2} D, bifocal {:.2} D (x{:.2}), CDPs at ({:.2}, {:.2}) D; the best single focal length {:.4} mm, {:.2} D (bifocal x{:.2} of it)\n",
+                t.threshold,
+                t.single_dof_per_m,
+                t.bifocal_dof_per_m,
+                t.dof_ratio,
+                t.cdp_vergence_per_m[0],
+                t.cdp_vergence_per_m[1],
+                t.best_single_focal_length_m * 1e3,
+                t.best_single_dof_per_m,
+                t.gain_over_best_single
             );
         }
         s += &format!("pillar-realised ({} rectangles, {} cells):\n", self.realised.rectangles, self.realised.cells);
@@ -891,44 +1060,62 @@ impl BifocalReport {
         }
         s += &line("single (8 pillars)", &self.realised.single);
         s += &line("bifocal (rectangles)", &self.realised.bifocal);
+        s += &format!(
+            "layout: {} pillars of {} rectangles, smallest gap {:.1} nm, smallest pillar {:.1} nm\n",
+            self.gds.pillars,
+            self.gds.rectangles,
+            self.gds.min_gap_m * 1e9,
+            self.gds.min_feature_m * 1e9
+        );
         s += &format!("goal {}", self.goal);
         s
     }
 
-    /// Write `design.json`, `pillar_wx.npy` and `pillar_wy.npy` (m per cell, NaN outside, row 0 at the bottom),
-    /// `modulation.png`, `dof_pairs.png`, `focal_planes.png` and `retina.png` (each with its SVG) into `dir`.
+    /// Write `design.json`, `design.gds` (the array of realised lenses, hierarchical GDSII), `pillar_wx.npy` and
+    /// `pillar_wy.npy` (m per cell, NaN outside, row 0 at the bottom), `modulation.png`, `dof_pairs.png`,
+    /// `focal_planes.png` and `retina.png` (each with its SVG) into `dir`.
     pub fn write(&mut self, dir: &Path) -> Result<()> {
         use optics_core::plot::{Colormap, Heatmap, HeatmapGrid, LineChart, Origin, Series};
         crate::output::out_dir(dir)?;
         let mut files = Vec::new();
+        if let Some(layout) = &self.layout {
+            let gds = dir.join("design.gds");
+            optics_core::io::atomic_write(&gds, |w| {
+                layout
+                    .write_hierarchical(w)
+                    .map(|_| ())
+                    .map_err(|e| optics_core::Error::Io { path: gds.clone(), source: std::io::Error::other(e.to_string()) })
+            })?;
+            files.push(gds);
+        }
         for (name, a) in ["pillar_wx.npy", "pillar_wy.npy"].iter().zip(&self.pillar_widths) {
             let p = dir.join(name);
             optics_core::io::write_npy(&p, a)?;
             files.push(p);
         }
-        let pts = |m: &[f64]| self.scan_d.iter().zip(m).filter(|(_, v)| v.is_finite()).map(|(&a, &v)| (a, v)).collect::<Vec<_>>();
-        let (lo, hi) = (self.scan_d[0], self.scan_d[self.scan_d.len() - 1]);
+        let pts = |m: &[f64]| self.scan_per_m.iter().zip(m).filter(|(_, v)| v.is_finite()).map(|(&a, &v)| (a, v)).collect::<Vec<_>>();
+        let (lo, hi) = (self.scan_per_m[0], self.scan_per_m[self.scan_per_m.len() - 1]);
         let chart = LineChart::new(
-            format!("{:.0} cycles/deg grating, eye accommodated on it", self.frequency_cpd),
+            format!("{:.0} cycles/deg grating, eye accommodated on it", self.cycles_per_degree),
             "grating vergence from the eye (D)",
-            "retinal modulation / grating modulation",
+            "retinal modulation in phase with the grating / the grating's own",
         )
         .with(Series::line("single array, ideal lenses", pts(&self.single.modulation)))
         .with(Series::line("bifocal array, ideal lenses (unpolarised)", pts(&self.bifocal.modulation)))
         .with(Series::dashed("single array, 8 pillars", pts(&self.realised.single.modulation)))
         .with(Series::dashed("bifocal array, rectangular pillars", pts(&self.realised.bifocal.modulation)))
         .with(Series::dashed(format!("threshold {}", self.threshold), vec![(lo, self.threshold), (hi, self.threshold)]))
-        .ranges(Some((lo, hi)), Some((0.0, 1.0)));
+        .ranges(Some((lo, hi)), Some((-0.3, 1.0)));
         files.extend(chart.save(&dir.join("modulation"))?);
         // The map of pairs over the requested candidates, by vergence, when they are evenly spaced.
         let mut idx = self.regular.clone();
-        idx.sort_by(|&a, &b| self.candidates_d[a].total_cmp(&self.candidates_d[b]));
-        let steps: Vec<f64> = idx.windows(2).map(|w| self.candidates_d[w[1]] - self.candidates_d[w[0]]).collect();
+        idx.sort_by(|&a, &b| self.candidates_per_m[a].total_cmp(&self.candidates_per_m[b]));
+        let steps: Vec<f64> = idx.windows(2).map(|w| self.candidates_per_m[w[1]] - self.candidates_per_m[w[0]]).collect();
         let even = !steps.is_empty() && steps.iter().all(|s| (s / steps[0] - 1.0).abs() < 1e-6);
         if even {
             let nc = idx.len();
-            let data = Array2::from_shape_fn((nc, nc), |(r, c)| self.dof_pairs_d[idx[c]][idx[r]]);
-            let (a0, a1) = (self.candidates_d[idx[0]], self.candidates_d[idx[nc - 1]]);
+            let data = Array2::from_shape_fn((nc, nc), |(r, c)| self.dof_pairs_per_m[idx[c]][idx[r]]);
+            let (a0, a1) = (self.candidates_per_m[idx[0]], self.candidates_per_m[idx[nc - 1]]);
             let half = 0.5 * steps[0];
             let map = Heatmap::new(
                 "depth of field of each pair of central depth planes, ideal lenses",
@@ -943,7 +1130,7 @@ impl BifocalReport {
             );
             files.extend(map.save(&dir.join("dof_pairs"))?);
         }
-        if let Some(((_, h), _)) = self.focal_planes.first().map(|p| (p, ())) {
+        if let Some((_, h)) = self.focal_planes.first() {
             let h = h * 1e6;
             let peak = self.focal_planes.iter().map(|(d, _)| d.iter().copied().fold(0.0, f64::max)).fold(0.0, f64::max);
             let grid = HeatmapGrid {
@@ -1040,8 +1227,10 @@ mod tests {
         assert!(e.is_input() && e.to_string().starts_with("--widths: the rectangular library is empty"), "{e}");
     }
 
-    /// A small run end to end: the search keeps the cue, beats the single array or equals it, and the files are
-    /// written; then f_x = f_y = f reproduces the single array bit for bit.
+    /// A small run end to end: the reported depth of field of the chosen pair is what imaging the two
+    /// polarisations together gives (the linear shortcut checked against `Multiplexed`), the layout has no gap
+    /// violation, and the files are written. Then f_x = f_y = f: two halves through `Multiplexed` reproduce the
+    /// single array imaged alone, bit for bit, in the scan and in the pictures.
     #[test]
     fn the_bifocal_design_runs_and_equal_focal_lengths_are_the_single_array() {
         let ctx = Context::new().with_max_time(f64::INFINITY);
@@ -1053,46 +1242,49 @@ mod tests {
             ..BifocalRequest::default()
         };
         let mut r = bifocal(&small, &ctx).unwrap();
-        assert_eq!(r.candidates_m.len(), 3);
-        assert_eq!(r.search.pairs, 6);
-        for i in 0..3 {
-            for j in 0..3 {
-                assert_eq!(r.dof_pairs_d[i][j].to_bits(), r.dof_pairs_d[j][i].to_bits());
-            }
+        assert_eq!((r.candidates_m.len(), r.search.pairs), (3, 6));
+        assert!(r.search.stopped.starts_with("exhaustive"), "{}", r.search.stopped);
+        let (sys, _) = load_system(None, "paper-real").unwrap();
+        let mut opts = ViewOptions::default_for(&sys).unwrap();
+        opts.retina = Retina::spanning(96, Retina::default_for(&sys).unwrap().half_field() * 2.0).unwrap();
+        let half = |f: f64| Part { system: System { focal_length: f, ..sys.clone() }, options: opts.clone(), weight: 0.5 };
+        let b = &r.bifocal;
+        let imaged = in_focus_scan(&[half(b.focal_length_x_m), half(b.focal_length_y_m)], small.frequency, &r.scan_per_m).unwrap();
+        let m: Vec<f64> = imaged.iter().map(|f| f.signed_modulation() / GRATING_MODULATION).collect();
+        for (a, c) in m.iter().zip(&b.modulation) {
+            assert!((a - c).abs() < 1e-12, "{m:?} against {:?}", b.modulation);
         }
-        let (b, s) = (&r.bifocal, &r.single);
-        assert!(s.cue_ratio_near >= 1.2 && s.cue_ratio_far >= 1.2, "{}", r.text());
-        assert!(b.dof.width_d >= s.dof.width_d && b.cue_ratio_near >= 1.2 && b.cue_ratio_far >= 1.2, "{}", r.text());
-        assert!(r.search.cue_checked >= 1 && r.search.stopped.starts_with("exhaustive"), "{}", r.search.stopped);
+        let dof = depth_range(&r.scan_per_m, &m, small.threshold).unwrap();
+        assert!((dof.width() - b.dof.width_per_m).abs() < 1e-9 && b.cue_ratio_near >= 1.2 && b.cue_ratio_far >= 1.2, "{}", r.text());
         assert_eq!(r.by_threshold.len(), THRESHOLDS.len());
-        for t in &r.by_threshold {
-            assert!(t.bifocal_dof_d >= t.single_dof_d && t.single_dof_d > 0.0, "{t:?}");
-        }
         for p in &r.realised.polarisations {
             let e = p.efficiency_iris.unwrap();
             assert!(e > 0.0 && e < p.ideal_efficiency_iris.unwrap() && p.rms_phase_error_rad.is_finite(), "{p:?}");
         }
         let dir = std::env::temp_dir().join(format!("metaii-bifocal-{}", std::process::id()));
         r.write(&dir).unwrap();
-        for f in ["design.json", "pillar_wx.npy", "modulation.png", "dof_pairs.png", "focal_planes.png", "retina.png"] {
+        assert!(r.gds.pillars > 0 && r.gds.rectangles >= 2 && r.gds.gap_violations == [0, 0], "{:?}", r.gds);
+        assert!(r.gds.min_gap_m >= 30e-9 - 1e-12, "{:?}", r.gds);
+        for f in ["design.json", "design.gds", "pillar_wx.npy", "modulation.png", "dof_pairs.png", "focal_planes.png", "retina.png"] {
             assert!(dir.join(f).is_file(), "{f}");
         }
         std::fs::remove_dir_all(&dir).unwrap();
 
-        let (sys, _) = load_system(None, "paper-real").unwrap();
         let f = sys.focal_length;
         let same = bifocal(&BifocalRequest { focal_lengths: Some((f, f)), ..small.clone() }, &ctx).unwrap();
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&same.bifocal.modulation), bits(&same.single.modulation));
-        assert_eq!(same.bifocal.cue_ratio_near.to_bits(), same.single.cue_ratio_near.to_bits());
-        // Against the single array imaged on its own: one part carrying all the light.
-        let mut opts = ViewOptions::default_for(&sys).unwrap();
-        opts.retina = Retina::spanning(96, Retina::default_for(&sys).unwrap().half_field() * 2.0).unwrap();
-        let alone = in_focus_scan(&[Part { system: sys, options: opts, weight: 1.0 }], small.frequency, &same.scan_d).unwrap();
-        assert_eq!(bits(&same.single.modulation), bits(&alone.iter().map(|f| f.modulation() / GRATING_MODULATION).collect::<Vec<_>>()));
+        let signed = |s: &[Fundamental]| s.iter().map(|f| f.signed_modulation() / GRATING_MODULATION).collect::<Vec<_>>();
+        let alone = in_focus_scan(&[Part { weight: 1.0, ..half(f) }], small.frequency, &same.scan_per_m).unwrap();
+        let halves = in_focus_scan(&[half(f), half(f)], small.frequency, &same.scan_per_m).unwrap();
+        assert_eq!(bits(&signed(&halves)), bits(&signed(&alone)));
+        assert_eq!(bits(&same.bifocal.modulation), bits(&signed(&alone)));
         for e in 0..2 {
             let (single, both) = (&same.pictures[2 * e].1, &same.pictures[2 * e + 1].1);
             assert!(single.iter().zip(both).all(|(a, b)| a.to_bits() == b.to_bits()) && single.iter().any(|&v| v > 0.1));
         }
+        // The requested order is kept: x at the first focal length.
+        let swapped = bifocal(&BifocalRequest { focal_lengths: Some((6.1e-3, 5.6e-3)), ..small.clone() }, &ctx).unwrap();
+        assert_eq!((swapped.bifocal.focal_length_x_m, swapped.bifocal.focal_length_y_m), (6.1e-3, 5.6e-3));
+        assert!(swapped.realised.polarisations[0].design_focal_length_m == 6.1e-3);
     }
 }

@@ -184,7 +184,8 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         PillarShape::Square => Pillar::Square,
         PillarShape::Circle => Pillar::Circle { vertices: req.vertices },
     };
-    let spec = Spec { lenses, widths: widths.clone(), pillar, layer: req.layer, datatype: req.datatype, db_unit: req.db_unit };
+    let spec =
+        Spec { lenses, widths: widths.clone(), widths_y: None, pillar, layer: req.layer, datatype: req.datatype, db_unit: req.db_unit };
     let layout = Layout::new(spec, ctx.max_memory).map_err(bad_input)?;
     let stats: Stats = layout.stats(req.min_gap);
     if stats.pillars == 0 {

@@ -63,3 +63,16 @@ def test_design_bifocal_equals_the_cli(cli, tmp_path):
     assert got.bifocal["focal_length_x_m"] == 5.6e-3 and got.search["stopped"] == "the requested pair (no search)"
     with pytest.raises(ValueError, match="focal_lengths: expected two lengths"):
         metaii.design_bifocal(focal_lengths=("5.6mm",))
+    # The layout read back by gdstk: every pillar a rectangle of the library's widths, as many as reported.
+    gdstk = pytest.importorskip("gdstk")
+    lib = gdstk.read_gds(str(out / "design.gds"))
+    (top,) = lib.top_level()
+    polys = top.get_polygons()
+    assert len(polys) == got.gds["pillars"] > 1000
+    widths = {round(w * 1e9) for w in got.realised["widths_m"]}
+    sizes = set()
+    for p in polys:
+        (x0, y0), (x1, y1) = p.bounding_box()
+        sizes.add((round((x1 - x0) * lib.unit * 1e9), round((y1 - y0) * lib.unit * 1e9)))
+    assert all(wx in widths and wy in widths for wx, wy in sizes), (sizes, widths)
+    assert len(sizes) == got.gds["rectangles"]

@@ -41,7 +41,7 @@ pub struct BifocalArgs {
     pub scan: Option<Vec<f64>>,
     /// The grating's frequency at the eye, cycles/deg.
     #[arg(long, default_value_t = 3.0)]
-    pub cycles_per_deg: f64,
+    pub cycles_per_degree: f64,
     /// The modulation the depth of field keeps.
     #[arg(long, default_value_t = 0.3)]
     pub threshold: f64,
@@ -76,7 +76,7 @@ impl BifocalArgs {
             candidates: self.candidates.clone().unwrap_or(d.candidates),
             focal_lengths,
             scan: self.scan.clone().unwrap_or(d.scan),
-            frequency: self.cycles_per_deg * 180.0 / std::f64::consts::PI,
+            frequency: self.cycles_per_degree * 180.0 / std::f64::consts::PI,
             threshold: self.threshold,
             min_cue_ratio: self.min_cue_ratio,
             retina: self.retina,

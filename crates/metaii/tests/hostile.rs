@@ -325,8 +325,8 @@ fn sigterm_during_a_large_write_leaves_no_partial_file() {
     assert!(caught >= 1, "no run was stopped while writing (the write was too quick to catch)");
 }
 
-/// `design bifocal` refuses an unreachable focal length, a malformed pair and an empty library in one line each,
-/// before any work, and leaves no `--out` folder.
+/// `design bifocal` refuses an unreachable focal length, a malformed pair and a library too small to hold a
+/// rectangle in one line each, before any work, and leaves no `--out` folder.
 #[test]
 fn unreachable_bifocal_designs_are_refused_in_one_line() {
     let tmp = tempfile::tempdir().unwrap();

@@ -32,6 +32,9 @@ pub struct Spec {
     pub lenses: Vec<LensInstance>,
     /// Pillar width of each level, metres (0 is the empty cell).
     pub widths: Vec<f64>,
+    /// Rectangles: each level's width along y, metres (`widths` is then the width along x; a level with either
+    /// width 0 is the empty cell). `None`: the cross-section is `pillar` of width `widths`.
+    pub widths_y: Option<Vec<f64>>,
     /// The pillars' cross-section.
     pub pillar: Pillar,
     /// GDSII layer and datatype of the pillars.
@@ -69,6 +72,8 @@ pub struct Layout {
     pub lattice_db: i32,
     /// Each level's pillar width snapped to the database grid, in database units.
     pub widths_db: Vec<i32>,
+    /// Each level's width along y on the database grid (rectangles), in database units.
+    pub widths_y_db: Option<Vec<i32>>,
 }
 
 /// Counts and checks of a layout, as the CLI reports them.
@@ -96,6 +101,76 @@ pub struct Stats {
 impl Layout {
     /// Lay out `spec`: check it, and compute the levels of every distinct lens, within `max_bytes` of memory.
     pub fn new(spec: Spec, max_bytes: u64) -> Result<Self> {
+        Self::check(&spec)?;
+        let first = &spec.lenses[0];
+        let levels = spec.widths.len();
+        // Lenses of an array differ by their focal length alone (`ArrayDesign::lenses`): keyed by it, with the
+        // whole design compared, the distinct ones are found in one pass.
+        let mut keys: std::collections::HashMap<u64, Vec<usize>> = std::collections::HashMap::new();
+        let mut designs: Vec<&metalens_sim::design::LensDesign> = Vec::new();
+        let mut lens_cell = Vec::with_capacity(spec.lenses.len());
+        for l in &spec.lenses {
+            let bucket = keys.entry(l.design.focal_length.to_bits()).or_default();
+            let k = match bucket.iter().copied().find(|&k| *designs[k] == l.design) {
+                Some(k) => k,
+                None => {
+                    designs.push(&l.design);
+                    bucket.push(designs.len() - 1);
+                    designs.len() - 1
+                }
+            };
+            lens_cell.push(k);
+        }
+        // A level byte per cell of every distinct lens, counted before any is allocated.
+        let across = (first.design.cell_range().end - first.design.cell_range().start) as u64;
+        optics_core::memory::check(
+            &format!("layout ({} distinct lenses of {across} x {across} cells)", designs.len()),
+            (designs.len() as u64).saturating_mul(across.saturating_mul(across)),
+            max_bytes,
+        )?;
+        let cells: Vec<LensCells> = designs
+            .iter()
+            .map(|d| {
+                let range = d.cell_range();
+                let n = (range.end - range.start) as usize;
+                let i0 = range.start;
+                let levels: Vec<u8> = (0..n * n)
+                    .into_par_iter()
+                    .map(|k| {
+                        let (i, j) = (i0 + (k % n) as i64, i0 + (k / n) as i64);
+                        if d.cell_inside(i, j) { d.cell_level(i, j, levels).map_or(OUTSIDE, |v| v as u8) } else { OUTSIDE }
+                    })
+                    .collect();
+                LensCells { i0, n, levels }
+            })
+            .collect();
+        Ok(Self::assemble(spec, cells, lens_cell))
+    }
+
+    /// Lay out `spec` with every lens holding the given level map (`cells`: one distinct lens whose cells were
+    /// chosen one by one, by an optimiser or a selection rule, instead of by its design's phase). The map's cells
+    /// that do not lie wholly inside the aperture are left out, as [`Layout::new`] leaves them.
+    pub fn with_cells(spec: Spec, mut cells: LensCells) -> Result<Self> {
+        Self::check(&spec)?;
+        if cells.n == 0 || cells.levels.len() != cells.n * cells.n {
+            return Err(invalid("level map", format!("{n} x {n} levels", n = cells.n), cells.levels.len()));
+        }
+        if let Some(v) = cells.levels.iter().find(|&&v| v != OUTSIDE && v as usize >= spec.widths.len()) {
+            return Err(invalid("level map", format!("levels below {} or {OUTSIDE} (outside)", spec.widths.len()), v));
+        }
+        let d = &spec.lenses[0].design;
+        for (k, v) in cells.levels.iter_mut().enumerate() {
+            let (i, j) = (cells.i0 + (k % cells.n) as i64, cells.i0 + (k / cells.n) as i64);
+            if !d.cell_inside(i, j) {
+                *v = OUTSIDE;
+            }
+        }
+        let lens_cell = vec![0; spec.lenses.len()];
+        Ok(Self::assemble(spec, vec![cells], lens_cell))
+    }
+
+    /// The checks both constructors make: lenses, levels, database grid, widths, cross-section and extent.
+    fn check(spec: &Spec) -> Result<()> {
         let Some(first) = spec.lenses.first() else {
             return Err(invalid("lenses", "at least one lens", "none"));
         };
@@ -138,32 +213,20 @@ impl Layout {
         {
             return Err(invalid("--vertices", format!("3 to {} vertices", gdsii::MAX_VERTICES), vertices));
         }
-        // Lenses of an array differ by their focal length alone (`ArrayDesign::lenses`): keyed by it, with the
-        // whole design compared, the distinct ones are found in one pass.
-        let mut keys: std::collections::HashMap<u64, Vec<usize>> = std::collections::HashMap::new();
-        let mut designs: Vec<&metalens_sim::design::LensDesign> = Vec::new();
-        let mut lens_cell = Vec::with_capacity(spec.lenses.len());
-        for l in &spec.lenses {
-            let bucket = keys.entry(l.design.focal_length.to_bits()).or_default();
-            let k = match bucket.iter().copied().find(|&k| *designs[k] == l.design) {
-                Some(k) => k,
-                None => {
-                    designs.push(&l.design);
-                    bucket.push(designs.len() - 1);
-                    designs.len() - 1
-                }
-            };
-            lens_cell.push(k);
+        if let Some(wy) = &spec.widths_y {
+            if wy.len() != levels {
+                return Err(invalid("pillar set", format!("{levels} widths along y, one per level"), wy.len()));
+            }
+            if let Some(w) = wy.iter().find(|w| !(w.is_finite() && **w >= 0.0 && **w < a)) {
+                return Err(invalid("pillar set", format!("widths along y from 0 to below the lattice {a:e} m"), format!("{w:e} m")));
+            }
+            if spec.pillar != Pillar::Square {
+                return Err(invalid("pillar", "square cross-sections for rectangles", format!("{:?}", spec.pillar)));
+            }
         }
-        // A level byte per cell of every distinct lens, counted before any is allocated.
         let across = (first.design.cell_range().end - first.design.cell_range().start) as u64;
-        optics_core::memory::check(
-            &format!("layout ({} distinct lenses of {across} x {across} cells)", designs.len()),
-            (designs.len() as u64).saturating_mul(across.saturating_mul(across)),
-            max_bytes,
-        )?;
         // Every coordinate, and an array reference's far corners, must fit GDSII's 32-bit integers.
-        let widest = spec.widths.iter().copied().fold(0.0, f64::max) * 1.6;
+        let widest = spec.widths.iter().chain(spec.widths_y.iter().flatten()).copied().fold(0.0, f64::max) * 1.6;
         let far = spec.lenses.iter().map(|l| l.centre.0.abs().max(l.centre.1.abs())).fold(0.0, f64::max)
             + (across as f64 / 2.0 + 1.0) * a
             + widest;
@@ -177,25 +240,21 @@ impl Layout {
                 format!("{db:e} m"),
             ));
         }
-        let cells: Vec<LensCells> = designs
-            .iter()
-            .map(|d| {
-                let range = d.cell_range();
-                let n = (range.end - range.start) as usize;
-                let i0 = range.start;
-                let levels: Vec<u8> = (0..n * n)
-                    .into_par_iter()
-                    .map(|k| {
-                        let (i, j) = (i0 + (k % n) as i64, i0 + (k / n) as i64);
-                        if d.cell_inside(i, j) { d.cell_level(i, j, levels).map_or(OUTSIDE, |v| v as u8) } else { OUTSIDE }
-                    })
-                    .collect();
-                LensCells { i0, n, levels }
-            })
-            .collect();
+        Ok(())
+    }
+
+    fn assemble(spec: Spec, cells: Vec<LensCells>, lens_cell: Vec<usize>) -> Self {
+        let (a, db) = (spec.lenses[0].design.lattice, spec.db_unit);
         let lattice_db = (a / db).round() as i32;
-        let widths_db = spec.widths.iter().map(|w| (w / db).round() as i32).collect();
-        Ok(Layout { spec, cells, lens_cell, lattice_db, widths_db })
+        let snap = |w: &Vec<f64>| w.iter().map(|w| (w / db).round() as i32).collect::<Vec<i32>>();
+        let widths_db = snap(&spec.widths);
+        let widths_y_db = spec.widths_y.as_ref().map(snap);
+        Layout { spec, cells, lens_cell, lattice_db, widths_db, widths_y_db }
+    }
+
+    /// Whether `level` draws a pillar (neither of its widths is 0 on the database grid).
+    pub fn drawn(&self, level: usize) -> bool {
+        self.widths_db[level] > 0 && self.widths_y_db.as_ref().is_none_or(|w| w[level] > 0)
     }
 
     /// Lens columns and rows `(Mx, My)` of the array.
@@ -209,7 +268,10 @@ impl Layout {
     }
 
     fn pillar_name(&self, level: usize) -> String {
-        format!("PILLAR_L{level}_W{}", self.widths_db[level])
+        match &self.widths_y_db {
+            None => format!("PILLAR_L{level}_W{}", self.widths_db[level]),
+            Some(wy) => format!("PILLAR_L{level}_W{}x{}", self.widths_db[level], wy[level]),
+        }
     }
 
     /// The pillar of `level` centred at `(x, y)`, in database units.
@@ -217,8 +279,10 @@ impl Layout {
         let w = self.widths_db[level];
         match self.spec.pillar {
             Pillar::Square => {
+                let h = self.widths_y_db.as_ref().map_or(w, |wy| wy[level]);
                 let (lo, hi) = (-(w / 2), w - w / 2);
-                vec![(x + lo, y + lo), (x + hi, y + lo), (x + hi, y + hi), (x + lo, y + hi)]
+                let (ylo, yhi) = (-(h / 2), h - h / 2);
+                vec![(x + lo, y + ylo), (x + hi, y + ylo), (x + hi, y + yhi), (x + lo, y + yhi)]
             }
             Pillar::Circle { vertices } => {
                 // The regular polygon with the circle's area: circumradius r sqrt(2 pi / (n sin(2 pi / n))).
@@ -248,7 +312,7 @@ impl Layout {
     pub fn extents(&self) -> Vec<[i64; 4]> {
         (0..self.widths_db.len())
             .map(|l| {
-                if self.widths_db[l] == 0 {
+                if !self.drawn(l) {
                     return [0; 4];
                 }
                 let p = self.pillar_polygon(l, (0, 0));
@@ -275,7 +339,7 @@ impl Layout {
                 }
             }
         }
-        let drawn = |v: u8| v != OUTSIDE && self.widths_db[v as usize] > 0;
+        let drawn = |v: u8| v != OUTSIDE && self.drawn(v as usize);
         let ext = self.extents();
         // The gap between pillar p and its neighbour q at +x (axis 0) or +y (axis 1), centres `d` apart.
         let gap = |p: u8, q: u8, axis: usize, d: i64| d - ext[p as usize][2 * axis] - ext[q as usize][2 * axis + 1];
@@ -343,12 +407,12 @@ impl Layout {
         let gap_m = |g: i64| if g == i64::MAX { f64::INFINITY } else { g as f64 * db };
         // A pillar's narrowest extent across x or y.
         let min_feature = (0..levels)
-            .filter(|&l| per_level[l] > 0 && self.widths_db[l] > 0)
+            .filter(|&l| per_level[l] > 0 && self.drawn(l))
             .map(|l| (ext[l][0] + ext[l][1]).min(ext[l][2] + ext[l][3]) as f64 * db)
             .fold(f64::INFINITY, f64::min);
         Stats {
             cells: per_level.iter().sum(),
-            pillars: (0..levels).filter(|&l| self.widths_db[l] > 0).map(|l| per_level[l]).sum(),
+            pillars: (0..levels).filter(|&l| self.drawn(l)).map(|l| per_level[l]).sum(),
             per_level,
             min_feature,
             min_gap: gap_m(min_inside.min(min_seam)),
@@ -365,7 +429,7 @@ impl Layout {
             for r in 0..c.n {
                 for col in 0..c.n {
                     let v = c.levels[r * c.n + col];
-                    if v == OUTSIDE || self.widths_db[v as usize] == 0 {
+                    if v == OUTSIDE || !self.drawn(v as usize) {
                         continue;
                     }
                     let poly = self.pillar_polygon(v as usize, self.centre_db(lens, c.i0 + col as i64, c.i0 + r as i64));
@@ -385,7 +449,7 @@ impl Layout {
     pub fn write_hierarchical<W: Write>(&self, out: W) -> Result<W> {
         let mut w = Writer::new(out, "METAII", self.spec.db_unit)?;
         for level in 0..self.widths_db.len() {
-            if self.widths_db[level] > 0 {
+            if self.drawn(level) {
                 w.begin_structure(&self.pillar_name(level))?;
                 w.boundary(self.spec.layer, self.spec.datatype, &self.pillar_polygon(level, (0, 0)))?;
                 w.end_structure()?;
@@ -403,7 +467,7 @@ impl Layout {
                     while e < c.n && row[e] == v && e - s < gdsii::MAX_COLROW as usize {
                         e += 1;
                     }
-                    if v != OUTSIDE && self.widths_db[v as usize] > 0 {
+                    if v != OUTSIDE && self.drawn(v as usize) {
                         // Centre of cell (i, j) relative to the lens centre: (2i + 1) a / 2.
                         let at = |i: i64| ((2 * i + 1) * a as i64 / 2) as i32;
                         let origin = (at(c.i0 + s as i64), at(c.i0 + r as i64));
@@ -462,7 +526,7 @@ impl Layout {
                         let mut bytes = Vec::new();
                         for col in 0..c.n {
                             let v = c.levels[r * c.n + col];
-                            if v != OUTSIDE && self.widths_db[v as usize] > 0 {
+                            if v != OUTSIDE && self.drawn(v as usize) {
                                 let poly = self.pillar_polygon(v as usize, self.centre_db(lens, c.i0 + col as i64, c.i0 + r as i64));
                                 gdsii::boundary_bytes(&mut bytes, layer, datatype, &poly);
                             }

@@ -15,7 +15,7 @@
 //! let lens = LensDesign { width: 10e-6, focal_length: 50e-6, model: PhaseModel::Quantized { levels: 8 }, ..LensDesign::paper() };
 //! let array = ArrayDesign { lens, pitch: 10e-6, count: (2, 2) };
 //! let widths = vec![0.0, 100e-9, 150e-9, 190e-9, 230e-9, 270e-9, 310e-9, 350e-9];
-//! let spec = Spec { lenses: array.lenses(&Variation::none()).unwrap(), widths, pillar: Pillar::Square, layer: 1, datatype: 0, db_unit: 1e-9 };
+//! let spec = Spec { lenses: array.lenses(&Variation::none()).unwrap(), widths, widths_y: None, pillar: Pillar::Square, layer: 1, datatype: 0, db_unit: 1e-9 };
 //! let layout = Layout::new(spec, 1 << 30).unwrap();
 //! let stats = layout.stats(30e-9);
 //! let gds = layout.write_hierarchical(Vec::new()).unwrap();

@@ -1,7 +1,7 @@
 //! The hierarchical and the flat file describe the same polygons, read back by a minimal GDSII reader written
 //! here independently of the writer (the Python tests read them with gdstk and KLayout too).
 
-use metalens_layout::layout::{Layout, Pillar, Spec};
+use metalens_layout::layout::{Layout, LensCells, OUTSIDE, Pillar, Spec};
 use metalens_sim::design::{ArrayDesign, LensDesign, PhaseModel, Variation};
 use std::collections::HashMap;
 
@@ -76,7 +76,7 @@ fn layout(pillar: Pillar, variation: Variation) -> Layout {
     let lens = LensDesign { width: 12e-6, focal_length: 40e-6, model: PhaseModel::Quantized { levels: 8 }, ..LensDesign::paper() };
     let array = ArrayDesign { lens, pitch: 12e-6, count: (3, 2) };
     let widths = vec![0.0, 100e-9, 150e-9, 190e-9, 230e-9, 270e-9, 310e-9, 0.0];
-    let spec = Spec { lenses: array.lenses(&variation).unwrap(), widths, pillar, layer: 3, datatype: 7, db_unit: 1e-9 };
+    let spec = Spec { lenses: array.lenses(&variation).unwrap(), widths, widths_y: None, pillar, layer: 3, datatype: 7, db_unit: 1e-9 };
     Layout::new(spec, 1 << 30).unwrap()
 }
 
@@ -132,4 +132,51 @@ fn the_gap_check_flags_a_pillar_set_too_wide_for_the_lattice() {
     let hexagon = with(widths, Pillar::Circle { vertices: 6 });
     assert!((square.min_gap_inside - 30e-9).abs() < 1e-12);
     assert!(hexagon.min_gap_inside < 0.0, "{}", hexagon.min_gap_inside);
+}
+
+/// A level map given cell by cell: the computed map given back lays out the same file, byte for byte. A map of
+/// rectangles draws each level's (wx, wy), hierarchical and flat alike, and the gap check measures each axis by
+/// its own width.
+#[test]
+fn a_given_level_map_and_rectangles_are_laid_out() {
+    let l = layout(Pillar::Square, Variation::none());
+    let given = Layout::with_cells(l.spec.clone(), l.cells[0].clone()).unwrap();
+    assert_eq!(given.write_hierarchical(Vec::new()).unwrap(), l.write_hierarchical(Vec::new()).unwrap());
+    // Level 1 is 100 x 380 nm: 316 nm apart along x on the 416 nm lattice, 36 nm along y. Level 2, 0 x 200 nm,
+    // is the empty cell; it fills row 0 of the map.
+    let mut spec = l.spec.clone();
+    spec.widths = vec![0.0, 100e-9, 0.0];
+    spec.widths_y = Some(vec![0.0, 380e-9, 200e-9]);
+    let c = &l.cells[0];
+    let levels: Vec<u8> = (0..c.n * c.n)
+        .map(|k| {
+            if c.levels[k] == OUTSIDE {
+                OUTSIDE
+            } else if k < c.n {
+                2
+            } else {
+                1
+            }
+        })
+        .collect();
+    let inside = levels.iter().filter(|&&v| v == 1).count() as u64;
+    let r = Layout::with_cells(spec, LensCells { i0: c.i0, n: c.n, levels }).unwrap();
+    assert_eq!(r.pillar_polygon(1, (0, 0)), vec![(-50, -190), (50, -190), (50, 190), (-50, 190)]);
+    assert!(!r.drawn(2) && r.drawn(1));
+    let s = r.stats(30e-9);
+    assert_eq!(s.pillars, inside * 6, "six lenses");
+    assert!((s.min_gap_inside - 36e-9).abs() < 1e-15 && (s.min_feature - 100e-9).abs() < 1e-15, "{s:?}");
+    assert_eq!(s.gap_violations.0, 0);
+    assert!(r.stats(40e-9).gap_violations.0 > 0, "36 nm along y is below 40 nm");
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    expand(&read(&r.write_hierarchical(Vec::new()).unwrap()), "ARRAY", (0, 0), &mut a);
+    expand(&read(&r.write_flat(Vec::new()).unwrap()), "ARRAY", (0, 0), &mut b);
+    a.sort();
+    b.sort();
+    assert_eq!(a, b);
+    assert_eq!(a.len() as u64, s.pillars);
+    // A map with a level the set does not have (it has 8), or of the wrong size, is refused.
+    let bad = LensCells { i0: c.i0, n: c.n, levels: vec![9; c.n * c.n] };
+    assert!(Layout::with_cells(l.spec.clone(), bad).is_err());
+    assert!(Layout::with_cells(l.spec.clone(), LensCells { i0: c.i0, n: c.n, levels: vec![0; 3] }).is_err());
 }
