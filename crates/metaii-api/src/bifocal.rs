@@ -248,12 +248,12 @@ pub struct Realised {
     pub bifocal: ArrayFigures,
 }
 
-/// The realised lens's layout (`design.gds`): every lens of the array holding the chosen rectangles.
+/// A design's layout (`design.gds`): every lens of the array holding the design's pillars.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Gds {
     /// Pillars drawn, all lenses.
     pub pillars: u64,
-    /// Distinct rectangles drawn (one GDSII cell each).
+    /// Distinct pillars drawn (rectangles, or widths; one GDSII cell each).
     pub rectangles: usize,
     /// The smallest edge-to-edge gap between neighbouring pillars, m.
     pub min_gap_m: f64,
@@ -890,8 +890,7 @@ fn realise(
 /// `metalens_layout` as `metaii gds` lays out the paper's array: whole cells only, a 1 nm database grid, the
 /// gaps checked against 30 nm.
 fn layout_of(sys: &System, widths: &[Array2<f64>], ctx: &Context) -> Result<(metalens_layout::layout::Layout, Gds)> {
-    use metalens_layout::layout::{Layout, LensCells, OUTSIDE, Pillar, Spec};
-    use metalens_sim::design::{ArrayDesign, Variation};
+    use metalens_layout::layout::{LensCells, OUTSIDE};
     let lens = lens_of(sys, PhaseModel::Ideal);
     let range = lens.cell_range();
     let n = range.clone().count();
@@ -919,20 +918,36 @@ fn layout_of(sys: &System, widths: &[Array2<f64>], ctx: &Context) -> Result<(met
     if kinds.len() < 2 {
         kinds.push((0.0, 0.0));
     }
-    let array = ArrayDesign { lens, pitch: sys.lens_pitch, count: (sys.lens_count[0], sys.lens_count[1]) };
+    crate::memory::check("design bifocal: layout", (n * n) as u64, ctx.max_memory)?;
+    let cells = LensCells { i0: range.start, n, levels };
+    lay_out(sys, kinds.iter().map(|k| k.0).collect(), Some(kinds.iter().map(|k| k.1).collect()), cells)
+}
+
+/// The system's array with every lens holding `cells` (levels of `widths`, and of `widths_y` for rectangles),
+/// laid out as `metaii gds` lays out the paper's array (square pillars, whole cells only, a 1 nm database grid),
+/// with its counts and its gaps checked against 30 nm.
+pub(crate) fn lay_out(
+    sys: &System,
+    widths: Vec<f64>,
+    widths_y: Option<Vec<f64>>,
+    cells: metalens_layout::layout::LensCells,
+) -> Result<(metalens_layout::layout::Layout, Gds)> {
+    use metalens_layout::layout::{Layout, Pillar, Spec};
+    use metalens_sim::design::{ArrayDesign, Variation};
+    let levels = widths.len();
+    let array = ArrayDesign { lens: lens_of(sys, PhaseModel::Ideal), pitch: sys.lens_pitch, count: (sys.lens_count[0], sys.lens_count[1]) };
     let spec = Spec {
         lenses: array.lenses(&Variation::none()).map_err(bad_input)?,
-        widths: kinds.iter().map(|k| k.0).collect(),
-        widths_y: Some(kinds.iter().map(|k| k.1).collect()),
+        widths,
+        widths_y,
         pillar: Pillar::Square,
         layer: 1,
         datatype: 0,
         db_unit: 1e-9,
     };
-    crate::memory::check("design bifocal: layout", (n * n) as u64, ctx.max_memory)?;
-    let layout = Layout::with_cells(spec, LensCells { i0: range.start, n, levels }).map_err(bad_input)?;
+    let layout = Layout::with_cells(spec, cells).map_err(bad_input)?;
     let stats = layout.stats(30e-9);
-    let rectangles = (0..kinds.len()).filter(|&k| layout.drawn(k) && stats.per_level[k] > 0).count();
+    let rectangles = (0..levels).filter(|&k| layout.drawn(k) && stats.per_level[k] > 0).count();
     let gds = Gds {
         pillars: stats.pillars,
         rectangles,
@@ -1000,6 +1015,17 @@ fn choose_cells(sys: &System, lib: &Library, f: (f64, f64)) -> Result<Choices> {
         vec![wx, wy],
         vec![((ex / m).sqrt(), px / m), ((ey / m).sqrt(), py / m)],
     ))
+}
+
+/// Write `layout` at `path` as hierarchical GDSII, atomically.
+pub(crate) fn write_gds(layout: &metalens_layout::layout::Layout, path: &Path) -> Result<PathBuf> {
+    optics_core::io::atomic_write(path, |w| {
+        layout
+            .write_hierarchical(w)
+            .map(|_| ())
+            .map_err(|e| optics_core::Error::Io { path: path.into(), source: std::io::Error::other(e.to_string()) })
+    })?;
+    Ok(path.to_path_buf())
 }
 
 impl BifocalReport {
@@ -1079,14 +1105,7 @@ impl BifocalReport {
         crate::output::out_dir(dir)?;
         let mut files = Vec::new();
         if let Some(layout) = &self.layout {
-            let gds = dir.join("design.gds");
-            optics_core::io::atomic_write(&gds, |w| {
-                layout
-                    .write_hierarchical(w)
-                    .map(|_| ())
-                    .map_err(|e| optics_core::Error::Io { path: gds.clone(), source: std::io::Error::other(e.to_string()) })
-            })?;
-            files.push(gds);
+            files.push(write_gds(layout, &dir.join("design.gds"))?);
         }
         for (name, a) in ["pillar_wx.npy", "pillar_wy.npy"].iter().zip(&self.pillar_widths) {
             let p = dir.join(name);

@@ -171,6 +171,8 @@ struct Lens {
     /// The lens's cells: the first row/column of the grid that holds one, and their count per side.
     first: usize,
     cells: usize,
+    /// The index `i` (and `j`) of the first cell (cell `(i, j)` centred at `((i + 1/2) a, (j + 1/2) a)`).
+    i0: i64,
     wavelength: f64,
 }
 
@@ -222,7 +224,7 @@ fn lattice_lens(design: &LensDesign, levels: usize, what: &str, ctx: &Context) -
             }
         }
     }
-    let lens = Lens { grid, amplitude, centre: (centre_x, centre_x), first, cells, wavelength: design.design_wavelength };
+    let lens = Lens { grid, amplitude, centre: (centre_x, centre_x), first, cells, i0, wavelength: design.design_wavelength };
     Ok((lens, phase0, level0))
 }
 
@@ -620,6 +622,11 @@ pub struct PillarsReport {
     pub warnings: Vec<String>,
     /// Files written by [`PillarsReport::write`].
     pub files: Vec<PathBuf>,
+    /// The optimised lens's layout, written as `design.gds` by [`PillarsReport::write`].
+    pub gds: crate::bifocal::Gds,
+    /// The layout behind `gds` (not in the JSON).
+    #[serde(skip)]
+    pub layout: Option<std::sync::Arc<metalens_layout::layout::Layout>>,
     /// The optimised level of every cell (255 outside the aperture), row 0 at the bottom (not in the JSON).
     #[serde(skip)]
     pub pillar_levels: Array2<u8>,
@@ -793,6 +800,9 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
         )
     };
     let cells_changed = current.iter().zip(level0.iter()).filter(|(a, b)| a != b).count();
+    let pillar_levels = lens.cells_of(&current);
+    let map = metalens_layout::layout::LensCells { i0: lens.i0, n: lens.cells, levels: pillar_levels.iter().copied().collect() };
+    let (layout, gds) = crate::bifocal::lay_out(&sys, set.widths.clone(), None, map)?;
     Ok(PillarsReport {
         system: source,
         library: info.source,
@@ -817,7 +827,9 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
         total_s: t0.elapsed().as_secs_f64(),
         warnings: Vec::new(),
         files: Vec::new(),
-        pillar_levels: lens.cells_of(&current),
+        gds,
+        layout: Some(std::sync::Arc::new(layout)),
+        pillar_levels,
         pillar_levels_before: lens.cells_of(&level0),
     })
 }
@@ -848,12 +860,16 @@ impl PillarsReport {
         s
     }
 
-    /// Write `design.json`, `pillar_levels.npy` and `pillar_levels_before.npy` (uint8 per cell, 255 outside, row
-    /// 0 at the bottom), `history.csv` and `efficiency.png` (with its SVG) into `dir`.
+    /// Write `design.json`, `design.gds` (the array of optimised lenses, hierarchical GDSII),
+    /// `pillar_levels.npy` and `pillar_levels_before.npy` (uint8 per cell, 255 outside, row 0 at the bottom),
+    /// `history.csv` and `efficiency.png` (with its SVG) into `dir`.
     pub fn write(&mut self, dir: &Path) -> Result<()> {
         use optics_core::plot::{LineChart, Series};
         crate::output::out_dir(dir)?;
         let mut files = Vec::new();
+        if let Some(layout) = &self.layout {
+            files.push(crate::bifocal::write_gds(layout, &dir.join("design.gds"))?);
+        }
         for (name, a) in [("pillar_levels.npy", &self.pillar_levels), ("pillar_levels_before.npy", &self.pillar_levels_before)] {
             let p = dir.join(name);
             optics_core::io::write_npy(&p, a)?;
@@ -961,8 +977,13 @@ mod tests {
         for c in &r.colours {
             assert!(c.efficiency_before > 0.0 && c.efficiency_before < 1.0 && c.efficiency_after < 1.0, "{c:?}");
         }
+        // The layout: at most every drawn cell of the map in each of the 16 lenses (cells straddling the aperture's
+        // edge are left out).
+        let drawn = r.pillar_levels.iter().filter(|&&l| l != OUTSIDE && r.width_m[l as usize] > 0.0).count() as u64;
+        assert!(r.gds.pillars > 0 && r.gds.pillars <= 16 * drawn && r.gds.pillars >= 16 * drawn * 9 / 10, "{:?} of {drawn}", r.gds);
         r.write(&dir).unwrap();
-        for f in ["design.json", "pillar_levels.npy", "history.csv", "efficiency.png"] {
+        assert!(std::fs::metadata(dir.join("design.gds")).unwrap().len() > 1000);
+        for f in ["design.json", "design.gds", "pillar_levels.npy", "history.csv", "efficiency.png"] {
             assert!(dir.join(f).is_file(), "{f}");
         }
         std::fs::remove_dir_all(&dir).unwrap();

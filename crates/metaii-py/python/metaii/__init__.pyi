@@ -283,6 +283,7 @@ class PillarsDesign(Report):
     history: List[Dict[str, Any]]
     goal: str
     stopped: str
+    gds: Dict[str, Any]
 
 def design_pillars(
     system: SystemArg = None, *, library: Optional[PathLike] = None, levels: int = ..., iterations: int = ..., parallel: bool = True
@@ -297,6 +298,8 @@ class BifocalDesign(Report):
     by_threshold: List[Dict[str, Any]]
     dof_ratio: float
     contrast_cost: float
+    sensitivity: List[Dict[str, Any]]
+    gds: Dict[str, Any]
     goal: str
 
 def design_bifocal(
