@@ -772,13 +772,19 @@ fn rectangles(sys: &System, req: &BifocalRequest, ctx: &Context) -> Result<Libra
     };
     crate::work::check_rcwa("design bifocal: rectangular library", req.widths * req.widths, spec.harmonics, ctx)?;
     let lib = metalens_sim::birefringent::sweep(&spec, lambda, &metalens_sim::rcwa::Solver::new(), ctx.parallelism).map_err(bad_input)?;
+    nonempty(&lib)?;
+    Ok(lib)
+}
+
+/// Refuse a library in which no rectangle passes the power floor in both polarisations.
+fn nonempty(lib: &Library) -> Result<()> {
     let floor = crate::library::MIN_T00_POWER;
     if !lib.cells.iter().any(|c| c.tx_power >= floor && c.ty_power >= floor) {
         return Err(bad_input(format!(
             "--widths: the rectangular library is empty: no rectangle transmits at least {floor} in both polarisations"
         )));
     }
-    Ok(lib)
+    Ok(())
 }
 
 /// A lens's characterisation turned into a kernel: its focal plane (image order) dimmed by its efficiency against
@@ -961,7 +967,8 @@ pub(crate) fn lay_out(
 type Choices = (Vec<CellMap>, Vec<Array2<f64>>, Vec<(f64, f64)>);
 
 /// Every cell's rectangle for its two hyperbolic phases: the x and y cell maps, the widths per cell (row 0 at
-/// the bottom, NaN outside) and each polarisation's RMS phase error and mean power.
+/// the bottom, NaN outside) and each polarisation's RMS phase error and mean power. `lib` has passed
+/// [`nonempty`].
 fn choose_cells(sys: &System, lib: &Library, f: (f64, f64)) -> Result<Choices> {
     use rayon::prelude::*;
     let lx = LensDesign { focal_length: f.0, ..lens_of(sys, PhaseModel::Ideal) };
@@ -970,11 +977,6 @@ fn choose_cells(sys: &System, lib: &Library, f: (f64, f64)) -> Result<Choices> {
     let n = range.clone().count();
     let a = sys.lattice;
     let floor = crate::library::MIN_T00_POWER;
-    if !lib.cells.iter().any(|c| c.tx_power >= floor && c.ty_power >= floor) {
-        return Err(bad_input(format!(
-            "--widths: the rectangular library is empty: no rectangle transmits at least {floor} in both polarisations"
-        )));
-    }
     let rows: Vec<Vec<Option<metalens_sim::birefringent::Choice>>> = range
         .clone()
         .collect::<Vec<_>>()
@@ -1240,9 +1242,8 @@ mod tests {
     /// An empty library (no rectangle passes the power floor) is refused in one line.
     #[test]
     fn an_empty_library_is_refused() {
-        let (sys, _) = load_system(None, "paper-real").unwrap();
         let lib = Library { wavelength: 547e-9, widths: vec![0.0, 1e-7], cells: Vec::new() };
-        let e = choose_cells(&sys, &lib, (5.8e-3, 6e-3)).err().unwrap();
+        let e = nonempty(&lib).err().unwrap();
         assert!(e.is_input() && e.to_string().starts_with("--widths: the rectangular library is empty"), "{e}");
     }
 
