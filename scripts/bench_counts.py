@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Instruction counts of metaii's hot paths under valgrind's callgrind: numbers that a busy machine does not move.
 
-Each case of `metaii bench count` (fft, propagation, rcwa, rcwa-circle, rcwa-reference, render, view, objective,
+Each case of `metaii bench count` (fft, propagation, rcwa, rcwa-circle, rcwa-reference, render, render-composite, view, objective,
 gradient) is run twice under
 `valgrind --tool=callgrind`: once with `--reps 0` (the set-up alone) and once with `--reps 2`. Half the
 difference is the instructions of one run, with the set-up and the process's start cancelled. Both runs are
@@ -12,7 +12,7 @@ on one thread (the cases run sequentially; RAYON_NUM_THREADS=1 besides).
 With `--baseline`, the same counts are taken for another build, e.g. one from a worktree of an older commit.
 Each case's ratio new / old is then printed: a change's cost as a ratio of counts. The CPU model and the
 valgrind version are printed: the counts depend on the instruction-set paths the code takes (rustfft's AVX
-kernels; the render case uses the portable kernel). valgrind has no AVX-512, so those paths are never counted.
+kernels; the render cases use the portable builds of the paint and composite kernels). valgrind has no AVX-512, so those paths are never counted.
 """
 
 import argparse
@@ -22,7 +22,7 @@ import re
 import subprocess
 import sys
 
-CASES = ["fft", "propagation", "rcwa", "rcwa-circle", "rcwa-reference", "render", "view", "objective", "gradient"]
+CASES = ["fft", "propagation", "rcwa", "rcwa-circle", "rcwa-reference", "render", "render-composite", "view", "objective", "gradient"]
 REPS = 2
 
 

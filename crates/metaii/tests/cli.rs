@@ -302,7 +302,8 @@ fn bench_render_reports_its_keys() {
     assert_eq!(v["pixels"], 160000);
     assert_eq!(v["layers"], 8);
     assert_eq!(v["identical_to_reference"], true);
-    assert!(["avx512", "avx2", "portable"].contains(&v["kernel"].as_str().unwrap()));
+    let names = ["portable", "avx2", "avx2-select", "avx512", "composite", "composite-avx2", "composite-avx512"];
+    assert!(names.contains(&v["kernel"].as_str().unwrap()), "{}", v["kernel"]);
     let kernels = v["kernel_sequential_median_frame_s"].as_object().unwrap();
     assert!(kernels.contains_key("portable") && kernels.contains_key(v["kernel"].as_str().unwrap()), "{kernels:?}");
 }

@@ -5,6 +5,10 @@
 //!   storing only the lit lanes with a masked store, so the frame is never read.
 //! - `avx2-select` is the portable loop (read, select, write every lane) compiled for AVX2: no masked
 //!   store, whose cost differs most between CPUs.
+//! - `composite`, `composite-avx2` and `composite-avx512` work on another plan of the same table: per pixel
+//!   row and lens segment, the layers' voxel runs are combined nearest first, 16 pixels at a time in
+//!   registers ([`composite`]), so each output pixel is written once and no accumulator of the block is
+//!   painted eight times. Plain Rust, compiled for the baseline, AVX2 and AVX-512F.
 //!
 //! Which is fastest depends on the CPU, not on its instruction set. On a Xeon with AVX-512 the masked stores
 //! won; on an AMD EPYC with AVX2 the masked `avx2` kernel took twice the portable loop's time. So the
@@ -27,6 +31,13 @@ pub enum Kernel {
     Avx2Select,
     /// 16 voxels per step with masked stores (x86-64 with AVX-512F).
     Avx512,
+    /// The composite plan in plain Rust: per pixel row and lens segment, the layers combined nearest first
+    /// in registers, each output pixel written once ([`composite`]).
+    Composite,
+    /// The composite plan compiled for AVX2 (x86-64 with AVX2).
+    CompositeAvx2,
+    /// The composite plan compiled for AVX-512F (x86-64 with AVX-512F).
+    CompositeAvx512,
 }
 
 impl Kernel {
@@ -37,12 +48,26 @@ impl Kernel {
             Kernel::Avx2 => "avx2",
             Kernel::Avx2Select => "avx2-select",
             Kernel::Avx512 => "avx512",
+            Kernel::Composite => "composite",
+            Kernel::CompositeAvx2 => "composite-avx2",
+            Kernel::CompositeAvx512 => "composite-avx512",
         }
     }
 
     /// The kernels this CPU runs, the portable one first.
     pub fn available() -> Vec<Kernel> {
-        [Kernel::Portable, Kernel::Avx2, Kernel::Avx2Select, Kernel::Avx512].into_iter().filter(|&k| of(k).is_some()).collect()
+        [
+            Kernel::Portable,
+            Kernel::Avx2,
+            Kernel::Avx2Select,
+            Kernel::Avx512,
+            Kernel::Composite,
+            Kernel::CompositeAvx2,
+            Kernel::CompositeAvx512,
+        ]
+        .into_iter()
+        .filter(|&k| of(k).is_some())
+        .collect()
     }
 }
 
@@ -79,6 +104,11 @@ enum Kind {
     Avx2Select,
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     Avx512,
+    Composite,
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    CompositeAvx2,
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    CompositeAvx512,
 }
 
 impl Isa {
@@ -89,7 +119,15 @@ impl Isa {
             Kind::Avx2 => Kernel::Avx2,
             Kind::Avx2Select => Kernel::Avx2Select,
             Kind::Baseline => Kernel::Portable,
+            Kind::Composite => Kernel::Composite,
+            Kind::CompositeAvx2 => Kernel::CompositeAvx2,
+            Kind::CompositeAvx512 => Kernel::CompositeAvx512,
         }
+    }
+
+    /// Whether this is a composite kernel (the composite plan) rather than a paint kernel (the runs).
+    pub(super) fn composites(self) -> bool {
+        matches!(self.0, Kind::Composite | Kind::CompositeAvx2 | Kind::CompositeAvx512)
     }
 
     #[cfg(test)]
@@ -102,12 +140,17 @@ impl Isa {
 pub(super) fn of(k: Kernel) -> Option<Isa> {
     match k {
         Kernel::Portable => Some(Isa(Kind::Baseline)),
+        Kernel::Composite => Some(Isa(Kind::Composite)),
         #[cfg(target_arch = "x86_64")]
         Kernel::Avx2 => std::arch::is_x86_feature_detected!("avx2").then_some(Isa(Kind::Avx2)),
         #[cfg(target_arch = "x86_64")]
         Kernel::Avx2Select => std::arch::is_x86_feature_detected!("avx2").then_some(Isa(Kind::Avx2Select)),
         #[cfg(target_arch = "x86_64")]
         Kernel::Avx512 => std::arch::is_x86_feature_detected!("avx512f").then_some(Isa(Kind::Avx512)),
+        #[cfg(target_arch = "x86_64")]
+        Kernel::CompositeAvx2 => std::arch::is_x86_feature_detected!("avx2").then_some(Isa(Kind::CompositeAvx2)),
+        #[cfg(target_arch = "x86_64")]
+        Kernel::CompositeAvx512 => std::arch::is_x86_feature_detected!("avx512f").then_some(Isa(Kind::CompositeAvx512)),
         #[cfg(not(target_arch = "x86_64"))]
         _ => None,
     }
@@ -239,6 +282,94 @@ mod avx2 {
     }
 }
 
+/// Pixels per register step of the composite kernels: two 256-bit (four 128-bit) vectors, so that two
+/// independent select chains overlap.
+const COMPOSITE_STEP: usize = 16;
+
+/// `dst[i]` = the first lit (non-zero) `srcs[k][i]`, `k` from 0 (the nearest layer), or 0: `W` pixels at a time
+/// in registers, so `dst` is written once and never read. A tail shorter than `W` is computed as the last
+/// `W` pixels again (every pixel's value depends on its position alone), or pixel by pixel in a run shorter
+/// than `W`. Every slice of `srcs` has `dst`'s length.
+#[inline(always)]
+pub(super) fn composite<const W: usize>(dst: &mut [u32], srcs: &[&[u32]]) {
+    let n = dst.len();
+    let step = |i: usize, dst: &mut [u32]| {
+        let mut v = [0u32; W];
+        for s in srcs {
+            let x: &[u32; W] = s[i..i + W].try_into().expect("W voxels");
+            for (v, &x) in v.iter_mut().zip(x) {
+                *v = if *v != 0 { *v } else { x };
+            }
+        }
+        dst[i..i + W].copy_from_slice(&v);
+    };
+    if n < W {
+        for (i, d) in dst.iter_mut().enumerate() {
+            *d = srcs.iter().map(|s| s[i]).find(|&v| v != 0).unwrap_or(0);
+        }
+        return;
+    }
+    let mut i = 0;
+    while i + W <= n {
+        step(i, dst);
+        i += W;
+    }
+    if i < n {
+        step(n - W, dst);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn composite_avx2(t: &SeparableLut, scene: &Scene, r0: usize, rows: &mut [u8], acc: &mut [u32]) {
+    t.composite_rows::<COMPOSITE_STEP>(scene, r0, rows, acc);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn composite_avx512(t: &SeparableLut, scene: &Scene, r0: usize, rows: &mut [u8], acc: &mut [u32]) {
+    t.composite_rows::<COMPOSITE_STEP>(scene, r0, rows, acc);
+}
+
+/// The pixel rows from `r0` (their RGB bytes `rows`) by `isa`'s composite kernel ([`SeparableLut::composite_rows`]), compiled for
+/// its instruction set; `isa` is one whose [`Isa::composites`] holds.
+pub(super) fn composite_rows(isa: Isa, t: &SeparableLut, scene: &Scene, r0: usize, rows: &mut [u8], acc: &mut [u32]) {
+    match isa.0 {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: an `Isa` of this kind is made only where AVX2 was detected on this CPU.
+        Kind::CompositeAvx2 => unsafe { composite_avx2(t, scene, r0, rows, acc) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: an `Isa` of this kind is made only where AVX-512F was detected on this CPU.
+        Kind::CompositeAvx512 => unsafe { composite_avx512(t, scene, r0, rows, acc) },
+        _ => t.composite_rows::<COMPOSITE_STEP>(scene, r0, rows, acc),
+    }
+}
+
+/// One composite step on its own, compiled for `isa`'s instruction set where it is a composite kernel (the
+/// test's view of [`composite`]).
+#[cfg(test)]
+pub(super) fn composite_with(isa: Isa, dst: &mut [u32], srcs: &[&[u32]]) {
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn avx2(dst: &mut [u32], srcs: &[&[u32]]) {
+        composite::<COMPOSITE_STEP>(dst, srcs)
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    fn avx512(dst: &mut [u32], srcs: &[&[u32]]) {
+        composite::<COMPOSITE_STEP>(dst, srcs)
+    }
+    match isa.0 {
+        // SAFETY: an `Isa` of this kind is made only where AVX2 was detected on this CPU.
+        #[cfg(target_arch = "x86_64")]
+        Kind::CompositeAvx2 => unsafe { avx2(dst, srcs) },
+        // SAFETY: an `Isa` of this kind is made only where AVX-512F was detected on this CPU.
+        #[cfg(target_arch = "x86_64")]
+        Kind::CompositeAvx512 => unsafe { avx512(dst, srcs) },
+        _ => composite::<COMPOSITE_STEP>(dst, srcs),
+    }
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn block_avx2(t: &SeparableLut, scene: &Scene, runs: &[Run], acc: &mut [u32], out: &mut [u8]) {
@@ -257,7 +388,8 @@ fn block_avx512(t: &SeparableLut, scene: &Scene, runs: &[Run], acc: &mut [u32], 
     t.block::<Avx512>(scene, runs, acc, out);
 }
 
-/// [`SeparableLut::block`] compiled for `isa` (an [`Isa`] exists only for a detected instruction set).
+/// One block of pixel rows by `isa`'s paint kernel ([`SeparableLut::block`]), compiled for its instruction set
+/// (an [`Isa`] exists only for a detected one); `isa` is a paint kernel (not [`Isa::composites`]).
 pub(super) fn block(isa: Isa, t: &SeparableLut, scene: &Scene, runs: &[Run], acc: &mut [u32], out: &mut [u8]) {
     match isa.0 {
         #[cfg(target_arch = "x86_64")]

@@ -167,6 +167,13 @@ pub struct SeparableLut {
     /// (`block_start[i]..block_start[i + 1]`).
     runs: Vec<Run>,
     block_start: Vec<usize>,
+    /// The composite plan: per lens row `b`, its segments `segs[seg_start[b]..seg_start[b + 1]]`, pixel
+    /// columns inside one lens column where every layer is contiguous, looked up or absent throughout.
+    segs: Vec<Segment>,
+    seg_start: Vec<usize>,
+    /// `seg_cols[s L + l]`: layer `l`'s voxel column at segment `s`'s first pixel (the rest follow one
+    /// voxel per pixel), [`NONE`] where the layer is absent, [`LOOKUP`] where each column is looked up.
+    seg_cols: Vec<u32>,
     sig: Signature,
     /// The paint kernel chosen by timing on the first frame ([`SeparableLut::choose_kernel`]).
     choice: std::sync::OnceLock<(kernel::Isa, KernelChoice)>,
@@ -177,10 +184,41 @@ pub struct SeparableLut {
 pub struct KernelChoice {
     /// The fastest.
     pub kernel: Kernel,
-    /// Each kernel's fastest one-thread frame, seconds, in [`Kernel::available`]'s order.
+    /// Each kernel's median one-thread frame over the rounds it was timed in, seconds, in
+    /// [`Kernel::available`]'s order.
     pub frame_s: Vec<(Kernel, f64)>,
-    /// Timed frames per kernel (interleaved rounds).
+    /// Interleaved rounds: every kernel in the first, the contenders in the rest.
     pub rounds: usize,
+}
+
+/// The most rounds of [`SeparableLut::choose_kernel`].
+pub const CHOICE_ROUNDS: usize = 9;
+
+/// The median of a non-empty list (sorted in place).
+fn median_of(t: &mut [f64]) -> f64 {
+    t.sort_by(f64::total_cmp);
+    let n = t.len();
+    if n % 2 == 1 { t[n / 2] } else { 0.5 * (t[n / 2 - 1] + t[n / 2]) }
+}
+
+/// The time after which [`SeparableLut::choose_kernel`] starts no further round, seconds (the first round
+/// always runs whole).
+pub const CHOICE_BUDGET_S: f64 = 0.15;
+
+/// After the first round, [`SeparableLut::choose_kernel`] times only the kernels whose fastest frame is
+/// within this factor of the fastest kernel's: the close contenders, which noise could reorder.
+pub const CONTENDER: f64 = 1.25;
+
+/// A segment's layer whose columns are looked up one by one (see [`SeparableLut::build`]).
+const LOOKUP: u32 = u32::MAX - 1;
+
+/// Pixel columns `[j0, j0 + len)` of lens column `a`, within one lens row: the unit the composite kernels
+/// work on, every layer of it one contiguous voxel run (or absent, or looked up).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) struct Segment {
+    j0: u32,
+    len: u32,
+    a: u32,
 }
 
 /// Pixels `[dst, dst + len)` of one pixel row that see layer `layer` through one lens. When `src` is set the
@@ -296,6 +334,32 @@ impl SeparableLut {
             runs[first..].sort_by_key(|run| (std::cmp::Reverse(run.layer), run.dst, run.k));
         }
         block_start.push(runs.len());
+        // The composite plan: each lens's pixel span cut wherever any layer's piece starts or ends, so that
+        // inside a segment every layer is one contiguous run, one looked-up piece, or absent.
+        let (mut csegs, mut seg_start, mut seg_cols) = (Vec::new(), Vec::with_capacity(my + 1), Vec::new());
+        for b in 0..my {
+            seg_start.push(csegs.len());
+            for a in 0..mx {
+                let pieces = &segs[(b * mx + a) * nl..][..nl];
+                let mut cuts: Vec<usize> = pieces.iter().flatten().flat_map(|&(j0, j1, _)| [j0, j1]).collect();
+                cuts.sort_unstable();
+                cuts.dedup();
+                for w in cuts.windows(2) {
+                    let (p, q) = (w[0], w[1]);
+                    let col = |l: usize| match pieces[l].iter().find(|&&(j0, j1, _)| j0 <= p && p < j1) {
+                        Some(&(j0, _, Some(c0))) => c0 + (p - j0) as u32,
+                        Some(&(_, _, None)) => LOOKUP,
+                        None => NONE,
+                    };
+                    let cs: Vec<u32> = (0..nl).map(col).collect();
+                    if cs.iter().any(|&c| c != NONE) {
+                        csegs.push(Segment { j0: p as u32, len: (q - p) as u32, a: a as u32 });
+                        seg_cols.extend(cs);
+                    }
+                }
+            }
+        }
+        seg_start.push(csegs.len());
         Ok(SeparableLut {
             nx,
             ny,
@@ -306,6 +370,9 @@ impl SeparableLut {
             cols,
             runs,
             block_start,
+            segs: csegs,
+            seg_start,
+            seg_cols,
             sig: signature(layers),
             choice: std::sync::OnceLock::new(),
         })
@@ -322,6 +389,9 @@ impl SeparableLut {
         (self.rows.len() + self.cols.len() + self.lens_col.len() + self.lens_row.len()) * std::mem::size_of::<u32>()
             + self.runs.len() * std::mem::size_of::<Run>()
             + self.block_start.len() * std::mem::size_of::<usize>()
+            + self.segs.len() * std::mem::size_of::<Segment>()
+            + self.seg_start.len() * std::mem::size_of::<usize>()
+            + self.seg_cols.len() * std::mem::size_of::<u32>()
     }
 
     /// Render `scene` into `out` (RGB, row-major from the top row).
@@ -335,28 +405,37 @@ impl SeparableLut {
         self.render_with(scene, out, Parallelism::Rayon)
     }
 
-    /// Choose the paint kernel by measurement, once per plan: render `scene` into `out` on the calling thread
-    /// by every kernel this CPU runs, in interleaved rounds (three, or fewer when a round takes over 50 ms),
-    /// and keep the one with the fastest frame. Later calls return the first choice. `out` holds the frame
-    /// (every kernel gives the same bytes). The first frame of [`render`](Self::render) calls this.
+    /// Choose the kernel by measurement, once per plan: render `scene` into `out` on the calling thread by
+    /// every kernel this CPU runs, then in further interleaved rounds by the contenders alone (those whose
+    /// fastest frame is within [`CONTENDER`] of the fastest so far), up to [`CHOICE_ROUNDS`] rounds while the
+    /// timing has taken under [`CHOICE_BUDGET_S`], and keep the kernel with the fastest median frame (what a
+    /// render loop sees; the fastest single frame is noisier). Later calls return the first choice.
+    /// `out` holds the frame (every kernel gives the same bytes). The first frame of
+    /// [`render`](Self::render) calls this.
     pub fn choose_kernel(&self, scene: &Scene, out: &mut [u8]) -> Result<&KernelChoice> {
         if let Some((_, c)) = self.choice.get() {
             return Ok(c);
         }
         let isas = kernel::supported();
-        let mut best = vec![f64::INFINITY; isas.len()];
+        let mut times: Vec<Vec<f64>> = vec![Vec::new(); isas.len()];
         let mut rounds = 0;
         let started = std::time::Instant::now();
-        while rounds < 3 && (rounds == 0 || started.elapsed().as_secs_f64() < 0.05 * rounds as f64) {
-            for (isa, b) in isas.iter().zip(&mut best) {
-                let t = std::time::Instant::now();
+        while rounds < CHOICE_ROUNDS && (rounds == 0 || started.elapsed().as_secs_f64() < CHOICE_BUDGET_S) {
+            let fastest = |t: &[f64]| t.iter().copied().fold(f64::INFINITY, f64::min);
+            let lead = times.iter().map(|t| fastest(t)).fold(f64::INFINITY, f64::min);
+            for (isa, t) in isas.iter().zip(&mut times) {
+                if rounds > 0 && fastest(t) > CONTENDER * lead {
+                    continue;
+                }
+                let clock = std::time::Instant::now();
                 self.render_isa(scene, out, *isa, Parallelism::Sequential)?;
-                *b = b.min(t.elapsed().as_secs_f64());
+                t.push(clock.elapsed().as_secs_f64());
             }
             rounds += 1;
         }
-        let i = (0..isas.len()).min_by(|&a, &b| best[a].total_cmp(&best[b])).expect("the portable kernel at least");
-        let choice = KernelChoice { kernel: isas[i].public(), frame_s: isas.iter().map(|k| k.public()).zip(best).collect(), rounds };
+        let median: Vec<f64> = times.iter_mut().map(|t| median_of(t)).collect();
+        let i = (0..isas.len()).min_by(|&a, &b| median[a].total_cmp(&median[b])).expect("the portable kernel at least");
+        let choice = KernelChoice { kernel: isas[i].public(), frame_s: isas.iter().map(|k| k.public()).zip(median).collect(), rounds };
         // Two threads rendering a first frame at once both measure; the first to finish is kept.
         let _ = self.choice.set((isas[i], choice));
         Ok(&self.choice.get().expect("set above").1)
@@ -394,6 +473,20 @@ impl SeparableLut {
     fn render_isa(&self, scene: &Scene, out: &mut [u8], simd: kernel::Isa, par: Parallelism) -> Result<()> {
         check(&self.sig, scene, out, self.nx * self.ny)?;
         let nx = self.nx;
+        if simd.composites() {
+            let rows =
+                |(i, rows_out): (usize, &mut [u8]), acc: &mut Vec<u32>| kernel::composite_rows(simd, self, scene, i * BLOCK, rows_out, acc);
+            match par {
+                Parallelism::Sequential => {
+                    let mut acc = vec![0u32; nx];
+                    out.chunks_mut(nx * 3 * BLOCK).enumerate().for_each(|b| rows(b, &mut acc))
+                }
+                Parallelism::Rayon => {
+                    out.par_chunks_mut(nx * 3 * BLOCK).enumerate().for_each_init(|| vec![0u32; nx], |acc, b| rows(b, acc))
+                }
+            }
+            return Ok(());
+        }
         let paint = |(i, rows_out): (usize, &mut [u8]), acc: &mut Vec<u32>| {
             let runs = &self.runs[self.block_start[i]..self.block_start[i + 1]];
             kernel::block(simd, self, scene, runs, acc, rows_out);
@@ -443,6 +536,79 @@ impl SeparableLut {
         }
         for (row, row_out) in acc.chunks_exact(nx).zip(rows_out.chunks_exact_mut(nx * 3)) {
             unpack(row, row_out);
+        }
+    }
+
+    /// The pixel rows from `r0` whose RGB bytes are `rows_out`, composited: per pixel row and segment, the lit
+    /// layers' voxel runs are combined nearest first, `W` pixels at a time in registers
+    /// ([`kernel::composite`]), into one row buffer `acc` that is written once per pixel and then packed as
+    /// RGB. Layers whose voxel row is black over the segment are skipped (sparse scenes are faster). Inlined
+    /// into each kernel so that it is compiled for that kernel's instruction set.
+    #[inline(always)]
+    pub(super) fn composite_rows<const W: usize>(&self, scene: &Scene, r0: usize, rows_out: &mut [u8], acc: &mut [u32]) {
+        let (nx, ny, nl) = (self.nx, self.ny, self.layers);
+        let row = &mut acc[..nx];
+        let mut srcs: [&[u32]; crate::layer::MAX_LAYERS] = [&[]; crate::layer::MAX_LAYERS];
+        for (r, row_out) in (r0..ny).zip(rows_out.chunks_exact_mut(nx * 3)) {
+            row.fill(0);
+            let b = self.lens_row[r];
+            if b != NONE {
+                let b = b as usize;
+                for (s, seg) in self.segs.iter().enumerate().take(self.seg_start[b + 1]).skip(self.seg_start[b]) {
+                    let (j0, len) = (seg.j0 as usize, seg.len as usize);
+                    let cols = &self.seg_cols[s * nl..][..nl];
+                    let vrows = &self.rows[(seg.a as usize * ny + r) * nl..][..nl];
+                    // The active layers, and the pixels [p0, p1) where any of them is lit: the rest of the
+                    // segment stays black.
+                    let (mut n, mut lookup, mut p0, mut p1) = (0, false, len as u32, 0);
+                    for (l, (&c0, &vr)) in cols.iter().zip(vrows).enumerate() {
+                        if c0 == NONE || vr == NONE {
+                            continue;
+                        }
+                        if c0 == LOOKUP {
+                            lookup = true;
+                            break;
+                        }
+                        let layer = &scene.layers[l];
+                        let (lo, hi) = layer.lit_span[vr as usize];
+                        if hi > c0 && lo < c0 + len as u32 {
+                            srcs[n] = &layer.packed[vr as usize * layer.width + c0 as usize..][..len];
+                            n += 1;
+                            p0 = p0.min(lo.saturating_sub(c0));
+                            p1 = p1.max((hi - c0).min(len as u32));
+                        }
+                    }
+                    let dst = &mut row[j0..j0 + len];
+                    if lookup {
+                        self.look_up(scene, b, seg, cols, vrows, dst);
+                    } else if n > 0 {
+                        let (p0, p1) = (p0 as usize, p1 as usize);
+                        for s in &mut srcs[..n] {
+                            *s = &s[p0..p1];
+                        }
+                        kernel::composite::<W>(&mut dst[p0..p1], &srcs[..n]);
+                    }
+                }
+            }
+            unpack(row, row_out);
+        }
+    }
+
+    /// A segment with a looked-up layer, pixel by pixel: the nearest lit voxel along each pixel's layers.
+    fn look_up(&self, scene: &Scene, b: usize, seg: &Segment, cols: &[u32], vrows: &[u32], dst: &mut [u32]) {
+        let (nx, nl) = (self.nx, self.layers);
+        for (k, d) in dst.iter_mut().enumerate() {
+            let j = seg.j0 as usize + k;
+            let index = cols.iter().zip(vrows).enumerate().map(|(l, (&c0, &vr))| {
+                let c = match c0 {
+                    LOOKUP => self.cols[(b * nx + j) * nl + l],
+                    NONE => NONE,
+                    _ => c0 + k as u32,
+                };
+                let w = scene.layers[l].width as u32;
+                (l, if c == NONE || vr == NONE { NONE } else { vr * w + c })
+            });
+            *d = first_visible(&scene.layers, index);
         }
     }
 }

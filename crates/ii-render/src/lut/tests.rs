@@ -127,7 +127,7 @@ fn the_first_frame_chooses_the_fastest_kernel_and_keeps_it() {
 fn every_blend_kernel_equals_the_plain_loop_on_seeded_runs() {
     // Lengths around the 8- and 16-lane steps and their tails, voxels black about a third of the time.
     let mut rng = StdRng::seed_from_u64(7);
-    let isas = kernel::supported();
+    let isas: Vec<_> = kernel::supported().into_iter().filter(|i| !i.composites()).collect();
     // Kernels this CPU lacks are not tested here: say which were.
     eprintln!("blend kernels tested: {:?}", isas.iter().map(|i| i.name()).collect::<Vec<_>>());
     for n in (0..70).chain([100, 255, 256, 257]) {
@@ -191,4 +191,28 @@ fn tables_refuse_a_scene_they_were_not_built_for_and_report_their_size() {
     assert!(sep.render(&sc, &mut out[..10]).unwrap_err().to_string().starts_with("output:"));
     let bad = Calibration { lens_offsets: vec![(0.0, 0.0); 3], ..Calibration::default() };
     assert!(Lut::build(&sys, &sc.layers, &bad).unwrap_err().to_string().starts_with("calibration.lens_offsets:"));
+}
+
+#[test]
+fn every_composite_kernel_equals_the_front_to_back_search_on_seeded_runs() {
+    // 0 to 9 layers, lengths around the 16-pixel step (the overlapped last step) and below it, voxels black
+    // about half the time so that deep layers show through.
+    let mut rng = StdRng::seed_from_u64(11);
+    let isas: Vec<_> = kernel::supported().into_iter().filter(|i| i.composites()).collect();
+    eprintln!("composite kernels tested: {:?}", isas.iter().map(|i| i.name()).collect::<Vec<_>>());
+    assert!(!isas.is_empty(), "the portable composite kernel runs everywhere");
+    for n in (0..70).chain([100, 255, 256, 257]) {
+        for layers in 0..10 {
+            let srcs: Vec<Vec<u32>> =
+                (0..layers).map(|_| (0..n).map(|_| if rng.gen_bool(0.5) { 0 } else { rng.gen_range(1..1 << 24) }).collect()).collect();
+            let want: Vec<u32> = (0..n).map(|i| srcs.iter().map(|s| s[i]).find(|&v| v != 0).unwrap_or(0)).collect();
+            let views: Vec<&[u32]> = srcs.iter().map(|s| &s[..]).collect();
+            for &isa in &isas {
+                let mut dst = vec![u32::MAX; n + 2];
+                kernel::composite_with(isa, &mut dst[1..n + 1], &views);
+                assert_eq!(dst[1..n + 1], want[..], "{isa:?}, n = {n}, {layers} layers");
+                assert_eq!((dst[0], dst[n + 1]), (u32::MAX, u32::MAX), "{isa:?}, n = {n}: wrote outside the run");
+            }
+        }
+    }
 }
