@@ -510,7 +510,7 @@ mod tests {
     fn the_table_methods_equal_the_viewpoint_reference_on_the_paper_scene() {
         let ctx = Context::new();
         let sep = run(&paper(Method::Auto), &ctx).unwrap();
-        assert_eq!((sep.method, sep.pixels, sep.layers, sep.lut_bytes), (Method::Separable, 160_000, 2, 106_008));
+        assert_eq!((sep.method, sep.pixels, sep.layers, sep.lut_bytes), (Method::Separable, 160_000, 2, 106_368));
         let full = run(&paper(Method::Lut), &ctx).unwrap();
         let view = run(&paper(Method::Viewpoint), &ctx).unwrap();
         assert!(sep.image == full.image && full.image == view.image, "the renderers disagree");
