@@ -543,7 +543,8 @@ pub struct PillarsRequest {
     pub system: Option<String>,
     /// Pillar library CSV (`None`: the paper's cell by RCWA at the three wavelengths, as fig2's).
     pub library: Option<PathBuf>,
-    /// Pillar levels: the set each cell chooses from.
+    /// Pillar levels: the set each cell chooses from, picked from the library by the nearest-phase rule (the
+    /// paper's design, the goal's baseline, has [`PAPER_LEVELS`]).
     pub levels: usize,
     /// Largest number of accepted assignment steps.
     pub iterations: usize,
@@ -573,9 +574,12 @@ pub struct Colour {
     pub wavelength_m: f64,
     /// The focal plane, `f lambda_d / lambda`, m.
     pub focal_plane_m: f64,
-    /// The iris radius, 1.5 times the nearest-phase lens's FWHM there, m.
+    /// The iris radius, 1.5 times the paper's lens's FWHM there, m.
     pub iris_radius_m: f64,
-    /// Power through the iris over the incident power, nearest-phase rule.
+    /// Power through the iris over the incident power, the paper's design (its 8 pillars by the nearest-phase
+    /// rule).
+    pub efficiency_paper: f64,
+    /// The same, nearest-phase rule with the request's pillars (the assignment's start).
     pub efficiency_before: f64,
     /// The same, optimised assignment.
     pub efficiency_after: f64,
@@ -598,13 +602,21 @@ pub struct PillarsReport {
     pub objective: String,
     /// Per colour.
     pub colours: Vec<Colour>,
-    /// Mean efficiency, nearest-phase rule.
+    /// Levels of the paper's design (the goal's baseline).
+    pub paper_levels: usize,
+    /// Mean efficiency, the paper's design.
+    pub mean_paper: f64,
+    /// Mean efficiency, nearest-phase rule with the request's pillars.
     pub mean_before: f64,
     /// Mean efficiency, optimised.
     pub mean_after: f64,
-    /// `mean_after / mean_before - 1`.
+    /// `mean_after / mean_before - 1`: the assignment's gain over its start.
     pub relative_gain: f64,
-    /// The goal (at least 10 % relative) and whether it is met.
+    /// `mean_after / mean_paper - 1`: the gain over the paper's design, which the goal is judged by.
+    pub gain_over_paper: f64,
+    /// How far any assignment from the same pillars could go, by the coherent on-axis proxy.
+    pub bound: Bound,
+    /// The goal (at least 10 % relative to the paper's design) and whether it is met.
     pub goal: String,
     /// Cells whose pillar changed.
     pub cells_changed: usize,
@@ -633,6 +645,132 @@ pub struct PillarsReport {
     /// The nearest-phase level of every cell (not in the JSON).
     #[serde(skip)]
     pub pillar_levels_before: Array2<u8>,
+}
+
+/// The levels of the paper's pillar set: the baseline of the RGB goal.
+pub const PAPER_LEVELS: usize = 8;
+
+/// Bins of the design delay (mod 2 pi) of the phase-bin proxy.
+const PROXY_BINS: usize = 720;
+
+/// The coherent on-axis proxy of a pillar assignment and its optimum over the same pillars.
+///
+/// The proxy of a lens at one colour is `|sum_j a_j t(p_j) e^{-i phi_j}|^2 / (sum_j a_j)^2`: the field at the
+/// focus relative to the ideal lens's, with `phi_j` the design delay of cell `j`. A paraxial diffractive lens
+/// wants the same wrapped delay at every colour, each colour's focus `f lambda_d / lambda` away, and a constant
+/// phase per colour is free, so the proxy depends on the assignment only through the pillar chosen for each
+/// delay. Over [`PROXY_BINS`] bins of the delay (weighted by the aperture) its maximum over all assignments is
+/// found by alternating the per-bin choice with the colours' phases and weights (the sums' own), from 64
+/// starts. That optimum bounds what any assignment of the same pillars reaches by this proxy; the iris
+/// efficiency follows it closely (docs/design.md).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Bound {
+    /// The proxy's mean over the colours: the nearest-phase rule (the assignment's start).
+    pub start: f64,
+    /// The same, the optimised assignment.
+    pub after: f64,
+    /// The same, the best assignment of delay bins to the pillars.
+    pub optimum: f64,
+    /// `optimum / start - 1`.
+    pub gain_bound: f64,
+    /// Per colour, the optimum's proxy.
+    pub optimum_per_colour: Vec<f64>,
+}
+
+/// The lens's cells binned by design delay mod 2 pi, weighted by their amplitude.
+struct PhaseBins {
+    weight: Vec<f64>,
+}
+
+impl PhaseBins {
+    fn new(lens: &Lens, phase: &Array2<f64>, bins: usize) -> Self {
+        let mut weight = vec![0.0; bins];
+        for (&a, &p) in lens.amplitude.iter().zip(phase) {
+            if a > 0.0 {
+                weight[bin_of(p, bins)] += a;
+            }
+        }
+        let total: f64 = weight.iter().sum();
+        weight.iter_mut().for_each(|w| *w /= total);
+        PhaseBins { weight }
+    }
+
+    /// The bin centres' `e^{-i phi}`.
+    fn rotors(&self) -> Vec<Complex64> {
+        let n = self.weight.len();
+        (0..n).map(|b| Complex64::from_polar(1.0, -TAU * (b as f64 + 0.5) / n as f64)).collect()
+    }
+
+    /// Per colour, the bins' sum for a choice of pillar per bin.
+    fn sums(&self, ts: &[&[Complex64]], choice: &[usize]) -> Vec<Complex64> {
+        let e = self.rotors();
+        ts.iter().map(|t| self.weight.iter().zip(&e).zip(choice).map(|((&w, &e), &p)| w * t[p] * e).sum()).collect()
+    }
+
+    /// The best choice of pillar per bin for the mean proxy, from 64 starts of the colours' phases.
+    fn optimum(&self, ts: &[&[Complex64]]) -> Vec<f64> {
+        let (e, levels) = (self.rotors(), ts[0].len());
+        let mut best = vec![0.0; ts.len()];
+        for start in 0..64 {
+            // Colour k's starting phase: a lattice over the first two colours' phases relative to the last.
+            let mut dir: Vec<Complex64> = (0..ts.len())
+                .map(|k| match k {
+                    0 => Complex64::from_polar(1.0, TAU * (start % 8) as f64 / 8.0),
+                    1 => Complex64::from_polar(1.0, TAU * (start / 8) as f64 / 8.0),
+                    _ => Complex64::new(1.0, 0.0),
+                })
+                .collect();
+            let mut choice = vec![usize::MAX; self.weight.len()];
+            for _ in 0..200 {
+                let next: Vec<usize> = e
+                    .iter()
+                    .map(|&e| {
+                        let score = |p: usize| ts.iter().zip(&dir).map(|(t, d)| (d.conj() * t[p] * e).re).sum::<f64>();
+                        (0..levels).max_by(|&a, &b| score(a).total_cmp(&score(b))).expect("at least one level")
+                    })
+                    .collect();
+                if next == choice {
+                    break;
+                }
+                choice = next;
+                // The colours' directions become their sums: each step raises sum |S_k|^2.
+                dir = self.sums(ts, &choice);
+            }
+            let v: Vec<f64> = self.sums(ts, &choice).iter().map(|s| s.norm_sqr()).collect();
+            if v.iter().sum::<f64>() > best.iter().sum::<f64>() {
+                best = v;
+            }
+        }
+        best
+    }
+
+    /// The bound: the proxy of the start and the optimised level maps (cell by cell, exact) and the bins'
+    /// optimum.
+    fn bound(&self, ts: &[&[Complex64]], lens: &Lens, phase: &Array2<f64>, (start, after): (&Array2<u8>, &Array2<u8>)) -> Bound {
+        let exact = |levels: &Array2<u8>| -> f64 {
+            let mut sums = vec![Complex64::new(0.0, 0.0); ts.len()];
+            let mut total = 0.0;
+            for ((&a, &p), &l) in lens.amplitude.iter().zip(phase).zip(levels) {
+                if a > 0.0 && l != OUTSIDE {
+                    let e = Complex64::from_polar(a, -p);
+                    for (s, t) in sums.iter_mut().zip(ts) {
+                        *s += t[l as usize] * e;
+                    }
+                    total += a;
+                }
+            }
+            sums.iter().map(|s| s.norm_sqr() / (total * total)).sum::<f64>() / ts.len() as f64
+        };
+        let optimum_per_colour = self.optimum(ts);
+        let optimum = optimum_per_colour.iter().sum::<f64>() / ts.len() as f64;
+        let start = exact(start);
+        Bound { start, after: exact(after), optimum, gain_bound: optimum / start - 1.0, optimum_per_colour }
+    }
+}
+
+/// The bin of a delay, mod 2 pi.
+fn bin_of(phi: f64, bins: usize) -> usize {
+    ((phi.rem_euclid(TAU) / TAU * bins as f64) as usize).min(bins - 1)
 }
 
 /// One colour's iris objective and the level transmissions there.
@@ -673,31 +811,42 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
     let wavelengths = ii_render::system::paper::WAVELENGTHS.to_vec();
     let design = lens_of(&sys, PhaseModel::Ideal);
     design.validate().map_err(bad_input)?;
-    let (lens, _, level0) = lattice_lens(&design, req.levels, "design pillars", ctx)?;
+    let (lens, phase0, level0) = lattice_lens(&design, req.levels, "design pillars", ctx)?;
     let n = lens.grid.nx;
     let fft_s = padded_fft_s(n, ctx);
     crate::work::check("design pillars", (req.iterations as f64 * 1.5 + 4.0) * 3.0 * 4.0 * fft_s, ctx.max_time)?;
     let tl = Instant::now();
     let f2 = crate::fig2::Request { system: req.system.clone(), library: req.library.clone(), levels: req.levels, ..Default::default() };
-    let (set, info) = crate::fig2::pillar_set(&f2, &sys, &wavelengths, ctx)?;
+    let (curves, from) = crate::fig2::library_curves(&f2, &sys, &wavelengths, ctx)?;
+    let (set, info) = crate::fig2::set_of(&curves, from.clone(), &sys, req.levels, &wavelengths)?;
+    // The paper's design, the goal's baseline: its 8 levels by the nearest-phase rule, from the same library.
+    let (paper_set, _) = crate::fig2::set_of(&curves, from, &sys, PAPER_LEVELS, &wavelengths)?;
+    let paper_level =
+        if req.levels == PAPER_LEVELS { level0.clone() } else { lattice_lens(&design, PAPER_LEVELS, "design pillars", ctx)?.2 };
     let library_s = tl.elapsed().as_secs_f64();
     let plans = Plans::new(ctx.parallelism);
     let incident: f64 = lens.amplitude.sum() * lens.grid.dx * lens.grid.dy;
 
-    // Each colour's iris: 1.5 FWHM of the nearest-phase lens's x cut through the window's centre (the axis).
+    // Each colour's iris: 1.5 FWHM of the paper's lens's x cut through the window's centre (the axis), so that
+    // every lens compared is measured through the same irises.
     let mut colours = Vec::new();
+    let mut paper = Vec::new();
     for &w in &wavelengths {
         let z = design.focal_length_at(w);
         let p = ShiftedAngularSpectrum::new(2, (0.0, 0.0), lens.centre);
-        let t = set.at(w).map_err(bad_input)?.to_vec();
-        let mut model = ColourModel { wavelength: w, z, objective: FocalObjective::iris(p, z, lens.grid, (0.0, 0.0), 0.0), t, radius: 0.0 };
-        let y = p.propagate(&model.field(&lens, &level0)?, z, &plans).map_err(failed)?;
+        let t8 = paper_set.at(w).map_err(bad_input)?.to_vec();
+        let mut model =
+            ColourModel { wavelength: w, z, objective: FocalObjective::iris(p, z, lens.grid, (0.0, 0.0), 0.0), t: t8, radius: 0.0 };
+        let y = p.propagate(&model.field(&lens, &paper_level)?, z, &plans).map_err(failed)?;
         let row: Vec<f64> = y.data.row(n / 2).iter().map(|v| v.norm_sqr()).collect();
         let xs = lens.grid.xs();
         let fwhm = metalens_sim::analysis::fwhm(&xs, &row)
             .ok_or_else(|| failed(format!("design pillars: no half-maximum width of the focal spot at {:.0} nm", w * 1e9)))?;
         model.radius = 1.5 * fwhm;
         model.objective = FocalObjective::iris(p, z, lens.grid, (0.0, 0.0), model.radius);
+        paper.push(model.objective.value_of(&y) / incident);
+        model.t = set.at(w).map_err(bad_input)?.to_vec();
+        let y = if req.levels == PAPER_LEVELS { y } else { p.propagate(&model.field(&lens, &level0)?, z, &plans).map_err(failed)? };
         colours.push((model, y));
     }
     let (colours, focal): (Vec<ColourModel>, Vec<Field>) = colours.into_iter().unzip();
@@ -788,15 +937,25 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
     let ascent_s = ta.elapsed().as_secs_f64();
     let mean_before = before.iter().sum::<f64>() / m;
     let mean_after = effs.iter().sum::<f64>() / m;
+    let mean_paper = paper.iter().sum::<f64>() / m;
     let relative_gain = mean_after / mean_before - 1.0;
-    let goal = if relative_gain >= 0.1 {
-        format!("met: the mean RGB efficiency rose by {:.1} % (>= 10 %)", relative_gain * 100.0)
+    let gain_over_paper = mean_after / mean_paper - 1.0;
+    let ts: Vec<&[Complex64]> = colours.iter().map(|c| c.t.as_slice()).collect();
+    let bound = PhaseBins::new(&lens, &phase0, PROXY_BINS).bound(&ts, &lens, &phase0, (&level0, &current));
+    let goal = if gain_over_paper >= 0.1 {
+        format!(
+            "met: the mean RGB efficiency is {:.1} % above the paper's design (>= 10 %), {:+.1} % over the nearest-phase rule with the same {} pillars",
+            gain_over_paper * 100.0,
+            relative_gain * 100.0,
+            req.levels
+        )
     } else {
         format!(
-            "not met: the mean RGB efficiency rose by {:.1} % (< 10 %) with {} pillars to choose from ({})",
-            relative_gain * 100.0,
+            "not met: the mean RGB efficiency is {:.1} % above the paper's design (< 10 %) with {} pillars to choose from ({}); the phase-bin optimum of that set is {:+.1} % over its nearest-phase rule",
+            gain_over_paper * 100.0,
             req.levels,
-            stopped
+            stopped,
+            bound.gain_bound * 100.0
         )
     };
     let cells_changed = current.iter().zip(level0.iter()).filter(|(a, b)| a != b).count();
@@ -812,12 +971,23 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
         objective: "mean over 460, 547 and 630 nm of the power through an iris of diameter 3 FWHM (the nearest-phase lens's, at f lambda_d / lambda) over the incident power".into(),
         colours: colours
             .iter()
-            .zip(before.iter().zip(&effs))
-            .map(|(c, (b, a))| Colour { wavelength_m: c.wavelength, focal_plane_m: c.z, iris_radius_m: c.radius, efficiency_before: *b, efficiency_after: *a })
+            .zip(before.iter().zip(&effs).zip(&paper))
+            .map(|(c, ((b, a), p))| Colour {
+                wavelength_m: c.wavelength,
+                focal_plane_m: c.z,
+                iris_radius_m: c.radius,
+                efficiency_paper: *p,
+                efficiency_before: *b,
+                efficiency_after: *a,
+            })
             .collect(),
+        paper_levels: PAPER_LEVELS,
+        mean_paper,
         mean_before,
         mean_after,
         relative_gain,
+        gain_over_paper,
+        bound,
         goal,
         cells_changed,
         history,
@@ -840,21 +1010,32 @@ impl PillarsReport {
         let mut s = format!("RGB-aware pillars, {} x {} cells, {} levels ({})\n", self.cells, self.cells, self.width_m.len(), self.library);
         for c in &self.colours {
             s += &format!(
-                "  {:.0} nm: efficiency (iris of diameter 3 FWHM) {:.4} -> {:.4}\n",
+                "  {:.0} nm: efficiency (iris of diameter 3 FWHM) paper's {:.4}, nearest phase {:.4} -> {:.4}\n",
                 c.wavelength_m * 1e9,
+                c.efficiency_paper,
                 c.efficiency_before,
                 c.efficiency_after
             );
         }
         s += &format!(
-            "mean {:.4} -> {:.4} ({:+.1} %), {} cells changed, {} steps in {:.1} s: {}\n",
+            "mean {:.4} -> {:.4} ({:+.1} %; {:+.1} % over the paper's {} pillars, {:.4}), {} cells changed, {} steps in {:.1} s: {}\n",
             self.mean_before,
             self.mean_after,
             self.relative_gain * 100.0,
+            self.gain_over_paper * 100.0,
+            self.paper_levels,
+            self.mean_paper,
             self.cells_changed,
             self.history.len(),
             self.ascent_s,
             self.stopped
+        );
+        s += &format!(
+            "on-axis proxy: nearest phase {:.4}, optimised {:.4}, phase-bin optimum {:.4} ({:+.1} %)\n",
+            self.bound.start,
+            self.bound.after,
+            self.bound.optimum,
+            self.bound.gain_bound * 100.0
         );
         s += &format!("goal {}", self.goal);
         s
@@ -883,14 +1064,18 @@ impl PillarsReport {
             ),
         )?);
         let pts = |f: fn(&Colour) -> f64| self.colours.iter().map(|c| (c.wavelength_m * 1e9, f(c))).collect::<Vec<_>>();
-        let chart = LineChart::new(
+        let mut chart = LineChart::new(
             "focal efficiency (iris of diameter 3 FWHM)",
             "wavelength (nm)",
             "efficiency (power through the iris / incident)",
-        )
-        .with(Series::line_points("nearest-phase rule", pts(|c| c.efficiency_before)))
-        .with(Series::line_points("RGB-aware assignment", pts(|c| c.efficiency_after)))
-        .ranges(Some((440.0, 650.0)), Some((0.0, 1.0)));
+        );
+        if self.width_m.len() != self.paper_levels {
+            chart = chart.with(Series::line_points("paper's design (8 pillars, nearest phase)", pts(|c| c.efficiency_paper)));
+        }
+        let chart = chart
+            .with(Series::line_points(format!("nearest-phase rule, {} pillars", self.width_m.len()), pts(|c| c.efficiency_before)))
+            .with(Series::line_points(format!("RGB-aware assignment, {} pillars", self.width_m.len()), pts(|c| c.efficiency_after)))
+            .ranges(Some((440.0, 650.0)), Some((0.0, 1.0)));
         files.extend(chart.save(&dir.join("efficiency"))?);
         self.files = files;
         let json = dir.join("design.json");
@@ -976,7 +1161,20 @@ mod tests {
         assert!((r.mean_after - last).abs() < 1e-12 && r.colours.len() == 3);
         for c in &r.colours {
             assert!(c.efficiency_before > 0.0 && c.efficiency_before < 1.0 && c.efficiency_after < 1.0, "{c:?}");
+            // At the paper's 8 levels the assignment starts from the paper's design.
+            assert_eq!(c.efficiency_paper, c.efficiency_before);
         }
+        assert_eq!((r.mean_paper, r.gain_over_paper), (r.mean_before, r.relative_gain));
+        // The phase-bin optimum is at least every assignment's proxy (to the bins' width), and the optimised
+        // assignment raised the proxy too.
+        let b = &r.bound;
+        assert!(b.optimum >= b.after - 1e-3 && b.after > b.start && b.gain_bound > 0.0, "{b:?}");
+        // More levels: the same paper's design and irises beside another start.
+        let r16 = pillars(&PillarsRequest { levels: 16, iterations: 2, ..req.clone() }, &Context::new()).unwrap();
+        for (c16, c8) in r16.colours.iter().zip(&r.colours) {
+            assert_eq!((c16.efficiency_paper, c16.iris_radius_m), (c8.efficiency_paper, c8.iris_radius_m));
+        }
+        assert!(r16.width_m.len() == 16 && (r16.gain_over_paper - (r16.mean_after / r.mean_paper - 1.0)).abs() < 1e-15);
         // The layout: at most every drawn cell of the map in each of the 16 lenses (cells straddling the aperture's
         // edge are left out).
         let drawn = r.pillar_levels.iter().filter(|&&l| l != OUTSIDE && r.width_m[l as usize] > 0.0).count() as u64;
@@ -987,6 +1185,21 @@ mod tests {
             assert!(dir.join(f).is_file(), "{f}");
         }
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// The phase-bin optimum of one colour whose pillars are the exact phasors `e^{2 pi i k / L}` is the
+    /// nearest-phase rule's, `sinc^2(pi / L)`: no assignment of `L` equally spaced phases does better.
+    #[test]
+    fn the_phase_bin_optimum_of_exact_phasors_is_the_quantised_lens() {
+        for levels in [2usize, 4, 8] {
+            let n = 720;
+            let bins = PhaseBins { weight: vec![1.0 / n as f64; n] };
+            let t: Vec<Complex64> = (0..levels).map(|k| Complex64::from_polar(1.0, TAU * k as f64 / levels as f64)).collect();
+            let got = bins.optimum(&[&t])[0];
+            let x = std::f64::consts::PI / levels as f64;
+            let want = (x.sin() / x).powi(2);
+            assert!((got - want).abs() < 1e-4, "{levels} levels: {got} against {want}");
+        }
     }
 
     /// The geometry: on axis the hyperbolic lens is aberration-free (Strehl near 1); at 5 deg its PSF peaks at the

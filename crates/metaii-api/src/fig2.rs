@@ -394,8 +394,19 @@ pub struct Report {
 /// minus 30 nm, 64 widths, 197 orders, Li's rule) solved at every wavelength of the run, each index taken at
 /// that wavelength.
 pub(crate) fn pillar_set(req: &Request, sys: &System, wavelengths: &[f64], ctx: &Context) -> Result<(PillarSet, Pillars)> {
-    use metalens_sim::library::{LibrarySpec, import_csv, pillar_set, sweep_with};
-    let design_wavelength = sys.design_wavelength;
+    let (curves, from) = library_curves(req, sys, wavelengths, ctx)?;
+    set_of(&curves, from, sys, req.levels, wavelengths)
+}
+
+/// The library behind [`pillar_set`]: its curves (width against transmission, per wavelength) and where they
+/// came from.
+pub(crate) fn library_curves(
+    req: &Request,
+    sys: &System,
+    wavelengths: &[f64],
+    ctx: &Context,
+) -> Result<(Vec<metalens_sim::library::Curve>, String)> {
+    use metalens_sim::library::{LibrarySpec, import_csv, sweep_with};
     let overrides = req.n_pillar.is_some() || req.n_substrate.is_some();
     let (curves, from) = match (&req.library_curves, &req.library) {
         (Some(_), _) | (None, Some(_)) if overrides => {
@@ -443,13 +454,24 @@ pub(crate) fn pillar_set(req: &Request, sys: &System, wavelengths: &[f64], ctx: 
             (sweep_with(&spec, &metalens_sim::rcwa::Solver::new(), ctx.parallelism).map_err(bad_input)?, from)
         }
     };
-    let (set, choices) = pillar_set(&curves, design_wavelength, req.levels, MIN_PILLAR_POWER).map_err(bad_input)?;
+    Ok((curves, from))
+}
+
+/// The `levels` pillar set of a library's curves (from `from`), checked to hold every wavelength.
+pub(crate) fn set_of(
+    curves: &[metalens_sim::library::Curve],
+    from: String,
+    sys: &System,
+    levels: usize,
+    wavelengths: &[f64],
+) -> Result<(PillarSet, Pillars)> {
+    let (set, choices) = metalens_sim::library::pillar_set(curves, sys.design_wavelength, levels, MIN_PILLAR_POWER).map_err(bad_input)?;
     for &w in wavelengths {
         set.at(w).map_err(bad_input)?;
     }
     let info = Pillars {
         source: from,
-        levels: req.levels,
+        levels,
         min_t00_power: MIN_PILLAR_POWER,
         width_m: set.widths.clone(),
         phase_error_rad: choices.iter().map(|c| c.error).collect(),

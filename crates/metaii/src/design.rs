@@ -94,7 +94,8 @@ pub struct PillarsArgs {
     /// Pillar library CSV (default: the paper's cell by RCWA at the three wavelengths, as fig2's).
     #[arg(long)]
     pub library: Option<PathBuf>,
-    /// Pillar levels: the set each cell chooses from.
+    /// Pillar levels: the set each cell chooses from, picked from the library by the nearest-phase rule (the
+    /// paper's design, which the goal is judged against, has 8).
     #[arg(long, default_value_t = 8)]
     pub levels: usize,
     /// Largest number of assignment steps.

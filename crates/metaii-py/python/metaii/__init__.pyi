@@ -276,9 +276,13 @@ class PillarsDesign(Report):
     pillar_levels: npt.NDArray[np.uint8]
     pillar_levels_before: npt.NDArray[np.uint8]
     colours: List[Dict[str, Any]]
+    paper_levels: int
+    mean_paper: float
     mean_before: float
     mean_after: float
     relative_gain: float
+    gain_over_paper: float
+    bound: Dict[str, Any]
     cells_changed: int
     history: List[Dict[str, Any]]
     goal: str
