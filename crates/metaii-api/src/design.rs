@@ -624,10 +624,15 @@ pub struct PillarsReport {
     pub history: Vec<Switch>,
     /// Why the assignment stopped.
     pub stopped: String,
+    /// The paper's design, the assignment's start and the optimised lens, each through fig2's characterisation
+    /// at each colour.
+    pub fig2: Vec<Fig2Row>,
     /// Seconds of the pillar library (RCWA or the CSV).
     pub library_s: f64,
     /// Seconds of the assignment.
     pub ascent_s: f64,
+    /// Seconds of the fig2 characterisations.
+    pub fig2_s: f64,
     /// Seconds of the whole run.
     pub total_s: f64,
     /// Conditions that make the result doubtful.
@@ -645,6 +650,62 @@ pub struct PillarsReport {
     /// The nearest-phase level of every cell (not in the JSON).
     #[serde(skip)]
     pub pillar_levels_before: Array2<u8>,
+}
+
+/// One lens of `metaii design pillars` at one colour, by fig2's characterisation
+/// (`metalens_sim::analysis::lens::characterise`, its default settings but for the axial scan, one paraxial depth
+/// of focus either side of the colour's first-order focus: the focus found on the axis, its spot and both
+/// efficiency definitions of docs/fig2.md).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Fig2Row {
+    /// `paper` (the paper's design), `start` (the nearest-phase rule with the request's pillars) or
+    /// `optimised`.
+    pub lens: String,
+    /// Wavelength, m.
+    pub wavelength_m: f64,
+    /// The focus found on the axis, m.
+    pub focal_length_m: f64,
+    /// The focal spot's FWHM along x, m.
+    pub fwhm_m: f64,
+    /// Strehl ratio against the ideal lens of the same aperture.
+    pub strehl: f64,
+    /// Power through an iris of diameter 3 FWHM over the incident power (fig2's `efficiency_iris`).
+    pub efficiency_iris: Option<f64>,
+    /// Power within a circle of radius 3 FWHM over the incident power (fig2's `efficiency`).
+    pub efficiency_circle: Option<f64>,
+}
+
+/// A level map of `lens` with `set`'s transmissions at `w`, as a per-cell lens through fig2's characterisation.
+fn characterised(
+    name: &str,
+    design: &LensDesign,
+    lens: &Lens,
+    levels: &Array2<u8>,
+    set: &metalens_sim::design::PillarSet,
+    w: f64,
+    plans: &Plans,
+) -> Result<Fig2Row> {
+    use metalens_sim::analysis::lens::{Settings, characterise};
+    let t = set.at(w).map_err(bad_input)?;
+    let cells = lens.cells_of(levels).mapv(|l| if l == OUTSIDE { Complex64::new(0.0, 0.0) } else { t[l as usize] });
+    let map = metalens_sim::design::CellMap { wavelength: w, first: (lens.i0, lens.i0), t: cells };
+    let model = LensDesign { model: PhaseModel::Cells(std::sync::Arc::new(map)), ..design.clone() };
+    // The axial scan over one paraxial depth of focus either side of the colour's first-order focus (fig2's
+    // default is two, with 401 samples): the half-maximum points are at about half a depth of focus, and the
+    // narrower scan keeps the window the wrapped phase's wide orders need small for short-focus test lenses.
+    let (f1, a) = (design.focal_length_at(w), design.width / 2.0);
+    let dof = 1.77 * w * (f1 / a).powi(2);
+    let settings = Settings { z_range: Some(((f1 - dof).max(0.1 * f1), f1 + dof)), nz: 201, ..Settings::default() };
+    let r = characterise(&model, w, None, &settings, plans).map_err(failed)?;
+    Ok(Fig2Row {
+        lens: name.into(),
+        wavelength_m: w,
+        focal_length_m: r.focal_length,
+        fwhm_m: r.fwhm_x,
+        strehl: r.strehl,
+        efficiency_iris: r.efficiency_iris,
+        efficiency_circle: r.efficiency,
+    })
 }
 
 /// The levels of the paper's pillar set: the baseline of the RGB goal.
@@ -959,6 +1020,15 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
         )
     };
     let cells_changed = current.iter().zip(level0.iter()).filter(|(a, b)| a != b).count();
+    // The three lenses through fig2's characterisation at each colour, the code `metaii fig2` runs.
+    let tf = Instant::now();
+    let mut fig2 = Vec::new();
+    for (name, levels, pillars) in [("paper", &paper_level, &paper_set), ("start", &level0, &set), ("optimised", &current, &set)] {
+        for &w in &wavelengths {
+            fig2.push(characterised(name, &design, &lens, levels, pillars, w, &plans)?);
+        }
+    }
+    let fig2_s = tf.elapsed().as_secs_f64();
     let pillar_levels = lens.cells_of(&current);
     let map = metalens_layout::layout::LensCells { i0: lens.i0, n: lens.cells, levels: pillar_levels.iter().copied().collect() };
     let (layout, gds) = crate::bifocal::lay_out(&sys, set.widths.clone(), None, map)?;
@@ -992,8 +1062,10 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
         cells_changed,
         history,
         stopped,
+        fig2,
         library_s,
         ascent_s,
+        fig2_s,
         total_s: t0.elapsed().as_secs_f64(),
         warnings: Vec::new(),
         files: Vec::new(),
@@ -1037,6 +1109,18 @@ impl PillarsReport {
             self.bound.optimum,
             self.bound.gain_bound * 100.0
         );
+        s += "fig2 (focus found, FWHM, Strehl ratio, efficiency through the iris of diameter 3 FWHM):\n";
+        for r in &self.fig2 {
+            s += &format!(
+                "  {:9} {:.0} nm: f {:.4} mm, FWHM {:.2} um, Strehl {:.3}, efficiency {}\n",
+                r.lens,
+                r.wavelength_m * 1e9,
+                r.focal_length_m * 1e3,
+                r.fwhm_m * 1e6,
+                r.strehl,
+                r.efficiency_iris.map_or("-".into(), |e| format!("{e:.4}"))
+            );
+        }
         s += &format!("goal {}", self.goal);
         s
     }
@@ -1169,6 +1253,15 @@ mod tests {
         // assignment raised the proxy too.
         let b = &r.bound;
         assert!(b.optimum >= b.after - 1e-3 && b.after > b.start && b.gain_bound > 0.0, "{b:?}");
+        // fig2's characterisation of the three lenses: the paper's design is the start at 8 levels, and fig2's
+        // iris efficiency (its own focus and FWHM) follows the assignment's (the paper's focal planes and irises).
+        assert_eq!(r.fig2.len(), 9);
+        assert_eq!(r.fig2[..3].iter().map(|f| Fig2Row { lens: "start".into(), ..f.clone() }).collect::<Vec<_>>(), r.fig2[3..6]);
+        for (f, c) in r.fig2[6..].iter().zip(&r.colours) {
+            let e = f.efficiency_iris.expect("a spot inside the window");
+            eprintln!("{} nm: fig2 {e:.4}, assignment {:.4}, Strehl {:.3}", c.wavelength_m * 1e9, c.efficiency_after, f.strehl);
+            assert!(f.lens == "optimised" && (e - c.efficiency_after).abs() < 0.02 && f.strehl > 0.0 && f.strehl <= 1.0, "{f:?} {c:?}");
+        }
         // More levels: the same paper's design and irises beside another start.
         let r16 = pillars(&PillarsRequest { levels: 16, iterations: 2, ..req.clone() }, &Context::new()).unwrap();
         for (c16, c8) in r16.colours.iter().zip(&r.colours) {

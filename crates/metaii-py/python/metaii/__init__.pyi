@@ -287,6 +287,8 @@ class PillarsDesign(Report):
     history: List[Dict[str, Any]]
     goal: str
     stopped: str
+    fig2: List[Dict[str, Any]]
+    fig2_s: float
     gds: Dict[str, Any]
 
 def design_pillars(

@@ -9,9 +9,63 @@ use optics_core::fft::Parallelism;
 /// PSF plane. The incoherent OTF is the autocorrelation of the coherent spectrum (Goodman, *Introduction to
 /// Fourier Optics*, 3rd ed., eq. 6-28): `OTF(nu, 0) = sum_f P(f + nu) conj(P(f)) / sum_f |P(f)|^2`. The shift
 /// is by whole bins of the natural-order spectrum without wrap-around, so this is the MTF of the continuous
-/// intensity of the band-limited field: exact, with no sampling of the PSF and no window truncation. The
-/// frequencies are computed in parallel when `parallelism` asks (the same values either way).
+/// intensity of the band-limited field: exact, with no sampling of the PSF and no window truncation.
+///
+/// The fast form of [`mtf_x_from_spectrum_direct`] (the reference it is tested against): by the
+/// Wiener-Khinchin theorem each row's autocorrelation is the inverse DFT of its power spectrum, so the rows'
+/// sum is one inverse transform of `sum_rows |DFT(row)|^2`, each row zero-padded to at least `nx + count` so
+/// that no lag wraps. That is `ny` forward transforms and one inverse, `O(ny L log L)` with `L` the padded
+/// length, against the direct sum's `O(count ny nx)`. The rows are summed in fixed blocks in row order, so the
+/// values do not depend on `parallelism`.
 pub fn mtf_x_from_spectrum(s: &SpectrumAt, count: usize, parallelism: Parallelism) -> Vec<f64> {
+    use rustfft::FftPlanner;
+    const BLOCK: usize = 32;
+    let p = &s.values;
+    let (ny, nx) = p.dim();
+    let norm: f64 = p.iter().map(|v| v.norm_sqr()).sum();
+    if norm == 0.0 || count == 0 {
+        return vec![0.0; count];
+    }
+    let lags = count.min(nx);
+    let len = (nx + lags).next_power_of_two();
+    let mut planner = FftPlanner::<f64>::new();
+    let (fwd, inv) = (planner.plan_fft_forward(len), planner.plan_fft_inverse(len));
+    let zero = Complex64::new(0.0, 0.0);
+    let blocks = ny.div_ceil(BLOCK);
+    // Each block of rows: zero-padded, transformed in one batch, its power spectra summed.
+    let partial = crate::propagation::par_map(parallelism, blocks, |b| {
+        let rows = b * BLOCK..((b + 1) * BLOCK).min(ny);
+        let mut buf = vec![zero; rows.len() * len];
+        for (chunk, r) in buf.chunks_exact_mut(len).zip(rows) {
+            for (d, v) in chunk.iter_mut().zip(p.row(r)) {
+                *d = *v;
+            }
+        }
+        let mut scratch = vec![zero; fwd.get_inplace_scratch_len()];
+        fwd.process_with_scratch(&mut buf, &mut scratch);
+        let mut power = vec![0.0; len];
+        for chunk in buf.chunks_exact(len) {
+            for (a, v) in power.iter_mut().zip(chunk) {
+                *a += v.norm_sqr();
+            }
+        }
+        power
+    });
+    let mut acc = vec![zero; len];
+    for power in &partial {
+        for (a, v) in acc.iter_mut().zip(power) {
+            a.re += v;
+        }
+    }
+    inv.process(&mut acc);
+    // rustfft's inverse is unscaled: the autocorrelation at lag m is acc[m] / len.
+    let scale = 1.0 / (len as f64 * norm);
+    (0..count).map(|m| if m < lags { acc[m].norm() * scale } else { 0.0 }).collect()
+}
+
+/// The reference for [`mtf_x_from_spectrum`]: the autocorrelation summed directly, lag by lag,
+/// `O(count ny nx)`. The lags are computed in parallel when `parallelism` asks (the same values either way).
+pub fn mtf_x_from_spectrum_direct(s: &SpectrumAt, count: usize, parallelism: Parallelism) -> Vec<f64> {
     let p = &s.values;
     let (ny, nx) = p.dim();
     let norm: f64 = p.iter().map(|v| v.norm_sqr()).sum();
@@ -97,6 +151,28 @@ mod tests {
         let mi = mtf_x_from_psf(psf.view(), &xs, &freqs);
         for (k, v) in mi.iter().enumerate() {
             assert!((v - m[k]).abs() < 1e-9, "{k}: {v} vs {}", m[k]);
+        }
+    }
+
+    #[test]
+    fn the_fast_mtf_is_the_direct_autocorrelation() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        // Odd and even widths, fewer rows than a block and several blocks with a remainder, lags short of the
+        // width and beyond it (the latter are 0 by definition).
+        for (ny, nx, count) in [(1, 1, 3), (5, 17, 9), (33, 64, 64), (70, 101, 140), (97, 256, 40)] {
+            let values = Array2::from_shape_fn((ny, nx), |_| Complex64::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)));
+            let s =
+                SpectrumAt { values, fx: (0..nx).map(|i| i as f64).collect(), fy: (0..ny).map(|i| i as f64).collect(), dfx: 1.0, dfy: 1.0 };
+            let fast = mtf_x_from_spectrum(&s, count, Parallelism::Sequential);
+            let direct = mtf_x_from_spectrum_direct(&s, count, Parallelism::Sequential);
+            assert_eq!(fast.len(), count);
+            // The FFT's rounding grows with log2 of the padded length; the MTF is at most 1.
+            let tol = 1e-14 * ((nx + count).next_power_of_two() as f64).log2().max(1.0) * 4.0;
+            for (m, (a, b)) in fast.iter().zip(&direct).enumerate() {
+                assert!((a - b).abs() <= tol, "{ny} x {nx}, lag {m}: fast {a}, direct {b}");
+            }
+            assert_eq!(fast, mtf_x_from_spectrum(&s, count, Parallelism::Rayon), "the values depend on the parallelism");
         }
     }
 
