@@ -411,16 +411,16 @@ fn check(req: &BifocalRequest) -> Result<()> {
 }
 
 /// The paper's focus-cue glyph images of one part: `[eye on glyph e][glyph g]`, each imaged alone.
-type GlyphImages = [[RetinalImage; 2]; 2];
+pub(crate) type GlyphImages = [[RetinalImage; 2]; 2];
 
-struct Experiment<'a> {
-    glyphs: &'a [Layer],
-    single_eias: &'a [Vec<u8>; 2],
-    base: &'a System,
+pub(crate) struct Experiment<'a> {
+    pub(crate) glyphs: &'a [Layer],
+    pub(crate) single_eias: &'a [Vec<u8>; 2],
+    pub(crate) base: &'a System,
 }
 
 impl Experiment<'_> {
-    fn images(&self, part: &Part) -> Result<GlyphImages> {
+    pub(crate) fn images(&self, part: &Part) -> Result<GlyphImages> {
         let one = |e: usize| -> Result<[RetinalImage; 2]> {
             let eye = Eye::of_system(self.base, self.glyphs[e].z);
             let mut v = Viewer::new(&part.system, &eye, &part.options).map_err(bad_input)?;
@@ -430,7 +430,7 @@ impl Experiment<'_> {
     }
 
     /// The cue ratios (near, far) of an equal mixture of `a` and `b`.
-    fn ratios(&self, a: &GlyphImages, b: &GlyphImages, retina: &Retina) -> Result<(f64, f64)> {
+    pub(crate) fn ratios(&self, a: &GlyphImages, b: &GlyphImages, retina: &Retina) -> Result<(f64, f64)> {
         let sharp = |e: usize, g: usize| -> Result<f64> {
             let img = mixture(&[(a[e][g].clone(), 0.5), (b[e][g].clone(), 0.5)]).map_err(failed)?.luminance();
             let eye = Eye::of_system(self.base, self.glyphs[e].z);
@@ -789,7 +789,7 @@ fn nonempty(lib: &Library) -> Result<()> {
 
 /// A lens's characterisation turned into a kernel: its focal plane (image order) dimmed by its efficiency against
 /// `ideal`'s; refused when it focuses inside the gap (no virtual central depth plane).
-fn kernel(
+pub(crate) fn kernel(
     sys: &System,
     r: &metalens_sim::analysis::lens::LensReport,
     ideal: &metalens_sim::analysis::lens::LensReport,

@@ -25,6 +25,7 @@
 use crate::Context;
 use crate::error::{Result, bad_input, failed};
 use crate::input::{lens_of, load_system};
+use metalens_sim::analysis::lens::LensReport;
 use metalens_sim::design::{LensDesign, PhaseModel};
 use metalens_sim::gradient::{AscentSettings, FocalObjective, ascend};
 use metalens_sim::propagation::{Plans, ShiftedAngularSpectrum};
@@ -627,12 +628,17 @@ pub struct PillarsReport {
     /// The paper's design, the assignment's start and the optimised lens, each through fig2's characterisation
     /// at each colour.
     pub fig2: Vec<Fig2Row>,
+    /// The ideal lens, the paper's design and the optimised lens in the view chain: the paper's focus-cue scene
+    /// in white through the array (empty, with a warning, for a system with no virtual central depth plane).
+    pub view: Vec<ViewRow>,
     /// Seconds of the pillar library (RCWA or the CSV).
     pub library_s: f64,
     /// Seconds of the assignment.
     pub ascent_s: f64,
     /// Seconds of the fig2 characterisations.
     pub fig2_s: f64,
+    /// Seconds of the view chain.
+    pub view_s: f64,
     /// Seconds of the whole run.
     pub total_s: f64,
     /// Conditions that make the result doubtful.
@@ -644,6 +650,13 @@ pub struct PillarsReport {
     /// The layout behind `gds` (not in the JSON).
     #[serde(skip)]
     pub layout: Option<std::sync::Arc<metalens_layout::layout::Layout>>,
+    /// The view chain's retinal luminance of the whole scene per lens, the eye on the near and on the far glyph
+    /// (not in the JSON).
+    #[serde(skip)]
+    pub pictures: Vec<(String, Array2<f64>)>,
+    /// The retina's half field of `pictures`, rad (not in the JSON).
+    #[serde(skip)]
+    pub half_field: f64,
     /// The optimised level of every cell (255 outside the aperture), row 0 at the bottom (not in the JSON).
     #[serde(skip)]
     pub pillar_levels: Array2<u8>,
@@ -680,16 +693,20 @@ fn characterised(
     name: &str,
     design: &LensDesign,
     lens: &Lens,
-    levels: &Array2<u8>,
-    set: &metalens_sim::design::PillarSet,
+    levels: Option<(&Array2<u8>, &metalens_sim::design::PillarSet)>,
     w: f64,
     plans: &Plans,
-) -> Result<Fig2Row> {
+) -> Result<(Fig2Row, LensReport)> {
     use metalens_sim::analysis::lens::{Settings, characterise};
-    let t = set.at(w).map_err(bad_input)?;
-    let cells = lens.cells_of(levels).mapv(|l| if l == OUTSIDE { Complex64::new(0.0, 0.0) } else { t[l as usize] });
-    let map = metalens_sim::design::CellMap { wavelength: w, first: (lens.i0, lens.i0), t: cells };
-    let model = LensDesign { model: PhaseModel::Cells(std::sync::Arc::new(map)), ..design.clone() };
+    let model = match levels {
+        Some((levels, set)) => {
+            let t = set.at(w).map_err(bad_input)?;
+            let cells = lens.cells_of(levels).mapv(|l| if l == OUTSIDE { Complex64::new(0.0, 0.0) } else { t[l as usize] });
+            let map = metalens_sim::design::CellMap { wavelength: w, first: (lens.i0, lens.i0), t: cells };
+            LensDesign { model: PhaseModel::Cells(std::sync::Arc::new(map)), ..design.clone() }
+        }
+        None => LensDesign { model: PhaseModel::Ideal, ..design.clone() },
+    };
     // The axial scan over one paraxial depth of focus either side of the colour's first-order focus (fig2's
     // default is two, with 401 samples): the half-maximum points are at about half a depth of focus, and the
     // narrower scan keeps the window the wrapped phase's wide orders need small for short-focus test lenses.
@@ -697,7 +714,7 @@ fn characterised(
     let dof = 1.77 * w * (f1 / a).powi(2);
     let settings = Settings { z_range: Some(((f1 - dof).max(0.1 * f1), f1 + dof)), nz: 201, ..Settings::default() };
     let r = characterise(&model, w, None, &settings, plans).map_err(failed)?;
-    Ok(Fig2Row {
+    let row = Fig2Row {
         lens: name.into(),
         wavelength_m: w,
         focal_length_m: r.focal_length,
@@ -705,8 +722,117 @@ fn characterised(
         strehl: r.strehl,
         efficiency_iris: r.efficiency_iris,
         efficiency_circle: r.efficiency,
-    })
+    };
+    Ok((row, r))
 }
+
+/// One lens of `metaii design pillars` in the view chain: the paper's focus-cue scene with its two glyphs in
+/// white, imaged by ii-view through the whole array with the lens's focal plane at each colour (fig2's
+/// characterisation, [`Fig2Row`]) as that channel's kernel, dimmed by its efficiency against the ideal lens's.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ViewRow {
+    /// `ideal` (the ideal lens by the same route, the reference), `paper` or `optimised`.
+    pub lens: String,
+    /// Per channel (R, G, B): the kernel's power, the lens's efficiency within the 3 FWHM circle over the ideal
+    /// lens's (1 for the ideal).
+    pub kernel_power: [f64; 3],
+    /// Per channel (R, G, B): the retinal light of the near glyph with the eye on it, over the ideal lens's.
+    pub retinal_light: [f64; 3],
+    /// The near glyph's sharpness with the eye on it (its gradient energy over its pinhole image's, as
+    /// `metaii focus-cue` reports it).
+    pub sharpness_near: f64,
+    /// The focus-cue ratio with the eye on the near glyph: its sharpness over the far glyph's.
+    pub cue_ratio_near: f64,
+    /// The focus-cue ratio with the eye on the far glyph.
+    pub cue_ratio_far: f64,
+}
+
+/// Retinal samples per side of [`ViewRow`]'s images, over 1.4 times the system's field of view.
+pub const VIEW_RETINA: usize = 256;
+
+/// The lenses in the view chain ([`ViewRow`]), the ideal first: `lenses` holds each lens's name and its
+/// characterisation at each colour. Empty, with a warning, where a lens at a colour has no virtual central
+/// depth plane (it focuses inside the gap), so that there is no display to view.
+/// Also returns the pictures (per lens, the whole scene's retinal luminance with the eye on each glyph) and the
+/// retina's half field.
+fn through_view(sys: &ii_render::system::System, lenses: &[(&str, Vec<LensReport>)], warnings: &mut Vec<String>) -> Result<ViewChain> {
+    use crate::bifocal::{Experiment, kernel};
+    use ii_view::eye::{Eye, Retina};
+    use ii_view::focus::{glyph_metrics_of, render_eia};
+    use ii_view::image::{ChannelPsf, PsfModel, ViewOptions};
+    use ii_view::multiplex::Part;
+    if let Some(r) = lenses.iter().flat_map(|(_, r)| r).find(|r| r.focal_length.is_nan() || r.focal_length <= sys.gap) {
+        warnings.push(format!(
+            "view chain skipped: at {:.0} nm a lens focuses at {:.3} mm, not beyond the {:.3} mm gap, so the display has no virtual central depth plane there",
+            r.wavelength * 1e9,
+            r.focal_length * 1e3,
+            sys.gap * 1e3
+        ));
+        return Ok((Vec::new(), Vec::new(), 0.0));
+    }
+    let ideal = &lenses[0].1;
+    let mut opts = ViewOptions::default_for(sys).map_err(bad_input)?;
+    opts.retina = Retina::spanning(VIEW_RETINA, opts.retina.half_field() * 2.0).map_err(bad_input)?;
+    let mut w: Vec<f64> = ideal.iter().map(|r| r.wavelength).collect();
+    w.sort_by(|a, b| b.total_cmp(a));
+    opts.wavelengths = w.try_into().map_err(|_| failed("the view chain needs three colours"))?;
+    // The paper's glyphs in white: every colour's kernel is exercised (the paper's photographs are green).
+    let scene = crate::input::builtin_scene("paper-real", sys)?;
+    let glyphs: Vec<ii_render::scene::Layer> = scene
+        .layers
+        .iter()
+        .map(|l| {
+            let rgb = l.rgb.iter().map(|p| [p[0].max(p[1]).max(p[2]); 3]).collect();
+            ii_render::scene::Layer::new(l.z, l.pitch, l.width, l.height, rgb, format!("{} in white", l.source)).map_err(failed)
+        })
+        .collect::<Result<_>>()?;
+    if glyphs.len() != 2 {
+        return Err(failed("the paper-real scene should hold two glyphs"));
+    }
+    let eias = [render_eia(sys, vec![glyphs[0].clone()]).map_err(failed)?, render_eia(sys, vec![glyphs[1].clone()]).map_err(failed)?];
+    let exp = Experiment { glyphs: &glyphs, single_eias: &eias, base: sys };
+    let both = render_eia(sys, glyphs.clone()).map_err(failed)?;
+    let mut rows = Vec::new();
+    let mut pictures = Vec::new();
+    let mut ideal_light = [0.0; 3];
+    for (name, reports) in lenses {
+        let mut channels = Vec::new();
+        let mut power = [1.0; 3];
+        for (r, ri) in reports.iter().zip(ideal) {
+            let psf = kernel(sys, r, ri, format!("design pillars, {name} lens at {:.0} nm", r.wavelength * 1e9))?;
+            let ch = opts.wavelengths.iter().position(|&l| l == r.wavelength).expect("the channels are these wavelengths");
+            power[ch] = psf.power.unwrap_or(f64::NAN);
+            channels.push(ChannelPsf { wavelength: r.wavelength, focal: psf, focal_length: r.focal_length });
+        }
+        let part = Part { system: sys.clone(), options: ViewOptions { psf: PsfModel::PerChannel(channels), ..opts.clone() }, weight: 1.0 };
+        let g = exp.images(&part)?;
+        let (cue_near, cue_far) = exp.ratios(&g, &g, &opts.retina)?;
+        for (e, glyph) in glyphs.iter().enumerate() {
+            let eye = Eye::of_system(sys, glyph.z);
+            let img =
+                ii_view::multiplex::Multiplexed::new(std::slice::from_ref(&part), &eye).map_err(failed)?.image(&both).map_err(bad_input)?;
+            pictures.push((format!("{name}, eye on the {} glyph ({:.2} mm)", ["near", "far"][e], glyph.z * 1e3), img.luminance() / 3.0));
+        }
+        let near = &g[0][0];
+        let light: [f64; 3] = std::array::from_fn(|ch| near.data.index_axis(ndarray::Axis(0), ch).sum());
+        if rows.is_empty() {
+            ideal_light = light;
+        }
+        let eye = Eye::of_system(sys, glyphs[0].z);
+        rows.push(ViewRow {
+            lens: name.to_string(),
+            kernel_power: power,
+            retinal_light: std::array::from_fn(|ch| light[ch] / ideal_light[ch]),
+            sharpness_near: glyph_metrics_of(&near.luminance(), &glyphs[0], &eye, &opts.retina).sharpness,
+            cue_ratio_near: cue_near,
+            cue_ratio_far: cue_far,
+        });
+    }
+    Ok((rows, pictures, opts.retina.half_field()))
+}
+
+/// [`through_view`]'s rows, pictures and half field.
+type ViewChain = (Vec<ViewRow>, Vec<(String, Array2<f64>)>, f64);
 
 /// The levels of the paper's pillar set: the baseline of the RGB goal.
 pub const PAPER_LEVELS: usize = 8;
@@ -1023,12 +1149,33 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
     // The three lenses through fig2's characterisation at each colour, the code `metaii fig2` runs.
     let tf = Instant::now();
     let mut fig2 = Vec::new();
-    for (name, levels, pillars) in [("paper", &paper_level, &paper_set), ("start", &level0, &set), ("optimised", &current, &set)] {
+    let mut reports: Vec<(&str, Vec<LensReport>)> = Vec::new();
+    let lenses = [
+        ("ideal", None),
+        ("paper", Some((&paper_level, &paper_set))),
+        ("start", Some((&level0, &set))),
+        ("optimised", Some((&current, &set))),
+    ];
+    for (name, levels) in lenses {
+        let mut per = Vec::new();
         for &w in &wavelengths {
-            fig2.push(characterised(name, &design, &lens, levels, pillars, w, &plans)?);
+            let (row, r) = characterised(name, &design, &lens, levels, w, &plans)?;
+            // The ideal lens is the view chain's reference, not a design: its rows are not reported.
+            if levels.is_some() {
+                fig2.push(row);
+            }
+            per.push(r);
+        }
+        if name != "start" {
+            reports.push((name, per));
         }
     }
     let fig2_s = tf.elapsed().as_secs_f64();
+    // The ideal, the paper's and the optimised lens in the view chain.
+    let tv = Instant::now();
+    let mut warnings = Vec::new();
+    let (view, pictures, half_field) = through_view(&sys, &reports, &mut warnings)?;
+    let view_s = tv.elapsed().as_secs_f64();
     let pillar_levels = lens.cells_of(&current);
     let map = metalens_layout::layout::LensCells { i0: lens.i0, n: lens.cells, levels: pillar_levels.iter().copied().collect() };
     let (layout, gds) = crate::bifocal::lay_out(&sys, set.widths.clone(), None, map)?;
@@ -1063,11 +1210,15 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
         history,
         stopped,
         fig2,
+        view,
         library_s,
         ascent_s,
         fig2_s,
+        view_s,
+        pictures,
+        half_field,
         total_s: t0.elapsed().as_secs_f64(),
-        warnings: Vec::new(),
+        warnings,
         files: Vec::new(),
         gds,
         layout: Some(std::sync::Arc::new(layout)),
@@ -1121,13 +1272,31 @@ impl PillarsReport {
                 r.efficiency_iris.map_or("-".into(), |e| format!("{e:.4}"))
             );
         }
+        if !self.view.is_empty() {
+            s += "view chain (the paper's focus-cue glyphs in white; R, G, B over the ideal lens's):\n";
+        }
+        for v in &self.view {
+            let three = |a: [f64; 3]| a.map(|x| format!("{x:.3}")).join(", ");
+            s += &format!(
+                "  {:9} kernel power {}, retinal light {}, near glyph sharpness {:.3}, cue ratios {:.2}, {:.2}\n",
+                v.lens,
+                three(v.kernel_power),
+                three(v.retinal_light),
+                v.sharpness_near,
+                v.cue_ratio_near,
+                v.cue_ratio_far
+            );
+        }
+        for w in &self.warnings {
+            s += &format!("warning: {w}\n");
+        }
         s += &format!("goal {}", self.goal);
         s
     }
 
     /// Write `design.json`, `design.gds` (the array of optimised lenses, hierarchical GDSII),
     /// `pillar_levels.npy` and `pillar_levels_before.npy` (uint8 per cell, 255 outside, row 0 at the bottom),
-    /// `history.csv` and `efficiency.png` (with its SVG) into `dir`.
+    /// `history.csv`, `efficiency.png` and `retina.png` (the view chain's pictures, when it ran; each with its SVG) into `dir`.
     pub fn write(&mut self, dir: &Path) -> Result<()> {
         use optics_core::plot::{LineChart, Series};
         crate::output::out_dir(dir)?;
@@ -1161,6 +1330,25 @@ impl PillarsReport {
             .with(Series::line_points(format!("RGB-aware assignment, {} pillars", self.width_m.len()), pts(|c| c.efficiency_after)))
             .ranges(Some((440.0, 650.0)), Some((0.0, 1.0)));
         files.extend(chart.save(&dir.join("efficiency"))?);
+        if !self.pictures.is_empty() {
+            let hf = self.half_field.to_degrees();
+            let peak = self.pictures.iter().map(|(_, d)| d.iter().copied().fold(0.0, f64::max)).fold(0.0, f64::max);
+            let grid = optics_core::plot::HeatmapGrid {
+                title: "the paper's focus-cue glyphs in white, each lens's focal planes as the kernels".into(),
+                panels: self.pictures.clone(),
+                columns: 2,
+                x_extent: (-hf, hf),
+                y_extent: (-hf, hf),
+                origin: optics_core::plot::Origin::Upper,
+                x_label: "field angle x (deg)".into(),
+                y_label: "field angle y (deg)".into(),
+                value_label: "luminance (R + G + B) / 3: 1 for in-focus white at the ideal lens's efficiency".into(),
+                colormap: optics_core::plot::Colormap::Gray,
+                value_range: (0.0, peak.max(1e-9)),
+                size: (1100, 1600),
+            };
+            files.extend(grid.save(&dir.join("retina"))?);
+        }
         self.files = files;
         let json = dir.join("design.json");
         crate::output::write_json(&json, self)?;
@@ -1232,8 +1420,16 @@ mod tests {
     fn the_rgb_assignment_raises_the_mean_efficiency_monotonically() {
         let dir = std::env::temp_dir().join(format!("metaii-pillars-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let req =
-            PillarsRequest { system: Some(small(&dir)), library: Some(toy_library(&dir)), iterations: 8, ..PillarsRequest::default() };
+        // The small system with a 1 mm gap, inside its 1.2 mm focal length at every colour: a display to view.
+        let system = std::fs::read_to_string(small(&dir)).unwrap().replace("gap = \"5mm\"", "gap = \"1mm\"");
+        let system_path = dir.join("small-display.toml");
+        std::fs::write(&system_path, system).unwrap();
+        let req = PillarsRequest {
+            system: Some(system_path.display().to_string()),
+            library: Some(toy_library(&dir)),
+            iterations: 8,
+            ..PillarsRequest::default()
+        };
         let mut r = pillars(&req, &Context::new()).unwrap();
         assert_eq!(r.cells, 240);
         assert!(r.mean_after > r.mean_before && r.cells_changed > 0, "{}", r.text());
@@ -1262,8 +1458,26 @@ mod tests {
             eprintln!("{} nm: fig2 {e:.4}, assignment {:.4}, Strehl {:.3}", c.wavelength_m * 1e9, c.efficiency_after, f.strehl);
             assert!(f.lens == "optimised" && (e - c.efficiency_after).abs() < 0.02 && f.strehl > 0.0 && f.strehl <= 1.0, "{f:?} {c:?}");
         }
-        // More levels: the same paper's design and irises beside another start.
-        let r16 = pillars(&PillarsRequest { levels: 16, iterations: 2, ..req.clone() }, &Context::new()).unwrap();
+        // The view chain: the ideal lens is the reference; each lens's retinal light follows its kernel's power
+        // (the rest is how much of each kernel the retina's window and the pupil keep), and the cue holds.
+        assert!(r.warnings.is_empty(), "{:?}", r.warnings);
+        assert_eq!(r.view.iter().map(|v| v.lens.as_str()).collect::<Vec<_>>(), ["ideal", "paper", "optimised"]);
+        assert_eq!((r.view[0].kernel_power, r.view[0].retinal_light), ([1.0; 3], [1.0; 3]));
+        for v in &r.view {
+            eprintln!("{v:?}");
+            for ch in 0..3 {
+                let follows = v.retinal_light[ch] / v.kernel_power[ch];
+                assert!(v.kernel_power[ch] > 0.0 && (follows - 1.0).abs() < 0.05, "{v:?}");
+            }
+            // The toy display's central depth plane is 6 mm behind it and the paper's glyphs 36 and 46 mm: the far one
+            // is blurred out (its cue ratios are 0 and infinite), so the cue is read on the paper's system (docs).
+            assert!(v.sharpness_near > 0.0, "{v:?}");
+        }
+        // More levels: the same paper's design and irises beside another start. On the small system's own 5 mm
+        // gap, beyond the 1.2 mm focal length, there is no display to view: the view chain is skipped and says so.
+        let r16 =
+            pillars(&PillarsRequest { levels: 16, iterations: 2, system: Some(small(&dir)), ..req.clone() }, &Context::new()).unwrap();
+        assert!(r16.view.is_empty() && r16.warnings.len() == 1 && r16.warnings[0].starts_with("view chain skipped"), "{:?}", r16.warnings);
         for (c16, c8) in r16.colours.iter().zip(&r.colours) {
             assert_eq!((c16.efficiency_paper, c16.iris_radius_m), (c8.efficiency_paper, c8.iris_radius_m));
         }

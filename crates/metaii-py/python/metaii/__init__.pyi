@@ -289,6 +289,8 @@ class PillarsDesign(Report):
     stopped: str
     fig2: List[Dict[str, Any]]
     fig2_s: float
+    view: List[Dict[str, Any]]
+    view_s: float
     gds: Dict[str, Any]
 
 def design_pillars(
