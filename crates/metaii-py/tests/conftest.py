@@ -32,9 +32,10 @@ def cli():
 
 
 def untimed(d):
-    """A report without its timing keys (recursively)."""
+    """A report without its timing keys (recursively): those listed, and every key in seconds (`_s`, the unit
+    suffix of the JSON keys), which are all run times."""
     if isinstance(d, dict):
-        return {k: untimed(v) for k, v in d.items() if k not in TIMING_KEYS}
+        return {k: untimed(v) for k, v in d.items() if k not in TIMING_KEYS and not k.endswith("_s")}
     if isinstance(d, list):
         return [untimed(v) for v in d]
     return d

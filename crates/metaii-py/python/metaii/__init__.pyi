@@ -253,6 +253,9 @@ class FieldDesign(Report):
     chief_angle_rad: float
     chief_strehl: List[float]
     chief_strehl_quantised: List[float]
+    chief_strehl_pillars: List[float]
+    width_m: List[float]
+    gds: Dict[str, Any]
     points: List[Dict[str, Any]]
     sweep: List[Dict[str, Any]]
     history: List[Dict[str, Any]]
