@@ -137,6 +137,23 @@ pub struct FieldReport {
     pub chief_strehl: [f64; 2],
     /// The same for both lenses realised with `levels` phase levels.
     pub chief_strehl_quantised: [f64; 2],
+    /// The chief-ray Strehl ratio realised with pillars, `[hyperbolic, optimised]`: each cell's level (as
+    /// `chief_strehl_quantised` takes it) given that level's pillar, with its transmission at the design
+    /// wavelength (fig2's nearest-phase set of the paper's cell, RCWA), amplitude included.
+    pub chief_strehl_pillars: [f64; 2],
+    /// The pillar widths of the levels, m.
+    pub width_m: Vec<f64>,
+    /// The corrected lens's layout alone (`design.gds`), as `metaii gds` lays out a lens.
+    pub gds: crate::bifocal::Gds,
+    /// The layout behind `gds` (not in the JSON).
+    #[serde(skip)]
+    pub layout: Option<std::sync::Arc<metalens_layout::layout::Layout>>,
+    /// The optimised lens's level per cell, 255 outside the aperture, row 0 at the bottom (not in the JSON).
+    #[serde(skip)]
+    pub pillar_levels: Array2<u8>,
+    /// The hyperbolic lens's level per cell (not in the JSON).
+    #[serde(skip)]
+    pub levels_before: Array2<u8>,
     /// Phase levels of the realised lenses.
     pub levels: usize,
     /// Peak Strehl ratio across the field of view.
@@ -267,7 +284,12 @@ fn bound_at(lens: &Lens, p: &ShiftedAngularSpectrum, z: f64, t: (usize, usize), 
 /// The focal-window field of `phase` through `p`, and its peak Strehl ratio: the PSF's peak over the bound at
 /// that sample (one forward and one backward propagation).
 fn peak_strehl(lens: &Lens, phase: &Array2<f64>, p: &ShiftedAngularSpectrum, z: f64, plans: &Plans) -> Result<(Field, f64)> {
-    let y = p.propagate(&lens.field(phase)?, z, plans).map_err(failed)?;
+    peak_strehl_of(lens, &lens.field(phase)?, p, z, plans)
+}
+
+/// [`peak_strehl`] of a given lens field (a pillar-realised lens's transmissions).
+fn peak_strehl_of(lens: &Lens, field: &Field, p: &ShiftedAngularSpectrum, z: f64, plans: &Plans) -> Result<(Field, f64)> {
+    let y = p.propagate(field, z, plans).map_err(failed)?;
     let (t, v) =
         y.data.indexed_iter().map(|(i, v)| (i, v.norm_sqr())).max_by(|a, b| a.1.total_cmp(&b.1)).ok_or_else(|| failed("empty PSF"))?;
     let strehl = v * lens.grid.dx * lens.grid.dy / bound_at(lens, p, z, t, plans)?;
@@ -389,6 +411,33 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     let chief_strehl = [points[0].peak_strehl_before, points[0].peak_strehl_after];
     let peak = |phase: &Array2<f64>, s: (f64, f64)| -> Result<f64> { Ok(peak_strehl(&lens, phase, &shifted(&lens, s, f), f, &plans)?.1) };
     let chief_strehl_quantised = [peak(&quantise(&phase0), chief)?, peak(&quantise(&phase), chief)?];
+    // The realisation: every cell's level of its phase (the rule of `quantise`), that level's pillar (fig2's
+    // nearest-phase set of the paper's cell at the design wavelength), the chief-ray Strehl ratio with the
+    // pillars' transmissions, and the lens's layout.
+    let f2 = crate::fig2::Request { system: req.system.clone(), levels: req.levels, ..Default::default() };
+    let (curves, from) = crate::fig2::library_curves(&f2, &sys, &[lambda], ctx)?;
+    let (set, _) = crate::fig2::set_of(&curves, from, &sys, req.levels, &[lambda])?;
+    let t = set.at(lambda).map_err(bad_input)?.to_vec();
+    let levels = req.levels;
+    let level_of = |p: &Array2<f64>| -> Array2<u8> {
+        ndarray::Zip::from(p).and(&lens.amplitude).map_collect(|&v, &a| {
+            if a > 0.0 { ((v.rem_euclid(TAU) / TAU * levels as f64).round() as usize % levels) as u8 } else { OUTSIDE }
+        })
+    };
+    let pillar_field = |l: &Array2<u8>| -> Result<Field> {
+        let data = l.mapv(|k| if k == OUTSIDE { Complex64::new(0.0, 0.0) } else { t[k as usize] });
+        Field::new(data, lens.grid, lens.wavelength).map_err(failed)
+    };
+    let (levels_before, levels_after) = (level_of(&phase0), level_of(&phase));
+    let chief_p = shifted(&lens, chief, f);
+    let chief_strehl_pillars = [
+        peak_strehl_of(&lens, &pillar_field(&levels_before)?, &chief_p, f, &plans)?.1,
+        peak_strehl_of(&lens, &pillar_field(&levels_after)?, &chief_p, f, &plans)?.1,
+    ];
+    let pillar_levels = lens.cells_of(&levels_after);
+    let map = metalens_layout::layout::LensCells { i0: lens.i0, n: lens.cells, levels: pillar_levels.iter().copied().collect() };
+    let one = ii_render::system::System { lens_count: [1, 1], ..sys.clone() };
+    let (layout, gds) = crate::bifocal::lay_out(&one, set.widths.clone(), None, map)?;
     let widest = points.iter().map(|p| p.angle_rad).fold(0.0, f64::max);
     let mut sweep = Vec::new();
     for k in 0..req.sweep {
@@ -437,6 +486,12 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
         points,
         chief_strehl,
         chief_strehl_quantised,
+        chief_strehl_pillars,
+        width_m: set.widths.clone(),
+        gds,
+        layout: Some(std::sync::Arc::new(layout)),
+        pillar_levels,
+        levels_before: lens.cells_of(&levels_before),
         levels: req.levels,
         sweep,
         goal,
@@ -486,18 +541,36 @@ impl FieldReport {
             "{} phase levels: Strehl {:.3} (hyperbolic) and {:.3} (optimised) at the chief ray\n",
             self.levels, self.chief_strehl_quantised[0], self.chief_strehl_quantised[1]
         );
+        s += &format!(
+            "{} pillars: Strehl {:.3} (hyperbolic) and {:.3} (optimised) at the chief ray; design.gds {} pillars of {} widths, smallest gap {:.0} nm\n",
+            self.levels,
+            self.chief_strehl_pillars[0],
+            self.chief_strehl_pillars[1],
+            self.gds.pillars,
+            self.gds.rectangles,
+            self.gds.min_gap_m * 1e9
+        );
         s += &format!("goal {}", self.goal);
         s
     }
 
-    /// Write `design.json`, `phase.npy` and `phase_before.npy` (rad per cell, row 0 at the bottom),
-    /// `history.csv`, and the figures `strehl_field.png` (Strehl ratio across the field of view) and
+    /// Write `design.json`, `design.gds` (the optimised lens alone, its pillars by level), `phase.npy` and
+    /// `phase_before.npy` (rad per cell, row 0 at the bottom), `pillar_levels.npy` and `pillar_levels_before.npy`
+    /// (uint8 per cell, 255 outside), `history.csv`, and the figures `strehl_field.png` (Strehl ratio across the field of view) and
     /// `phase_change.png` (the optimised phase less the hyperbolic one), each with its SVG, into `dir`.
     pub fn write(&mut self, dir: &Path) -> Result<()> {
         use optics_core::plot::{Heatmap, LineChart, Series};
         crate::output::out_dir(dir)?;
         let mut files = Vec::new();
+        if let Some(layout) = &self.layout {
+            files.push(crate::bifocal::write_gds(layout, &dir.join("design.gds"))?);
+        }
         for (name, a) in [("phase.npy", &self.phase), ("phase_before.npy", &self.phase_before)] {
+            let p = dir.join(name);
+            optics_core::io::write_npy(&p, a)?;
+            files.push(p);
+        }
+        for (name, a) in [("pillar_levels.npy", &self.pillar_levels), ("pillar_levels_before.npy", &self.levels_before)] {
             let p = dir.join(name);
             optics_core::io::write_npy(&p, a)?;
             files.push(p);
@@ -1393,8 +1466,18 @@ mod tests {
             assert!(p.strehl_before <= 1.0 + 1e-9 && p.strehl_after <= 1.0 + 1e-9 && p.peak_strehl_after <= 1.0 + 1e-9, "{p:?}");
         }
         assert!(r.chief_strehl[1] > r.chief_strehl[0], "{}", r.text());
+        // The realisation: the hyperbolic lens's levels are the lattice lens's (the rule the pillar design and
+        // `metaii gds` use), the pillars' Strehl ratios are Strehl ratios, and the lens alone is laid out with
+        // one pillar per drawn cell.
+        let (sys, _) = load_system(req.system.as_deref(), "paper-real").unwrap();
+        let (lens, _, level0) = lattice_lens(&lens_of(&sys, PhaseModel::Ideal), req.levels, "test", &Context::new()).unwrap();
+        assert_eq!(r.levels_before, lens.cells_of(&level0));
+        assert!(r.chief_strehl_pillars.iter().all(|s| *s > 0.0 && *s <= 1.0 + 1e-9), "{:?}", r.chief_strehl_pillars);
+        let drawn = r.pillar_levels.iter().filter(|&&l| l != OUTSIDE && r.width_m[l as usize] > 0.0).count() as u64;
+        assert!(r.gds.pillars > 0 && r.gds.pillars <= drawn && r.gds.pillars >= drawn * 9 / 10, "{:?} of {drawn}", r.gds);
+        assert_eq!(r.gds.gap_violations, [0, 0]);
         r.write(&dir).unwrap();
-        for f in ["design.json", "phase.npy", "history.csv", "strehl_field.png", "phase_change.png"] {
+        for f in ["design.json", "design.gds", "phase.npy", "pillar_levels.npy", "history.csv", "strehl_field.png", "phase_change.png"] {
             assert!(dir.join(f).is_file(), "{f}");
         }
         std::fs::remove_dir_all(&dir).unwrap();

@@ -29,6 +29,16 @@ def test_design_field_equals_the_cli(cli, tmp_path):
     assert np.array_equal(np.load(out / "phase_before.npy"), got.phase_before)
     assert got.objective_after > got.objective_before and got.chief_strehl[1] > got.chief_strehl[0]
     assert got.phase.shape == (240, 240)
+    # The corrected lens's layout read back by gdstk: one square pillar per drawn cell, of the set's widths.
+    gdstk = pytest.importorskip("gdstk")
+    lib = gdstk.read_gds(str(out / "design.gds"))
+    polys = [p for cell in lib.top_level() for p in cell.get_polygons()]
+    levels = np.load(out / "pillar_levels.npy")
+    widths = np.array(got.width_m)
+    drawn = int(np.count_nonzero((levels != 255) & (widths[np.minimum(levels, len(widths) - 1)] > 0)))
+    assert len(polys) == got.gds["pillars"] and 0.9 * drawn <= len(polys) <= drawn
+    sides = {round((x1 - x0) * lib.unit * 1e9) for (x0, _), (x1, _) in (p.bounding_box() for p in polys)}
+    assert sides <= {round(w * 1e9) for w in got.width_m}
 
 
 def toy_library(tmp):
