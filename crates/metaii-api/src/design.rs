@@ -361,7 +361,8 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     // The estimate: each evaluation is a forward and a backward propagation per pupil point, four padded FFTs.
     let fft_s = padded_fft_s(n, ctx);
     let evals = (req.iterations as f64 * 1.3 + 2.0) * pupil.len() as f64 + (2 * req.sweep + 2 * pupil.len() + 4) as f64;
-    crate::work::check("design field", evals * 4.0 * fft_s, ctx.max_time)?;
+    // Plus the pillar library's RCWA at the design wavelength, about two thread-seconds.
+    crate::work::check("design field", evals * 4.0 * fft_s + 2.0 / crate::work::threads(ctx.parallelism), ctx.max_time)?;
     let plans = Plans::new(ctx.parallelism);
     let dirs: Vec<Direction> = pupil.iter().map(|&p| direction(&lens, sines(centre, p, d), f, &plans)).collect::<Result<_>>()?;
 
@@ -419,10 +420,12 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     let (set, _) = crate::fig2::set_of(&curves, from, &sys, req.levels, &[lambda])?;
     let t = set.at(lambda).map_err(bad_input)?.to_vec();
     let levels = req.levels;
+    // LensDesign::cell_level's rule, the one the pillar design and `metaii gds` use.
+    let step = TAU / levels as f64;
     let level_of = |p: &Array2<f64>| -> Array2<u8> {
-        ndarray::Zip::from(p).and(&lens.amplitude).map_collect(|&v, &a| {
-            if a > 0.0 { ((v.rem_euclid(TAU) / TAU * levels as f64).round() as usize % levels) as u8 } else { OUTSIDE }
-        })
+        ndarray::Zip::from(p)
+            .and(&lens.amplitude)
+            .map_collect(|&v, &a| if a > 0.0 { ((v.rem_euclid(TAU) / step).round() as usize % levels) as u8 } else { OUTSIDE })
     };
     let pillar_field = |l: &Array2<u8>| -> Result<Field> {
         let data = l.mapv(|k| if k == OUTSIDE { Complex64::new(0.0, 0.0) } else { t[k as usize] });
@@ -874,7 +877,14 @@ fn through_view(sys: &ii_render::system::System, lenses: &[(&str, Vec<LensReport
         for (r, ri) in reports.iter().zip(ideal) {
             let psf = kernel(sys, r, ri, format!("design pillars, {name} lens at {:.0} nm", r.wavelength * 1e9))?;
             let ch = opts.wavelengths.iter().position(|&l| l == r.wavelength).expect("the channels are these wavelengths");
-            power[ch] = psf.power.unwrap_or(f64::NAN);
+            let Some(p) = psf.power else {
+                warnings.push(format!(
+                    "view chain skipped: the {name} lens's efficiency at {:.0} nm is not measured (its 3 FWHM circle leaves the focal-plane window)",
+                    r.wavelength * 1e9
+                ));
+                return Ok((Vec::new(), Vec::new(), 0.0));
+            };
+            power[ch] = p;
             channels.push(ChannelPsf { wavelength: r.wavelength, focal: psf, focal_length: r.focal_length });
         }
         let part = Part { system: sys.clone(), options: ViewOptions { psf: PsfModel::PerChannel(channels), ..opts.clone() }, weight: 1.0 };
@@ -1074,7 +1084,9 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
     let (lens, phase0, level0) = lattice_lens(&design, req.levels, "design pillars", ctx)?;
     let n = lens.grid.nx;
     let fft_s = padded_fft_s(n, ctx);
-    crate::work::check("design pillars", (req.iterations as f64 * 1.5 + 4.0) * 3.0 * 4.0 * fft_s, ctx.max_time)?;
+    // Plus the twelve characterisations of fig2's code and the view chain, about a thread-second each.
+    let checks = 13.0 / crate::work::threads(ctx.parallelism);
+    crate::work::check("design pillars", (req.iterations as f64 * 1.5 + 4.0) * 3.0 * 4.0 * fft_s + checks, ctx.max_time)?;
     let tl = Instant::now();
     let f2 = crate::fig2::Request { system: req.system.clone(), library: req.library.clone(), levels: req.levels, ..Default::default() };
     let (curves, from) = crate::fig2::library_curves(&f2, &sys, &wavelengths, ctx)?;
@@ -1247,7 +1259,11 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
     // The ideal, the paper's and the optimised lens in the view chain.
     let tv = Instant::now();
     let mut warnings = Vec::new();
-    let (view, pictures, half_field) = through_view(&sys, &reports, &mut warnings)?;
+    // A system the view chain cannot image (a scene that does not fit it, say) loses the chain, not the design.
+    let (view, pictures, half_field) = through_view(&sys, &reports, &mut warnings).unwrap_or_else(|e| {
+        warnings.push(format!("view chain skipped: {e}"));
+        (Vec::new(), Vec::new(), 0.0)
+    });
     let view_s = tv.elapsed().as_secs_f64();
     let pillar_levels = lens.cells_of(&current);
     let map = metalens_layout::layout::LensCells { i0: lens.i0, n: lens.cells, levels: pillar_levels.iter().copied().collect() };
@@ -1472,7 +1488,10 @@ mod tests {
         let (sys, _) = load_system(req.system.as_deref(), "paper-real").unwrap();
         let (lens, _, level0) = lattice_lens(&lens_of(&sys, PhaseModel::Ideal), req.levels, "test", &Context::new()).unwrap();
         assert_eq!(r.levels_before, lens.cells_of(&level0));
-        assert!(r.chief_strehl_pillars.iter().all(|s| *s > 0.0 && *s <= 1.0 + 1e-9), "{:?}", r.chief_strehl_pillars);
+        // The pillars transmit 0.79-1.0 of the light, so the realised lenses fall below their ideal levels.
+        for (p, q) in r.chief_strehl_pillars.iter().zip(&r.chief_strehl_quantised) {
+            assert!(*p > 0.0 && p < q, "{:?} against {:?}", r.chief_strehl_pillars, r.chief_strehl_quantised);
+        }
         let drawn = r.pillar_levels.iter().filter(|&&l| l != OUTSIDE && r.width_m[l as usize] > 0.0).count() as u64;
         assert!(r.gds.pillars > 0 && r.gds.pillars <= drawn && r.gds.pillars >= drawn * 9 / 10, "{:?} of {drawn}", r.gds);
         assert_eq!(r.gds.gap_violations, [0, 0]);
@@ -1481,6 +1500,27 @@ mod tests {
             assert!(dir.join(f).is_file(), "{f}");
         }
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_view_chain_keeps_the_papers_focus_cue() {
+        // The ideal lens of the paper's system by fig2's characterisation at each colour, through the view chain
+        // twice: the paper's focus cue (ratios >= 1.2, as the bifocal design requires), and the same rows again.
+        let (sys, _) = load_system(None, "paper-real").unwrap();
+        let design = lens_of(&sys, PhaseModel::Ideal);
+        let (lens, _, _) = lattice_lens(&design, PAPER_LEVELS, "test", &Context::new()).unwrap();
+        let plans = Plans::new(optics_core::fft::Parallelism::Rayon);
+        let reports: Vec<LensReport> = ii_render::system::paper::WAVELENGTHS
+            .iter()
+            .map(|&w| characterised("ideal", &design, &lens, None, w, &plans).unwrap().1)
+            .collect();
+        let mut warnings = Vec::new();
+        let (rows, pictures, half_field) = through_view(&sys, &[("ideal", reports.clone()), ("again", reports)], &mut warnings).unwrap();
+        assert!(warnings.is_empty(), "{warnings:?}");
+        assert!(rows.len() == 2 && pictures.len() == 4 && half_field > 0.0);
+        let r = &rows[0];
+        assert!(r.cue_ratio_near >= 1.2 && r.cue_ratio_far >= 1.2 && r.sharpness_near > 0.0, "{r:?}");
+        assert_eq!(ViewRow { lens: "ideal".into(), ..rows[1].clone() }, rows[0]);
     }
 
     /// A toy library: 33 widths to 400 nm whose delay grows to 2.2 pi at 547 nm, scaling as 1 / lambda (a pillar's
