@@ -346,19 +346,26 @@ fn resolution<'py>(py: Python<'py>, request: &Bound<'py, PyAny>, parallel: bool)
     Ok((text, img.into_pyarray(py).into_any()))
 }
 
-/// `metaii design field`: the report's JSON, the optimised and the hyperbolic phase per lattice cell.
+/// `metaii design field`: the report's JSON, the optimised and the hyperbolic phase per lattice cell, and their
+/// pillar levels.
 #[pyfunction]
-fn design_field<'py>(
-    py: Python<'py>,
-    request: &Bound<'py, PyAny>,
-    parallel: bool,
-) -> PyResult<(String, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+fn design_field<'py>(py: Python<'py>, request: &Bound<'py, PyAny>, parallel: bool) -> PyResult<FieldArrays<'py>> {
     let req: api::design::FieldRequest = read_request(request)?;
     let mut r = blocking(py, move || api::design::field(&req, &context(parallel)))?.map_err(py_err)?;
     let text = json(&r)?;
     let (after, before) = (std::mem::take(&mut r.phase), std::mem::take(&mut r.phase_before));
-    Ok((text, after.into_pyarray(py).into_any(), before.into_pyarray(py).into_any()))
+    let (levels, levels_before) = (std::mem::take(&mut r.pillar_levels), std::mem::take(&mut r.levels_before));
+    Ok((
+        text,
+        after.into_pyarray(py).into_any(),
+        before.into_pyarray(py).into_any(),
+        levels.into_pyarray(py).into_any(),
+        levels_before.into_pyarray(py).into_any(),
+    ))
 }
+
+/// The JSON and the four arrays of [`design_field`].
+type FieldArrays<'py> = (String, Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>);
 
 /// `metaii design pillars`: the report's JSON, the optimised and the nearest-phase level per lattice cell.
 #[pyfunction]

@@ -34,6 +34,8 @@ def test_design_field_equals_the_cli(cli, tmp_path):
     lib = gdstk.read_gds(str(out / "design.gds"))
     polys = [p for cell in lib.top_level() for p in cell.get_polygons()]
     levels = np.load(out / "pillar_levels.npy")
+    assert np.array_equal(levels, got.pillar_levels) and got.pillar_levels.dtype == np.uint8
+    assert np.array_equal(np.load(out / "pillar_levels_before.npy"), got.pillar_levels_before)
     widths = np.array(got.width_m)
     drawn = int(np.count_nonzero((levels != 255) & (widths[np.minimum(levels, len(widths) - 1)] > 0)))
     assert len(polys) == got.gds["pillars"] and 0.9 * drawn <= len(polys) <= drawn

@@ -531,8 +531,9 @@ def resolution(system: Any = None, *, ring_z: Any = _UNSET, ring_width: Any = _U
 
 class FieldDesign(Report):
     """A field-corrected edge lens (``metaii design field``): ``phase`` and ``phase_before`` are the optimised
-    and the paper's hyperbolic phase per lattice cell (rad, row 0 at the bottom); ``points``, ``sweep`` and
-    ``history`` as in the JSON."""
+    and the paper's hyperbolic phase per lattice cell (rad, row 0 at the bottom); ``pillar_levels`` and
+    ``pillar_levels_before`` their pillar levels (uint8, 255 outside, as ``design.gds`` draws the optimised lens);
+    ``points``, ``sweep`` and ``history`` as in the JSON."""
 
 
 def design_field(
@@ -555,8 +556,8 @@ def design_field(
         levels=integer("levels", levels),
         sweep=integer("sweep", sweep),
     )
-    text, after, before = _native.design_field(req, bool(parallel))
-    return FieldDesign(text, {"phase": after, "phase_before": before})
+    text, after, before, levels, levels_before = _native.design_field(req, bool(parallel))
+    return FieldDesign(text, {"phase": after, "phase_before": before, "pillar_levels": levels, "pillar_levels_before": levels_before})
 
 
 class PillarsDesign(Report):

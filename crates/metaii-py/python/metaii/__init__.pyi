@@ -250,6 +250,8 @@ def resolution(
 class FieldDesign(Report):
     phase: npt.NDArray[np.float64]
     phase_before: npt.NDArray[np.float64]
+    pillar_levels: npt.NDArray[np.uint8]
+    pillar_levels_before: npt.NDArray[np.uint8]
     chief_angle_rad: float
     chief_strehl: List[float]
     chief_strehl_quantised: List[float]
