@@ -387,8 +387,16 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     let ascent_s = t.elapsed().as_secs_f64();
     let evaluations = run.evaluations;
     let phase = run.phase.mapv(|p| p.rem_euclid(TAU)) * &lens.amplitude;
-    let quantise =
-        |p: &Array2<f64>| p.mapv(|v| ((v.rem_euclid(TAU) / TAU * req.levels as f64).round() % req.levels as f64) * TAU / req.levels as f64);
+    // Every cell's level of its phase by LensDesign::cell_level's rule, the one the pillar design and `metaii gds`
+    // use (255 outside the aperture), and the phase of that level.
+    let levels = req.levels;
+    let step = TAU / levels as f64;
+    let level_of = |p: &Array2<f64>| -> Array2<u8> {
+        ndarray::Zip::from(p)
+            .and(&lens.amplitude)
+            .map_collect(|&v, &a| if a > 0.0 { ((v.rem_euclid(TAU) / step).round() as usize % levels) as u8 } else { OUTSIDE })
+    };
+    let quantise = |p: &Array2<f64>| level_of(p).mapv(|l| if l == OUTSIDE { 0.0 } else { l as f64 * step });
 
     // The point and the peak Strehl ratio from one focal field each.
     let strehls = |phase: &Array2<f64>, d: &Direction| -> Result<(f64, f64)> {
@@ -412,21 +420,12 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     let chief_strehl = [points[0].peak_strehl_before, points[0].peak_strehl_after];
     let peak = |phase: &Array2<f64>, s: (f64, f64)| -> Result<f64> { Ok(peak_strehl(&lens, phase, &shifted(&lens, s, f), f, &plans)?.1) };
     let chief_strehl_quantised = [peak(&quantise(&phase0), chief)?, peak(&quantise(&phase), chief)?];
-    // The realisation: every cell's level of its phase (the rule of `quantise`), that level's pillar (fig2's
+    // The realisation: every cell's level (as `quantise` takes it) given that level's pillar (fig2's
     // nearest-phase set of the paper's cell at the design wavelength), the chief-ray Strehl ratio with the
     // pillars' transmissions, and the lens's layout.
     let f2 = crate::fig2::Request { system: req.system.clone(), levels: req.levels, ..Default::default() };
-    let (curves, from) = crate::fig2::library_curves(&f2, &sys, &[lambda], ctx)?;
-    let (set, _) = crate::fig2::set_of(&curves, from, &sys, req.levels, &[lambda])?;
+    let (set, _) = crate::fig2::pillar_set(&f2, &sys, &[lambda], ctx)?;
     let t = set.at(lambda).map_err(bad_input)?.to_vec();
-    let levels = req.levels;
-    // LensDesign::cell_level's rule, the one the pillar design and `metaii gds` use.
-    let step = TAU / levels as f64;
-    let level_of = |p: &Array2<f64>| -> Array2<u8> {
-        ndarray::Zip::from(p)
-            .and(&lens.amplitude)
-            .map_collect(|&v, &a| if a > 0.0 { ((v.rem_euclid(TAU) / step).round() as usize % levels) as u8 } else { OUTSIDE })
-    };
     let pillar_field = |l: &Array2<u8>| -> Result<Field> {
         let data = l.mapv(|k| if k == OUTSIDE { Complex64::new(0.0, 0.0) } else { t[k as usize] });
         Field::new(data, lens.grid, lens.wavelength).map_err(failed)
@@ -827,25 +826,16 @@ pub struct ViewRow {
 pub const VIEW_RETINA: usize = 256;
 
 /// The lenses in the view chain ([`ViewRow`]), the ideal first: `lenses` holds each lens's name and its
-/// characterisation at each colour. Empty, with a warning, where a lens at a colour has no virtual central
-/// depth plane (it focuses inside the gap), so that there is no display to view.
-/// Also returns the pictures (per lens, the whole scene's retinal luminance with the eye on each glyph) and the
+/// characterisation at each colour. Refused where a lens at a colour has no virtual central depth plane (it
+/// focuses inside the gap, so that there is no display to view) or no measured efficiency; the caller turns a
+/// refusal into a warning. Also returns the pictures (per lens, the whole scene's retinal luminance with the eye on each glyph) and the
 /// retina's half field.
-fn through_view(sys: &ii_render::system::System, lenses: &[(&str, Vec<LensReport>)], warnings: &mut Vec<String>) -> Result<ViewChain> {
+fn through_view(sys: &ii_render::system::System, lenses: &[(&str, Vec<LensReport>)]) -> Result<ViewChain> {
     use crate::bifocal::{Experiment, kernel};
     use ii_view::eye::{Eye, Retina};
     use ii_view::focus::{glyph_metrics_of, render_eia};
     use ii_view::image::{ChannelPsf, PsfModel, ViewOptions};
     use ii_view::multiplex::Part;
-    if let Some(r) = lenses.iter().flat_map(|(_, r)| r).find(|r| r.focal_length.is_nan() || r.focal_length <= sys.gap) {
-        warnings.push(format!(
-            "view chain skipped: at {:.0} nm a lens focuses at {:.3} mm, not beyond the {:.3} mm gap, so the display has no virtual central depth plane there",
-            r.wavelength * 1e9,
-            r.focal_length * 1e3,
-            sys.gap * 1e3
-        ));
-        return Ok((Vec::new(), Vec::new(), 0.0));
-    }
     let ideal = &lenses[0].1;
     let mut opts = ViewOptions::default_for(sys).map_err(bad_input)?;
     opts.retina = Retina::spanning(VIEW_RETINA, opts.retina.half_field() * 2.0).map_err(bad_input)?;
@@ -877,14 +867,12 @@ fn through_view(sys: &ii_render::system::System, lenses: &[(&str, Vec<LensReport
         for (r, ri) in reports.iter().zip(ideal) {
             let psf = kernel(sys, r, ri, format!("design pillars, {name} lens at {:.0} nm", r.wavelength * 1e9))?;
             let ch = opts.wavelengths.iter().position(|&l| l == r.wavelength).expect("the channels are these wavelengths");
-            let Some(p) = psf.power else {
-                warnings.push(format!(
-                    "view chain skipped: the {name} lens's efficiency at {:.0} nm is not measured (its 3 FWHM circle leaves the focal-plane window)",
+            power[ch] = psf.power.ok_or_else(|| {
+                failed(format!(
+                    "the {name} lens's efficiency at {:.0} nm is not measured (its 3 FWHM circle leaves the focal-plane window)",
                     r.wavelength * 1e9
-                ));
-                return Ok((Vec::new(), Vec::new(), 0.0));
-            };
-            power[ch] = p;
+                ))
+            })?;
             channels.push(ChannelPsf { wavelength: r.wavelength, focal: psf, focal_length: r.focal_length });
         }
         let part = Part { system: sys.clone(), options: ViewOptions { psf: PsfModel::PerChannel(channels), ..opts.clone() }, weight: 1.0 };
@@ -1233,7 +1221,7 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
     let cells_changed = current.iter().zip(level0.iter()).filter(|(a, b)| a != b).count();
     // The three lenses through fig2's characterisation at each colour, the code `metaii fig2` runs.
     let tf = Instant::now();
-    let mut fig2 = Vec::new();
+    let mut fig2: Vec<Fig2Row> = Vec::new();
     let mut reports: Vec<(&str, Vec<LensReport>)> = Vec::new();
     let lenses = [
         ("ideal", None),
@@ -1242,6 +1230,13 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
         ("optimised", Some((&current, &set))),
     ];
     for (name, levels) in lenses {
+        // At the paper's levels the start is the paper's design: its rows are the paper's, renamed.
+        if name == "start" && req.levels == PAPER_LEVELS {
+            let paper: Vec<Fig2Row> =
+                fig2.iter().filter(|r| r.lens == "paper").map(|r| Fig2Row { lens: name.into(), ..r.clone() }).collect();
+            fig2.extend(paper);
+            continue;
+        }
         let mut per = Vec::new();
         for &w in &wavelengths {
             let (row, r) = characterised(name, &design, &lens, levels, w, &plans)?;
@@ -1260,7 +1255,7 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
     let tv = Instant::now();
     let mut warnings = Vec::new();
     // A system the view chain cannot image (a scene that does not fit it, say) loses the chain, not the design.
-    let (view, pictures, half_field) = through_view(&sys, &reports, &mut warnings).unwrap_or_else(|e| {
+    let (view, pictures, half_field) = through_view(&sys, &reports).unwrap_or_else(|e| {
         warnings.push(format!("view chain skipped: {e}"));
         (Vec::new(), Vec::new(), 0.0)
     });
@@ -1514,9 +1509,7 @@ mod tests {
             .iter()
             .map(|&w| characterised("ideal", &design, &lens, None, w, &plans).unwrap().1)
             .collect();
-        let mut warnings = Vec::new();
-        let (rows, pictures, half_field) = through_view(&sys, &[("ideal", reports.clone()), ("again", reports)], &mut warnings).unwrap();
-        assert!(warnings.is_empty(), "{warnings:?}");
+        let (rows, pictures, half_field) = through_view(&sys, &[("ideal", reports.clone()), ("again", reports)]).unwrap();
         assert!(rows.len() == 2 && pictures.len() == 4 && half_field > 0.0);
         let r = &rows[0];
         assert!(r.cue_ratio_near >= 1.2 && r.cue_ratio_far >= 1.2 && r.sharpness_near > 0.0, "{r:?}");
