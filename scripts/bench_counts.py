@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Instruction counts of metaii's hot paths under valgrind's callgrind: numbers that a busy machine does not move.
 
-Each case of `metaii bench count` (fft, propagation, rcwa, rcwa-circle, rcwa-reference, render, render-composite, view, objective,
+Each case of `metaii bench count` (fft, propagation, rcwa, rcwa-circle, rcwa-reference, render, render-composite, render-lit-copy, view, objective,
 gradient) is run twice under
 `valgrind --tool=callgrind`: once with `--reps 0` (the set-up alone) and once with `--reps 2`. Half the
 difference is the instructions of one run, with the set-up and the process's start cancelled. Both runs are
@@ -22,7 +22,7 @@ import re
 import subprocess
 import sys
 
-CASES = ["fft", "propagation", "rcwa", "rcwa-circle", "rcwa-reference", "render", "render-composite", "view", "objective", "gradient"]
+CASES = ["fft", "propagation", "rcwa", "rcwa-circle", "rcwa-reference", "render", "render-composite", "render-lit-copy", "view", "objective", "gradient"]
 REPS = 2
 
 

@@ -26,6 +26,12 @@ pub struct Layer {
     /// Per voxel row, the lit columns `[first, last + 1)` (`(0, 0)` for an all-black row): what a renderer
     /// may skip in a sparse layer.
     pub lit_span: Vec<(u32, u32)>,
+    /// The lit voxels of every row as runs `[start, end)` of non-black columns, left to right, row after row:
+    /// row `r`'s are `lit_runs[lit_run_start[r]..lit_run_start[r + 1]]` ([`Layer::row_runs`]). What the
+    /// `lit-copy` render kernel copies, so that its work is the lit voxels, not the whole layer.
+    pub lit_runs: Vec<(u32, u32)>,
+    /// Where each row's runs start in `lit_runs` (`height + 1` entries).
+    pub lit_run_start: Vec<u32>,
     /// Where the image came from (for messages).
     pub source: String,
 }
@@ -49,14 +55,21 @@ impl Layer {
             return Err(bad("image", "a non-empty image with width x height voxels", format!("{width} x {height}, {} voxels", rgb.len())));
         }
         let packed: Vec<u32> = rgb.iter().map(|&[r, g, b]| u32::from_le_bytes([r, g, b, 0])).collect();
-        let lit_span = packed
-            .chunks_exact(width)
-            .map(|row| match (row.iter().position(|&v| v != 0), row.iter().rposition(|&v| v != 0)) {
-                (Some(a), Some(b)) => (a as u32, b as u32 + 1),
-                _ => (0, 0),
+        let (lit_runs, lit_run_start) = lit_runs(&packed, width);
+        let lit_span = lit_run_start
+            .windows(2)
+            .map(|w| match &lit_runs[w[0] as usize..w[1] as usize] {
+                [] => (0, 0),
+                runs => (runs[0].0, runs[runs.len() - 1].1),
             })
             .collect();
-        Ok(Layer { z, pitch, width, height, rgb, packed, lit_span, source })
+        Ok(Layer { z, pitch, width, height, rgb, packed, lit_span, lit_runs, lit_run_start, source })
+    }
+
+    /// Row `r`'s lit runs `[start, end)` of columns, left to right.
+    #[inline]
+    pub fn row_runs(&self, r: usize) -> &[(u32, u32)] {
+        &self.lit_runs[self.lit_run_start[r] as usize..self.lit_run_start[r + 1] as usize]
     }
 
     /// The voxel index (row-major) containing `(x, y)`, or `None` outside the image: the conventions'
@@ -70,6 +83,49 @@ impl Layer {
     pub fn half_extent(&self) -> (f64, f64) {
         (self.width as f64 * self.pitch / 2.0, self.height as f64 * self.pitch / 2.0)
     }
+}
+
+/// The runs of non-zero voxels of every `width`-voxel row of `packed`, and where each row's start (the CSR
+/// layout of [`Layer::lit_runs`]). A row is read in aligned chunks of 8 voxels: a chunk all black or all lit
+/// (what a sparse layer mostly is) changes the run state at most at its first voxel, tested by two
+/// reductions the compiler vectorises; a mixed chunk is read voxel by voxel.
+fn lit_runs(packed: &[u32], width: usize) -> (Vec<(u32, u32)>, Vec<u32>) {
+    const CHUNK: usize = 8;
+    let mut runs = Vec::new();
+    let mut start = Vec::with_capacity(packed.len() / width + 1);
+    start.push(0);
+    for row in packed.chunks_exact(width) {
+        // The column where the open run started, if the voxel before `j` is lit.
+        let mut open: Option<usize> = None;
+        let mut step = |j: usize, lit: bool, runs: &mut Vec<(u32, u32)>| match (lit, open) {
+            (true, None) => open = Some(j),
+            (false, Some(s)) => {
+                runs.push((s as u32, j as u32));
+                open = None;
+            }
+            _ => {}
+        };
+        let mut chunks = row.chunks_exact(CHUNK);
+        for (k, c) in (&mut chunks).enumerate() {
+            let j = k * CHUNK;
+            let all_lit = c.iter().fold(true, |a, &v| a & (v != 0));
+            let any_lit = c.iter().fold(0, |a, &v| a | v) != 0;
+            if all_lit || !any_lit {
+                step(j, all_lit, &mut runs);
+            } else {
+                for (i, &v) in c.iter().enumerate() {
+                    step(j + i, v != 0, &mut runs);
+                }
+            }
+        }
+        let j0 = width - chunks.remainder().len();
+        for (i, &v) in chunks.remainder().iter().enumerate() {
+            step(j0 + i, v != 0, &mut runs);
+        }
+        step(width, false, &mut runs);
+        start.push(runs.len() as u32);
+    }
+    (runs, start)
 }
 
 /// The voxel (row-major index) of a `width x height` layer of voxel pitch `pitch` containing `(x, y)`: the
@@ -110,5 +166,43 @@ impl DiopterBins {
     /// The depth at the centre of bin `k`.
     pub(crate) fn depth(&self, k: usize) -> f64 {
         self.sign / (self.d0 + self.span * (k as f64 + 0.5) / self.n as f64)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng, rngs::StdRng};
+
+    /// The runs against their definition, voxel by voxel: a run starts at a lit voxel after a black one (or
+    /// the row's start) and ends at the next black voxel (or the row's end). Widths around the 8-voxel step,
+    /// and patterns from all black to all lit in blocks and speckle.
+    #[test]
+    fn lit_runs_are_the_rows_runs_of_lit_voxels() {
+        let mut rng = StdRng::seed_from_u64(5);
+        for width in (1..40).chain([64, 100, 257]) {
+            for fill in [0.0, 0.1, 0.5, 0.9, 1.0] {
+                let block = rng.gen_range(1..12);
+                let height = 3;
+                let lit: Vec<bool> = (0..width * height / block + height).map(|_| rng.gen_bool(fill)).collect();
+                let rgb: Vec<[u8; 3]> =
+                    (0..width * height).map(|i| if lit[i / block] { [rng.gen_range(1..=255), 0, rng.r#gen()] } else { [0; 3] }).collect();
+                let l = Layer::new(-1e-2, 1e-5, width, height, rgb, "t").unwrap();
+                for r in 0..height {
+                    let row = &l.packed[r * width..][..width];
+                    let mut want = Vec::new();
+                    for j in 0..width {
+                        let starts = row[j] != 0 && (j == 0 || row[j - 1] == 0);
+                        if starts {
+                            let end = (j..width).find(|&k| row[k] == 0).unwrap_or(width);
+                            want.push((j as u32, end as u32));
+                        }
+                    }
+                    assert_eq!(l.row_runs(r), &want[..], "width {width}, fill {fill}, block {block}, row {r}");
+                    let span = want.first().zip(want.last()).map_or((0, 0), |(a, b)| (a.0, b.1));
+                    assert_eq!(l.lit_span[r], span);
+                }
+            }
+        }
     }
 }

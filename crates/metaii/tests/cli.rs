@@ -293,6 +293,7 @@ fn bench_render_reports_its_keys() {
         "reference_median_frame_s",
         "speedup_vs_reference",
         "output_copy_s",
+        "layer_prepare_s",
         "separable_outside_pool_median_frame_s",
         "separable_sequential_median_frame_s",
     ] {
@@ -302,7 +303,7 @@ fn bench_render_reports_its_keys() {
     assert_eq!(v["pixels"], 160000);
     assert_eq!(v["layers"], 8);
     assert_eq!(v["identical_to_reference"], true);
-    let names = ["portable", "avx2", "avx2-select", "avx512", "composite", "composite-avx2", "composite-avx512"];
+    let names = ["portable", "avx2", "avx2-select", "avx512", "composite", "composite-avx2", "composite-avx512", "lit-copy"];
     assert!(names.contains(&v["kernel"].as_str().unwrap()), "{}", v["kernel"]);
     let kernels = v["kernel_sequential_median_frame_s"].as_object().unwrap();
     assert!(kernels.contains_key("portable") && kernels.contains_key(v["kernel"].as_str().unwrap()), "{kernels:?}");

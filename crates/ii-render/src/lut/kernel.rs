@@ -10,6 +10,10 @@
 //!   registers ([`composite`]), so each output pixel is written once and no accumulator of the block is
 //!   painted eight times. Plain Rust, compiled for the baseline, AVX2 and AVX-512F.
 //!
+//! - `lit-copy` paints the runs like the portable kernel, but copies only the lit runs of each voxel row
+//!   ([`Layer::lit_runs`](crate::scene::Layer::lit_runs), found when the layer is made): no select, and
+//!   work in proportion to the lit voxels rather than to the pixels times the layers.
+//!
 //! Which is fastest depends on the CPU, not on its instruction set. On a Xeon with AVX-512 the masked stores
 //! won; on an AMD EPYC with AVX2 the masked `avx2` kernel took twice the portable loop's time. So the
 //! kernel is chosen by timing each one the CPU runs on the plan's first frame
@@ -18,7 +22,7 @@
 #![allow(unsafe_code)]
 
 use super::tables::{Run, SeparableLut};
-use crate::scene::Scene;
+use crate::scene::{Layer, Scene};
 
 /// The paint kernels of [`SeparableLut`]: plain Rust, and explicit SIMD for x86-64 chosen at run time.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -38,10 +42,14 @@ pub enum Kernel {
     CompositeAvx2,
     /// The composite plan compiled for AVX-512F (x86-64 with AVX-512F).
     CompositeAvx512,
+    /// The paint plan copying only each voxel row's lit runs (plain Rust): a sparse scene costs its lit
+    /// voxels.
+    LitCopy,
 }
 
 impl Kernel {
-    /// `"portable"`, `"avx2"`, `"avx2-select"` or `"avx512"`.
+    /// `"portable"`, `"avx2"`, `"avx2-select"`, `"avx512"`, `"composite"`, `"composite-avx2"`,
+    /// `"composite-avx512"` or `"lit-copy"`.
     pub fn name(self) -> &'static str {
         match self {
             Kernel::Portable => "portable",
@@ -51,6 +59,7 @@ impl Kernel {
             Kernel::Composite => "composite",
             Kernel::CompositeAvx2 => "composite-avx2",
             Kernel::CompositeAvx512 => "composite-avx512",
+            Kernel::LitCopy => "lit-copy",
         }
     }
 
@@ -64,6 +73,7 @@ impl Kernel {
             Kernel::Composite,
             Kernel::CompositeAvx2,
             Kernel::CompositeAvx512,
+            Kernel::LitCopy,
         ]
         .into_iter()
         .filter(|&k| of(k).is_some())
@@ -76,6 +86,18 @@ impl Kernel {
 pub(super) trait Paint {
     /// `dst[i] = src[i]` where `src[i]` is lit (non-zero); equal lengths.
     fn blend(dst: &mut [u32], src: &[u32]);
+
+    /// Paint voxels `c0 .. c0 + dst.len()` of `layer`'s voxel row `row` over `dst`: only the row's lit span
+    /// is blended (black voxels change nothing, so a sparse scene is faster).
+    #[inline(always)]
+    fn paint(dst: &mut [u32], layer: &Layer, row: u32, c0: u32) {
+        let (lo, hi) = layer.lit_span[row as usize];
+        let (a, b) = (lo.max(c0), hi.min(c0 + dst.len() as u32));
+        if a < b {
+            let src = &layer.packed[row as usize * layer.width..][a as usize..b as usize];
+            Self::blend(&mut dst[(a - c0) as usize..(b - c0) as usize], src);
+        }
+    }
 }
 
 /// Plain Rust, auto-vectorised for the build's target.
@@ -86,6 +108,61 @@ impl Paint for Portable {
     fn blend(dst: &mut [u32], src: &[u32]) {
         for (d, &v) in dst.iter_mut().zip(src) {
             *d = if v != 0 { v } else { *d };
+        }
+    }
+}
+
+/// Copies of the lit runs: every voxel of a run is lit, so painting it is a copy, and the black voxels
+/// between runs are never read.
+pub(super) struct LitCopy;
+
+impl Paint for LitCopy {
+    #[inline(always)]
+    fn blend(dst: &mut [u32], src: &[u32]) {
+        Portable::blend(dst, src)
+    }
+
+    #[inline(always)]
+    fn paint(dst: &mut [u32], layer: &Layer, row: u32, c0: u32) {
+        let c1 = c0 + dst.len() as u32;
+        let runs = layer.row_runs(row as usize);
+        let voxels = &layer.packed[row as usize * layer.width..][..layer.width];
+        // Every run that ends after c0 and starts before c1. A row has few runs, read in order: a linear scan
+        // (its loads independent) costs less than a binary search's chain of dependent loads.
+        for &(start, end) in runs {
+            if end <= c0 {
+                continue;
+            }
+            if start >= c1 {
+                break;
+            }
+            let (a, b) = (start.max(c0), end.min(c1));
+            copy_lit(&mut dst[(a - c0) as usize..(b - c0) as usize], &voxels[a as usize..b as usize]);
+        }
+    }
+}
+
+/// `dst = src` (equal lengths) for the short runs of a sparse layer, inline: 8 voxels at a time with the last 8
+/// overlapping, two overlapping 4s below 8, one by one below 4 (a `memcpy` call costs more than these).
+#[inline(always)]
+fn copy_lit(dst: &mut [u32], src: &[u32]) {
+    let n = src.len();
+    assert_eq!(n, dst.len(), "copy lengths");
+    if n >= 8 {
+        let mut i = 0;
+        while i + 8 <= n {
+            dst[i..i + 8].copy_from_slice(&src[i..i + 8]);
+            i += 8;
+        }
+        if i < n {
+            dst[n - 8..].copy_from_slice(&src[n - 8..]);
+        }
+    } else if n >= 4 {
+        dst[..4].copy_from_slice(&src[..4]);
+        dst[n - 4..].copy_from_slice(&src[n - 4..]);
+    } else {
+        for (d, &v) in dst.iter_mut().zip(src) {
+            *d = v;
         }
     }
 }
@@ -109,6 +186,7 @@ enum Kind {
     CompositeAvx2,
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     CompositeAvx512,
+    LitCopy,
 }
 
 impl Isa {
@@ -122,6 +200,7 @@ impl Isa {
             Kind::Composite => Kernel::Composite,
             Kind::CompositeAvx2 => Kernel::CompositeAvx2,
             Kind::CompositeAvx512 => Kernel::CompositeAvx512,
+            Kind::LitCopy => Kernel::LitCopy,
         }
     }
 
@@ -141,6 +220,7 @@ pub(super) fn of(k: Kernel) -> Option<Isa> {
     match k {
         Kernel::Portable => Some(Isa(Kind::Baseline)),
         Kernel::Composite => Some(Isa(Kind::Composite)),
+        Kernel::LitCopy => Some(Isa(Kind::LitCopy)),
         #[cfg(target_arch = "x86_64")]
         Kernel::Avx2 => std::arch::is_x86_feature_detected!("avx2").then_some(Isa(Kind::Avx2)),
         #[cfg(target_arch = "x86_64")]
@@ -282,6 +362,49 @@ mod avx2 {
     }
 }
 
+/// Write a row of packed voxels (little-endian R, G, B, 0) as RGB bytes, for every kernel: with SSSE3 (every
+/// x86-64 CPU with AVX2 has it) one byte shuffle turns four pixels into twelve bytes, where the plain
+/// [`tables::unpack`](super::tables::unpack) (the reference, tested equal) takes sixteen shifts, ors and
+/// stores; the plain one elsewhere.
+#[inline]
+pub(super) fn unpack(src: &[u32], dst: &mut [u8]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("ssse3") {
+        // SAFETY: SSSE3 was detected on this CPU.
+        return unsafe { ssse3::unpack(src, dst) };
+    }
+    super::tables::unpack(src, dst)
+}
+
+#[cfg(target_arch = "x86_64")]
+mod ssse3 {
+    use std::arch::x86_64::{__m128i, _mm_loadu_si128, _mm_setr_epi8, _mm_shuffle_epi8, _mm_storeu_si128};
+
+    /// [`super::unpack`] eight pixels at a time: two shuffles give 2 x 12 bytes, stored as two 16-byte stores
+    /// of which the second overwrites the first's last four (garbage) bytes; each store stays inside the
+    /// `3 n` bytes written. The rest (the last pixels, too near the end for a 16-byte store) by the reference.
+    #[target_feature(enable = "ssse3")]
+    pub(super) unsafe fn unpack(src: &[u32], dst: &mut [u8]) {
+        let n = src.len().min(dst.len() / 3);
+        let shuffle = _mm_setr_epi8(0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14, -1, -1, -1, -1);
+        let mut i = 0;
+        // The second store of pixels i .. i + 8 writes bytes 3i + 12 .. 3i + 28.
+        while 3 * i + 28 <= 3 * n {
+            // SAFETY: pixels i .. i + 8 are inside `src` (3i + 24 <= 3n), bytes 3i .. 3i + 28 inside the 3n bytes
+            // of `dst` that are written (checked above).
+            unsafe {
+                let a = _mm_loadu_si128(src.as_ptr().add(i).cast::<__m128i>());
+                let b = _mm_loadu_si128(src.as_ptr().add(i + 4).cast::<__m128i>());
+                let d = dst.as_mut_ptr().add(3 * i);
+                _mm_storeu_si128(d.cast::<__m128i>(), _mm_shuffle_epi8(a, shuffle));
+                _mm_storeu_si128(d.add(12).cast::<__m128i>(), _mm_shuffle_epi8(b, shuffle));
+            }
+            i += 8;
+        }
+        super::super::tables::unpack(&src[i..n], &mut dst[3 * i..3 * n]);
+    }
+}
+
 /// Pixels per register step of the composite kernels: two 256-bit (four 128-bit) vectors, so that two
 /// independent select chains overlap.
 const COMPOSITE_STEP: usize = 16;
@@ -401,6 +524,7 @@ pub(super) fn block(isa: Isa, t: &SeparableLut, scene: &Scene, runs: &[Run], acc
         #[cfg(target_arch = "x86_64")]
         // SAFETY: an `Isa` of this kind is made only where AVX-512F was detected on this CPU.
         Kind::Avx512 => unsafe { block_avx512(t, scene, runs, acc, out) },
+        Kind::LitCopy => t.block::<LitCopy>(scene, runs, acc, out),
         _ => t.block::<Portable>(scene, runs, acc, out),
     }
 }

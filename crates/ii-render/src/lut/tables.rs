@@ -62,9 +62,9 @@ fn first_visible(layers: &[Layer], index: impl Iterator<Item = (usize, u32)>) ->
 }
 
 /// Write packed voxels (little-endian R, G, B, 0) as RGB bytes: four pixels become three little-endian
-/// words (shifts and ors the compiler vectorises), the remainder byte by byte.
+/// words (shifts and ors), the remainder byte by byte. The reference of [`kernel::unpack`], which frames use.
 #[inline(always)]
-fn unpack(src: &[u32], dst: &mut [u8]) {
+pub(super) fn unpack(src: &[u32], dst: &mut [u8]) {
     let n = src.len().min(dst.len() / 3);
     let (src, dst) = (&src[..n], &mut dst[..3 * n]);
     let mut s4 = src.chunks_exact(4);
@@ -514,15 +514,8 @@ impl SeparableLut {
             let (d0, len) = (run.dst as usize, run.len as usize);
             let acc = &mut acc[run.k as usize * nx..][..nx];
             if run.src != NONE {
-                // Only the lit part of the voxel row: black voxels change nothing (sparse scenes are faster).
-                let (lo, hi) = layer.lit_span[run.row as usize];
                 let c0 = run.src - run.row * layer.width as u32;
-                let (a, b) = (lo.max(c0), hi.min(c0 + run.len));
-                if a < b {
-                    let (off, n) = ((a - c0) as usize, (b - a) as usize);
-                    let src = &layer.packed[(run.src + a - c0) as usize..][..n];
-                    P::blend(&mut acc[d0 + off..d0 + off + n], src);
-                }
+                P::paint(&mut acc[d0..d0 + len], layer, run.row, c0);
             } else {
                 let src = &layer.packed[run.row as usize * layer.width..][..layer.width];
                 let l = run.layer as usize;
@@ -535,7 +528,7 @@ impl SeparableLut {
             }
         }
         for (row, row_out) in acc.chunks_exact(nx).zip(rows_out.chunks_exact_mut(nx * 3)) {
-            unpack(row, row_out);
+            kernel::unpack(row, row_out);
         }
     }
 
@@ -590,7 +583,7 @@ impl SeparableLut {
                     }
                 }
             }
-            unpack(row, row_out);
+            kernel::unpack(row, row_out);
         }
     }
 

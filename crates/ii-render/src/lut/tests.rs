@@ -216,3 +216,58 @@ fn every_composite_kernel_equals_the_front_to_back_search_on_seeded_runs() {
         }
     }
 }
+
+/// The output packing every kernel uses (a byte shuffle where the CPU has SSSE3) against the plain shifts,
+/// at lengths around its 8-pixel step, with output buffers exact and a little longer (whose extra bytes it
+/// must not touch).
+#[test]
+fn the_fast_unpack_equals_the_plain_one() {
+    let mut rng = StdRng::seed_from_u64(13);
+    for n in (0..40).chain([400, 401, 1920]) {
+        let src: Vec<u32> = (0..n).map(|_| rng.gen_range(0..1 << 24)).collect();
+        for extra in [0, 1, 5, 16] {
+            let (mut want, mut got) = (vec![0xAAu8; 3 * n + extra], vec![0xAAu8; 3 * n + extra]);
+            tables::unpack(&src, &mut want);
+            kernel::unpack(&src, &mut got);
+            assert_eq!(got, want, "n = {n}, {extra} bytes spare");
+            assert!(want[3 * n..].iter().all(|&b| b == 0xAA), "the reference wrote past its pixels");
+        }
+    }
+}
+
+/// The lit-copy paint (copies of the row's lit runs) and the default paint (a blend of the row's lit span)
+/// against the plain blend of the whole run, on seeded rows from all black to all lit, in blocks and speckle,
+/// at every start and many lengths, with guard voxels either side.
+#[test]
+fn painting_lit_runs_equals_the_plain_blend_of_the_run() {
+    use kernel::Paint;
+    let mut rng = StdRng::seed_from_u64(17);
+    for width in [1, 7, 8, 9, 31, 64, 100] {
+        for fill in [0.0, 0.2, 0.6, 1.0] {
+            let block = rng.gen_range(1..10);
+            let lit: Vec<bool> = (0..2 * width / block + 2).map(|_| rng.gen_bool(fill)).collect();
+            let rgb: Vec<[u8; 3]> =
+                (0..2 * width).map(|i| if lit[i / block] { [rng.gen_range(1..=255), rng.r#gen(), 0] } else { [0; 3] }).collect();
+            let layer = Layer::new(-1e-2, 1e-5, width, 2, rgb, "t").unwrap();
+            for row in 0..2u32 {
+                let voxels = &layer.packed[row as usize * width..][..width];
+                for c0 in 0..width {
+                    for len in [0, 1, 3, 8, 9, 17, width].into_iter().filter(|&n| c0 + n <= width) {
+                        let start: Vec<u32> = (0..len).map(|_| rng.gen_range(1..1 << 24)).collect();
+                        let mut want = start.clone();
+                        kernel::Portable::blend(&mut want, &voxels[c0..c0 + len]);
+                        for (name, paint) in [
+                            ("lit-copy", kernel::LitCopy::paint as fn(&mut [u32], &Layer, u32, u32)),
+                            ("portable", kernel::Portable::paint),
+                        ] {
+                            let mut dst = [vec![u32::MAX], start.clone(), vec![u32::MAX]].concat();
+                            paint(&mut dst[1..len + 1], &layer, row, c0 as u32);
+                            assert_eq!(dst[1..len + 1], want[..], "{name}: width {width}, fill {fill}, row {row}, c0 {c0}, len {len}");
+                            assert_eq!((dst[0], dst[len + 1]), (u32::MAX, u32::MAX), "{name}: wrote outside the run");
+                        }
+                    }
+                }
+            }
+        }
+    }
+}

@@ -25,6 +25,7 @@ pub const CASES: &[(&str, &str)] = &[
     ("rcwa-reference", "the square pillar's solve by the reference path: complex arithmetic, S-matrices and star products"),
     ("render", "one 400 x 400 x 8 frame of the bench scene by the separable plan, portable kernel"),
     ("render-composite", "the same frame by the composite plan, portable build (the composite kernel)"),
+    ("render-lit-copy", "the same frame by the separable plan, copying each voxel row's lit runs (the lit-copy kernel)"),
     ("view", "one 512 x 512 retinal image of the paper's focus-cue scene through a prepared eye"),
     ("objective", "a point objective of a 100 um lens on 256 x 256 cells lit at 10 deg: one shifted angular spectrum, padded 2x"),
     ("gradient", "the same objective and its derivative for every cell's phase: one forward and one backward propagation"),
@@ -118,13 +119,17 @@ fn case(case: &str, reps: usize) -> Result<(f64, f64)> {
             }
             repeat(t, reps, || solve(&cell, &inc, &settings).map(|s| drop(std::hint::black_box(s))).map_err(failed))
         }
-        "render" | "render-composite" => {
+        "render" | "render-composite" | "render-lit-copy" => {
             use ii_render::lut::{Calibration, Kernel, SeparableLut};
             let (sys, _) = crate::input::load_system(None, "paper-real")?;
             let sc = crate::input::builtin_scene("bench8", &sys)?;
             let plan = SeparableLut::build(&sys, &sc.layers, &Calibration::default()).map_err(failed)?;
             let mut out = vec![0u8; sys.resolution[0] * sys.resolution[1] * 3];
-            let kernel = if case == "render" { Kernel::Portable } else { Kernel::Composite };
+            let kernel = match case {
+                "render" => Kernel::Portable,
+                "render-composite" => Kernel::Composite,
+                _ => Kernel::LitCopy,
+            };
             repeat(t, reps, || plan.render_kernel(&sc, &mut out, seq, kernel).map_err(failed))
         }
         "view" => {
@@ -212,7 +217,7 @@ mod tests {
         assert!(
             e.is_input()
                 && e.to_string().starts_with(
-                    "case: expected one of fft, propagation, rcwa, rcwa-circle, rcwa-reference, render, render-composite, view"
+                    "case: expected one of fft, propagation, rcwa, rcwa-circle, rcwa-reference, render, render-composite, render-lit-copy, view"
                 ),
             "{e}"
         );

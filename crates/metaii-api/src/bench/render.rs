@@ -86,6 +86,10 @@ pub struct Report {
     pub output_copy_s: f64,
     /// Bytes of the output.
     pub output_bytes: usize,
+    /// Median seconds to make the scene's layers from their RGB voxels (`Layer::new`: the packing, each
+    /// row's lit span and lit runs). Outside the frame times above, it is a cost per frame only where the
+    /// layers' content changes every frame.
+    pub layer_prepare_s: f64,
     /// Whether every renderer gave the reference's bytes (a run where they do not fails).
     pub identical_to_reference: bool,
     /// Threads of the pool the parallel figures used (1 for a sequential context).
@@ -159,6 +163,17 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         std::hint::black_box(&out);
         Ok(())
     })?;
+    // Making the layers again from copies of their RGB (the copies made outside the timing).
+    let mut prepare = Vec::new();
+    for _ in 0..req.frames.clamp(1, 20) {
+        let rgb: Vec<_> = sc.layers.iter().map(|l| l.rgb.clone()).collect();
+        let t = Instant::now();
+        for (l, rgb) in sc.layers.iter().zip(rgb) {
+            std::hint::black_box(ii_render::scene::Layer::new(l.z, l.pitch, l.width, l.height, rgb, l.source.clone()).map_err(failed)?);
+        }
+        prepare.push(t.elapsed().as_secs_f64());
+    }
+    let prepare_s = crate::timing::median(prepare);
     if !(ref_equal && sep_equal) {
         return Err(failed("renderers disagree with the viewpoint reference on this scene (a bug: please report it)"));
     }
@@ -189,6 +204,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         speedup_vs_reference_one_thread: sequential_s.map(|t| reference_s / t),
         output_copy_s: copy_s,
         output_bytes: n,
+        layer_prepare_s: prepare_s,
         identical_to_reference: ref_equal && sep_equal,
         threads: match par {
             Parallelism::Rayon => rayon::current_num_threads(),
