@@ -7,6 +7,10 @@ use crate::error::{Error, Result};
 /// The most layers a scene (and a look-up table) may have.
 pub const MAX_LAYERS: usize = 64;
 
+/// The most bytes a [`Layer`] holds per voxel: its RGB (3), its packed voxels (4) and its lit runs (8 bytes a
+/// run, at most one run per two voxels: 4), for memory estimates made before a layer exists.
+pub const MAX_BYTES_PER_VOXEL: u64 = 11;
+
 /// One depth layer.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Layer {
@@ -64,6 +68,12 @@ impl Layer {
             })
             .collect();
         Ok(Layer { z, pitch, width, height, rgb, packed, lit_span, lit_runs, lit_run_start, source })
+    }
+
+    /// The bytes the layer's buffers hold (RGB, packed voxels, lit spans and runs), for memory accounting.
+    pub fn heap_bytes(&self) -> u64 {
+        (self.rgb.len() * 3 + self.packed.len() * 4 + self.lit_span.len() * 8 + self.lit_runs.len() * 8 + self.lit_run_start.len() * 4)
+            as u64
     }
 
     /// Row `r`'s lit runs `[start, end)` of columns, left to right.

@@ -210,8 +210,8 @@ impl Scene {
             let bytes = layer_image(&img_path)?;
             let (w, h, decoded) = optics_core::io::image_header(&bytes, &img_path)?;
             let voxels = w as u64 * h as u64;
-            kept = kept.saturating_add(bytes.len() as u64).saturating_add(3 * voxels);
-            peak = peak.max(decoded.saturating_add(3 * voxels));
+            kept = kept.saturating_add(bytes.len() as u64).saturating_add(crate::layer::MAX_BYTES_PER_VOXEL * voxels);
+            peak = peak.max(decoded.saturating_add(crate::layer::MAX_BYTES_PER_VOXEL * voxels));
             // Checked as the files come in, so that a long list of large files is refused at the first too many.
             optics_core::memory::check(
                 &format!("{}: {} layer images", path.display(), file.layer.len()),
@@ -227,7 +227,7 @@ impl Scene {
             drop(bytes);
             layers.push(Layer::new(z, pitch, w, h, rgb, img_path.display().to_string())?);
         }
-        let spent: u64 = layers.iter().map(|l| 3 * l.rgb.len() as u64).sum();
+        let spent: u64 = layers.iter().map(Layer::heap_bytes).sum();
         let left = max_bytes.saturating_sub(spent);
         let mut slip = None;
         let mut point_warnings = Vec::new();
@@ -542,8 +542,9 @@ impl Rgbd {
             plan.push((zl, v, members, w));
         }
         let voxels = |w: usize| (w as u64).pow(2);
-        // The layers (3 bytes a voxel) stay; one layer's depth buffer (8) is transient.
-        let bytes = plan.iter().map(|p| 3 * voxels(p.3)).sum::<u64>() + plan.iter().map(|p| 8 * voxels(p.3)).max().unwrap_or(0);
+        // The layers (at most MAX_BYTES_PER_VOXEL a voxel) stay; one layer's depth buffer (8) is transient.
+        let bytes = plan.iter().map(|p| crate::layer::MAX_BYTES_PER_VOXEL * voxels(p.3)).sum::<u64>()
+            + plan.iter().map(|p| 8 * voxels(p.3)).max().unwrap_or(0);
         optics_core::memory::check(&format!("rgbd: {n} layers"), bytes, max_bytes)?;
         let mut layers = Vec::with_capacity(n);
         for (k, (zl, v, members, w)) in plan.into_iter().enumerate() {

@@ -89,6 +89,10 @@ pub struct PupilPoint {
     pub peak_strehl_before: f64,
     /// Peak Strehl ratio, optimised lens.
     pub peak_strehl_after: f64,
+    /// MTF at the panel's Nyquist frequency, `[radial, tangential]`, hyperbolic lens (as the sweep's).
+    pub mtf_before: [f64; 2],
+    /// The same, optimised lens.
+    pub mtf_after: [f64; 2],
 }
 
 /// One field angle of the sweep.
@@ -100,6 +104,11 @@ pub struct SweepPoint {
     pub strehl_before: f64,
     /// Peak Strehl ratio of the optimised lens.
     pub strehl_after: f64,
+    /// MTF of the hyperbolic lens's PSF at the panel's Nyquist frequency, `[radial, tangential]`
+    /// ([`FieldReport::mtf_frequency_per_m`]).
+    pub mtf_before: [f64; 2],
+    /// The same, the optimised lens.
+    pub mtf_after: [f64; 2],
 }
 
 /// What `metaii design field` computed.
@@ -156,8 +165,19 @@ pub struct FieldReport {
     pub levels_before: Array2<u8>,
     /// Phase levels of the realised lenses.
     pub levels: usize,
-    /// Peak Strehl ratio across the field of view.
+    /// Peak Strehl ratio and the MTF at the panel's Nyquist frequency across the field of view.
     pub sweep: Vec<SweepPoint>,
+    /// The sweep's MTF frequency in the focal plane, cycles per metre: the panel's Nyquist frequency
+    /// `1 / (2 pixel pitch)`, the finest grating the panel shows.
+    pub mtf_frequency_per_m: f64,
+    /// The same seen from the lens on axis, cycles per degree (`nu f pi / 180`).
+    pub mtf_cycles_per_deg: f64,
+    /// The diffraction limit there, `[radial, tangential]`: the MTF of the aberration-free aperture, for a square of
+    /// side `D` `(1 - |nu ux| lambda f / D) (1 - |nu uy| lambda f / D)` along the unit direction `u`, for a circle
+    /// of diameter `D` the circular pupil's (the same in every direction).
+    pub mtf_limit: [f64; 2],
+    /// What the sweep's MTF is, defined.
+    pub sharpness: String,
     /// The goal (Strehl >= 0.8 at the field angle) and whether it is met, or why not.
     pub goal: String,
     /// Seconds of the ascent (all its evaluations).
@@ -398,15 +418,24 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     };
     let quantise = |p: &Array2<f64>| level_of(p).mapv(|l| if l == OUTSIDE { 0.0 } else { l as f64 * step });
 
-    // The point and the peak Strehl ratio from one focal field each.
-    let strehls = |phase: &Array2<f64>, d: &Direction| -> Result<(f64, f64)> {
+    // The sharpness the eye sees of the lens in a direction: the MTF of its PSF at the panel's Nyquist
+    // frequency, along the radial and tangential directions of the focal plane.
+    let nyquist = 1.0 / (2.0 * sys.pixel_pitch);
+    let mtf = |y: &Field| -> [f64; 2] {
+        let (psf, xs, ys) = (y.intensity(), y.grid.xs(), y.grid.ys());
+        let along = |u: (f64, f64)| metalens_sim::analysis::mtf_from_psf_along(psf.view(), &xs, &ys, u, nyquist);
+        [along(radial), along(tangential)]
+    };
+    // The point and the peak Strehl ratio, and the MTF, from one focal field each.
+    let strehls = |phase: &Array2<f64>, d: &Direction| -> Result<(f64, f64, [f64; 2])> {
         let (y, peak) = peak_strehl(&lens, phase, &d.objective.propagator, f, &plans)?;
-        Ok((d.objective.value_of(&y) / d.bound, peak))
+        Ok((d.objective.value_of(&y) / d.bound, peak, mtf(&y)))
     };
     let mut points = Vec::new();
     for (&p, dir) in pupil.iter().zip(&dirs) {
         let s = sines(centre, p, d);
-        let ((strehl_before, peak_strehl_before), (strehl_after, peak_strehl_after)) = (strehls(&phase0, dir)?, strehls(&phase, dir)?);
+        let ((strehl_before, peak_strehl_before, mtf_before), (strehl_after, peak_strehl_after, mtf_after)) =
+            (strehls(&phase0, dir)?, strehls(&phase, dir)?);
         points.push(PupilPoint {
             pupil_m: [p.0, p.1],
             angle_rad: (s.0 * s.0 + s.1 * s.1).sqrt().asin(),
@@ -414,12 +443,15 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
             strehl_after,
             peak_strehl_before,
             peak_strehl_after,
+            mtf_before,
+            mtf_after,
         });
     }
     let chief = sines(centre, (0.0, 0.0), d);
     let chief_strehl = [points[0].peak_strehl_before, points[0].peak_strehl_after];
-    let peak = |phase: &Array2<f64>, s: (f64, f64)| -> Result<f64> { Ok(peak_strehl(&lens, phase, &shifted(&lens, s, f), f, &plans)?.1) };
-    let chief_strehl_quantised = [peak(&quantise(&phase0), chief)?, peak(&quantise(&phase), chief)?];
+    // The focal field of a phase lit from direction sines `s`, and its peak Strehl ratio.
+    let focal = |phase: &Array2<f64>, s: (f64, f64)| peak_strehl(&lens, phase, &shifted(&lens, s, f), f, &plans);
+    let chief_strehl_quantised = [focal(&quantise(&phase0), chief)?.1, focal(&quantise(&phase), chief)?.1];
     // The realisation: every cell's level (as `quantise` takes it) given that level's pillar (fig2's
     // nearest-phase set of the paper's cell at the design wavelength), the chief-ray Strehl ratio with the
     // pillars' transmissions, and the lens's layout.
@@ -441,12 +473,23 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     let one = ii_render::system::System { lens_count: [1, 1], ..sys.clone() };
     let (layout, gds) = crate::bifocal::lay_out(&one, set.widths.clone(), None, map)?;
     let widest = points.iter().map(|p| p.angle_rad).fold(0.0, f64::max);
+    let sharp = |phase: &Array2<f64>, s: (f64, f64)| -> Result<(f64, [f64; 2])> { focal(phase, s).map(|(y, strehl)| (strehl, mtf(&y))) };
     let mut sweep = Vec::new();
     for k in 0..req.sweep {
         let theta = 1.25 * widest * k as f64 / (req.sweep - 1) as f64;
         let s = (theta.sin() * radial.0, theta.sin() * radial.1);
-        sweep.push(SweepPoint { angle_rad: theta, strehl_before: peak(&phase0, s)?, strehl_after: peak(&phase, s)? });
+        let ((strehl_before, mtf_before), (strehl_after, mtf_after)) = (sharp(&phase0, s)?, sharp(&phase, s)?);
+        sweep.push(SweepPoint { angle_rad: theta, strehl_before, strehl_after, mtf_before, mtf_after });
     }
+    // The aberration-free aperture's MTF at the frequency vector nyquist u: a square's is separable, a
+    // circle's isotropic.
+    let cutoff = design.width / (lambda * f);
+    let limit = |u: (f64, f64)| match design.shape {
+        metalens_sim::design::ApertureShape::Square => {
+            metalens_sim::analysis::mtf_square(nyquist * u.0, cutoff) * metalens_sim::analysis::mtf_square(nyquist * u.1, cutoff)
+        }
+        metalens_sim::design::ApertureShape::Circle => metalens_sim::analysis::mtf_circle(nyquist, cutoff),
+    };
     let chief_angle = (chief.0 * chief.0 + chief.1 * chief.1).sqrt().asin();
     let goal = if chief_strehl[1] >= 0.8 {
         format!(
@@ -496,6 +539,13 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
         levels_before: lens.cells_of(&levels_before),
         levels: req.levels,
         sweep,
+        mtf_frequency_per_m: nyquist,
+        mtf_cycles_per_deg: nyquist * f * std::f64::consts::PI / 180.0,
+        mtf_limit: [limit(radial), limit(tangential)],
+        sharpness: format!(
+            "MTF of the lens's focal-plane PSF for the plane wave from each field angle (what the eye, aberration-free and focused at infinity, would see of a panel at the focal plane) at the panel's Nyquist frequency 1 / (2 x {:.2} um), along the lens's radial and tangential directions; a direct transform of the PSF over the focal window",
+            sys.pixel_pitch * 1e6
+        ),
         goal,
         ascent_s,
         evaluation_s: ascent_s / evaluations.max(1) as f64,
@@ -529,14 +579,18 @@ impl FieldReport {
         );
         for p in &self.points {
             s += &format!(
-                "  pupil ({:+.2}, {:+.2}) mm, {:.2} deg: Strehl {:.3} -> {:.3} (peak {:.3} -> {:.3})\n",
+                "  pupil ({:+.2}, {:+.2}) mm, {:.2} deg: Strehl {:.3} -> {:.3} (peak {:.3} -> {:.3}); MTF radial {:.3} -> {:.3}, tangential {:.3} -> {:.3}\n",
                 p.pupil_m[0] * 1e3,
                 p.pupil_m[1] * 1e3,
                 p.angle_rad.to_degrees(),
                 p.strehl_before,
                 p.strehl_after,
                 p.peak_strehl_before,
-                p.peak_strehl_after
+                p.peak_strehl_after,
+                p.mtf_before[0],
+                p.mtf_after[0],
+                p.mtf_before[1],
+                p.mtf_after[1]
             );
         }
         s += &format!(
@@ -552,13 +606,33 @@ impl FieldReport {
             self.gds.rectangles,
             self.gds.min_gap_m * 1e9
         );
+        if let (Some(first), Some(last)) = (self.sweep.first(), self.sweep.last()) {
+            s += &format!(
+                "MTF at {:.1} cycles/mm ({:.1} cycles/deg; limit {:.3} radial, {:.3} tangential), radial and tangential: {:.3}, {:.3} -> {:.3}, {:.3} at {:.2} deg; {:.3}, {:.3} -> {:.3}, {:.3} at {:.2} deg\n",
+                self.mtf_frequency_per_m * 1e-3,
+                self.mtf_cycles_per_deg,
+                self.mtf_limit[0],
+                self.mtf_limit[1],
+                first.mtf_before[0],
+                first.mtf_before[1],
+                first.mtf_after[0],
+                first.mtf_after[1],
+                first.angle_rad.to_degrees(),
+                last.mtf_before[0],
+                last.mtf_before[1],
+                last.mtf_after[0],
+                last.mtf_after[1],
+                last.angle_rad.to_degrees()
+            );
+        }
         s += &format!("goal {}", self.goal);
         s
     }
 
     /// Write `design.json`, `design.gds` (the optimised lens alone, its pillars by level), `phase.npy` and
     /// `phase_before.npy` (rad per cell, row 0 at the bottom), `pillar_levels.npy` and `pillar_levels_before.npy`
-    /// (uint8 per cell, 255 outside), `history.csv`, and the figures `strehl_field.png` (Strehl ratio across the field of view) and
+    /// (uint8 per cell, 255 outside), `history.csv`, and the figures `strehl_field.png` (Strehl ratio across the field of view),
+    /// `mtf_field.png` (the MTF at the panel's Nyquist frequency across it) and
     /// `phase_change.png` (the optimised phase less the hyperbolic one), each with its SVG, into `dir`.
     pub fn write(&mut self, dir: &Path) -> Result<()> {
         use optics_core::plot::{Heatmap, LineChart, Series};
@@ -595,6 +669,32 @@ impl FieldReport {
         .with(Series::dashed("goal 0.8", vec![(0.0, 0.8), (self.sweep.last().map_or(1.0, |p| p.angle_rad.to_degrees()), 0.8)]))
         .ranges(None, Some((0.0, 1.05)));
         files.extend(chart.save(&dir.join("strehl_field"))?);
+        let end = self.sweep.last().map_or(1.0, |p| p.angle_rad.to_degrees());
+        let chart = LineChart::new(
+            format!("MTF at the panel's Nyquist frequency ({:.1} cycles/mm) across the field", self.mtf_frequency_per_m * 1e-3),
+            "field angle along the lens's radial direction (deg)",
+            "MTF",
+        )
+        .with(Series::line_points("hyperbolic, radial", deg(&self.sweep, |p| p.mtf_before[0])))
+        .with(Series::line_points("hyperbolic, tangential", deg(&self.sweep, |p| p.mtf_before[1])))
+        .with(Series::line_points("optimised, radial", deg(&self.sweep, |p| p.mtf_after[0])))
+        .with(Series::line_points("optimised, tangential", deg(&self.sweep, |p| p.mtf_after[1])))
+        .with(Series::dashed("diffraction limit, radial", vec![(0.0, self.mtf_limit[0]), (end, self.mtf_limit[0])]))
+        .ranges(
+            None,
+            Some((
+                0.0,
+                (1.25
+                    * self
+                        .sweep
+                        .iter()
+                        .flat_map(|p| p.mtf_before.iter().chain(&p.mtf_after))
+                        .chain(&self.mtf_limit)
+                        .fold(0.05, |a: f64, &b| a.max(b)))
+                .min(1.05),
+            )),
+        );
+        files.extend(chart.save(&dir.join("mtf_field"))?);
         let half = self.cells as f64 * self.lattice_m / 2.0 * 1e6;
         let change = (&self.phase - &self.phase_before).mapv(|v| (v + std::f64::consts::PI).rem_euclid(TAU) - std::f64::consts::PI);
         let map = Heatmap::new("optimised phase less the hyperbolic phase", change, (-half, half), (-half, half)).labels(
@@ -1477,6 +1577,12 @@ mod tests {
             assert!(p.strehl_before <= 1.0 + 1e-9 && p.strehl_after <= 1.0 + 1e-9 && p.peak_strehl_after <= 1.0 + 1e-9, "{p:?}");
         }
         assert!(r.chief_strehl[1] > r.chief_strehl[0], "{}", r.text());
+        // No MTF beats the aberration-free aperture's (beyond the window's few per cent).
+        for p in &r.sweep {
+            for (m, lim) in p.mtf_before.iter().chain(&p.mtf_after).zip(r.mtf_limit.iter().cycle()) {
+                assert!(*m >= 0.0 && *m <= lim + 0.02, "{p:?} against {:?}", r.mtf_limit);
+            }
+        }
         // The realisation: the hyperbolic lens's levels are the lattice lens's (the rule the pillar design and
         // `metaii gds` use), the pillars' Strehl ratios are Strehl ratios, and the lens alone is laid out with
         // one pillar per drawn cell.
@@ -1491,7 +1597,16 @@ mod tests {
         assert!(r.gds.pillars > 0 && r.gds.pillars <= drawn && r.gds.pillars >= drawn * 9 / 10, "{:?} of {drawn}", r.gds);
         assert_eq!(r.gds.gap_violations, [0, 0]);
         r.write(&dir).unwrap();
-        for f in ["design.json", "design.gds", "phase.npy", "pillar_levels.npy", "history.csv", "strehl_field.png", "phase_change.png"] {
+        for f in [
+            "design.json",
+            "design.gds",
+            "phase.npy",
+            "pillar_levels.npy",
+            "history.csv",
+            "strehl_field.png",
+            "mtf_field.png",
+            "phase_change.png",
+        ] {
             assert!(dir.join(f).is_file(), "{f}");
         }
         std::fs::remove_dir_all(&dir).unwrap();
@@ -1641,6 +1756,16 @@ mod tests {
         .unwrap();
         // 0.989, not 1: see docs/design.md (the bound is the band-limited propagator's own).
         assert!(on_axis.points[0].strehl_before > 0.98, "{:?}", on_axis.points[0]);
+        // On axis the lens is aberration-free, so its MTF at the panel's Nyquist frequency is the square
+        // aperture's triangle, 1 - nu lambda f / D = 0.2865 here (nu = 1 / (2 x 4.6 um), 547 nm, f = 1.2 mm,
+        // D = 100 um), in both directions: the frequency's scale, the directions and the normalisation together
+        // (the window and its sampling cost the rest).
+        let s0 = &on_axis.sweep[0];
+        let limit = 1.0 - 547e-9 * 1.2e-3 / (2.0 * 4.6e-6 * 100e-6);
+        assert!((on_axis.mtf_limit[0] - limit).abs() < 1e-9 && on_axis.mtf_limit[0] == on_axis.mtf_limit[1], "{:?}", on_axis.mtf_limit);
+        for k in 0..2 {
+            assert!((s0.mtf_before[k] - on_axis.mtf_limit[k]).abs() < 0.02, "{s0:?} against {:?}", on_axis.mtf_limit);
+        }
         let tilted = field(
             &FieldRequest { system, angle: Some(5f64.to_radians()), pupil_points: 1, iterations: 0, sweep: 2, ..FieldRequest::default() },
             &ctx,

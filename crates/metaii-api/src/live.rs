@@ -723,7 +723,7 @@ impl Explorer {
                     }
                     scene = Scene::new(layers, sys).map_err(|e| bad_input(format!("depth_mm: {e}")))?;
                 }
-                let bytes = scene.layers.iter().map(|l| (l.rgb.len() * 3 + l.packed.len() * 4) as u64).sum::<u64>() + 1024;
+                let bytes = scene.layers.iter().map(|l| l.heap_bytes()).sum::<u64>() + 1024;
                 Ok((scene, bytes))
             })?
             .0)

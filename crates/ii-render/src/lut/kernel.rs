@@ -364,8 +364,8 @@ mod avx2 {
 
 /// Write a row of packed voxels (little-endian R, G, B, 0) as RGB bytes, for every kernel: with SSSE3 (every
 /// x86-64 CPU with AVX2 has it) one byte shuffle turns four pixels into twelve bytes, where the plain
-/// [`tables::unpack`](super::tables::unpack) (the reference, tested equal) takes sixteen shifts, ors and
-/// stores; the plain one elsewhere.
+/// [`tables::unpack`](super::tables::unpack) (the reference, tested equal) takes about five shifts, three ors
+/// and three stores; the plain one elsewhere.
 #[inline]
 pub(super) fn unpack(src: &[u32], dst: &mut [u8]) {
     #[cfg(target_arch = "x86_64")]

@@ -9,7 +9,7 @@ pub mod lens;
 mod mtf;
 
 pub use airy::{AIRY_HALF_MAX_U, AiryFit, airy, fit_airy};
-pub use mtf::{mtf_circle, mtf_square, mtf_x_from_psf, mtf_x_from_spectrum, mtf_x_from_spectrum_direct};
+pub use mtf::{mtf_circle, mtf_from_psf_along, mtf_square, mtf_x_from_psf, mtf_x_from_spectrum, mtf_x_from_spectrum_direct};
 
 /// Full width at half maximum of the peak of `ys` sampled at increasing `xs`, by linear interpolation of
 /// the two half-maximum crossings around the largest sample. `None` when the peak touches either end

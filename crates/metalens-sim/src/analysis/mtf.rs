@@ -103,6 +103,23 @@ pub fn mtf_x_from_psf(psf: ndarray::ArrayView2<f64>, xs: &[f64], freqs: &[f64]) 
         .collect()
 }
 
+/// MTF at frequency `nu` (cycles per metre) along the unit direction `u = (ux, uy)` of an intensity image `psf`
+/// (row i at `ys[i]`, column j at `xs[j]`): `|sum I(x, y) exp(-2 pi i nu (ux x + uy y))| / sum I`, the modulus
+/// of the OTF at the frequency vector `nu u` by a direct sum (separable: one factor per column and per row). For
+/// a direction that is not an axis, such as the radial and tangential directions of an oblique lens's PSF. Like
+/// [`mtf_x_from_psf`] (which it equals along x), it is only as good as the image's window and sampling.
+pub fn mtf_from_psf_along(psf: ndarray::ArrayView2<f64>, xs: &[f64], ys: &[f64], u: (f64, f64), nu: f64) -> f64 {
+    let two_pi = 2.0 * std::f64::consts::PI;
+    let ex: Vec<Complex64> = xs.iter().map(|&x| Complex64::from_polar(1.0, -two_pi * nu * u.0 * x)).collect();
+    let (mut acc, mut total) = (Complex64::new(0.0, 0.0), 0.0);
+    for (row, &y) in psf.rows().into_iter().zip(ys) {
+        let line: Complex64 = row.iter().zip(&ex).map(|(&v, &e)| e * v).sum();
+        acc += line * Complex64::from_polar(1.0, -two_pi * nu * u.1 * y);
+        total += row.sum();
+    }
+    if total > 0.0 { acc.norm() / total } else { 0.0 }
+}
+
 /// Diffraction-limited MTF along x of an aberration-free square (or any rectangular) pupil: the triangle
 /// `1 - nu / cutoff`, `cutoff = D / (lambda f)` (the autocorrelation of a rectangle).
 pub fn mtf_square(nu: f64, cutoff: f64) -> f64 {
@@ -174,6 +191,57 @@ mod tests {
             }
             assert_eq!(fast, mtf_x_from_spectrum(&s, count, Parallelism::Rayon), "the values depend on the parallelism");
         }
+    }
+
+    #[test]
+    fn the_mtf_along_a_direction_is_the_x_form_on_x_and_the_gaussians_closed_form_on_a_diagonal() {
+        // An anisotropic, off-centre Gaussian spot on a grid wide enough that its tails are below 1e-20.
+        let (sx, sy, dx) = (2.0e-6, 3.0e-6, 0.25e-6);
+        let xs: Vec<f64> = (0..201).map(|i| (i as f64 - 90.0) * dx).collect();
+        let ys: Vec<f64> = (0..241).map(|i| (i as f64 - 130.0) * dx).collect();
+        let psf = Array2::from_shape_fn((ys.len(), xs.len()), |(i, j)| {
+            let (x, y) = (xs[j] - 1.5e-6, ys[i] + 2.0e-6);
+            (-x * x / (2.0 * sx * sx) - y * y / (2.0 * sy * sy)).exp()
+        });
+        for nu in [0.0, 2.0e4, 1.0e5, 1.5e5] {
+            let along_x = mtf_from_psf_along(psf.view(), &xs, &ys, (1.0, 0.0), nu);
+            let x_form = mtf_x_from_psf(psf.view(), &xs, &[nu])[0];
+            assert!((along_x - x_form).abs() < 1e-12, "nu {nu}: {along_x} vs {x_form}");
+            // The Gaussian's OTF at frequency vector nu u: exp(-2 pi^2 nu^2 (sx^2 ux^2 + sy^2 uy^2)).
+            let u = (0.6, -0.8);
+            let want = (-2.0 * std::f64::consts::PI.powi(2) * nu * nu * (sx * sx * u.0 * u.0 + sy * sy * u.1 * u.1)).exp();
+            let got = mtf_from_psf_along(psf.view(), &xs, &ys, u, nu);
+            assert!((got - want).abs() < 1e-9, "nu {nu}: {got} vs {want}");
+        }
+        // A Gaussian rotated by 30 deg (its axes no longer the grid's), so that the sign of each direction
+        // component and the pairing of rows with ys matter: exp(-2 pi^2 nu^2 u^T C u), C its covariance.
+        let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+        let cov = [
+            [c * c * sx * sx + s * s * sy * sy, c * s * (sx * sx - sy * sy)],
+            [c * s * (sx * sx - sy * sy), s * s * sx * sx + c * c * sy * sy],
+        ];
+        let det = cov[0][0] * cov[1][1] - cov[0][1] * cov[0][1];
+        let rotated = Array2::from_shape_fn((ys.len(), xs.len()), |(i, j)| {
+            let (x, y) = (xs[j], ys[i]);
+            (-(cov[1][1] * x * x - 2.0 * cov[0][1] * x * y + cov[0][0] * y * y) / (2.0 * det)).exp()
+        });
+        for u in [(0.6, 0.8), (0.6, -0.8), (1.0, 0.0), (0.0, 1.0)] {
+            let nu = 1.0e5;
+            let q = cov[0][0] * u.0 * u.0 + 2.0 * cov[0][1] * u.0 * u.1 + cov[1][1] * u.1 * u.1;
+            let want = (-2.0 * std::f64::consts::PI.powi(2) * nu * nu * q).exp();
+            let got = mtf_from_psf_along(rotated.view(), &xs, &ys, u, nu);
+            assert!((got - want).abs() < 1e-9, "u {u:?}: {got} vs {want}");
+        }
+        // The two diagonals differ for the rotated spot, so a sign error would fail above.
+        let (d1, d2) =
+            (mtf_from_psf_along(rotated.view(), &xs, &ys, (0.6, 0.8), 1e5), mtf_from_psf_along(rotated.view(), &xs, &ys, (0.6, -0.8), 1e5));
+        assert!((d1 - d2).abs() > 0.05, "{d1} vs {d2}");
+        // The transposed image along y is the image along x.
+        let t = psf.t().to_owned();
+        let a = mtf_from_psf_along(psf.view(), &xs, &ys, (1.0, 0.0), 1e5);
+        let b = mtf_from_psf_along(t.view(), &ys, &xs, (0.0, 1.0), 1e5);
+        assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+        assert_eq!(mtf_from_psf_along(Array2::zeros((3, 3)).view(), &[0.0; 3], &[0.0; 3], (1.0, 0.0), 1.0), 0.0);
     }
 
     #[test]
