@@ -69,13 +69,27 @@ pub struct ChannelPsf {
     pub focal_length: f64,
 }
 
+/// A kernel for one lens of the array in place of [`ViewOptions::psf`]: a lens that differs from the others,
+/// such as a field-corrected edge lens.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LensPsf {
+    /// The lens `[a, b]`: column `a` from the left (-x), row `b` from the bottom (-y), its centre at
+    /// `((a + 0.5 - Mx/2) p, (b + 0.5 - My/2) p)`.
+    pub lens: [usize; 2],
+    /// Its kernel model.
+    pub psf: PsfModel,
+}
+
 /// Options of a retinal image.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ViewOptions {
     /// The retina's sampling.
     pub retina: Retina,
-    /// The kernel model.
+    /// The kernel model of every lens not in `lens_psfs`.
     pub psf: PsfModel,
+    /// Lenses with a kernel of their own (none by default). Each such lens's mapped view is convolved with its
+    /// own kernel and added: one more convolution per lens and channel.
+    pub lens_psfs: Vec<LensPsf>,
     /// Wavelength of each RGB channel, metres.
     pub wavelengths: [f64; 3],
     /// Threads for the mapping's rows and the FFTs: `Sequential` runs on the caller's thread alone (results do
@@ -89,6 +103,7 @@ impl ViewOptions {
         Ok(ViewOptions {
             retina: Retina::default_for(sys)?,
             psf: PsfModel::Wave,
+            lens_psfs: Vec::new(),
             wavelengths: RGB_WAVELENGTHS,
             parallelism: Parallelism::Rayon,
         })
@@ -365,6 +380,11 @@ impl Mapping {
 
     /// Accumulate every lens's mapped, pupil-weighted view of `value(row, col)` (radiance in [0, 1]).
     fn apply<F: Fn(usize, usize) -> f64 + Sync>(&self, value: &F) -> Warp {
+        self.apply_lenses(value, &|_, _| true)
+    }
+
+    /// [`apply`](Self::apply) over the lenses `(b, a)` (row, column of `rows` and `cols`) that `lens` keeps.
+    fn apply_lenses<F: Fn(usize, usize) -> f64 + Sync, L: Fn(usize, usize) -> bool + Sync>(&self, value: &F, lens: &L) -> Warp {
         let n = self.n;
         let tan_max = MAX_FIELD_ANGLE.tan();
         let (cols, rows) = (&self.cols, &self.rows);
@@ -379,7 +399,7 @@ impl Mapping {
             let (mut all, mut own_line) = (vec![0.0; px], vec![0.0; px]);
             for (b, rm) in rows.iter().enumerate() {
                 let (r0, r1) = rm.range[r];
-                if r0 == r1 {
+                if r0 == r1 || !(0..cols.len()).any(|a| lens(b, a)) {
                     continue;
                 }
                 all.fill(0.0);
@@ -402,7 +422,7 @@ impl Mapping {
                     continue; // a dark panel row: nothing arrives from this lens row
                 }
                 let fy = rm.field[r];
-                for (a, cm) in cols.iter().enumerate() {
+                for (a, cm) in cols.iter().enumerate().filter(|&(a, _)| lens(b, a)) {
                     for j in cm.span.0..cm.span.1 {
                         let (c0, c1) = cm.range[j];
                         if c0 == c1 {
@@ -460,6 +480,19 @@ impl Mapping {
         // The largest tan^2 of the field angle, as an angle (atan is monotonic: taken once).
         let max_field = max_field.sqrt().atan();
         Warp { image, energy, clipped, off_axis, max_field, lenses: used.iter().filter(|&&u| u).count(), crosstalk }
+    }
+}
+
+impl Warp {
+    /// The statistics of two disjoint sets of lenses together (the images are not added: each is convolved
+    /// with its own kernel first).
+    fn merge_stats(&mut self, o: &Warp) {
+        self.energy += o.energy;
+        self.clipped += o.clipped;
+        self.off_axis += o.off_axis;
+        self.max_field = self.max_field.max(o.max_field);
+        self.lenses += o.lenses;
+        self.crosstalk += o.crosstalk;
     }
 }
 
@@ -522,12 +555,14 @@ pub fn check_eia(sys: &System, eia: &[u8]) -> Result<()> {
     Ok(())
 }
 
-/// One channel's prepared state: its beam, mapping, kernel (and its FFT) and white peak.
+/// One channel's prepared state: its beam, mapping, kernel (and its FFT) and white peak, and the kernels of
+/// the lenses that have their own (`(b, a)`: row and column of the mapping).
 struct Channel {
     beam: Beam,
     mapping: Mapping,
     psf: Psf,
     conv: FftConvolver,
+    lenses: Vec<((usize, usize), Psf, FftConvolver)>,
     white: f64,
 }
 
@@ -540,7 +575,8 @@ impl Channel {
                 + m.edges.len() * std::mem::size_of::<[DiscEdge; 2]>()) as u64
         };
         let maps: u64 = self.mapping.cols.iter().chain(&self.mapping.rows).map(axis).sum();
-        maps + (self.psf.data.len() * 8) as u64 + self.conv.heap_bytes()
+        let lenses: u64 = self.lenses.iter().map(|(_, p, c)| (p.data.len() * 8) as u64 + c.heap_bytes()).sum();
+        maps + (self.psf.data.len() * 8) as u64 + self.conv.heap_bytes() + lenses
     }
 }
 
@@ -559,6 +595,20 @@ impl Viewer {
     pub fn new(sys: &System, eye: &Eye, opts: &ViewOptions) -> Result<Self> {
         eye.validate()?;
         opts.retina.validate()?;
+        let [mx, my] = sys.lens_count;
+        for (k, l) in opts.lens_psfs.iter().enumerate() {
+            let [a, b] = l.lens;
+            if a >= mx || b >= my {
+                return Err(Error::invalid(
+                    format!("lens_psfs[{k}].lens"),
+                    format!("a lens [column, row] of the {mx} x {my} array"),
+                    format!("[{a}, {b}]"),
+                ));
+            }
+            if opts.lens_psfs[..k].iter().any(|o| o.lens == l.lens) {
+                return Err(Error::invalid(format!("lens_psfs[{k}].lens"), "each lens once", format!("[{a}, {b}] again")));
+            }
+        }
         Ok(Viewer { sys: sys.clone(), eye: *eye, opts: opts.clone(), channels: [None, None, None] })
     }
 
@@ -590,7 +640,13 @@ impl Viewer {
             }
             let n = opts.retina.n;
             let conv = FftConvolver::new(psf.data.view(), (n, n), ConvMode::Same, opts.parallelism)?;
-            self.channels[ch] = Some(Channel { beam, mapping, psf, conv, white });
+            let mut lenses = Vec::new();
+            for l in &opts.lens_psfs {
+                let own = channel_psf(&beam, &ViewOptions { psf: l.psf.clone(), lens_psfs: Vec::new(), ..opts.clone() })?;
+                let c = FftConvolver::new(own.data.view(), (n, n), ConvMode::Same, opts.parallelism)?;
+                lenses.push(((l.lens[1], l.lens[0]), own, c));
+            }
+            self.channels[ch] = Some(Channel { beam, mapping, psf, conv, lenses, white });
         }
         Ok(self.channels[ch].as_ref().expect("prepared above"))
     }
@@ -621,12 +677,28 @@ impl Viewer {
                 continue;
             }
             let c = self.channel(ch)?;
-            let w = c.mapping.apply(&|r, col| eia[(r * nx + col) * 3 + ch] as f64 / 255.0);
-            let img = c.conv.apply(w.image.view())?;
+            let value = |r: usize, col: usize| eia[(r * nx + col) * 3 + ch] as f64 / 255.0;
+            let (w, img) = if c.lenses.is_empty() {
+                let w = c.mapping.apply(&value);
+                let img = c.conv.apply(w.image.view())?;
+                (w, img)
+            } else {
+                // The lenses with the common kernel, then each lens with its own, each convolved and added.
+                let own = |b: usize, a: usize| c.lenses.iter().any(|(l, ..)| *l == (b, a));
+                let mut w = c.mapping.apply_lenses(&value, &|b, a| !own(b, a));
+                let mut img = c.conv.apply(w.image.view())?;
+                for ((lb, la), _, conv) in &c.lenses {
+                    let wl = c.mapping.apply_lenses(&value, &|b, a| (b, a) == (*lb, *la));
+                    img += &conv.apply(wl.image.view())?;
+                    w.merge_stats(&wl);
+                }
+                (w, img)
+            };
             data.index_axis_mut(ndarray::Axis(0), ch).assign(&img.mapv(|v| v.max(0.0) / c.white));
             white[ch] = c.white;
             diagnostics[ch] = diagnose(&w, &c.beam, &c.psf, &eye, &retina);
-            models.push(format!("{}: {}", ["red", "green", "blue"][ch], c.psf.model));
+            let own = c.lenses.iter().map(|((b, a), p, _)| format!("; lens [{a}, {b}]: {}", p.model)).collect::<String>();
+            models.push(format!("{}: {}{own}", ["red", "green", "blue"][ch], c.psf.model));
         }
         Ok(RetinalImage { data, retina, white_peak: white, diagnostics, models })
     }

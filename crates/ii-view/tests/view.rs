@@ -481,3 +481,50 @@ fn a_bifocal_scan_follows_from_its_polarisations_scans() {
         assert!((fx[k].modulation() - fy[k].modulation()).abs() > 0.02, "the two focal lengths differ at {} D", vergences[k]);
     }
 }
+
+/// Lenses with kernels of their own: the image is the sum of each set of lenses convolved with its kernel.
+/// Giving every lens the common model again reproduces the plain image; giving every lens another model
+/// reproduces that model's image; one lens with its own kernel changes the image but not the light; a lens
+/// outside the array or given twice is refused in one line.
+#[test]
+fn lenses_with_their_own_kernels_add_up_to_the_image() {
+    use ii_view::image::LensPsf;
+    let sys = paper();
+    let eia = render_eia(&sys, glyphs(&sys)).unwrap();
+    let eye = Eye::of_system(&sys, cdp(&sys) - 10e-3);
+    let base = opts(&sys, 96, 0.1);
+    let every = |psf: &PsfModel| -> Vec<LensPsf> {
+        (0..4).flat_map(|a| (0..4).map(move |b| [a, b])).map(|lens| LensPsf { lens, psf: psf.clone() }).collect()
+    };
+    let image = |o: &ViewOptions| retinal_image(&sys, &eye, &eia, o).unwrap();
+    let close = |a: &ndarray::Array3<f64>, b: &ndarray::Array3<f64>| {
+        let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0f64, f64::max) / scale
+    };
+    let wave = image(&base);
+    let geometric = image(&ViewOptions { psf: PsfModel::Geometric, ..base.clone() });
+    let split = image(&ViewOptions { lens_psfs: every(&PsfModel::Wave), ..base.clone() });
+    assert!(close(&split.data, &wave.data) < 1e-12, "{}", close(&split.data, &wave.data));
+    let all_geometric = image(&ViewOptions { lens_psfs: every(&PsfModel::Geometric), ..base.clone() });
+    assert!(close(&all_geometric.data, &geometric.data) < 1e-12, "{}", close(&all_geometric.data, &geometric.data));
+    // One corner lens with the geometric kernel: the image moves from the wave one, and the mapped light is the
+    // same (the kernel spreads it; the statistics are merged over the lens sets).
+    let one = image(&ViewOptions { lens_psfs: vec![LensPsf { lens: [3, 3], psf: PsfModel::Geometric }], ..base.clone() });
+    assert!(close(&one.data, &wave.data) > 1e-3 && close(&one.data, &geometric.data) > 1e-3);
+    let (dw, d1) = (&wave.diagnostics[1], &one.diagnostics[1]);
+    assert!((d1.energy / dw.energy - 1.0).abs() < 1e-12 && d1.lenses == dw.lenses, "{d1:?} against {dw:?}");
+    assert!(one.models.iter().any(|m| m.contains("lens [3, 3]")), "{:?}", one.models);
+    for (lens_psfs, want) in [
+        (
+            vec![LensPsf { lens: [4, 0], psf: PsfModel::Geometric }],
+            "lens_psfs[0].lens: expected a lens [column, row] of the 4 x 4 array, got [4, 0]",
+        ),
+        (
+            vec![LensPsf { lens: [1, 2], psf: PsfModel::Geometric }, LensPsf { lens: [1, 2], psf: PsfModel::Wave }],
+            "lens_psfs[1].lens: expected each lens once, got [1, 2] again",
+        ),
+    ] {
+        let e = retinal_image(&sys, &eye, &eia, &ViewOptions { lens_psfs, ..base.clone() }).unwrap_err().to_string();
+        assert_eq!(e, want);
+    }
+}

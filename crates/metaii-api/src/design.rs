@@ -180,6 +180,14 @@ pub struct FieldReport {
     pub sharpness: String,
     /// The goal (Strehl >= 0.8 at the field angle) and whether it is met, or why not.
     pub goal: String,
+    /// The array's corner lens through the view chain (the default lens only; empty for `--angle`): the paper's
+    /// glyphs with every lens's on-axis wave kernel; then with the four corner lenses given, by the same
+    /// propagation as the design, the hyperbolic lens's on-axis PSF, its chief-ray PSF, and the optimised lens's
+    /// chief-ray PSF (mirrored to each corner). The kernel powers are 1 (no efficiency is modelled) and only
+    /// the green channel is lit.
+    pub view: Vec<ViewRow>,
+    /// Seconds of the view chain.
+    pub view_s: f64,
     /// Seconds of the ascent (all its evaluations).
     pub ascent_s: f64,
     /// Seconds per objective evaluation (value and gradient, all pupil points).
@@ -511,6 +519,34 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     if run.history.is_empty() {
         warnings.push(format!("the ascent took no step: {}", run.stopped));
     }
+    // The array's own corner lens through the view chain, once with the hyperbolic lens's and once with the
+    // optimised lens's chief-ray PSF at the four corners.
+    let t = Instant::now();
+    let view = match req.angle {
+        Some(_) => Vec::new(),
+        None => {
+            let psf = |phase: &Array2<f64>, s: (f64, f64), name: &str| -> Result<ii_view::psf::FocalPsf> {
+                let y = focal(phase, s)?.0;
+                Ok(ii_view::psf::FocalPsf {
+                    // The field's row 0 is at the bottom, the PSF's at the top.
+                    data: y.intensity().slice(ndarray::s![..;-1, ..]).to_owned(),
+                    pitch: lens.grid.dx,
+                    source: format!("design field, {name}"),
+                    power: None,
+                })
+            };
+            let cases = [
+                ("on-axis PSF at the corners", psf(&phase0, (0.0, 0.0), "hyperbolic lens on axis")?),
+                ("hyperbolic corners", psf(&phase0, chief, "hyperbolic corner lens at the chief ray")?),
+                ("optimised corners", psf(&phase, chief, "optimised corner lens at the chief ray")?),
+            ];
+            field_view(&sys, &cases).unwrap_or_else(|e| {
+                warnings.push(format!("the view chain was skipped: {e}"));
+                Vec::new()
+            })
+        }
+    };
+    let view_s = t.elapsed().as_secs_f64();
     Ok(FieldReport {
         system: source,
         lens_centre_m: [centre.0, centre.1],
@@ -547,6 +583,8 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
             sys.pixel_pitch * 1e6
         ),
         goal,
+        view,
+        view_s,
         ascent_s,
         evaluation_s: ascent_s / evaluations.max(1) as f64,
         total_s: t0.elapsed().as_secs_f64(),
@@ -623,6 +661,12 @@ impl FieldReport {
                 last.mtf_after[0],
                 last.mtf_after[1],
                 last.angle_rad.to_degrees()
+            );
+        }
+        for v in &self.view {
+            s += &format!(
+                "view, {}: near glyph sharpness {:.4}, cue ratios {:.3} and {:.3}\n",
+                v.lens, v.sharpness_near, v.cue_ratio_near, v.cue_ratio_far
             );
         }
         s += &format!("goal {}", self.goal);
@@ -931,36 +975,16 @@ pub const VIEW_RETINA: usize = 256;
 /// refusal into a warning. Also returns the pictures (per lens, the whole scene's retinal luminance with the eye on each glyph) and the
 /// retina's half field.
 fn through_view(sys: &ii_render::system::System, lenses: &[(&str, Vec<LensReport>)]) -> Result<ViewChain> {
-    use crate::bifocal::{Experiment, kernel};
-    use ii_view::eye::{Eye, Retina};
-    use ii_view::focus::{glyph_metrics_of, render_eia};
+    use crate::bifocal::kernel;
     use ii_view::image::{ChannelPsf, PsfModel, ViewOptions};
-    use ii_view::multiplex::Part;
     let ideal = &lenses[0].1;
-    let mut opts = ViewOptions::default_for(sys).map_err(bad_input)?;
-    opts.retina = Retina::spanning(VIEW_RETINA, opts.retina.half_field() * 2.0).map_err(bad_input)?;
+    let mut opts = view_options(sys)?;
     let mut w: Vec<f64> = ideal.iter().map(|r| r.wavelength).collect();
     w.sort_by(|a, b| b.total_cmp(a));
     opts.wavelengths = w.try_into().map_err(|_| failed("the view chain needs three colours"))?;
     // The paper's glyphs in white: every colour's kernel is exercised (the paper's photographs are green).
-    let scene = crate::input::builtin_scene("paper-real", sys)?;
-    let glyphs: Vec<ii_render::scene::Layer> = scene
-        .layers
-        .iter()
-        .map(|l| {
-            let rgb = l.rgb.iter().map(|p| [p[0].max(p[1]).max(p[2]); 3]).collect();
-            ii_render::scene::Layer::new(l.z, l.pitch, l.width, l.height, rgb, format!("{} in white", l.source)).map_err(failed)
-        })
-        .collect::<Result<_>>()?;
-    if glyphs.len() != 2 {
-        return Err(failed("the paper-real scene should hold two glyphs"));
-    }
-    let eias = [render_eia(sys, vec![glyphs[0].clone()]).map_err(failed)?, render_eia(sys, vec![glyphs[1].clone()]).map_err(failed)?];
-    let exp = Experiment { glyphs: &glyphs, single_eias: &eias, base: sys };
-    let both = render_eia(sys, glyphs.clone()).map_err(failed)?;
-    let mut rows = Vec::new();
-    let mut pictures = Vec::new();
-    let mut ideal_light = [0.0; 3];
+    let glyphs = paper_glyphs(sys, true)?;
+    let mut cases = Vec::new();
     for (name, reports) in lenses {
         let mut channels = Vec::new();
         let mut power = [1.0; 3];
@@ -975,9 +999,95 @@ fn through_view(sys: &ii_render::system::System, lenses: &[(&str, Vec<LensReport
             })?;
             channels.push(ChannelPsf { wavelength: r.wavelength, focal: psf, focal_length: r.focal_length });
         }
-        let part = Part { system: sys.clone(), options: ViewOptions { psf: PsfModel::PerChannel(channels), ..opts.clone() }, weight: 1.0 };
+        cases.push((name.to_string(), ViewOptions { psf: PsfModel::PerChannel(channels), ..opts.clone() }, power));
+    }
+    view_cases(sys, &glyphs, &cases)
+}
+
+/// The view chain of a field-corrected corner lens: the paper's (green) glyphs seen with every lens's on-axis
+/// wave kernel, then for each of `corners` (name, the lens's focal-plane PSF at its chief ray, designed for the
+/// array's `(+x, +y)` corner) with that PSF at the four corner lenses, mirrored to each. Other lenses keep the
+/// on-axis kernel. The PSF's x and y are taken as the retina's (a mirror image of the kernel changes the glyph
+/// sharpness little: it is gradient energy).
+fn field_view(sys: &ii_render::system::System, corners: &[(&str, ii_view::psf::FocalPsf)]) -> Result<Vec<ViewRow>> {
+    use ii_view::image::{LensPsf, PsfModel, ViewOptions};
+    let opts = view_options(sys)?;
+    let [mx, my] = sys.lens_count;
+    if mx == 1 || my == 1 {
+        return Err(failed("the view chain needs an array with four distinct corner lenses"));
+    }
+    let mut cases = vec![("on-axis kernel, every lens".to_string(), opts.clone(), [1.0; 3])];
+    for (name, psf) in corners {
+        let mut lens_psfs = Vec::new();
+        for (a, flip_x) in [(mx - 1, false), (0, true)] {
+            for (b, flip_y) in [(my - 1, false), (0, true)] {
+                let mut data = psf.data.clone();
+                if flip_x {
+                    data.invert_axis(ndarray::Axis(1));
+                }
+                if flip_y {
+                    data.invert_axis(ndarray::Axis(0));
+                }
+                let focal = ii_view::psf::FocalPsf { data, ..psf.clone() };
+                lens_psfs.push(LensPsf { lens: [a, b], psf: PsfModel::Measured(focal) });
+            }
+        }
+        cases.push((name.to_string(), ViewOptions { lens_psfs, ..opts.clone() }, [1.0; 3]));
+    }
+    Ok(view_cases(sys, &paper_glyphs(sys, false)?, &cases)?.0)
+}
+
+/// The view chain's options: the default kernels and colours, [`VIEW_RETINA`] samples over the default field.
+fn view_options(sys: &ii_render::system::System) -> Result<ii_view::image::ViewOptions> {
+    let mut opts = ii_view::image::ViewOptions::default_for(sys).map_err(bad_input)?;
+    opts.retina = ii_view::eye::Retina::spanning(VIEW_RETINA, opts.retina.half_field() * 2.0).map_err(bad_input)?;
+    Ok(opts)
+}
+
+/// The paper's two focus-cue glyphs (near, far), in white if `white` (every colour's kernel counts), else as
+/// the scene has them (green).
+fn paper_glyphs(sys: &ii_render::system::System, white: bool) -> Result<Vec<ii_render::scene::Layer>> {
+    let scene = crate::input::builtin_scene("paper-real", sys)?;
+    let glyphs: Vec<ii_render::scene::Layer> = if white {
+        scene
+            .layers
+            .iter()
+            .map(|l| {
+                let rgb = l.rgb.iter().map(|p| [p[0].max(p[1]).max(p[2]); 3]).collect();
+                ii_render::scene::Layer::new(l.z, l.pitch, l.width, l.height, rgb, format!("{} in white", l.source)).map_err(failed)
+            })
+            .collect::<Result<_>>()?
+    } else {
+        scene.layers
+    };
+    if glyphs.len() != 2 {
+        return Err(failed("the paper-real scene should hold two glyphs"));
+    }
+    Ok(glyphs)
+}
+
+/// The glyph experiment of [`through_view`] for each case (name, view options, kernel power per channel), the
+/// first the reference of the retinal light.
+fn view_cases(
+    sys: &ii_render::system::System,
+    glyphs: &[ii_render::scene::Layer],
+    cases: &[(String, ii_view::image::ViewOptions, [f64; 3])],
+) -> Result<ViewChain> {
+    use crate::bifocal::Experiment;
+    use ii_view::eye::Eye;
+    use ii_view::focus::{glyph_metrics_of, render_eia};
+    use ii_view::multiplex::Part;
+    let eias = [render_eia(sys, vec![glyphs[0].clone()]).map_err(failed)?, render_eia(sys, vec![glyphs[1].clone()]).map_err(failed)?];
+    let exp = Experiment { glyphs, single_eias: &eias, base: sys };
+    let both = render_eia(sys, glyphs.to_vec()).map_err(failed)?;
+    let mut rows = Vec::new();
+    let mut pictures = Vec::new();
+    let mut ideal_light = [0.0; 3];
+    let retina = cases.first().map(|c| c.1.retina).ok_or_else(|| failed("the view chain needs a case"))?;
+    for (name, options, power) in cases {
+        let part = Part { system: sys.clone(), options: options.clone(), weight: 1.0 };
         let g = exp.images(&part)?;
-        let (cue_near, cue_far) = exp.ratios(&g, &g, &opts.retina)?;
+        let (cue_near, cue_far) = exp.ratios(&g, &g, &retina)?;
         for (e, glyph) in glyphs.iter().enumerate() {
             let eye = Eye::of_system(sys, glyph.z);
             let img =
@@ -992,14 +1102,15 @@ fn through_view(sys: &ii_render::system::System, lenses: &[(&str, Vec<LensReport
         let eye = Eye::of_system(sys, glyphs[0].z);
         rows.push(ViewRow {
             lens: name.to_string(),
-            kernel_power: power,
-            retinal_light: std::array::from_fn(|ch| light[ch] / ideal_light[ch]),
-            sharpness_near: glyph_metrics_of(&near.luminance(), &glyphs[0], &eye, &opts.retina).sharpness,
+            kernel_power: *power,
+            // A channel the scene does not light stays 0 (not 0 / 0).
+            retinal_light: std::array::from_fn(|ch| if ideal_light[ch] > 0.0 { light[ch] / ideal_light[ch] } else { 0.0 }),
+            sharpness_near: glyph_metrics_of(&near.luminance(), &glyphs[0], &eye, &retina).sharpness,
             cue_ratio_near: cue_near,
             cue_ratio_far: cue_far,
         });
     }
-    Ok((rows, pictures, opts.retina.half_field()))
+    Ok((rows, pictures, retina.half_field()))
 }
 
 /// [`through_view`]'s rows, pictures and half field.
@@ -1610,6 +1721,27 @@ mod tests {
             assert!(dir.join(f).is_file(), "{f}");
         }
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// The corner lenses' own kernels reach the retina: blurring the four corner lenses (a Gaussian focal spot of
+    /// 15 um sigma, 3 times the paper lens's Airy core) lowers the near glyph's sharpness below the on-axis
+    /// kernel's, and does not move the light; an array without four corners is refused.
+    #[test]
+    fn blurred_corner_lenses_blur_the_retinal_image() {
+        let (sys, _) = load_system(None, "paper-real").unwrap();
+        let n = 201;
+        let data = Array2::from_shape_fn((n, n), |(i, j)| {
+            let (x, y) = ((j as f64 - 100.0) * 0.5e-6, (i as f64 - 100.0) * 0.5e-6);
+            (-(x * x + y * y) / (2.0 * 15e-6f64.powi(2))).exp()
+        });
+        let blur = ii_view::psf::FocalPsf { data, pitch: 0.5e-6, source: "test blur".into(), power: None };
+        let rows = field_view(&sys, &[("blurred corners", blur.clone())]).unwrap();
+        assert_eq!(rows.len(), 2);
+        let (on_axis, blurred) = (&rows[0], &rows[1]);
+        assert!(on_axis.sharpness_near > 0.0 && blurred.sharpness_near < 0.99 * on_axis.sharpness_near, "{rows:?}");
+        assert!((blurred.retinal_light[1] - 1.0).abs() < 0.02 && blurred.retinal_light[0] == 0.0, "{rows:?}");
+        let one = ii_render::system::System { lens_count: [1, 4], ..sys.clone() };
+        assert!(field_view(&one, &[("blurred corners", blur)]).unwrap_err().to_string().contains("four distinct corner lenses"));
     }
 
     #[test]

@@ -260,6 +260,12 @@ class FieldDesign(Report):
     gds: Dict[str, Any]
     points: List[Dict[str, Any]]
     sweep: List[Dict[str, Any]]
+    mtf_frequency_per_m: float
+    mtf_cycles_per_deg: float
+    mtf_limit: List[float]
+    sharpness: str
+    view: List[Dict[str, Any]]
+    view_s: float
     history: List[Dict[str, Any]]
     objective_before: float
     objective_after: float
