@@ -620,12 +620,13 @@ impl Viewer {
     /// The bytes its prepared channels hold (the mapping's taps, the kernel and its transform), for caches that
     /// bound their memory.
     pub fn heap_bytes(&self) -> u64 {
-        let kernel = match &self.opts.psf {
+        let kernel = |m: &PsfModel| match m {
             PsfModel::Measured(f) => f.data.len() as u64 * 8,
             PsfModel::PerChannel(c) => c.iter().map(|c| c.focal.data.len() as u64 * 8).sum(),
             _ => 0,
         };
-        kernel + self.channels.iter().flatten().map(Channel::heap_bytes).sum::<u64>()
+        let own: u64 = self.opts.lens_psfs.iter().map(|l| kernel(&l.psf)).sum();
+        kernel(&self.opts.psf) + own + self.channels.iter().flatten().map(Channel::heap_bytes).sum::<u64>()
     }
 
     fn channel(&mut self, ch: usize) -> Result<&Channel> {
@@ -642,7 +643,15 @@ impl Viewer {
             let conv = FftConvolver::new(psf.data.view(), (n, n), ConvMode::Same, opts.parallelism)?;
             let mut lenses = Vec::new();
             for l in &opts.lens_psfs {
-                let own = channel_psf(&beam, &ViewOptions { psf: l.psf.clone(), lens_psfs: Vec::new(), ..opts.clone() })?;
+                // The lens's options without the other lenses' kernels (which can be large measured images).
+                let one = ViewOptions {
+                    retina: opts.retina,
+                    psf: l.psf.clone(),
+                    lens_psfs: Vec::new(),
+                    wavelengths: opts.wavelengths,
+                    parallelism: opts.parallelism,
+                };
+                let own = channel_psf(&beam, &one)?;
                 let c = FftConvolver::new(own.data.view(), (n, n), ConvMode::Same, opts.parallelism)?;
                 lenses.push(((l.lens[1], l.lens[0]), own, c));
             }

@@ -524,7 +524,7 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     let t = Instant::now();
     let view = match req.angle {
         Some(_) => Vec::new(),
-        None => {
+        None => (|| -> Result<Vec<ViewRow>> {
             let psf = |phase: &Array2<f64>, s: (f64, f64), name: &str| -> Result<ii_view::psf::FocalPsf> {
                 let y = focal(phase, s)?.0;
                 Ok(ii_view::psf::FocalPsf {
@@ -540,11 +540,12 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
                 ("hyperbolic corners", psf(&phase0, chief, "hyperbolic corner lens at the chief ray")?),
                 ("optimised corners", psf(&phase, chief, "optimised corner lens at the chief ray")?),
             ];
-            field_view(&sys, &cases).unwrap_or_else(|e| {
-                warnings.push(format!("the view chain was skipped: {e}"));
-                Vec::new()
-            })
-        }
+            field_view(&sys, &cases)
+        })()
+        .unwrap_or_else(|e| {
+            warnings.push(format!("the view chain was skipped: {e}"));
+            Vec::new()
+        }),
     };
     let view_s = t.elapsed().as_secs_f64();
     Ok(FieldReport {
@@ -1001,7 +1002,7 @@ fn through_view(sys: &ii_render::system::System, lenses: &[(&str, Vec<LensReport
         }
         cases.push((name.to_string(), ViewOptions { psf: PsfModel::PerChannel(channels), ..opts.clone() }, power));
     }
-    view_cases(sys, &glyphs, &cases)
+    view_cases(sys, &glyphs, &cases, true)
 }
 
 /// The view chain of a field-corrected corner lens: the paper's (green) glyphs seen with every lens's on-axis
@@ -1034,7 +1035,7 @@ fn field_view(sys: &ii_render::system::System, corners: &[(&str, ii_view::psf::F
         }
         cases.push((name.to_string(), ViewOptions { lens_psfs, ..opts.clone() }, [1.0; 3]));
     }
-    Ok(view_cases(sys, &paper_glyphs(sys, false)?, &cases)?.0)
+    Ok(view_cases(sys, &paper_glyphs(sys, false)?, &cases, false)?.0)
 }
 
 /// The view chain's options: the default kernels and colours, [`VIEW_RETINA`] samples over the default field.
@@ -1067,11 +1068,12 @@ fn paper_glyphs(sys: &ii_render::system::System, white: bool) -> Result<Vec<ii_r
 }
 
 /// The glyph experiment of [`through_view`] for each case (name, view options, kernel power per channel), the
-/// first the reference of the retinal light.
+/// first the reference of the retinal light; the whole scene's pictures too if `pictures_too`.
 fn view_cases(
     sys: &ii_render::system::System,
     glyphs: &[ii_render::scene::Layer],
     cases: &[(String, ii_view::image::ViewOptions, [f64; 3])],
+    pictures_too: bool,
 ) -> Result<ViewChain> {
     use crate::bifocal::Experiment;
     use ii_view::eye::Eye;
@@ -1088,7 +1090,7 @@ fn view_cases(
         let part = Part { system: sys.clone(), options: options.clone(), weight: 1.0 };
         let g = exp.images(&part)?;
         let (cue_near, cue_far) = exp.ratios(&g, &g, &retina)?;
-        for (e, glyph) in glyphs.iter().enumerate() {
+        for (e, glyph) in glyphs.iter().enumerate().filter(|_| pictures_too) {
             let eye = Eye::of_system(sys, glyph.z);
             let img =
                 ii_view::multiplex::Multiplexed::new(std::slice::from_ref(&part), &eye).map_err(failed)?.image(&both).map_err(bad_input)?;
@@ -1724,7 +1726,7 @@ mod tests {
     }
 
     /// The corner lenses' own kernels reach the retina: blurring the four corner lenses (a Gaussian focal spot of
-    /// 15 um sigma, 3 times the paper lens's Airy core) lowers the near glyph's sharpness below the on-axis
+    /// 15 um sigma, about twice the paper lens's first zero lambda F / D = 6.9 um) lowers the near glyph's sharpness below the on-axis
     /// kernel's, and does not move the light; an array without four corners is refused.
     #[test]
     fn blurred_corner_lenses_blur_the_retinal_image() {
