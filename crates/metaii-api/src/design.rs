@@ -434,16 +434,19 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
         let along = |u: (f64, f64)| metalens_sim::analysis::mtf_from_psf_along(psf.view(), &xs, &ys, u, nyquist);
         [along(radial), along(tangential)]
     };
-    // The point and the peak Strehl ratio, and the MTF, from one focal field each.
-    let strehls = |phase: &Array2<f64>, d: &Direction| -> Result<(f64, f64, [f64; 2])> {
+    // The point and the peak Strehl ratio, and the MTF, from one focal field each (kept for the chief ray,
+    // the first pupil point, whose fields the view chain takes as the corner lens's PSFs).
+    let strehls = |phase: &Array2<f64>, d: &Direction| -> Result<(f64, f64, [f64; 2], Field)> {
         let (y, peak) = peak_strehl(&lens, phase, &d.objective.propagator, f, &plans)?;
-        Ok((d.objective.value_of(&y) / d.bound, peak, mtf(&y)))
+        Ok((d.objective.value_of(&y) / d.bound, peak, mtf(&y), y))
     };
     let mut points = Vec::new();
+    let mut chief_fields = None;
     for (&p, dir) in pupil.iter().zip(&dirs) {
         let s = sines(centre, p, d);
-        let ((strehl_before, peak_strehl_before, mtf_before), (strehl_after, peak_strehl_after, mtf_after)) =
+        let ((strehl_before, peak_strehl_before, mtf_before, y_before), (strehl_after, peak_strehl_after, mtf_after, y_after)) =
             (strehls(&phase0, dir)?, strehls(&phase, dir)?);
+        chief_fields.get_or_insert((y_before, y_after));
         points.push(PupilPoint {
             pupil_m: [p.0, p.1],
             angle_rad: (s.0 * s.0 + s.1 * s.1).sqrt().asin(),
@@ -525,20 +528,19 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     let view = match req.angle {
         Some(_) => Vec::new(),
         None => (|| -> Result<Vec<ViewRow>> {
-            let psf = |phase: &Array2<f64>, s: (f64, f64), name: &str| -> Result<ii_view::psf::FocalPsf> {
-                let y = focal(phase, s)?.0;
-                Ok(ii_view::psf::FocalPsf {
-                    // The field's row 0 is at the bottom, the PSF's at the top.
-                    data: y.intensity().slice(ndarray::s![..;-1, ..]).to_owned(),
-                    pitch: lens.grid.dx,
-                    source: format!("design field, {name}"),
-                    power: None,
-                })
+            let psf = |y: &Field, name: &str| ii_view::psf::FocalPsf {
+                // The field's row 0 is at the bottom, the PSF's at the top.
+                data: y.intensity().slice(ndarray::s![..;-1, ..]).to_owned(),
+                pitch: lens.grid.dx,
+                source: format!("design field, {name}"),
+                power: None,
             };
+            let on_axis = shifted(&lens, (0.0, 0.0), f).propagate(&lens.field(&phase0)?, f, &plans).map_err(failed)?;
+            let (before, after) = chief_fields.as_ref().ok_or_else(|| failed("no pupil point"))?;
             let cases = [
-                ("on-axis PSF at the corners", psf(&phase0, (0.0, 0.0), "hyperbolic lens on axis")?),
-                ("hyperbolic corners", psf(&phase0, chief, "hyperbolic corner lens at the chief ray")?),
-                ("optimised corners", psf(&phase, chief, "optimised corner lens at the chief ray")?),
+                ("on-axis PSF at the corners", psf(&on_axis, "hyperbolic lens on axis")),
+                ("hyperbolic corners", psf(before, "hyperbolic corner lens at the chief ray")),
+                ("optimised corners", psf(after, "optimised corner lens at the chief ray")),
             ];
             field_view(&sys, &cases)
         })()
