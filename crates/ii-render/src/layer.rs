@@ -7,9 +7,17 @@ use crate::error::{Error, Result};
 /// The most layers a scene (and a look-up table) may have.
 pub const MAX_LAYERS: usize = 64;
 
-/// The most bytes a [`Layer`] holds per voxel: its RGB (3), its packed voxels (4) and its lit runs (8 bytes a
-/// run, at most one run per two voxels: 4), for memory estimates made before a layer exists.
-pub const MAX_BYTES_PER_VOXEL: u64 = 11;
+/// Columns per entry of a layer's lit-run index ([`Layer::row_runs_from`]).
+pub const RUN_BUCKET: usize = 16;
+
+/// The most bytes a `width x height` [`Layer`] holds, for memory estimates made before it exists: per voxel
+/// its RGB (3) and its packed voxel (4); per row its lit runs (8 bytes a run, at most `(width + 1) / 2` runs:
+/// `4 width + 4`), its lit span (8), where its runs start (4) and its run index (4 per [`RUN_BUCKET`] columns);
+/// and the last run start (4).
+pub fn max_heap_bytes(width: u64, height: u64) -> u64 {
+    let per_row = 11u64.saturating_mul(width).saturating_add(16).saturating_add(4 * width.div_ceil(RUN_BUCKET as u64));
+    per_row.saturating_mul(height).saturating_add(4)
+}
 
 /// One depth layer.
 #[derive(Clone, Debug, PartialEq)]
@@ -36,6 +44,10 @@ pub struct Layer {
     pub lit_runs: Vec<(u32, u32)>,
     /// Where each row's runs start in `lit_runs` (`height + 1` entries).
     pub lit_run_start: Vec<u32>,
+    /// The lit-run index: `lit_run_index[r * buckets + q]` (`buckets = width.div_ceil(RUN_BUCKET)`) is the
+    /// first of row `r`'s runs (an index into `lit_runs`) that ends after column `q * RUN_BUCKET`, so that a
+    /// renderer finds the runs a column range meets without scanning the row from its start.
+    pub lit_run_index: Vec<u32>,
     /// Where the image came from (for messages).
     pub source: String,
 }
@@ -60,6 +72,7 @@ impl Layer {
         }
         let packed: Vec<u32> = rgb.iter().map(|&[r, g, b]| u32::from_le_bytes([r, g, b, 0])).collect();
         let (lit_runs, lit_run_start) = lit_runs(&packed, width);
+        let lit_run_index = run_index(&lit_runs, &lit_run_start, width);
         let lit_span = lit_run_start
             .windows(2)
             .map(|w| match &lit_runs[w[0] as usize..w[1] as usize] {
@@ -67,19 +80,33 @@ impl Layer {
                 runs => (runs[0].0, runs[runs.len() - 1].1),
             })
             .collect();
-        Ok(Layer { z, pitch, width, height, rgb, packed, lit_span, lit_runs, lit_run_start, source })
+        Ok(Layer { z, pitch, width, height, rgb, packed, lit_span, lit_runs, lit_run_start, lit_run_index, source })
     }
 
-    /// The bytes the layer's buffers hold (RGB, packed voxels, lit spans and runs), for memory accounting.
+    /// The bytes the layer's buffers hold (RGB, packed voxels, lit spans, runs and their index), for memory
+    /// accounting; at most [`max_heap_bytes`].
     pub fn heap_bytes(&self) -> u64 {
-        (self.rgb.len() * 3 + self.packed.len() * 4 + self.lit_span.len() * 8 + self.lit_runs.len() * 8 + self.lit_run_start.len() * 4)
-            as u64
+        (self.rgb.len() * 3
+            + self.packed.len() * 4
+            + self.lit_span.len() * 8
+            + self.lit_runs.len() * 8
+            + self.lit_run_start.len() * 4
+            + self.lit_run_index.len() * 4) as u64
     }
 
     /// Row `r`'s lit runs `[start, end)` of columns, left to right.
     #[inline]
     pub fn row_runs(&self, r: usize) -> &[(u32, u32)] {
         &self.lit_runs[self.lit_run_start[r] as usize..self.lit_run_start[r + 1] as usize]
+    }
+
+    /// Row `r`'s lit runs from the first that may reach column `c` on (`c < width`): every run that ends after
+    /// `c` is in the slice, and before it at most the runs that end inside `c`'s bucket of [`RUN_BUCKET`]
+    /// columns. One look-up in the run index instead of a scan from the row's start.
+    #[inline]
+    pub fn row_runs_from(&self, r: usize, c: u32) -> &[(u32, u32)] {
+        let first = self.lit_run_index[r * self.width.div_ceil(RUN_BUCKET) + c as usize / RUN_BUCKET];
+        &self.lit_runs[first as usize..self.lit_run_start[r + 1] as usize]
     }
 
     /// The voxel index (row-major) containing `(x, y)`, or `None` outside the image: the conventions'
@@ -136,6 +163,24 @@ fn lit_runs(packed: &[u32], width: usize) -> (Vec<(u32, u32)>, Vec<u32>) {
         start.push(runs.len() as u32);
     }
     (runs, start)
+}
+
+/// The lit-run index of [`Layer::lit_run_index`]: per row and bucket of [`RUN_BUCKET`] columns, the first of the
+/// row's runs that ends after the bucket's first column (the row's end where none does).
+fn run_index(runs: &[(u32, u32)], start: &[u32], width: usize) -> Vec<u32> {
+    let buckets = width.div_ceil(RUN_BUCKET);
+    let mut index = Vec::with_capacity((start.len() - 1) * buckets);
+    for w in start.windows(2) {
+        let (mut i, end) = (w[0] as usize, w[1] as usize);
+        for q in 0..buckets {
+            let c = (q * RUN_BUCKET) as u32;
+            while i < end && runs[i].1 <= c {
+                i += 1;
+            }
+            index.push(i as u32);
+        }
+    }
+    index
 }
 
 /// The voxel (row-major index) of a `width x height` layer of voxel pitch `pitch` containing `(x, y)`: the
@@ -211,7 +256,31 @@ mod tests {
                     assert_eq!(l.row_runs(r), &want[..], "width {width}, fill {fill}, block {block}, row {r}");
                     let span = want.first().zip(want.last()).map_or((0, 0), |(a, b)| (a.0, b.1));
                     assert_eq!(l.lit_span[r], span);
+                    // The index: from any column, every run ending after it, and before those only runs that
+                    // end inside its bucket.
+                    for c in 0..width as u32 {
+                        let from = l.row_runs_from(r, c);
+                        let after: Vec<_> = want.iter().copied().filter(|run| run.1 > c).collect();
+                        assert!(from.ends_with(&after), "width {width}, row {r}, column {c}: {from:?}");
+                        let bucket = c - c % RUN_BUCKET as u32;
+                        assert!(from[..from.len() - after.len()].iter().all(|run| run.1 > bucket), "column {c}: {from:?}");
+                    }
                 }
+                assert!(l.heap_bytes() <= max_heap_bytes(width as u64, height as u64), "width {width}");
+            }
+        }
+    }
+
+    /// The estimate made before a layer exists bounds what it holds, for the most runs a row can have (every
+    /// other voxel lit) at widths around the index's bucket.
+    #[test]
+    fn max_heap_bytes_bounds_the_most_fragmented_layer() {
+        for width in (1..40).chain([255, 256, 257]) {
+            for height in [1, 2, 7] {
+                let rgb = (0..width * height).map(|i| if (i % width) % 2 == 0 { [9, 9, 9] } else { [0; 3] }).collect();
+                let l = Layer::new(-1e-2, 1e-5, width, height, rgb, "t").unwrap();
+                assert_eq!(l.lit_runs.len(), width.div_ceil(2) * height);
+                assert!(l.heap_bytes() <= max_heap_bytes(width as u64, height as u64), "{width} x {height}");
             }
         }
     }

@@ -334,9 +334,9 @@ pub fn points_to_layers(points: &[Point], n: usize, fill: usize, sys: &System, s
         ));
     }
     let voxels = |w: usize| (w as u64).pow(2);
-    // The layers (at most MAX_BYTES_PER_VOXEL a voxel) stay; one layer's depth buffer (8) and hole-filling copy (3)
+    // The layers (at most max_heap_bytes) stay; one layer's depth buffer (8 a voxel) and hole-filling copy (3)
     // are transient.
-    let bytes = plan.iter().map(|&(.., w)| crate::layer::MAX_BYTES_PER_VOXEL * voxels(w)).sum::<u64>()
+    let bytes = plan.iter().map(|&(.., w)| crate::layer::max_heap_bytes(w as u64, w as u64)).sum::<u64>()
         + plan.iter().map(|&(.., w)| 11 * voxels(w)).max().unwrap_or(0);
     optics_core::memory::check(&format!("{source}: {n} point layers"), bytes, max_bytes)?;
     let (mut lit_voxels, mut holes, mut filled) = (0usize, 0usize, 0usize);

@@ -6,7 +6,7 @@
 
 use crate::error::{Error, Result};
 use crate::layer::DiopterBins;
-pub use crate::layer::{Layer, MAX_LAYERS};
+pub use crate::layer::{Layer, MAX_LAYERS, RUN_BUCKET, max_heap_bytes};
 use crate::system::{DepthPlane, System, parse_toml};
 use optics_core::units::{Dimension, parse};
 use serde::Deserialize;
@@ -209,9 +209,9 @@ impl Scene {
             let img_path: PathBuf = base.join(&lf.image);
             let bytes = layer_image(&img_path)?;
             let (w, h, decoded) = optics_core::io::image_header(&bytes, &img_path)?;
-            let voxels = w as u64 * h as u64;
-            kept = kept.saturating_add(bytes.len() as u64).saturating_add(crate::layer::MAX_BYTES_PER_VOXEL * voxels);
-            peak = peak.max(decoded.saturating_add(crate::layer::MAX_BYTES_PER_VOXEL * voxels));
+            let layer_bytes = crate::layer::max_heap_bytes(w as u64, h as u64);
+            kept = kept.saturating_add(bytes.len() as u64).saturating_add(layer_bytes);
+            peak = peak.max(decoded.saturating_add(layer_bytes));
             // Checked as the files come in, so that a long list of large files is refused at the first too many.
             optics_core::memory::check(
                 &format!("{}: {} layer images", path.display(), file.layer.len()),
@@ -542,8 +542,8 @@ impl Rgbd {
             plan.push((zl, v, members, w));
         }
         let voxels = |w: usize| (w as u64).pow(2);
-        // The layers (at most MAX_BYTES_PER_VOXEL a voxel) stay; one layer's depth buffer (8) is transient.
-        let bytes = plan.iter().map(|p| crate::layer::MAX_BYTES_PER_VOXEL * voxels(p.3)).sum::<u64>()
+        // The layers (at most max_heap_bytes) stay; one layer's depth buffer (8 a voxel) is transient.
+        let bytes = plan.iter().map(|p| crate::layer::max_heap_bytes(p.3 as u64, p.3 as u64)).sum::<u64>()
             + plan.iter().map(|p| 8 * voxels(p.3)).max().unwrap_or(0);
         optics_core::memory::check(&format!("rgbd: {n} layers"), bytes, max_bytes)?;
         let mut layers = Vec::with_capacity(n);

@@ -10,9 +10,10 @@
 //!   registers ([`composite`]), so each output pixel is written once and no accumulator of the block is
 //!   painted eight times. Plain Rust, compiled for the baseline, AVX2 and AVX-512F.
 //!
-//! - `lit-copy` paints the runs like the portable kernel, but copies only the lit runs of each voxel row
-//!   ([`Layer::lit_runs`](crate::scene::Layer::lit_runs), found when the layer is made): no select, and
-//!   work in proportion to the lit voxels rather than to the pixels times the layers.
+//! - `lit-copy` paints the runs in the same order, but copies only the lit runs of each voxel row
+//!   ([`Layer::lit_runs`](crate::scene::Layer::lit_runs), found when the layer is made, with an index by
+//!   column), as RGB bytes straight into the output rows: no select, no accumulator and no packing, and work
+//!   in proportion to the lit voxels rather than to the pixels times the layers.
 //!
 //! Which is fastest depends on the CPU, not on its instruction set. On a Xeon with AVX-512 the masked stores
 //! won; on an AMD EPYC with AVX2 the masked `avx2` kernel took twice the portable loop's time. So the
@@ -112,57 +113,70 @@ impl Paint for Portable {
     }
 }
 
-/// Copies of the lit runs: every voxel of a run is lit, so painting it is a copy, and the black voxels
-/// between runs are never read.
-pub(super) struct LitCopy;
-
-impl Paint for LitCopy {
-    #[inline(always)]
-    fn blend(dst: &mut [u32], src: &[u32]) {
-        Portable::blend(dst, src)
-    }
-
-    #[inline(always)]
-    fn paint(dst: &mut [u32], layer: &Layer, row: u32, c0: u32) {
-        let c1 = c0 + dst.len() as u32;
-        let runs = layer.row_runs(row as usize);
-        let voxels = &layer.packed[row as usize * layer.width..][..layer.width];
-        // Every run that ends after c0 and starts before c1. A row has few runs, read in order: a linear scan
-        // (its loads independent) costs less than a binary search's chain of dependent loads.
-        for &(start, end) in runs {
-            if end <= c0 {
-                continue;
-            }
-            if start >= c1 {
-                break;
-            }
-            let (a, b) = (start.max(c0), end.min(c1));
-            copy_lit(&mut dst[(a - c0) as usize..(b - c0) as usize], &voxels[a as usize..b as usize]);
+/// Copy the lit voxels of `layer`'s voxel row `row`, columns `c0 .. c0 + dst.len() / 3`, as RGB bytes over `dst`
+/// (the lit-copy kernel's paint, [`SeparableLut::block_lit_rgb`](super::SeparableLut::block_lit_rgb)): the row's
+/// lit runs ([`Layer::row_runs_from`]) that meet the columns are copied from [`Layer::rgb`], and the black voxels
+/// between them are never read. `dst.len()` is a multiple of 3.
+///
+/// The copies are unchecked: each is clamped to the columns `c0 .. c1`, which are checked once against the row,
+/// so that they stay inside `dst` and the row whatever the runs hold (a run the clamp empties copies nothing).
+#[inline(always)]
+pub(super) fn copy_lit_runs(dst: &mut [u8], layer: &Layer, row: u32, c0: u32) {
+    let c1 = c0 + (dst.len() / 3) as u32;
+    let rgb = layer.rgb[row as usize * layer.width..][..layer.width].as_flattened();
+    assert!(c1 as usize <= layer.width, "columns inside the row");
+    let (d, s) = (dst.as_mut_ptr(), rgb.as_ptr());
+    for &(start, end) in layer.row_runs_from(row as usize, c0) {
+        if end <= c0 {
+            continue;
         }
+        if start >= c1 {
+            break;
+        }
+        let (a, b) = (start.max(c0), end.min(c1));
+        // SAFETY: c0 <= a and b <= c1 <= width, so bytes 3 (a - c0) .. 3 (b - c0) are inside `dst` (3 (c1 - c0)
+        // bytes) and 3 a .. 3 b inside the row (3 width bytes); the length is 0 where a run is empty.
+        unsafe { copy_short(d.add(3 * (a - c0) as usize), s.add(3 * a as usize), 3 * b.saturating_sub(a) as usize) }
     }
 }
 
-/// `dst = src` (equal lengths) for the short runs of a sparse layer, inline: 8 voxels at a time with the last 8
-/// overlapping, two overlapping 4s below 8, one by one below 4 (a `memcpy` call costs more than these).
+/// Copy `n` bytes from `s` to `d` (not overlapping) for the short runs of a sparse layer, inline, by a tree of
+/// lengths without a loop up to 64 bytes: two overlapping copies of 32, 16, 8 or 4 bytes (the first from the
+/// start, the second ending at the end), byte by byte below 4, and a loop of 32s with an overlapping last 32
+/// above 64 (a `memcpy` call costs more than these; a loop's varying trip count is a mispredicted branch per
+/// run). Tested against `copy_from_slice` at every length up to 140.
+///
+/// # Safety
+/// `s .. s + n` must be readable, `d .. d + n` writable, and the two must not overlap.
 #[inline(always)]
-fn copy_lit(dst: &mut [u32], src: &[u32]) {
-    let n = src.len();
-    assert_eq!(n, dst.len(), "copy lengths");
-    if n >= 8 {
-        let mut i = 0;
-        while i + 8 <= n {
-            dst[i..i + 8].copy_from_slice(&src[i..i + 8]);
-            i += 8;
-        }
-        if i < n {
-            dst[n - 8..].copy_from_slice(&src[n - 8..]);
-        }
-    } else if n >= 4 {
-        dst[..4].copy_from_slice(&src[..4]);
-        dst[n - 4..].copy_from_slice(&src[n - 4..]);
-    } else {
-        for (d, &v) in dst.iter_mut().zip(src) {
-            *d = v;
+pub(super) unsafe fn copy_short(d: *mut u8, s: *const u8, n: usize) {
+    use std::ptr::copy_nonoverlapping as copy;
+    // SAFETY (every block): each copy lies inside s .. s + n and d .. d + n (offsets >= 0, offset + size <= n).
+    unsafe {
+        if n > 32 {
+            if n > 64 {
+                let mut i = 0;
+                while i + 32 < n {
+                    copy(s.add(i), d.add(i), 32);
+                    i += 32;
+                }
+            } else {
+                copy(s, d, 32);
+            }
+            copy(s.add(n - 32), d.add(n - 32), 32);
+        } else if n >= 16 {
+            copy(s, d, 16);
+            copy(s.add(n - 16), d.add(n - 16), 16);
+        } else if n >= 8 {
+            copy(s, d, 8);
+            copy(s.add(n - 8), d.add(n - 8), 8);
+        } else if n >= 4 {
+            copy(s, d, 4);
+            copy(s.add(n - 4), d.add(n - 4), 4);
+        } else {
+            for i in 0..n {
+                *d.add(i) = *s.add(i);
+            }
         }
     }
 }
@@ -524,7 +538,7 @@ pub(super) fn block(isa: Isa, t: &SeparableLut, scene: &Scene, runs: &[Run], acc
         #[cfg(target_arch = "x86_64")]
         // SAFETY: an `Isa` of this kind is made only where AVX-512F was detected on this CPU.
         Kind::Avx512 => unsafe { block_avx512(t, scene, runs, acc, out) },
-        Kind::LitCopy => t.block::<LitCopy>(scene, runs, acc, out),
+        Kind::LitCopy => t.block_lit_rgb(scene, runs, out),
         _ => t.block::<Portable>(scene, runs, acc, out),
     }
 }

@@ -532,6 +532,35 @@ impl SeparableLut {
         }
     }
 
+    /// One block of pixel rows by the lit-copy kernel: clear the RGB rows, then paint every run (farthest layer
+    /// first) by copying the lit voxels it meets as RGB bytes straight into them ([`kernel::copy_lit_runs`]).
+    /// No accumulator and no packing: each lit voxel's 3 bytes are read once and written once per run. A
+    /// looked-up run tests each packed voxel and writes its 3 bytes. It trusts a layer's `rgb`, `packed` and
+    /// lit runs to agree, as [`Layer::new`] makes them.
+    #[inline(always)]
+    pub(super) fn block_lit_rgb(&self, scene: &Scene, runs: &[Run], rows_out: &mut [u8]) {
+        let (nx, nl) = (self.nx, self.layers);
+        rows_out.fill(0);
+        for run in runs {
+            let layer = &scene.layers[run.layer as usize];
+            let (d0, len) = (run.dst as usize, run.len as usize);
+            let out = &mut rows_out[run.k as usize * nx * 3..][..nx * 3];
+            if run.src != NONE {
+                let c0 = run.src - run.row * layer.width as u32;
+                kernel::copy_lit_runs(&mut out[3 * d0..3 * (d0 + len)], layer, run.row, c0);
+            } else {
+                let src = &layer.packed[run.row as usize * layer.width..][..layer.width];
+                let l = run.layer as usize;
+                for j in d0..d0 + len {
+                    let c = self.cols[(run.lens_row as usize * nx + j) * nl + l];
+                    if c != NONE && src[c as usize] != 0 {
+                        out[3 * j..3 * j + 3].copy_from_slice(&src[c as usize].to_le_bytes()[..3]);
+                    }
+                }
+            }
+        }
+    }
+
     /// The pixel rows from `r0` whose RGB bytes are `rows_out`, composited: per pixel row and segment, the lit
     /// layers' voxel runs are combined nearest first, `W` pixels at a time in registers
     /// ([`kernel::composite`]), into one row buffer `acc` that is written once per pixel and then packed as

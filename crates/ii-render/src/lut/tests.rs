@@ -235,8 +235,26 @@ fn the_fast_unpack_equals_the_plain_one() {
     }
 }
 
-/// The lit-copy paint (copies of the row's lit runs) and the default paint (a blend of the row's lit span)
-/// against the plain blend of the whole run, on seeded rows from all black to all lit, in blocks and speckle,
+/// The short copies of the lit-copy kernel against `copy_from_slice`, at every length up to 140 bytes and
+/// offsets 0-7, with guard bytes either side.
+#[test]
+#[allow(unsafe_code)]
+fn the_short_copy_equals_copy_from_slice() {
+    let src: Vec<u8> = (0..160u8).map(|i| i.wrapping_mul(37).wrapping_add(1)).collect();
+    for n in 0..=140 {
+        for off in 0..8 {
+            let mut want = vec![0xEEu8; 150];
+            want[off..off + n].copy_from_slice(&src[off..off + n]);
+            let mut got = vec![0xEEu8; 150];
+            // SAFETY: off + n <= 147 < 150 bytes of `got` and 160 of `src`; two distinct buffers.
+            unsafe { kernel::copy_short(got.as_mut_ptr().add(off), src.as_ptr().add(off), n) };
+            assert_eq!(got, want, "length {n}, offset {off}");
+        }
+    }
+}
+
+/// The lit-copy paint (copies of the row's lit runs, as RGB bytes) and the default paint (a blend of the row's
+/// lit span) against the plain blend of the whole run, on seeded rows from all black to all lit, in blocks and speckle,
 /// at every start and many lengths, with guard voxels either side.
 #[test]
 fn painting_lit_runs_equals_the_plain_blend_of_the_run() {
@@ -252,19 +270,24 @@ fn painting_lit_runs_equals_the_plain_blend_of_the_run() {
             for row in 0..2u32 {
                 let voxels = &layer.packed[row as usize * width..][..width];
                 for c0 in 0..width {
-                    for len in [0, 1, 3, 8, 9, 17, width].into_iter().filter(|&n| c0 + n <= width) {
+                    for len in [0, 1, 2, 3, 5, 6, 8, 9, 17, width].into_iter().filter(|&n| c0 + n <= width) {
                         let start: Vec<u32> = (0..len).map(|_| rng.gen_range(1..1 << 24)).collect();
                         let mut want = start.clone();
                         kernel::Portable::blend(&mut want, &voxels[c0..c0 + len]);
-                        for (name, paint) in [
-                            ("lit-copy", kernel::LitCopy::paint as fn(&mut [u32], &Layer, u32, u32)),
-                            ("portable", kernel::Portable::paint),
-                        ] {
-                            let mut dst = [vec![u32::MAX], start.clone(), vec![u32::MAX]].concat();
-                            paint(&mut dst[1..len + 1], &layer, row, c0 as u32);
-                            assert_eq!(dst[1..len + 1], want[..], "{name}: width {width}, fill {fill}, row {row}, c0 {c0}, len {len}");
-                            assert_eq!((dst[0], dst[len + 1]), (u32::MAX, u32::MAX), "{name}: wrote outside the run");
-                        }
+                        let mut dst = [vec![u32::MAX], start.clone(), vec![u32::MAX]].concat();
+                        kernel::Portable::paint(&mut dst[1..len + 1], &layer, row, c0 as u32);
+                        assert_eq!(dst[1..len + 1], want[..], "portable: width {width}, fill {fill}, row {row}, c0 {c0}, len {len}");
+                        assert_eq!((dst[0], dst[len + 1]), (u32::MAX, u32::MAX), "portable: wrote outside the run");
+                        // The lit copy writes RGB bytes: the same pixels, 3 bytes each, with guard bytes.
+                        let bytes = |v: &[u32]| v.iter().flat_map(|p| p.to_le_bytes()[..3].to_vec()).collect::<Vec<u8>>();
+                        let mut dst = [vec![0xAB; 3], bytes(&start), vec![0xCD; 3]].concat();
+                        kernel::copy_lit_runs(&mut dst[3..3 * len + 3], &layer, row, c0 as u32);
+                        assert_eq!(
+                            dst[3..3 * len + 3],
+                            bytes(&want)[..],
+                            "lit-copy: width {width}, fill {fill}, row {row}, c0 {c0}, len {len}"
+                        );
+                        assert_eq!((&dst[..3], &dst[3 * len + 3..]), (&[0xAB; 3][..], &[0xCD; 3][..]), "lit-copy: wrote outside the run");
                     }
                 }
             }
