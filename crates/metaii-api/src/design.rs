@@ -188,6 +188,14 @@ pub struct FieldReport {
     pub view: Vec<ViewRow>,
     /// Seconds of the view chain.
     pub view_s: f64,
+    /// The lens on axis by fig2's characterisation at the design wavelength (what `metaii fig2` measures of a
+    /// lens lit along its axis): `hyperbolic` and `optimised` (the continuous phases, one per cell), then
+    /// `hyperbolic-pillars` and `optimised-pillars` (their `levels` levels realised by the pillars of
+    /// `width_m`). The cost of the field correction on axis, in fig2's terms. A lens whose focus on the axis the
+    /// scan does not find (one corrected for a wide angle) has no row, and a warning says why.
+    pub fig2: Vec<Fig2Row>,
+    /// Seconds of the fig2 characterisations.
+    pub fig2_s: f64,
     /// Seconds of the ascent (all its evaluations).
     pub ascent_s: f64,
     /// Seconds per objective evaluation (value and gradient, all pupil points).
@@ -389,8 +397,9 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     // The estimate: each evaluation is a forward and a backward propagation per pupil point, four padded FFTs.
     let fft_s = padded_fft_s(n, ctx);
     let evals = (req.iterations as f64 * 1.3 + 2.0) * pupil.len() as f64 + (2 * req.sweep + 2 * pupil.len() + 4) as f64;
-    // Plus the pillar library's RCWA at the design wavelength, about two thread-seconds.
-    crate::work::check("design field", evals * 4.0 * fft_s + 2.0 / crate::work::threads(ctx.parallelism), ctx.max_time)?;
+    // Plus the pillar library's RCWA at the design wavelength and fig2's four characterisations, about two
+    // thread-seconds and one each.
+    crate::work::check("design field", evals * 4.0 * fft_s + 6.0 / crate::work::threads(ctx.parallelism), ctx.max_time)?;
     let plans = Plans::new(ctx.parallelism);
     let dirs: Vec<Direction> = pupil.iter().map(|&p| direction(&lens, sines(centre, p, d), f, &plans)).collect::<Result<_>>()?;
 
@@ -550,6 +559,23 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
         }),
     };
     let view_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let continuous = |p: &Array2<f64>| lens.cells_of(&(p.mapv(|v| Complex64::from_polar(1.0, v)) * &lens.amplitude.mapv(Complex64::from)));
+    // A lens corrected for a wide angle may have no focus on its axis that the scan finds: its row is then left
+    // out with a warning.
+    let mut fig2 = Vec::new();
+    for (name, r) in [
+        ("hyperbolic", characterised_cells("hyperbolic", &design, &lens, Some(continuous(&phase0)), lambda, &plans)),
+        ("optimised", characterised_cells("optimised", &design, &lens, Some(continuous(&phase)), lambda, &plans)),
+        ("hyperbolic-pillars", characterised("hyperbolic-pillars", &design, &lens, Some((&levels_before, &set)), lambda, &plans)),
+        ("optimised-pillars", characterised("optimised-pillars", &design, &lens, Some((&levels_after, &set)), lambda, &plans)),
+    ] {
+        match r {
+            Ok((row, _)) => fig2.push(row),
+            Err(e) => warnings.push(format!("fig2's characterisation of the {name} lens on axis failed: {e}")),
+        }
+    }
+    let fig2_s = t.elapsed().as_secs_f64();
     Ok(FieldReport {
         system: source,
         lens_centre_m: [centre.0, centre.1],
@@ -588,6 +614,8 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
         goal,
         view,
         view_s,
+        fig2,
+        fig2_s,
         ascent_s,
         evaluation_s: ascent_s / evaluations.max(1) as f64,
         total_s: t0.elapsed().as_secs_f64(),
@@ -670,6 +698,17 @@ impl FieldReport {
             s += &format!(
                 "view, {}: near glyph sharpness {:.4}, cue ratios {:.3} and {:.3}\n",
                 v.lens, v.sharpness_near, v.cue_ratio_near, v.cue_ratio_far
+            );
+        }
+        s += "on axis, by fig2's characterisation:\n";
+        for r in &self.fig2 {
+            s += &format!(
+                "  {:18} f {:.4} mm, FWHM {:.2} um, Strehl {:.3}, efficiency (iris of diameter 3 FWHM) {}\n",
+                r.lens,
+                r.focal_length_m * 1e3,
+                r.fwhm_m * 1e6,
+                r.strehl,
+                r.efficiency_iris.map_or("-".into(), |e| format!("{e:.4}"))
             );
         }
         s += &format!("goal {}", self.goal);
@@ -887,14 +926,16 @@ pub struct PillarsReport {
     pub pillar_levels_before: Array2<u8>,
 }
 
-/// One lens of `metaii design pillars` at one colour, by fig2's characterisation
+/// One lens of `metaii design pillars` at one colour, or of `metaii design field` at the design wavelength, by
+/// fig2's characterisation
 /// (`metalens_sim::analysis::lens::characterise`, its default settings but for the axial scan, one paraxial depth
 /// of focus either side of the colour's first-order focus: the focus found on the axis, its spot and both
 /// efficiency definitions of docs/fig2.md).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Fig2Row {
-    /// `paper` (the paper's design), `start` (the nearest-phase rule with the request's pillars) or
-    /// `optimised`.
+    /// For `design pillars`: `paper` (the paper's design), `start` (the nearest-phase rule with the request's
+    /// pillars) or `optimised`. For `design field`: `hyperbolic`, `optimised`, `hyperbolic-pillars` or
+    /// `optimised-pillars` ([`FieldReport::fig2`]).
     pub lens: String,
     /// Wavelength, m.
     pub wavelength_m: f64,
@@ -910,7 +951,8 @@ pub struct Fig2Row {
     pub efficiency_circle: Option<f64>,
 }
 
-/// A level map of `lens` with `set`'s transmissions at `w`, as a per-cell lens through fig2's characterisation.
+/// A level map of `lens` with `set`'s transmissions at `w`, as a per-cell lens through fig2's characterisation
+/// (the ideal lens without one).
 fn characterised(
     name: &str,
     design: &LensDesign,
@@ -919,12 +961,30 @@ fn characterised(
     w: f64,
     plans: &Plans,
 ) -> Result<(Fig2Row, LensReport)> {
-    use metalens_sim::analysis::lens::{Settings, characterise};
-    let model = match levels {
+    let cells = match levels {
         Some((levels, set)) => {
             let t = set.at(w).map_err(bad_input)?;
-            let cells = lens.cells_of(levels).mapv(|l| if l == OUTSIDE { Complex64::new(0.0, 0.0) } else { t[l as usize] });
-            let map = metalens_sim::design::CellMap { wavelength: w, first: (lens.i0, lens.i0), t: cells };
+            Some(lens.cells_of(levels).mapv(|l| if l == OUTSIDE { Complex64::new(0.0, 0.0) } else { t[l as usize] }))
+        }
+        None => None,
+    };
+    characterised_cells(name, design, lens, cells, w, plans)
+}
+
+/// A transmission per cell of `lens` (its `cells x cells` aperture square, zero outside the aperture) at `w`
+/// through fig2's characterisation, or the ideal lens for `None`.
+fn characterised_cells(
+    name: &str,
+    design: &LensDesign,
+    lens: &Lens,
+    cells: Option<Array2<Complex64>>,
+    w: f64,
+    plans: &Plans,
+) -> Result<(Fig2Row, LensReport)> {
+    use metalens_sim::analysis::lens::{Settings, characterise};
+    let model = match cells {
+        Some(t) => {
+            let map = metalens_sim::design::CellMap { wavelength: w, first: (lens.i0, lens.i0), t };
             LensDesign { model: PhaseModel::Cells(std::sync::Arc::new(map)), ..design.clone() }
         }
         None => LensDesign { model: PhaseModel::Ideal, ..design.clone() },
@@ -1707,6 +1767,15 @@ mod tests {
         // The pillars transmit 0.79-1.0 of the light, so the realised lenses fall below their ideal levels.
         for (p, q) in r.chief_strehl_pillars.iter().zip(&r.chief_strehl_quantised) {
             assert!(*p > 0.0 && p < q, "{:?} against {:?}", r.chief_strehl_pillars, r.chief_strehl_quantised);
+        }
+        // fig2 on axis: the continuous hyperbolic lens is near the diffraction limit, and each realised lens
+        // loses Strehl ratio and efficiency against its continuous phase.
+        let row = |name: &str| r.fig2.iter().find(|x| x.lens == name).unwrap_or_else(|| panic!("no fig2 row {name}: {:?}", r.fig2));
+        assert_eq!(r.fig2.len(), 4, "{:?}", r.fig2);
+        assert!(row("hyperbolic").strehl > 0.9, "{:?}", r.fig2);
+        for (c, p) in [("hyperbolic", "hyperbolic-pillars"), ("optimised", "optimised-pillars")] {
+            let (c, p) = (row(c), row(p));
+            assert!(p.strehl < c.strehl && p.efficiency_iris.unwrap() < c.efficiency_iris.unwrap(), "{p:?} against {c:?}");
         }
         let drawn = r.pillar_levels.iter().filter(|&&l| l != OUTSIDE && r.width_m[l as usize] > 0.0).count() as u64;
         assert!(r.gds.pillars > 0 && r.gds.pillars <= drawn && r.gds.pillars >= drawn * 9 / 10, "{:?} of {drawn}", r.gds);

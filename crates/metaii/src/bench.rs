@@ -21,15 +21,17 @@ pub enum What {
     /// RCWA: one pillar solve (Li and Laurent), the same without the parity-sector reduction, and the
     /// default library.
     Rcwa(crate::rcwa_study::BenchArgs),
-    /// One hot path (fft, propagation, rcwa, render, view) set up, then run `--reps` times on one thread: for
-    /// instruction counts under valgrind (scripts/bench_counts.py).
+    /// One hot path (the FFT, a propagation, RCWA solves, render frames, a retinal image, the design objective and
+    /// its gradient) set up, then run `--reps` times on one thread: for instruction counts under valgrind
+    /// (scripts/bench_counts.py).
     Count(CountArgs),
 }
 
 /// Arguments of `metaii bench count`.
 #[derive(clap::Args, Debug)]
 pub struct CountArgs {
-    /// The case: fft, propagation, rcwa, render or view.
+    /// The case: fft, propagation, rcwa, rcwa-circle, rcwa-reference, render, render-composite, render-lit-copy,
+    /// view, objective or gradient.
     pub case: String,
     /// Runs after the set-up (0: the set-up alone).
     #[arg(long, default_value_t = 1)]

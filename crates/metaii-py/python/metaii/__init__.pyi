@@ -266,6 +266,8 @@ class FieldDesign(Report):
     sharpness: str
     view: List[Dict[str, Any]]
     view_s: float
+    fig2: List[Dict[str, Any]]
+    fig2_s: float
     history: List[Dict[str, Any]]
     objective_before: float
     objective_after: float
