@@ -484,10 +484,9 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     };
     let (levels_before, levels_after) = (level_of(&phase0), level_of(&phase));
     let chief_p = shifted(&lens, chief, f);
-    let chief_strehl_pillars = [
-        peak_strehl_of(&lens, &pillar_field(&levels_before)?, &chief_p, f, &plans)?.1,
-        peak_strehl_of(&lens, &pillar_field(&levels_after)?, &chief_p, f, &plans)?.1,
-    ];
+    let (pillars_before, pillars_after) = (pillar_field(&levels_before)?, pillar_field(&levels_after)?);
+    let chief_strehl_pillars =
+        [peak_strehl_of(&lens, &pillars_before, &chief_p, f, &plans)?.1, peak_strehl_of(&lens, &pillars_after, &chief_p, f, &plans)?.1];
     let pillar_levels = lens.cells_of(&levels_after);
     let map = metalens_layout::layout::LensCells { i0: lens.i0, n: lens.cells, levels: pillar_levels.iter().copied().collect() };
     let one = ii_render::system::System { lens_count: [1, 1], ..sys.clone() };
@@ -560,17 +559,17 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     };
     let view_s = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let continuous = |p: &Array2<f64>| lens.cells_of(&(p.mapv(|v| Complex64::from_polar(1.0, v)) * &lens.amplitude.mapv(Complex64::from)));
-    // A lens corrected for a wide angle may have no focus on its axis that the scan finds: its row is then left
+    // Each lens field's cells: the continuous phases and the pillar fields the chief-ray Strehl ratios used. A
+    // lens corrected for a wide angle may have no focus on its axis that the scan finds: its row is then left
     // out with a warning.
     let mut fig2 = Vec::new();
-    for (name, r) in [
-        ("hyperbolic", characterised_cells("hyperbolic", &design, &lens, Some(continuous(&phase0)), lambda, &plans)),
-        ("optimised", characterised_cells("optimised", &design, &lens, Some(continuous(&phase)), lambda, &plans)),
-        ("hyperbolic-pillars", characterised("hyperbolic-pillars", &design, &lens, Some((&levels_before, &set)), lambda, &plans)),
-        ("optimised-pillars", characterised("optimised-pillars", &design, &lens, Some((&levels_after, &set)), lambda, &plans)),
+    for (name, y) in [
+        ("hyperbolic", &lens.field(&phase0)?),
+        ("optimised", &lens.field(&phase)?),
+        ("hyperbolic-pillars", &pillars_before),
+        ("optimised-pillars", &pillars_after),
     ] {
-        match r {
+        match characterised_cells(name, &design, &lens, Some(lens.cells_of(&y.data)), lambda, &plans) {
             Ok((row, _)) => fig2.push(row),
             Err(e) => warnings.push(format!("fig2's characterisation of the {name} lens on axis failed: {e}")),
         }
@@ -700,16 +699,9 @@ impl FieldReport {
                 v.lens, v.sharpness_near, v.cue_ratio_near, v.cue_ratio_far
             );
         }
-        s += "on axis, by fig2's characterisation:\n";
+        s += "on axis, by fig2's characterisation (focus found, FWHM, Strehl ratio, efficiency through the iris of diameter 3 FWHM):\n";
         for r in &self.fig2 {
-            s += &format!(
-                "  {:18} f {:.4} mm, FWHM {:.2} um, Strehl {:.3}, efficiency (iris of diameter 3 FWHM) {}\n",
-                r.lens,
-                r.focal_length_m * 1e3,
-                r.fwhm_m * 1e6,
-                r.strehl,
-                r.efficiency_iris.map_or("-".into(), |e| format!("{e:.4}"))
-            );
+            s += &format!("  {:18} {}\n", r.lens, r.measures());
         }
         s += &format!("goal {}", self.goal);
         s
@@ -949,6 +941,19 @@ pub struct Fig2Row {
     pub efficiency_iris: Option<f64>,
     /// Power within a circle of radius 3 FWHM over the incident power (fig2's `efficiency`).
     pub efficiency_circle: Option<f64>,
+}
+
+impl Fig2Row {
+    /// The row's measures for the designs' text output: focus, FWHM, Strehl ratio and the iris efficiency.
+    fn measures(&self) -> String {
+        format!(
+            "f {:.4} mm, FWHM {:.2} um, Strehl {:.3}, efficiency {}",
+            self.focal_length_m * 1e3,
+            self.fwhm_m * 1e6,
+            self.strehl,
+            self.efficiency_iris.map_or("-".into(), |e| format!("{e:.4}"))
+        )
+    }
 }
 
 /// A level map of `lens` with `set`'s transmissions at `w`, as a per-cell lens through fig2's characterisation
@@ -1621,15 +1626,7 @@ impl PillarsReport {
         );
         s += "fig2 (focus found, FWHM, Strehl ratio, efficiency through the iris of diameter 3 FWHM):\n";
         for r in &self.fig2 {
-            s += &format!(
-                "  {:9} {:.0} nm: f {:.4} mm, FWHM {:.2} um, Strehl {:.3}, efficiency {}\n",
-                r.lens,
-                r.wavelength_m * 1e9,
-                r.focal_length_m * 1e3,
-                r.fwhm_m * 1e6,
-                r.strehl,
-                r.efficiency_iris.map_or("-".into(), |e| format!("{e:.4}"))
-            );
+            s += &format!("  {:9} {:.0} nm: {}\n", r.lens, r.wavelength_m * 1e9, r.measures());
         }
         if !self.view.is_empty() {
             s += "view chain (the paper's focus-cue glyphs in white; R, G, B over the ideal lens's):\n";

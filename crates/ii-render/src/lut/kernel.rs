@@ -223,6 +223,12 @@ impl Isa {
         matches!(self.0, Kind::Composite | Kind::CompositeAvx2 | Kind::CompositeAvx512)
     }
 
+    /// Whether this paint kernel writes the RGB rows directly ([`SeparableLut::block_lit_rgb`](super::SeparableLut::block_lit_rgb)),
+    /// with no accumulator.
+    pub(super) fn paints_rgb(self) -> bool {
+        self.0 == Kind::LitCopy
+    }
+
     #[cfg(test)]
     pub(super) fn name(self) -> &'static str {
         self.public().name()

@@ -491,13 +491,15 @@ impl SeparableLut {
             let runs = &self.runs[self.block_start[i]..self.block_start[i + 1]];
             kernel::block(simd, self, scene, runs, acc, rows_out);
         };
+        // The lit-copy kernel paints the RGB rows themselves and needs no accumulator.
+        let acc_len = if simd.paints_rgb() { 0 } else { nx * BLOCK };
         match par {
             Parallelism::Sequential => {
-                let mut acc = vec![0u32; nx * BLOCK];
+                let mut acc = vec![0u32; acc_len];
                 out.chunks_mut(nx * 3 * BLOCK).enumerate().for_each(|b| paint(b, &mut acc));
             }
             Parallelism::Rayon => {
-                out.par_chunks_mut(nx * 3 * BLOCK).enumerate().for_each_init(|| vec![0u32; nx * BLOCK], |acc, b| paint(b, acc))
+                out.par_chunks_mut(nx * 3 * BLOCK).enumerate().for_each_init(|| vec![0u32; acc_len], |acc, b| paint(b, acc))
             }
         }
         Ok(())
@@ -507,7 +509,7 @@ impl SeparableLut {
     /// kernel so that it is compiled for that kernel's instruction set.
     #[inline(always)]
     pub(super) fn block<P: Paint>(&self, scene: &Scene, runs: &[Run], acc: &mut [u32], rows_out: &mut [u8]) {
-        let (nx, nl) = (self.nx, self.layers);
+        let nx = self.nx;
         acc.fill(0);
         for run in runs {
             let layer = &scene.layers[run.layer as usize];
@@ -517,14 +519,7 @@ impl SeparableLut {
                 let c0 = run.src - run.row * layer.width as u32;
                 P::paint(&mut acc[d0..d0 + len], layer, run.row, c0);
             } else {
-                let src = &layer.packed[run.row as usize * layer.width..][..layer.width];
-                let l = run.layer as usize;
-                for (j, d) in acc.iter_mut().enumerate().skip(d0).take(len) {
-                    let c = self.cols[(run.lens_row as usize * nx + j) * nl + l];
-                    if c != NONE && src[c as usize] != 0 {
-                        *d = src[c as usize];
-                    }
-                }
+                self.each_looked_up(run, layer, |j, v| acc[j] = v);
             }
         }
         for (row, row_out) in acc.chunks_exact(nx).zip(rows_out.chunks_exact_mut(nx * 3)) {
@@ -539,7 +534,7 @@ impl SeparableLut {
     /// lit runs to agree, as [`Layer::new`] makes them.
     #[inline(always)]
     pub(super) fn block_lit_rgb(&self, scene: &Scene, runs: &[Run], rows_out: &mut [u8]) {
-        let (nx, nl) = (self.nx, self.layers);
+        let nx = self.nx;
         rows_out.fill(0);
         for run in runs {
             let layer = &scene.layers[run.layer as usize];
@@ -549,14 +544,21 @@ impl SeparableLut {
                 let c0 = run.src - run.row * layer.width as u32;
                 kernel::copy_lit_runs(&mut out[3 * d0..3 * (d0 + len)], layer, run.row, c0);
             } else {
-                let src = &layer.packed[run.row as usize * layer.width..][..layer.width];
-                let l = run.layer as usize;
-                for j in d0..d0 + len {
-                    let c = self.cols[(run.lens_row as usize * nx + j) * nl + l];
-                    if c != NONE && src[c as usize] != 0 {
-                        out[3 * j..3 * j + 3].copy_from_slice(&src[c as usize].to_le_bytes()[..3]);
-                    }
-                }
+                self.each_looked_up(run, layer, |j, v| out[3 * j..3 * j + 3].copy_from_slice(&v.to_le_bytes()[..3]));
+            }
+        }
+    }
+
+    /// The lit voxels of a run whose columns are looked up one by one (`src` is [`NONE`]): `paint(j, voxel)` for
+    /// every pixel column `j` of the run whose voxel is lit, in order. Shared by the paint kernels.
+    #[inline(always)]
+    fn each_looked_up(&self, run: &Run, layer: &Layer, mut paint: impl FnMut(usize, u32)) {
+        let (nx, nl) = (self.nx, self.layers);
+        let src = &layer.packed[run.row as usize * layer.width..][..layer.width];
+        for j in run.dst as usize..(run.dst + run.len) as usize {
+            let c = self.cols[(run.lens_row as usize * nx + j) * nl + run.layer as usize];
+            if c != NONE && src[c as usize] != 0 {
+                paint(j, src[c as usize]);
             }
         }
     }
