@@ -13,9 +13,20 @@ use rayon::prelude::*;
 /// its columns up one by one instead.
 const MIN_PIECE: usize = 8;
 
-/// Pixel rows per block of the separable plan: the unit rayon splits a frame into, with one accumulator of
-/// `BLOCK Nx` voxels.
+/// The most pixel rows per block of the separable plan: the unit rayon splits a frame into, with one accumulator
+/// of `block Nx` voxels.
 const BLOCK: usize = 8;
+
+/// The RGB bytes a block of the separable plan is sized to (12 KiB): a wide panel gets fewer rows per block
+/// ([`block_rows`]), so that a block's output rows and accumulator stay in a core's L1 data cache while every
+/// layer is painted over them.
+const BLOCK_BYTES: usize = 12 << 10;
+
+/// Pixel rows per block for a panel `nx` pixels wide: [`BLOCK_BYTES`] of RGB rows, between 1 and [`BLOCK`]
+/// rows (8 at 400 pixels, 2 at 1920, 1 at 3840).
+pub(super) fn block_rows(nx: usize) -> usize {
+    (BLOCK_BYTES / (3 * nx.max(1))).clamp(1, BLOCK)
+}
 
 /// What a table was built for: each layer's depth, pitch and size, nearest first.
 pub(crate) type Signature = Vec<(f64, f64, usize, usize)>;
@@ -163,7 +174,9 @@ pub struct SeparableLut {
     rows: Vec<u32>,
     /// `cols[(b Nx + j) L + l]`: voxel column.
     cols: Vec<u32>,
-    /// The render plan: per block of [`BLOCK`] pixel rows, the runs to paint, farthest layer first
+    /// Pixel rows per block ([`block_rows`]).
+    block: usize,
+    /// The render plan: per block of `block` pixel rows, the runs to paint, farthest layer first
     /// (`block_start[i]..block_start[i + 1]`).
     runs: Vec<Run>,
     block_start: Vec<usize>,
@@ -297,15 +310,16 @@ impl SeparableLut {
                 }
             }
         }
-        // The plan: per block of BLOCK pixel rows, every (row, lens, layer) run, farthest layer first, and
+        // The plan: per block of `block` pixel rows, every (row, lens, layer) run, farthest layer first, and
         // within a layer by column and then row (consecutive runs read neighbouring voxel rows). Only a
         // pixel's own runs need the far-to-near order.
         let mut runs = Vec::new();
-        let mut block_start = Vec::with_capacity(ny.div_ceil(BLOCK) + 1);
-        for r0 in (0..ny).step_by(BLOCK) {
+        let block = block_rows(nx);
+        let mut block_start = Vec::with_capacity(ny.div_ceil(block) + 1);
+        for r0 in (0..ny).step_by(block) {
             block_start.push(runs.len());
             let first = runs.len();
-            for r in r0..(r0 + BLOCK).min(ny) {
+            for r in r0..(r0 + block).min(ny) {
                 let b = lens_row[r];
                 if b == NONE {
                     continue;
@@ -368,6 +382,7 @@ impl SeparableLut {
             lens_row,
             rows,
             cols,
+            block,
             runs,
             block_start,
             segs: csegs,
@@ -472,17 +487,17 @@ impl SeparableLut {
 
     fn render_isa(&self, scene: &Scene, out: &mut [u8], simd: kernel::Isa, par: Parallelism) -> Result<()> {
         check(&self.sig, scene, out, self.nx * self.ny)?;
-        let nx = self.nx;
+        let (nx, block) = (self.nx, self.block);
         if simd.composites() {
             let rows =
-                |(i, rows_out): (usize, &mut [u8]), acc: &mut Vec<u32>| kernel::composite_rows(simd, self, scene, i * BLOCK, rows_out, acc);
+                |(i, rows_out): (usize, &mut [u8]), acc: &mut Vec<u32>| kernel::composite_rows(simd, self, scene, i * block, rows_out, acc);
             match par {
                 Parallelism::Sequential => {
                     let mut acc = vec![0u32; nx];
-                    out.chunks_mut(nx * 3 * BLOCK).enumerate().for_each(|b| rows(b, &mut acc))
+                    out.chunks_mut(nx * 3 * block).enumerate().for_each(|b| rows(b, &mut acc))
                 }
                 Parallelism::Rayon => {
-                    out.par_chunks_mut(nx * 3 * BLOCK).enumerate().for_each_init(|| vec![0u32; nx], |acc, b| rows(b, acc))
+                    out.par_chunks_mut(nx * 3 * block).enumerate().for_each_init(|| vec![0u32; nx], |acc, b| rows(b, acc))
                 }
             }
             return Ok(());
@@ -492,14 +507,14 @@ impl SeparableLut {
             kernel::block(simd, self, scene, runs, acc, rows_out);
         };
         // The lit-copy kernel paints the RGB rows themselves and needs no accumulator.
-        let acc_len = if simd.paints_rgb() { 0 } else { nx * BLOCK };
+        let acc_len = if simd.paints_rgb() { 0 } else { nx * block };
         match par {
             Parallelism::Sequential => {
                 let mut acc = vec![0u32; acc_len];
-                out.chunks_mut(nx * 3 * BLOCK).enumerate().for_each(|b| paint(b, &mut acc));
+                out.chunks_mut(nx * 3 * block).enumerate().for_each(|b| paint(b, &mut acc));
             }
             Parallelism::Rayon => {
-                out.par_chunks_mut(nx * 3 * BLOCK).enumerate().for_each_init(|| vec![0u32; acc_len], |acc, b| paint(b, acc))
+                out.par_chunks_mut(nx * 3 * block).enumerate().for_each_init(|| vec![0u32; acc_len], |acc, b| paint(b, acc))
             }
         }
         Ok(())

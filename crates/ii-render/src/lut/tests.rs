@@ -52,14 +52,18 @@ fn render3(sys: &System, sc: &Scene, cal: &Calibration) -> (Vec<u8>, Vec<u8>, Op
 fn look_up_tables_equal_the_viewpoint_reference_pixel_for_pixel() {
     let mut rng = StdRng::seed_from_u64(2024);
     // The paper's panel; odd sizes with a fractional lens/pixel ratio; an array smaller than the panel
-    // (pixels outside stay black); one lens; a panel smaller than the array.
+    // (pixels outside stay black); one lens; a panel smaller than the array; wide panels, whose blocks have
+    // fewer rows (3 and 1), the last of them short.
     let cases = [
         system(400, 400, "4.6um", "460um", [4, 4], "5mm"),
         system(123, 77, "4.6um", "61.3um", [5, 3], "5.74mm"),
         system(101, 99, "5um", "100um", [3, 2], "5mm"),
         system(64, 48, "4.6um", "460um", [1, 1], "5mm"),
         system(90, 90, "4.6um", "230um", [3, 3], "5mm"),
+        system(1100, 31, "4.6um", "230um", [22, 1], "5mm"),
+        system(4100, 9, "4.6um", "460um", [41, 1], "5mm"),
     ];
+    assert_eq!([400, 1100, 1920, 4100].map(tables::block_rows), [8, 3, 2, 1], "rows per block");
     for (k, sys) in cases.iter().enumerate() {
         for cal in [
             Calibration::default(),
