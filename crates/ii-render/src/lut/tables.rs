@@ -218,9 +218,42 @@ fn median_of(t: &mut [f64]) -> f64 {
 /// always runs whole).
 pub const CHOICE_BUDGET_S: f64 = 0.15;
 
-/// After the first round, [`SeparableLut::choose_kernel`] times only the kernels whose fastest frame is
-/// within this factor of the fastest kernel's: the close contenders, which noise could reorder.
+/// After the first [`FULL_ROUNDS`], [`SeparableLut::choose_kernel`] times only the kernels whose fastest frame
+/// is within this factor of the fastest kernel's: the close contenders, which noise could reorder.
 pub const CONTENDER: f64 = 1.25;
+
+/// The rounds of [`SeparableLut::choose_kernel`] that time every kernel (budget allowing) before any is left
+/// out: with one, a single frame slowed by the machine (a burst of another process's work) left the fastest
+/// kernel out for good.
+pub const FULL_ROUNDS: usize = 2;
+
+/// The rule of [`SeparableLut::choose_kernel`] on timings alone: `frame(k)` times one frame of kernel `k` of
+/// `n`, `elapsed()` is the time since the choice began. Interleaved rounds, every kernel in the first
+/// [`FULL_ROUNDS`], then the contenders ([`CONTENDER`]), up to [`CHOICE_ROUNDS`] rounds while `elapsed()` is
+/// under [`CHOICE_BUDGET_S`] (the first round always runs whole). Returns the kernel with the fastest median
+/// frame, every kernel's median, and the rounds run.
+pub(super) fn choose_by(
+    n: usize,
+    mut frame: impl FnMut(usize) -> Result<f64>,
+    elapsed: impl Fn() -> f64,
+) -> Result<(usize, Vec<f64>, usize)> {
+    let mut times: Vec<Vec<f64>> = vec![Vec::new(); n];
+    let mut rounds = 0;
+    while rounds < CHOICE_ROUNDS && (rounds == 0 || elapsed() < CHOICE_BUDGET_S) {
+        let fastest = |t: &[f64]| t.iter().copied().fold(f64::INFINITY, f64::min);
+        let lead = times.iter().map(|t| fastest(t)).fold(f64::INFINITY, f64::min);
+        for (k, t) in times.iter_mut().enumerate() {
+            if rounds >= FULL_ROUNDS && fastest(t) > CONTENDER * lead {
+                continue;
+            }
+            t.push(frame(k)?);
+        }
+        rounds += 1;
+    }
+    let median: Vec<f64> = times.iter_mut().map(|t| median_of(t)).collect();
+    let i = (0..n).min_by(|&a, &b| median[a].total_cmp(&median[b])).expect("at least one kernel");
+    Ok((i, median, rounds))
+}
 
 /// A segment's layer whose columns are looked up one by one (see [`SeparableLut::build`]).
 const LOOKUP: u32 = u32::MAX - 1;
@@ -421,10 +454,11 @@ impl SeparableLut {
     }
 
     /// Choose the kernel by measurement, once per plan: render `scene` into `out` on the calling thread by
-    /// every kernel this CPU runs, then in further interleaved rounds by the contenders alone (those whose
-    /// fastest frame is within [`CONTENDER`] of the fastest so far), up to [`CHOICE_ROUNDS`] rounds while the
-    /// timing has taken under [`CHOICE_BUDGET_S`], and keep the kernel with the fastest median frame (what a
-    /// render loop sees; the fastest single frame is noisier). Later calls return the first choice.
+    /// every kernel this CPU runs, in [`FULL_ROUNDS`] interleaved rounds, then in further rounds by the
+    /// contenders alone (those whose fastest frame is within [`CONTENDER`] of the fastest so far), up to
+    /// [`CHOICE_ROUNDS`] rounds while the timing has taken under [`CHOICE_BUDGET_S`] (the first round always
+    /// runs whole), and keep the kernel with the fastest median frame (what a render loop sees; the fastest
+    /// single frame is noisier). Later calls return the first choice.
     /// `out` holds the frame (every kernel gives the same bytes). The first frame of
     /// [`render`](Self::render) calls this.
     pub fn choose_kernel(&self, scene: &Scene, out: &mut [u8]) -> Result<&KernelChoice> {
@@ -432,24 +466,13 @@ impl SeparableLut {
             return Ok(c);
         }
         let isas = kernel::supported();
-        let mut times: Vec<Vec<f64>> = vec![Vec::new(); isas.len()];
-        let mut rounds = 0;
         let started = std::time::Instant::now();
-        while rounds < CHOICE_ROUNDS && (rounds == 0 || started.elapsed().as_secs_f64() < CHOICE_BUDGET_S) {
-            let fastest = |t: &[f64]| t.iter().copied().fold(f64::INFINITY, f64::min);
-            let lead = times.iter().map(|t| fastest(t)).fold(f64::INFINITY, f64::min);
-            for (isa, t) in isas.iter().zip(&mut times) {
-                if rounds > 0 && fastest(t) > CONTENDER * lead {
-                    continue;
-                }
-                let clock = std::time::Instant::now();
-                self.render_isa(scene, out, *isa, Parallelism::Sequential)?;
-                t.push(clock.elapsed().as_secs_f64());
-            }
-            rounds += 1;
-        }
-        let median: Vec<f64> = times.iter_mut().map(|t| median_of(t)).collect();
-        let i = (0..isas.len()).min_by(|&a, &b| median[a].total_cmp(&median[b])).expect("the portable kernel at least");
+        let frame = |i: usize| {
+            let clock = std::time::Instant::now();
+            self.render_isa(scene, out, isas[i], Parallelism::Sequential)?;
+            Ok(clock.elapsed().as_secs_f64())
+        };
+        let (i, median, rounds) = choose_by(isas.len(), frame, || started.elapsed().as_secs_f64())?;
         let choice = KernelChoice { kernel: isas[i].public(), frame_s: isas.iter().map(|k| k.public()).zip(median).collect(), rounds };
         // Two threads rendering a first frame at once both measure; the first to finish is kept.
         let _ = self.choice.set((isas[i], choice));

@@ -100,6 +100,57 @@ fn look_up_tables_equal_the_viewpoint_reference_pixel_for_pixel() {
 
 /// The first frame chooses the kernel by timing every one the CPU runs: the choice is the fastest of its
 /// timings, it is kept for later frames, and the first frame's bytes are every kernel's.
+/// The choice's rule on scripted timings (a clock that advances by the frames' own times): a kernel whose first
+/// frame was slowed by the machine is timed again before any is left out, and still wins; a slow kernel is
+/// left out after the full rounds; the budget stops the rounds, but never the first.
+#[test]
+fn the_choice_survives_one_slowed_frame_and_drops_slow_kernels() {
+    use std::cell::{Cell, RefCell};
+    // Kernel 1 is the fastest (0.8 ms), but its first frame took 2.0 ms.
+    let true_s = [1.0e-3, 0.8e-3, 1.2e-3, 3.0e-3];
+    let clock = Cell::new(0.0);
+    let calls = RefCell::new(vec![0usize; 4]);
+    let frame = |k: usize| {
+        let mut c = calls.borrow_mut();
+        c[k] += 1;
+        let t = if k == 1 && c[k] == 1 { 2.0e-3 } else { true_s[k] };
+        clock.set(clock.get() + t);
+        Ok(t)
+    };
+    let (i, median, rounds) = tables::choose_by(4, frame, || clock.get()).unwrap();
+    assert_eq!(i, 1, "the fastest kernel is chosen despite its slowed first frame: {median:?}");
+    assert_eq!(rounds, CHOICE_ROUNDS);
+    let c = calls.borrow().clone();
+    assert_eq!(c[..2], [CHOICE_ROUNDS, CHOICE_ROUNDS], "the contenders are timed every round");
+    assert_eq!(c[2..], [FULL_ROUNDS, FULL_ROUNDS], "the kernels beyond CONTENDER x the fastest are left out after the full rounds");
+    assert!((median[1] - 0.8e-3).abs() < 1e-12 && (median[3] - 3.0e-3).abs() < 1e-12, "{median:?}");
+    // A frame longer than the budget: one round, every kernel timed once.
+    let long = Cell::new(0.0);
+    let (_, _, rounds) = tables::choose_by(
+        3,
+        |_| {
+            long.set(long.get() + CHOICE_BUDGET_S);
+            Ok(CHOICE_BUDGET_S)
+        },
+        || long.get(),
+    )
+    .unwrap();
+    assert_eq!(rounds, 1);
+    // A failed frame is the choice's error.
+    assert!(
+        tables::choose_by(
+            2,
+            |k| if k == 1 {
+                Err(crate::error::Error::Invalid { field: "f".into(), expected: "e".into(), got: "g".into() })
+            } else {
+                Ok(1.0)
+            },
+            || 0.0
+        )
+        .is_err()
+    );
+}
+
 #[test]
 fn the_first_frame_chooses_the_fastest_kernel_and_keeps_it() {
     let sys = system(400, 400, "4.6um", "460um", [4, 4], "5mm");
