@@ -30,7 +30,9 @@ pub(crate) use geometry::Geometry;
 pub use kernel::Kernel;
 pub use optics_core::fft::Parallelism;
 pub use reference::render_viewpoint;
-pub use tables::{CHOICE_BUDGET_S, CHOICE_ROUNDS, CONTENDER, FULL_ROUNDS, KernelChoice, Lut, SeparableLut};
+pub use tables::{
+    CHOICE_BUDGET_S, CHOICE_ROUNDS, CONTENDER, FULL_ROUNDS, KernelChoice, Lut, RECHECK_BAND, RECHECK_FIRST, RECHECK_LAST, SeparableLut,
+};
 pub(crate) use tables::{Signature, check, check_output, signature};
 
 /// No voxel: the ray misses the layer's image.

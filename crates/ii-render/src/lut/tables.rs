@@ -188,8 +188,9 @@ pub struct SeparableLut {
     /// voxel per pixel), [`NONE`] where the layer is absent, [`LOOKUP`] where each column is looked up.
     seg_cols: Vec<u32>,
     sig: Signature,
-    /// The paint kernel chosen by timing on the first frame ([`SeparableLut::choose_kernel`]).
-    choice: std::sync::OnceLock<(kernel::Isa, KernelChoice)>,
+    /// The paint kernel chosen by timing on the first frame ([`SeparableLut::choose_kernel`]), and what later
+    /// frames re-time ([`RECHECK_FIRST`]).
+    choice: std::sync::OnceLock<Chosen>,
 }
 
 /// The paint kernel a plan chose by timing every kernel the CPU runs on one of its frames.
@@ -227,16 +228,71 @@ pub const CONTENDER: f64 = 1.25;
 /// kernel out for good.
 pub const FULL_ROUNDS: usize = 2;
 
+/// The first frame after the choice at which a plan times its contenders again ([`SeparableLut::render_with`]);
+/// it does so again at every power of two up to [`RECHECK_LAST`]: frames 64, 128, ..., 65536.
+pub const RECHECK_FIRST: u64 = 64;
+
+/// The last frame at which a plan times its contenders again.
+pub const RECHECK_LAST: u64 = 1 << 16;
+
+/// The kernels timed again: those whose median frame in the first choice was within this factor of the chosen
+/// kernel's. Wider than [`CONTENDER`], since the first choice may have been timed while the machine was busy.
+pub const RECHECK_BAND: f64 = 2.0;
+
+/// A plan's kernel once chosen: the first choice, the kernel in use, and every timing so far.
+#[derive(Debug)]
+struct Chosen {
+    isas: Vec<kernel::Isa>,
+    first: KernelChoice,
+    /// Index into `isas` of the kernel frames are rendered by.
+    in_use: std::sync::atomic::AtomicUsize,
+    /// Frames rendered by [`SeparableLut::render_with`] since the choice.
+    frames: std::sync::atomic::AtomicU64,
+    /// Per kernel, its one-thread frames: the choice's, then the re-checks'. Locked only by a re-check.
+    times: std::sync::Mutex<Vec<Vec<f64>>>,
+    /// Whether a kernel is timed again ([`RECHECK_BAND`]).
+    band: Vec<bool>,
+    rechecks: std::sync::atomic::AtomicUsize,
+}
+
+impl Clone for Chosen {
+    fn clone(&self) -> Self {
+        use std::sync::atomic::Ordering::Relaxed;
+        Chosen {
+            isas: self.isas.clone(),
+            first: self.first.clone(),
+            in_use: self.in_use.load(Relaxed).into(),
+            frames: self.frames.load(Relaxed).into(),
+            times: std::sync::Mutex::new(self.times.lock().map(|t| t.clone()).unwrap_or_default()),
+            band: self.band.clone(),
+            rechecks: self.rechecks.load(Relaxed).into(),
+        }
+    }
+}
+
+/// A re-check's rule on timings alone: one more frame of every kernel of `band` by `frame(k)`, appended to
+/// `times[k]`; returns the kernel of `band` with the fastest median over all its frames.
+pub(super) fn recheck_by(times: &mut [Vec<f64>], band: &[bool], mut frame: impl FnMut(usize) -> Result<f64>) -> Result<usize> {
+    for (k, t) in times.iter_mut().enumerate() {
+        if band[k] {
+            t.push(frame(k)?);
+        }
+    }
+    let median = |k: usize| median_of(&mut times[k].clone());
+    Ok((0..times.len()).filter(|&k| band[k]).min_by(|&a, &b| median(a).total_cmp(&median(b))).expect("the chosen kernel is in the band"))
+}
+
 /// The rule of [`SeparableLut::choose_kernel`] on timings alone: `frame(k)` times one frame of kernel `k` of
 /// `n`, `elapsed()` is the time since the choice began. Interleaved rounds, every kernel in the first
 /// [`FULL_ROUNDS`], then the contenders ([`CONTENDER`]), up to [`CHOICE_ROUNDS`] rounds while `elapsed()` is
 /// under [`CHOICE_BUDGET_S`] (the first round always runs whole). Returns the kernel with the fastest median
-/// frame, every kernel's median, and the rounds run.
+/// frame, every kernel's median, the rounds run, and every kernel's frames.
+#[allow(clippy::type_complexity)]
 pub(super) fn choose_by(
     n: usize,
     mut frame: impl FnMut(usize) -> Result<f64>,
     elapsed: impl Fn() -> f64,
-) -> Result<(usize, Vec<f64>, usize)> {
+) -> Result<(usize, Vec<f64>, usize, Vec<Vec<f64>>)> {
     let mut times: Vec<Vec<f64>> = vec![Vec::new(); n];
     let mut rounds = 0;
     while rounds < CHOICE_ROUNDS && (rounds == 0 || elapsed() < CHOICE_BUDGET_S) {
@@ -250,9 +306,9 @@ pub(super) fn choose_by(
         }
         rounds += 1;
     }
-    let median: Vec<f64> = times.iter_mut().map(|t| median_of(t)).collect();
+    let median: Vec<f64> = times.iter().map(|t| median_of(&mut t.clone())).collect();
     let i = (0..n).min_by(|&a, &b| median[a].total_cmp(&median[b])).expect("at least one kernel");
-    Ok((i, median, rounds))
+    Ok((i, median, rounds, times))
 }
 
 /// A segment's layer whose columns are looked up one by one (see [`SeparableLut::build`]).
@@ -458,12 +514,13 @@ impl SeparableLut {
     /// contenders alone (those whose fastest frame is within [`CONTENDER`] of the fastest so far), up to
     /// [`CHOICE_ROUNDS`] rounds while the timing has taken under [`CHOICE_BUDGET_S`] (the first round always
     /// runs whole), and keep the kernel with the fastest median frame (what a render loop sees; the fastest
-    /// single frame is noisier). Later calls return the first choice.
+    /// single frame is noisier). Later calls return the first choice; later frames may change the kernel in
+    /// use ([`render_with`](Self::render_with)).
     /// `out` holds the frame (every kernel gives the same bytes). The first frame of
     /// [`render`](Self::render) calls this.
     pub fn choose_kernel(&self, scene: &Scene, out: &mut [u8]) -> Result<&KernelChoice> {
-        if let Some((_, c)) = self.choice.get() {
-            return Ok(c);
+        if let Some(c) = self.choice.get() {
+            return Ok(&c.first);
         }
         let isas = kernel::supported();
         let started = std::time::Instant::now();
@@ -472,16 +529,30 @@ impl SeparableLut {
             self.render_isa(scene, out, isas[i], Parallelism::Sequential)?;
             Ok(clock.elapsed().as_secs_f64())
         };
-        let (i, median, rounds) = choose_by(isas.len(), frame, || started.elapsed().as_secs_f64())?;
-        let choice = KernelChoice { kernel: isas[i].public(), frame_s: isas.iter().map(|k| k.public()).zip(median).collect(), rounds };
+        let (i, median, rounds, times) = choose_by(isas.len(), frame, || started.elapsed().as_secs_f64())?;
+        let band = median.iter().map(|&m| m <= RECHECK_BAND * median[i]).collect();
+        let first = KernelChoice { kernel: isas[i].public(), frame_s: isas.iter().map(|k| k.public()).zip(median).collect(), rounds };
+        let chosen =
+            Chosen { isas, first, in_use: i.into(), frames: 0.into(), times: std::sync::Mutex::new(times), band, rechecks: 0.into() };
         // Two threads rendering a first frame at once both measure; the first to finish is kept.
-        let _ = self.choice.set((isas[i], choice));
-        Ok(&self.choice.get().expect("set above").1)
+        let _ = self.choice.set(chosen);
+        Ok(&self.choice.get().expect("set above").first)
     }
 
     /// The kernel chosen by [`choose_kernel`](Self::choose_kernel), once a frame has been rendered.
     pub fn kernel_choice(&self) -> Option<&KernelChoice> {
-        self.choice.get().map(|(_, c)| c)
+        self.choice.get().map(|c| &c.first)
+    }
+
+    /// The kernel frames are rendered by now: the first choice, or the one a later re-check found faster
+    /// ([`render_with`](Self::render_with)); `None` before the first frame.
+    pub fn kernel_in_use(&self) -> Option<Kernel> {
+        self.choice.get().map(|c| c.isas[c.in_use.load(std::sync::atomic::Ordering::Relaxed)].public())
+    }
+
+    /// How many re-checks have run.
+    pub fn rechecks(&self) -> usize {
+        self.choice.get().map_or(0, |c| c.rechecks.load(std::sync::atomic::Ordering::Relaxed))
     }
 
     /// [`render_with`](Self::render_with) by a chosen kernel (for comparing them); refused for a kernel this
@@ -500,12 +571,34 @@ impl SeparableLut {
     /// many small frames may do better sequentially, or better still from a pool thread (inside
     /// `rayon::scope` or `ThreadPool::install`), where the caller works while the other threads wake
     /// (`metaii bench render` reports all three).
+    ///
+    /// The first frame chooses the kernel ([`choose_kernel`](Self::choose_kernel)). Frames [`RECHECK_FIRST`],
+    /// 128, 256, ... [`RECHECK_LAST`] after it are each rendered on the calling thread once by every kernel of
+    /// [`RECHECK_BAND`], timed, and the kernel with the fastest median over all its timings so far is used
+    /// from then on ([`kernel_in_use`](Self::kernel_in_use)): a first choice timed while the machine was busy
+    /// is corrected, at the cost of 11 slower frames in 65536.
     pub fn render_with(&self, scene: &Scene, out: &mut [u8], par: Parallelism) -> Result<()> {
-        match self.choice.get() {
-            Some((isa, _)) => self.render_isa(scene, out, *isa, par),
+        use std::sync::atomic::Ordering::Relaxed;
+        let Some(c) = self.choice.get() else {
             // The timing renders the frame.
-            None => self.choose_kernel(scene, out).map(|_| ()),
+            return self.choose_kernel(scene, out).map(|_| ());
+        };
+        let n = c.frames.fetch_add(1, Relaxed) + 1;
+        if (RECHECK_FIRST..=RECHECK_LAST).contains(&n) && n.is_power_of_two() {
+            // Another thread re-checking (or a panic in one) leaves this frame to the kernel in use.
+            if let Ok(mut times) = c.times.try_lock() {
+                let frame = |k: usize| {
+                    let clock = std::time::Instant::now();
+                    self.render_isa(scene, out, c.isas[k], Parallelism::Sequential)?;
+                    Ok(clock.elapsed().as_secs_f64())
+                };
+                let best = recheck_by(&mut times, &c.band, frame)?;
+                c.in_use.store(best, Relaxed);
+                c.rechecks.fetch_add(1, Relaxed);
+                return Ok(());
+            }
         }
+        self.render_isa(scene, out, c.isas[c.in_use.load(Relaxed)], par)
     }
 
     fn render_isa(&self, scene: &Scene, out: &mut [u8], simd: kernel::Isa, par: Parallelism) -> Result<()> {

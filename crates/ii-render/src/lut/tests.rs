@@ -117,7 +117,8 @@ fn the_choice_survives_one_slowed_frame_and_drops_slow_kernels() {
         clock.set(clock.get() + t);
         Ok(t)
     };
-    let (i, median, rounds) = tables::choose_by(4, frame, || clock.get()).unwrap();
+    let (i, median, rounds, times) = tables::choose_by(4, frame, || clock.get()).unwrap();
+    assert_eq!(times.iter().map(Vec::len).collect::<Vec<_>>(), [CHOICE_ROUNDS, CHOICE_ROUNDS, FULL_ROUNDS, FULL_ROUNDS]);
     assert_eq!(i, 1, "the fastest kernel is chosen despite its slowed first frame: {median:?}");
     assert_eq!(rounds, CHOICE_ROUNDS);
     let c = calls.borrow().clone();
@@ -126,7 +127,7 @@ fn the_choice_survives_one_slowed_frame_and_drops_slow_kernels() {
     assert!((median[1] - 0.8e-3).abs() < 1e-12 && (median[3] - 3.0e-3).abs() < 1e-12, "{median:?}");
     // A frame longer than the budget: one round, every kernel timed once.
     let long = Cell::new(0.0);
-    let (_, _, rounds) = tables::choose_by(
+    let (_, _, rounds, _) = tables::choose_by(
         3,
         |_| {
             long.set(long.get() + CHOICE_BUDGET_S);
@@ -151,6 +152,49 @@ fn the_choice_survives_one_slowed_frame_and_drops_slow_kernels() {
     );
 }
 
+/// A re-check's rule on scripted timings: a first choice timed in a busy phase (kernel 0, at 1.0 ms, while
+/// kernel 1 took 1.5 ms) gives way to kernel 1 once its later frames (0.7 ms) outnumber the busy ones; a
+/// kernel outside the band is never timed again.
+#[test]
+fn re_checks_correct_a_choice_timed_while_the_machine_was_busy() {
+    let mut times = vec![vec![1.0e-3; 3], vec![1.5e-3; 3], vec![5.0e-3; 2]];
+    let band = [true, true, false];
+    let later = [1.0e-3, 0.7e-3, 2.0e-3];
+    let mut picks = Vec::new();
+    for _ in 0..4 {
+        picks.push(tables::recheck_by(&mut times, &band, |k| Ok(later[k])).unwrap());
+    }
+    // Medians of kernel 1 over 4, 5, 6, 7 frames (3 of them 1.5 ms): 1.5, 1.5, 1.1, 0.7 ms against kernel 0's 1.0.
+    assert_eq!(picks, [0, 0, 0, 1]);
+    assert_eq!(times[2].len(), 2, "outside the band, not timed again");
+    let failed = || crate::error::Error::Invalid { field: "f".into(), expected: "e".into(), got: "g".into() };
+    assert!(tables::recheck_by(&mut times, &band, |_| Err(failed())).is_err());
+}
+
+/// Re-checks run at frames 64, 128, ... after the choice, and every frame, re-checked or not, is the frame.
+#[test]
+fn a_plan_re_checks_its_kernel_at_powers_of_two_and_keeps_the_bytes() {
+    let sys = system(90, 90, "4.6um", "230um", [3, 3], "5mm");
+    let mut rng = StdRng::seed_from_u64(11);
+    let sc = scene(&sys, 4, &mut rng);
+    let sep = SeparableLut::build(&sys, &sc.layers, &Calibration::default()).unwrap();
+    assert_eq!((sep.kernel_in_use(), sep.rechecks()), (None, 0));
+    let mut want = vec![0u8; 90 * 90 * 3];
+    Lut::build(&sys, &sc.layers, &Calibration::default()).unwrap().render(&sc, &mut want).unwrap();
+    let mut out = vec![1u8; want.len()];
+    sep.render(&sc, &mut out).unwrap();
+    let first = sep.kernel_choice().unwrap().kernel;
+    assert_eq!(sep.kernel_in_use(), Some(first));
+    for n in 1..=300u64 {
+        out.fill(1);
+        sep.render_with(&sc, &mut out, if n % 2 == 0 { Parallelism::Rayon } else { Parallelism::Sequential }).unwrap();
+        assert!(out == want, "frame {n}");
+        assert_eq!(sep.rechecks(), [64u64, 128, 256].iter().filter(|&&k| k <= n).count(), "frame {n}");
+    }
+    assert!(Kernel::available().contains(&sep.kernel_in_use().unwrap()));
+    assert_eq!(sep.kernel_choice().unwrap().kernel, first, "the first choice is kept as it was");
+}
+
 #[test]
 fn the_first_frame_chooses_the_fastest_kernel_and_keeps_it() {
     let sys = system(400, 400, "4.6um", "460um", [4, 4], "5mm");
@@ -173,6 +217,7 @@ fn the_first_frame_chooses_the_fastest_kernel_and_keeps_it() {
     sep.render_with(&sc, &mut again, Parallelism::Sequential).unwrap();
     assert!(again == want);
     assert_eq!(sep.kernel_choice(), Some(&c), "chosen once");
+    assert_eq!(sep.kernel_in_use(), Some(c.kernel), "no re-check before frame 64");
     // A scene the plan was not built for is refused before any timing.
     let fresh = SeparableLut::build(&sys, &sc.layers, &Calibration::default()).unwrap();
     assert!(fresh.render(&scene(&sys, 3, &mut rng), &mut again).is_err() && fresh.kernel_choice().is_none());

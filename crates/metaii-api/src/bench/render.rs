@@ -62,8 +62,14 @@ pub struct Report {
     pub separable_sequential_median_frame_s: Option<f64>,
     /// The paint kernel the plan chose by timing on its first frame (ii_render's `SeparableLut::choose_kernel`).
     pub kernel: String,
-    /// The first frame's timing that chose it: each kernel's fastest one-thread frame, by name.
+    /// The first frame's timing that chose it: each kernel's median one-thread frame, by name.
     pub kernel_choice_frame_s: BTreeMap<String, f64>,
+    /// The kernel the plan renders by after the run's frames from a pool thread and from outside it: the first
+    /// choice, or the one its re-checks at frames 64, 128, 256, ... found faster (ii_render's
+    /// `SeparableLut::render_with`).
+    pub kernel_in_use: String,
+    /// The re-checks run in those frames.
+    pub kernel_rechecks: usize,
     /// One-thread median frame of every kernel this CPU runs, by name.
     pub kernel_sequential_median_frame_s: BTreeMap<String, f64>,
     /// Seconds to build the full table.
@@ -131,6 +137,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let mut sep_equal = true;
     let mut kernels = BTreeMap::new();
     let mut choice = None;
+    let (mut in_use, mut rechecks) = (None, 0);
     let (sep_s, outside_s, sequential_s) = match &sep {
         Some(s) => {
             let c = s.choose_kernel(&sc, &mut out).map_err(failed)?.clone();
@@ -139,6 +146,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
             sep_equal &= out == lut_img;
             let outside = median_seconds(1, req.frames, || s.render_with(&sc, &mut out, par).map_err(failed))?;
             sep_equal &= out == lut_img;
+            (in_use, rechecks) = (s.kernel_in_use(), s.rechecks());
             let mut seq = None;
             for k in Kernel::available() {
                 let t = median_seconds(1, req.frames, || s.render_kernel(&sc, &mut out, Parallelism::Sequential, k).map_err(failed))?;
@@ -193,6 +201,8 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         separable_sequential_median_frame_s: sequential_s,
         kernel: choice.as_ref().map_or("none (the full table)".into(), |c| c.kernel.name().to_string()),
         kernel_choice_frame_s: choice.iter().flat_map(|c| c.frame_s.iter().map(|(k, t)| (k.name().to_string(), *t))).collect(),
+        kernel_in_use: in_use.map_or("none (the full table)".into(), |k| k.name().to_string()),
+        kernel_rechecks: rechecks,
         kernel_sequential_median_frame_s: kernels,
         lut_build_s,
         lut_bytes: lut.bytes(),
