@@ -18,8 +18,9 @@
 //! Which is fastest depends on the CPU, not on its instruction set. On a Xeon with AVX-512 the masked stores
 //! won; on an AMD EPYC with AVX2 the masked `avx2` kernel took twice the portable loop's time. So the
 //! kernel is chosen by timing each one the CPU runs on the plan's first frame
-//! ([`SeparableLut::choose_kernel`](super::SeparableLut::choose_kernel)); `metaii bench render` reports the
-//! choice and every kernel's one-thread time. All kernels give the same bytes (integer selects only; tested).
+//! ([`SeparableLut::choose_kernel`](super::SeparableLut::choose_kernel)), and timed again at frames 64, 128, ...
+//! ([`SeparableLut::render_with`](super::SeparableLut::render_with), `kernel_in_use`); `metaii bench render`
+//! reports the choice, the kernel in use after its frames, and every kernel's one-thread time. All kernels give the same bytes (integer selects only; tested).
 #![allow(unsafe_code)]
 
 use super::tables::{Run, SeparableLut};

@@ -18,8 +18,8 @@ const MIN_PIECE: usize = 8;
 const BLOCK: usize = 8;
 
 /// The RGB bytes a block of the separable plan is sized to (12 KiB): a wide panel gets fewer rows per block
-/// ([`block_rows`]), so that a block's output rows and accumulator stay in a core's L1 data cache while every
-/// layer is painted over them.
+/// ([`block_rows`]), so that a block's output rows and accumulator (`u32`, 4/3 of the RGB: 28 KiB in all)
+/// stay in a core's L1 data cache (32-48 KiB) while every layer is painted over them.
 const BLOCK_BYTES: usize = 12 << 10;
 
 /// Pixel rows per block for a panel `nx` pixels wide: [`BLOCK_BYTES`] of RGB rows, between 1 and [`BLOCK`]
@@ -201,7 +201,7 @@ pub struct KernelChoice {
     /// Each kernel's median one-thread frame over the rounds it was timed in, seconds, in
     /// [`Kernel::available`]'s order.
     pub frame_s: Vec<(Kernel, f64)>,
-    /// Interleaved rounds: every kernel in the first, the contenders in the rest.
+    /// Interleaved rounds: every kernel in the first [`FULL_ROUNDS`], the contenders in the rest.
     pub rounds: usize,
 }
 
@@ -248,8 +248,8 @@ struct Chosen {
     in_use: std::sync::atomic::AtomicUsize,
     /// Frames rendered by [`SeparableLut::render_with`] since the choice.
     frames: std::sync::atomic::AtomicU64,
-    /// Per kernel, its one-thread frames: the choice's, then the re-checks'. Locked only by a re-check.
-    times: std::sync::Mutex<Vec<Vec<f64>>>,
+    /// Per kernel, its one-thread frames in the choice, and in the re-checks. Locked only by a re-check.
+    times: std::sync::Mutex<Timings>,
     /// Whether a kernel is timed again ([`RECHECK_BAND`]).
     band: Vec<bool>,
     rechecks: std::sync::atomic::AtomicUsize,
@@ -263,23 +263,40 @@ impl Clone for Chosen {
             first: self.first.clone(),
             in_use: self.in_use.load(Relaxed).into(),
             frames: self.frames.load(Relaxed).into(),
-            times: std::sync::Mutex::new(self.times.lock().map(|t| t.clone()).unwrap_or_default()),
+            times: std::sync::Mutex::new(self.times.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clone()),
             band: self.band.clone(),
             rechecks: self.rechecks.load(Relaxed).into(),
         }
     }
 }
 
+/// Per kernel, its one-thread frames: `choice[k]` in the first choice, `later[k]` in the re-checks.
+#[derive(Clone, Debug, Default)]
+pub(super) struct Timings {
+    pub(super) choice: Vec<Vec<f64>>,
+    pub(super) later: Vec<Vec<f64>>,
+}
+
+/// The re-checks after which their own timings alone rank the kernels.
+pub const RECHECKS_ALONE: usize = 3;
+
 /// A re-check's rule on timings alone: one more frame of every kernel of `band` by `frame(k)`, appended to
-/// `times[k]`; returns the kernel of `band` with the fastest median over all its frames.
-pub(super) fn recheck_by(times: &mut [Vec<f64>], band: &[bool], mut frame: impl FnMut(usize) -> Result<f64>) -> Result<usize> {
-    for (k, t) in times.iter_mut().enumerate() {
-        if band[k] {
-            t.push(frame(k)?);
-        }
+/// `t.later[k]`; returns the kernel of `band` with the fastest median, over the re-checks' frames alone once
+/// there are [`RECHECKS_ALONE`] of them, and before that over the choice's and the re-checks' together (the
+/// choice's may have been timed while the machine was busy, and may be up to [`CHOICE_ROUNDS`] of them).
+pub(super) fn recheck_by(t: &mut Timings, band: &[bool], mut frame: impl FnMut(usize) -> Result<f64>) -> Result<usize> {
+    let n = band.len();
+    t.later.resize(n, Vec::new());
+    for k in (0..n).filter(|&k| band[k]) {
+        let s = frame(k)?;
+        t.later[k].push(s);
     }
-    let median = |k: usize| median_of(&mut times[k].clone());
-    Ok((0..times.len()).filter(|&k| band[k]).min_by(|&a, &b| median(a).total_cmp(&median(b))).expect("the chosen kernel is in the band"))
+    let median = |k: usize| {
+        let later = &t.later[k];
+        let mut v = if later.len() >= RECHECKS_ALONE { later.clone() } else { [&t.choice[k][..], &later[..]].concat() };
+        median_of(&mut v)
+    };
+    Ok((0..n).filter(|&k| band[k]).min_by(|&a, &b| median(a).total_cmp(&median(b))).expect("the chosen kernel is in the band"))
 }
 
 /// The rule of [`SeparableLut::choose_kernel`] on timings alone: `frame(k)` times one frame of kernel `k` of
@@ -532,8 +549,15 @@ impl SeparableLut {
         let (i, median, rounds, times) = choose_by(isas.len(), frame, || started.elapsed().as_secs_f64())?;
         let band = median.iter().map(|&m| m <= RECHECK_BAND * median[i]).collect();
         let first = KernelChoice { kernel: isas[i].public(), frame_s: isas.iter().map(|k| k.public()).zip(median).collect(), rounds };
-        let chosen =
-            Chosen { isas, first, in_use: i.into(), frames: 0.into(), times: std::sync::Mutex::new(times), band, rechecks: 0.into() };
+        let chosen = Chosen {
+            isas,
+            first,
+            in_use: i.into(),
+            frames: 0.into(),
+            times: std::sync::Mutex::new(Timings { choice: times, later: Vec::new() }),
+            band,
+            rechecks: 0.into(),
+        };
         // Two threads rendering a first frame at once both measure; the first to finish is kept.
         let _ = self.choice.set(chosen);
         Ok(&self.choice.get().expect("set above").first)
@@ -574,19 +598,28 @@ impl SeparableLut {
     ///
     /// The first frame chooses the kernel ([`choose_kernel`](Self::choose_kernel)). Frames [`RECHECK_FIRST`],
     /// 128, 256, ... [`RECHECK_LAST`] after it are each rendered on the calling thread once by every kernel of
-    /// [`RECHECK_BAND`], timed, and the kernel with the fastest median over all its timings so far is used
-    /// from then on ([`kernel_in_use`](Self::kernel_in_use)): a first choice timed while the machine was busy
-    /// is corrected, at the cost of 11 slower frames in 65536.
+    /// [`RECHECK_BAND`], timed, and the kernel with the fastest median is used from then on
+    /// ([`kernel_in_use`](Self::kernel_in_use); the median over the re-checks' timings alone from the
+    /// [`RECHECKS_ALONE`]th, frame 256): a first choice timed while the machine was busy is corrected, at the
+    /// cost of 11 slower frames in 65536.
     pub fn render_with(&self, scene: &Scene, out: &mut [u8], par: Parallelism) -> Result<()> {
         use std::sync::atomic::Ordering::Relaxed;
         let Some(c) = self.choice.get() else {
             // The timing renders the frame.
             return self.choose_kernel(scene, out).map(|_| ());
         };
+        // Only frames that render count (a refused scene is refused here, before the count).
+        check(&self.sig, scene, out, self.nx * self.ny)?;
         let n = c.frames.fetch_add(1, Relaxed) + 1;
         if (RECHECK_FIRST..=RECHECK_LAST).contains(&n) && n.is_power_of_two() {
-            // Another thread re-checking (or a panic in one) leaves this frame to the kernel in use.
-            if let Ok(mut times) = c.times.try_lock() {
+            // Another thread re-checking leaves this frame to the kernel in use; a panic in one left the timings
+            // whole (each is appended once timed), so they are used as they are.
+            let times = match c.times.try_lock() {
+                Ok(t) => Some(t),
+                Err(std::sync::TryLockError::Poisoned(p)) => Some(p.into_inner()),
+                Err(std::sync::TryLockError::WouldBlock) => None,
+            };
+            if let Some(mut times) = times {
                 let frame = |k: usize| {
                     let clock = std::time::Instant::now();
                     self.render_isa(scene, out, c.isas[k], Parallelism::Sequential)?;

@@ -98,8 +98,6 @@ fn look_up_tables_equal_the_viewpoint_reference_pixel_for_pixel() {
     }
 }
 
-/// The first frame chooses the kernel by timing every one the CPU runs: the choice is the fastest of its
-/// timings, it is kept for later frames, and the first frame's bytes are every kernel's.
 /// The choice's rule on scripted timings (a clock that advances by the frames' own times): a kernel whose first
 /// frame was slowed by the machine is timed again before any is left out, and still wins; a slow kernel is
 /// left out after the full rounds; the budget stops the rounds, but never the first.
@@ -107,7 +105,7 @@ fn look_up_tables_equal_the_viewpoint_reference_pixel_for_pixel() {
 fn the_choice_survives_one_slowed_frame_and_drops_slow_kernels() {
     use std::cell::{Cell, RefCell};
     // Kernel 1 is the fastest (0.8 ms), but its first frame took 2.0 ms.
-    let true_s = [1.0e-3, 0.8e-3, 1.2e-3, 3.0e-3];
+    let true_s = [0.9e-3, 0.8e-3, 1.2e-3, 3.0e-3];
     let clock = Cell::new(0.0);
     let calls = RefCell::new(vec![0usize; 4]);
     let frame = |k: usize| {
@@ -127,7 +125,7 @@ fn the_choice_survives_one_slowed_frame_and_drops_slow_kernels() {
     assert!((median[1] - 0.8e-3).abs() < 1e-12 && (median[3] - 3.0e-3).abs() < 1e-12, "{median:?}");
     // A frame longer than the budget: one round, every kernel timed once.
     let long = Cell::new(0.0);
-    let (_, _, rounds, _) = tables::choose_by(
+    let (_, _, rounds, times) = tables::choose_by(
         3,
         |_| {
             long.set(long.get() + CHOICE_BUDGET_S);
@@ -136,7 +134,7 @@ fn the_choice_survives_one_slowed_frame_and_drops_slow_kernels() {
         || long.get(),
     )
     .unwrap();
-    assert_eq!(rounds, 1);
+    assert_eq!((rounds, times), (1, vec![vec![CHOICE_BUDGET_S]; 3]));
     // A failed frame is the choice's error.
     assert!(
         tables::choose_by(
@@ -153,20 +151,20 @@ fn the_choice_survives_one_slowed_frame_and_drops_slow_kernels() {
 }
 
 /// A re-check's rule on scripted timings: a first choice timed in a busy phase (kernel 0, at 1.0 ms, while
-/// kernel 1 took 1.5 ms) gives way to kernel 1 once its later frames (0.7 ms) outnumber the busy ones; a
-/// kernel outside the band is never timed again.
+/// kernel 1 took 1.5 ms in all nine rounds) gives way to kernel 1 (0.7 ms later) at the third re-check, when the
+/// re-checks' own timings rank the kernels; a kernel outside the band is never timed again.
 #[test]
 fn re_checks_correct_a_choice_timed_while_the_machine_was_busy() {
-    let mut times = vec![vec![1.0e-3; 3], vec![1.5e-3; 3], vec![5.0e-3; 2]];
+    let mut times = tables::Timings { choice: vec![vec![1.0e-3; 9], vec![1.5e-3; 9], vec![5.0e-3; 2]], later: Vec::new() };
     let band = [true, true, false];
     let later = [1.0e-3, 0.7e-3, 2.0e-3];
     let mut picks = Vec::new();
     for _ in 0..4 {
         picks.push(tables::recheck_by(&mut times, &band, |k| Ok(later[k])).unwrap());
     }
-    // Medians of kernel 1 over 4, 5, 6, 7 frames (3 of them 1.5 ms): 1.5, 1.5, 1.1, 0.7 ms against kernel 0's 1.0.
-    assert_eq!(picks, [0, 0, 0, 1]);
-    assert_eq!(times[2].len(), 2, "outside the band, not timed again");
+    // Kernel 1's median: over its 9 + 1 and 9 + 2 frames 1.5 ms, then over the re-checks' alone 0.7 ms.
+    assert_eq!(picks, [0, 0, 1, 1]);
+    assert_eq!((times.choice[2].len(), times.later[2].len()), (2, 0), "outside the band, not timed again");
     let failed = || crate::error::Error::Invalid { field: "f".into(), expected: "e".into(), got: "g".into() };
     assert!(tables::recheck_by(&mut times, &band, |_| Err(failed())).is_err());
 }
@@ -195,6 +193,8 @@ fn a_plan_re_checks_its_kernel_at_powers_of_two_and_keeps_the_bytes() {
     assert_eq!(sep.kernel_choice().unwrap().kernel, first, "the first choice is kept as it was");
 }
 
+/// The first frame chooses the kernel by timing every one the CPU runs: the choice is the fastest of its
+/// timings, it is kept for later frames, and the first frame's bytes are every kernel's.
 #[test]
 fn the_first_frame_chooses_the_fastest_kernel_and_keeps_it() {
     let sys = system(400, 400, "4.6um", "460um", [4, 4], "5mm");

@@ -58,7 +58,7 @@ pub struct Report {
     pub separable_median_frame_s: Option<f64>,
     /// The same from outside the pool (each frame waits on pool wake-ups).
     pub separable_outside_pool_median_frame_s: Option<f64>,
-    /// The same on one thread with the default kernel.
+    /// The same on one thread with the kernel in use after the timed frames (`kernel_in_use`).
     pub separable_sequential_median_frame_s: Option<f64>,
     /// The paint kernel the plan chose by timing on its first frame (ii_render's `SeparableLut::choose_kernel`).
     pub kernel: String,
@@ -152,7 +152,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
                 let t = median_seconds(1, req.frames, || s.render_kernel(&sc, &mut out, Parallelism::Sequential, k).map_err(failed))?;
                 sep_equal &= out == lut_img;
                 kernels.insert(k.name().to_string(), t);
-                if k == c.kernel {
+                if Some(k) == in_use {
                     seq = Some(t);
                 }
             }
@@ -229,13 +229,14 @@ impl Report {
     pub fn text(&self) -> String {
         let ms = |v: Option<f64>| v.unwrap_or(f64::NAN) * 1e3;
         format!(
-            "{} x {} pixels, {} layers: {:.4} ms/frame ({}, {} kernel; {:.4} ms from outside the pool, {:.4} ms on one thread), full LUT {:.4} ms, viewpoint reference {:.3} ms ({:.0}x); output copy floor {:.4} ms",
+            "{} x {} pixels, {} layers: {:.4} ms/frame ({}, {} kernel, {} in use after its frames; {:.4} ms from outside the pool, {:.4} ms on one thread), full LUT {:.4} ms, viewpoint reference {:.3} ms ({:.0}x); output copy floor {:.4} ms",
             self.resolution[0],
             self.resolution[1],
             self.layers,
             self.median_frame_s * 1e3,
             self.method,
             self.kernel,
+            self.kernel_in_use,
             ms(self.separable_outside_pool_median_frame_s),
             ms(self.separable_sequential_median_frame_s),
             self.lut_median_frame_s * 1e3,
