@@ -32,7 +32,7 @@ pub use optics_core::fft::Parallelism;
 pub use reference::render_viewpoint;
 pub use tables::{
     CHOICE_BUDGET_S, CHOICE_ROUNDS, CONTENDER, FULL_ROUNDS, KernelChoice, Lut, RECHECK_BAND, RECHECK_FIRST, RECHECK_LAST, RECHECKS_ALONE,
-    SeparableLut,
+    SWITCH_MARGIN, SeparableLut,
 };
 pub(crate) use tables::{Signature, check, check_output, signature};
 

@@ -280,11 +280,16 @@ pub(super) struct Timings {
 /// The re-checks after which their own timings alone rank the kernels.
 pub const RECHECKS_ALONE: usize = 3;
 
+/// A re-check moves to another kernel only if its median is below the kernel in use's by this factor: kernels
+/// within a few per cent of each other would otherwise trade places on a busy machine's noise.
+pub const SWITCH_MARGIN: f64 = 1.1;
+
 /// A re-check's rule on timings alone: one more frame of every kernel of `band` by `frame(k)`, appended to
-/// `t.later[k]`; returns the kernel of `band` with the fastest median, over the re-checks' frames alone once
-/// there are [`RECHECKS_ALONE`] of them, and before that over the choice's and the re-checks' together (the
+/// `t.later[k]`; returns the kernel of `band` with the fastest median if it beats the kernel in use,
+/// `in_use`, by [`SWITCH_MARGIN`], else `in_use`. The medians are over the re-checks' frames alone once there
+/// are [`RECHECKS_ALONE`] of them, and before that over the choice's and the re-checks' together (the
 /// choice's may have been timed while the machine was busy, and may be up to [`CHOICE_ROUNDS`] of them).
-pub(super) fn recheck_by(t: &mut Timings, band: &[bool], mut frame: impl FnMut(usize) -> Result<f64>) -> Result<usize> {
+pub(super) fn recheck_by(t: &mut Timings, band: &[bool], in_use: usize, mut frame: impl FnMut(usize) -> Result<f64>) -> Result<usize> {
     let n = band.len();
     t.later.resize(n, Vec::new());
     for k in (0..n).filter(|&k| band[k]) {
@@ -296,7 +301,8 @@ pub(super) fn recheck_by(t: &mut Timings, band: &[bool], mut frame: impl FnMut(u
         let mut v = if later.len() >= RECHECKS_ALONE { later.clone() } else { [&t.choice[k][..], &later[..]].concat() };
         median_of(&mut v)
     };
-    Ok((0..n).filter(|&k| band[k]).min_by(|&a, &b| median(a).total_cmp(&median(b))).expect("the chosen kernel is in the band"))
+    let best = (0..n).filter(|&k| band[k]).min_by(|&a, &b| median(a).total_cmp(&median(b))).expect("the chosen kernel is in the band");
+    Ok(if SWITCH_MARGIN * median(best) < median(in_use) { best } else { in_use })
 }
 
 /// The rule of [`SeparableLut::choose_kernel`] on timings alone: `frame(k)` times one frame of kernel `k` of
@@ -598,8 +604,9 @@ impl SeparableLut {
     ///
     /// The first frame chooses the kernel ([`choose_kernel`](Self::choose_kernel)). Frames [`RECHECK_FIRST`],
     /// 128, 256, ... [`RECHECK_LAST`] after it are each rendered on the calling thread once by every kernel of
-    /// [`RECHECK_BAND`], timed, and the kernel with the fastest median is used from then on
-    /// ([`kernel_in_use`](Self::kernel_in_use); the median over the re-checks' timings alone from the
+    /// [`RECHECK_BAND`], timed, and the kernel with the fastest median is used from then on if it beats the
+    /// kernel in use by [`SWITCH_MARGIN`] ([`kernel_in_use`](Self::kernel_in_use); the median over the
+    /// re-checks' timings alone from the
     /// [`RECHECKS_ALONE`]th, frame 256): a first choice timed while the machine was busy is corrected, at the
     /// cost of 11 slower frames in 65536.
     pub fn render_with(&self, scene: &Scene, out: &mut [u8], par: Parallelism) -> Result<()> {
@@ -625,7 +632,7 @@ impl SeparableLut {
                     self.render_isa(scene, out, c.isas[k], Parallelism::Sequential)?;
                     Ok(clock.elapsed().as_secs_f64())
                 };
-                let best = recheck_by(&mut times, &c.band, frame)?;
+                let best = recheck_by(&mut times, &c.band, c.in_use.load(Relaxed), frame)?;
                 c.in_use.store(best, Relaxed);
                 c.rechecks.fetch_add(1, Relaxed);
                 return Ok(());

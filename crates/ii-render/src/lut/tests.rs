@@ -152,21 +152,30 @@ fn the_choice_survives_one_slowed_frame_and_drops_slow_kernels() {
 
 /// A re-check's rule on scripted timings: a first choice timed in a busy phase (kernel 0, at 1.0 ms, while
 /// kernel 1 took 1.5 ms in all nine rounds) gives way to kernel 1 (0.7 ms later) at the third re-check, when the
-/// re-checks' own timings rank the kernels; a kernel outside the band is never timed again.
+/// re-checks' own timings rank the kernels; a kernel outside the band is never timed again; a kernel faster by
+/// less than `SWITCH_MARGIN` does not displace the one in use, and one faster by more does.
 #[test]
 fn re_checks_correct_a_choice_timed_while_the_machine_was_busy() {
     let mut times = tables::Timings { choice: vec![vec![1.0e-3; 9], vec![1.5e-3; 9], vec![5.0e-3; 2]], later: Vec::new() };
     let band = [true, true, false];
     let later = [1.0e-3, 0.7e-3, 2.0e-3];
-    let mut picks = Vec::new();
+    let (mut picks, mut in_use) = (Vec::new(), 0);
     for _ in 0..4 {
-        picks.push(tables::recheck_by(&mut times, &band, |k| Ok(later[k])).unwrap());
+        in_use = tables::recheck_by(&mut times, &band, in_use, |k| Ok(later[k])).unwrap();
+        picks.push(in_use);
     }
     // Kernel 1's median: over its 9 + 1 and 9 + 2 frames 1.5 ms, then over the re-checks' alone 0.7 ms.
     assert_eq!(picks, [0, 0, 1, 1]);
     assert_eq!((times.choice[2].len(), times.later[2].len()), (2, 0), "outside the band, not timed again");
     let failed = || crate::error::Error::Invalid { field: "f".into(), expected: "e".into(), got: "g".into() };
-    assert!(tables::recheck_by(&mut times, &band, |_| Err(failed())).is_err());
+    assert!(tables::recheck_by(&mut times, &band, 0, |_| Err(failed())).is_err());
+    // The margin: kernel 1 at 0.95 ms (5 % faster) stays out; at 0.8 ms (20 % faster) it comes in.
+    for (k1, want) in [(0.95e-3, 0), (0.8e-3, 1)] {
+        let mut t = tables::Timings { choice: vec![vec![1.0e-3; 2], vec![k1; 2]], later: Vec::new() };
+        let timed = [1.0e-3, k1];
+        let picks: Vec<usize> = (0..3).map(|_| tables::recheck_by(&mut t, &[true, true], 0, |k| Ok(timed[k])).unwrap()).collect();
+        assert_eq!(picks, [want; 3], "kernel 1 at {k1} s");
+    }
 }
 
 /// Re-checks run at frames 64, 128, ... after the choice, and every frame, re-checked or not, is the frame.
