@@ -20,7 +20,8 @@
 //! kernel is chosen by timing each one the CPU runs on the plan's first frame
 //! ([`SeparableLut::choose_kernel`](super::SeparableLut::choose_kernel)), and timed again at frames 64, 128, ...
 //! ([`SeparableLut::render_with`](super::SeparableLut::render_with), `kernel_in_use`); `metaii bench render`
-//! reports the choice, the kernel in use after its frames, and every kernel's one-thread time. All kernels give the same bytes (integer selects only; tested).
+//! reports the choice, the kernel in use after its frames, and every kernel's one-thread time. All kernels
+//! give the same bytes (integer selects only; tested).
 #![allow(unsafe_code)]
 
 use super::tables::{Run, SeparableLut};

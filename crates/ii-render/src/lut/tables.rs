@@ -296,13 +296,15 @@ pub(super) fn recheck_by(t: &mut Timings, band: &[bool], in_use: usize, mut fram
         let s = frame(k)?;
         t.later[k].push(s);
     }
-    let median = |k: usize| {
-        let later = &t.later[k];
-        let mut v = if later.len() >= RECHECKS_ALONE { later.clone() } else { [&t.choice[k][..], &later[..]].concat() };
-        median_of(&mut v)
-    };
-    let best = (0..n).filter(|&k| band[k]).min_by(|&a, &b| median(a).total_cmp(&median(b))).expect("the chosen kernel is in the band");
-    Ok(if SWITCH_MARGIN * median(best) < median(in_use) { best } else { in_use })
+    let median: Vec<f64> = (0..n)
+        .map(|k| {
+            let later = &t.later[k];
+            let mut v = if later.len() >= RECHECKS_ALONE { later.clone() } else { [&t.choice[k][..], &later[..]].concat() };
+            median_of(&mut v)
+        })
+        .collect();
+    let best = (0..n).filter(|&k| band[k]).min_by(|&a, &b| median[a].total_cmp(&median[b])).expect("the chosen kernel is in the band");
+    Ok(if SWITCH_MARGIN * median[best] < median[in_use] { best } else { in_use })
 }
 
 /// The rule of [`SeparableLut::choose_kernel`] on timings alone: `frame(k)` times one frame of kernel `k` of
@@ -547,11 +549,7 @@ impl SeparableLut {
         }
         let isas = kernel::supported();
         let started = std::time::Instant::now();
-        let frame = |i: usize| {
-            let clock = std::time::Instant::now();
-            self.render_isa(scene, out, isas[i], Parallelism::Sequential)?;
-            Ok(clock.elapsed().as_secs_f64())
-        };
+        let frame = |i: usize| self.timed_frame(scene, out, isas[i]);
         let (i, median, rounds, times) = choose_by(isas.len(), frame, || started.elapsed().as_secs_f64())?;
         let band = median.iter().map(|&m| m <= RECHECK_BAND * median[i]).collect();
         let first = KernelChoice { kernel: isas[i].public(), frame_s: isas.iter().map(|k| k.public()).zip(median).collect(), rounds };
@@ -627,11 +625,7 @@ impl SeparableLut {
                 Err(std::sync::TryLockError::WouldBlock) => None,
             };
             if let Some(mut times) = times {
-                let frame = |k: usize| {
-                    let clock = std::time::Instant::now();
-                    self.render_isa(scene, out, c.isas[k], Parallelism::Sequential)?;
-                    Ok(clock.elapsed().as_secs_f64())
-                };
+                let frame = |k: usize| self.timed_frame(scene, out, c.isas[k]);
                 let best = recheck_by(&mut times, &c.band, c.in_use.load(Relaxed), frame)?;
                 c.in_use.store(best, Relaxed);
                 c.rechecks.fetch_add(1, Relaxed);
@@ -639,6 +633,13 @@ impl SeparableLut {
             }
         }
         self.render_isa(scene, out, c.isas[c.in_use.load(Relaxed)], par)
+    }
+
+    /// One frame by `isa` on the calling thread, timed (the kernel choice's and the re-checks' unit), seconds.
+    fn timed_frame(&self, scene: &Scene, out: &mut [u8], isa: kernel::Isa) -> Result<f64> {
+        let clock = std::time::Instant::now();
+        self.render_isa(scene, out, isa, Parallelism::Sequential)?;
+        Ok(clock.elapsed().as_secs_f64())
     }
 
     fn render_isa(&self, scene: &Scene, out: &mut [u8], simd: kernel::Isa, par: Parallelism) -> Result<()> {

@@ -98,6 +98,11 @@ fn look_up_tables_equal_the_viewpoint_reference_pixel_for_pixel() {
     }
 }
 
+/// A frame that failed, for the scripted timings.
+fn failed_frame() -> crate::error::Error {
+    crate::error::Error::Invalid { field: "frame".into(), expected: "a frame".into(), got: "a failure".into() }
+}
+
 /// The choice's rule on scripted timings (a clock that advances by the frames' own times): a kernel whose first
 /// frame was slowed by the machine is timed again before any is left out, and still wins; a slow kernel is
 /// left out after the full rounds; the budget stops the rounds, but never the first.
@@ -136,18 +141,7 @@ fn the_choice_survives_one_slowed_frame_and_drops_slow_kernels() {
     .unwrap();
     assert_eq!((rounds, times), (1, vec![vec![CHOICE_BUDGET_S]; 3]));
     // A failed frame is the choice's error.
-    assert!(
-        tables::choose_by(
-            2,
-            |k| if k == 1 {
-                Err(crate::error::Error::Invalid { field: "f".into(), expected: "e".into(), got: "g".into() })
-            } else {
-                Ok(1.0)
-            },
-            || 0.0
-        )
-        .is_err()
-    );
+    assert!(tables::choose_by(2, |k| if k == 1 { Err(failed_frame()) } else { Ok(1.0) }, || 0.0).is_err());
 }
 
 /// A re-check's rule on scripted timings: a first choice timed in a busy phase (kernel 0, at 1.0 ms, while
@@ -167,8 +161,7 @@ fn re_checks_correct_a_choice_timed_while_the_machine_was_busy() {
     // Kernel 1's median: over its 9 + 1 and 9 + 2 frames 1.5 ms, then over the re-checks' alone 0.7 ms.
     assert_eq!(picks, [0, 0, 1, 1]);
     assert_eq!((times.choice[2].len(), times.later[2].len()), (2, 0), "outside the band, not timed again");
-    let failed = || crate::error::Error::Invalid { field: "f".into(), expected: "e".into(), got: "g".into() };
-    assert!(tables::recheck_by(&mut times, &band, 0, |_| Err(failed())).is_err());
+    assert!(tables::recheck_by(&mut times, &band, 0, |_| Err(failed_frame())).is_err());
     // The margin: kernel 1 at 0.95 ms (5 % faster) stays out; at 0.8 ms (20 % faster) it comes in.
     for (k1, want) in [(0.95e-3, 0), (0.8e-3, 1)] {
         let mut t = tables::Timings { choice: vec![vec![1.0e-3; 2], vec![k1; 2]], later: Vec::new() };
