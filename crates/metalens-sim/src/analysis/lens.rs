@@ -413,7 +413,7 @@ pub fn characterise(
         let k = s.reference_points;
         let picks: Vec<usize> = if k == 1 { vec![ipk] } else { (0..k).map(|i| i * (s.nz - 1) / (k - 1)).collect() };
         for i in picks {
-            let v = crate::propagation::RayleighSommerfeld.at_points(&rfield, zs[i], &[(0.0, 0.0)], plans.parallelism())?[0].norm_sqr();
+            let v = crate::propagation::RayleighSommerfeld.on_axis(&rfield, zs[i], plans.parallelism())?.norm_sqr();
             reference.push((zs[i], axis[i], v));
         }
         lap("reference check", &mut t);

@@ -60,6 +60,64 @@ impl RayleighSommerfeld {
             .collect())
     }
 
+    /// The field at distance `z` on the optical axis `x = y = 0`: [`RayleighSommerfeld::at_points`] at
+    /// `(0, 0)`, with the same kernel values, summed in another order.
+    ///
+    /// On the axis the kernel depends on a sample only through `x'^2` and `y'^2`. The grid's columns `c` and
+    /// `nx - c` sit at exactly opposite `x` (`Grid::x` is `(c - nx / 2) dx`), and so do its rows. So the field
+    /// is first folded onto one quadrant (the four mirror samples added), and on a square grid also across
+    /// the diagonal, and the kernel is evaluated once per folded sample: about 1/8 as many kernel
+    /// evaluations for any field, symmetric or not. Each kernel value is computed from the same inputs as in
+    /// the direct sum, bit for bit; only the additions are reordered (tested against `at_points` to 1e-13 on
+    /// an asymmetric field).
+    pub fn on_axis(&self, field: &Field, z: f64, parallelism: Parallelism) -> Result<Complex64, Error> {
+        start(field, z)?;
+        if z == 0.0 {
+            return Err(Error::invalid("z", "z > 0 for the Rayleigh-Sommerfeld sum (its kernel is singular at z = 0)", ""));
+        }
+        let g = field.grid;
+        let k = field.k();
+        let (hx, hy) = (g.nx / 2, g.ny / 2);
+        // folded[b][a]: the samples at |x| = a dx and |y| = b dy, added.
+        let mut folded = Array2::<Complex64>::zeros((hy + 1, hx + 1));
+        for ((r, c), v) in field.data.indexed_iter() {
+            folded[[r.abs_diff(hy), c.abs_diff(hx)]] += *v;
+        }
+        let diagonal = g.dx == g.dy && hx == hy;
+        if diagonal {
+            for b in 0..=hy {
+                for a in 0..b {
+                    let v = folded[[a, b]];
+                    folded[[b, a]] += v;
+                    folded[[a, b]] = Complex64::new(0.0, 0.0);
+                }
+            }
+        }
+        let xs: Vec<f64> = (0..=hx).map(|a| g.x(hx + a)).collect();
+        let ys: Vec<f64> = (0..=hy).map(|b| g.y(hy + b)).collect();
+        let z2 = z * z;
+        // One row of the folded field, the same kernel as `at_points` with x = y = 0.
+        let row_sum = |b: usize| {
+            let mut acc = Complex64::new(0.0, 0.0);
+            for (a, &u) in folded.row(b).iter().enumerate() {
+                if u.norm_sqr() == 0.0 {
+                    continue;
+                }
+                let r2 = (0.0 - xs[a]).powi(2) + (0.0 - ys[b]).powi(2) + z2;
+                let r = r2.sqrt();
+                let h = Complex64::new(1.0 / r, -k) * Complex64::from_polar(z / (2.0 * std::f64::consts::PI * r2), k * r);
+                acc += u * h;
+            }
+            acc
+        };
+        // Rows summed in row order whatever the thread count: the same bits sequential or parallel.
+        let rows: Vec<Complex64> = match parallelism {
+            Parallelism::Sequential => (0..=hy).map(row_sum).collect(),
+            Parallelism::Rayon => (0..=hy).into_par_iter().map(row_sum).collect(),
+        };
+        Ok(rows.iter().sum::<Complex64>() * (g.dx * g.dy))
+    }
+
     /// The field at distance `z` along the x line at height `y`, at the given x positions.
     pub fn line_x(&self, field: &Field, z: f64, y: f64, xs: &[f64], parallelism: Parallelism) -> Result<Vec<Complex64>, Error> {
         let pts: Vec<(f64, f64)> = xs.iter().map(|&x| (x, y)).collect();

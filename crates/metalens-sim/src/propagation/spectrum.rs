@@ -4,10 +4,17 @@
 use super::asm::{band_limit, kz};
 use super::{Plans, check_z, fft_freq, par_map};
 use crate::Error;
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, Par};
 use ndarray::Array2;
 use num_complex::Complex64;
 use optics_core::Field;
 use optics_core::fft::Parallelism;
+
+/// Steps of the y-z recurrence between exact recomputations of the transfer factor. Each step's factor is
+/// rounded to about 1e-16, so 128 steps drift by at most about 1.4e-14 in phase, while the recomputation's
+/// complex exponential per plane wave costs some twenty steps: at 32 it took about 40 % of the map.
+const YZ_RESYNC: usize = 128;
 
 /// The angular spectrum of a (zero-padded) field, kept so that any number of distances and output points
 /// can be evaluated from it without another FFT.
@@ -166,47 +173,37 @@ impl AngularSpectrumPlane {
         let lim = self.limits(z);
         let two_pi = 2.0 * std::f64::consts::PI;
         let (nfy, nfx) = self.spectrum.dim();
-        let nx = xs.len();
-        // E_x[c][j] = exp(2 pi i fx_c x_j), computed once and shared by every spectrum row.
-        let ex: Vec<Complex64> =
-            self.fx.iter().flat_map(|&fx| xs.iter().map(move |&x| Complex64::from_polar(1.0, two_pi * fx * x))).collect();
-        // T[r][j] = sum_c A[r, c] H exp(2 pi i fx_c x_j): rows of the spectrum taken to the output xs.
-        let t: Vec<Vec<Complex64>> = par_map(self.parallelism, nfy, |r| {
-            let fy = self.fy[r];
-            let mut row = vec![Complex64::new(0.0, 0.0); nx];
-            for c in 0..nfx {
-                let a = self.spectrum[[r, c]];
-                if a.norm_sqr() == 0.0 {
-                    continue;
-                }
-                let v = a * self.h(self.fx[c], fy, z, lim);
-                for (o, e) in row.iter_mut().zip(&ex[c * nx..(c + 1) * nx]) {
-                    *o += v * e;
-                }
-            }
-            row
-        });
         let scale = self.dfx * self.dfy;
-        let rows: Vec<Vec<Complex64>> = par_map(self.parallelism, ys.len(), |i| {
-            let y = ys[i];
-            let mut out = vec![Complex64::new(0.0, 0.0); nx];
-            for (r, &fy) in self.fy.iter().enumerate() {
-                let e = Complex64::from_polar(scale, two_pi * fy * y);
-                for (o, tv) in out.iter_mut().zip(&t[r]) {
-                    *o += tv * e;
-                }
-            }
-            out
+        // The spectrum times the transfer function, and the two Fourier factors E_y[i][r] = scale exp(2 pi i
+        // fy_r y_i) and E_x[c][j] = exp(2 pi i fx_c x_j); the products are faer's blocked matrix products.
+        let rows: Vec<Vec<Complex64>> = par_map(self.parallelism, nfy, |r| {
+            (0..nfx)
+                .map(|c| {
+                    let a = self.spectrum[[r, c]];
+                    if a.norm_sqr() == 0.0 { a } else { a * self.h(self.fx[c], self.fy[r], z, lim) }
+                })
+                .collect()
         });
-        Array2::from_shape_vec((ys.len(), nx), rows.into_iter().flatten().collect())
-            .map_err(|e| Error::invalid("window", e.to_string(), ""))
+        let ah = Mat::<Complex64>::from_fn(nfy, nfx, |r, c| rows[r][c]);
+        let ex = Mat::<Complex64>::from_fn(nfx, xs.len(), |c, j| Complex64::from_polar(1.0, two_pi * self.fx[c] * xs[j]));
+        let ey = Mat::<Complex64>::from_fn(ys.len(), nfy, |i, r| Complex64::from_polar(scale, two_pi * self.fy[r] * ys[i]));
+        let par = match self.parallelism {
+            Parallelism::Sequential => Par::Seq,
+            Parallelism::Rayon => Par::rayon(0),
+        };
+        let mut t = Mat::<Complex64>::zeros(nfy, xs.len());
+        matmul(t.as_mut(), Accum::Replace, ah.as_ref(), ex.as_ref(), Complex64::new(1.0, 0.0), par);
+        let mut out = Mat::<Complex64>::zeros(ys.len(), xs.len());
+        matmul(out.as_mut(), Accum::Replace, ey.as_ref(), t.as_ref(), Complex64::new(1.0, 0.0), par);
+        Ok(Array2::from_shape_fn((ys.len(), xs.len()), |(i, j)| out[(i, j)]))
     }
 
     /// The field on the line `(x, ys)` for each of `nz` equally spaced distances `z0 + i dz`: row i is
     /// `z0 + i dz`, column j is `ys[j]`. The fast form of [`Self::line_y`] for y-z maps and on-axis scans:
     /// along the z steps each plane wave's transfer factor is advanced by one complex multiplication,
-    /// `H(z + dz) = H(z) exp(i kz dz)`, and recomputed exactly every 32 steps so rounding cannot build up;
-    /// the y sums are one matrix product. Same result as [`Self::line_y`] per z (tested).
+    /// `H(z + dz) = H(z) exp(i kz dz)`, and recomputed exactly every 128 steps (`YZ_RESYNC`) so rounding cannot
+    /// build up; the y sums are one matrix product. The mirror columns `fx` and `-fx` share `kz`, so their
+    /// x-phased amplitudes are added first and stepped once. Same result as [`Self::line_y`] per z (tested).
     pub fn yz_field(&self, z0: f64, dz: f64, nz: usize, x: f64, ys: &[f64]) -> Result<Array2<Complex64>, Error> {
         check_z(z0)?;
         if !(dz.is_finite() && dz >= 0.0) {
@@ -214,23 +211,45 @@ impl AngularSpectrumPlane {
         }
         check_z(z0 + dz * nz.saturating_sub(1) as f64)?;
         self.check_reach(&[x], ys)?;
-        const RESYNC: usize = 32;
         let two_pi = 2.0 * std::f64::consts::PI;
         let (nfy, nfx) = self.spectrum.dim();
         let zs: Vec<f64> = (0..nz).map(|i| z0 + dz * i as f64).collect();
         let lims: Vec<(f64, f64)> = zs.iter().map(|&z| self.limits(z)).collect();
+        // The column groups whose amplitudes are added before stepping: the columns fx and -fx (exact
+        // negatives on the grid) have the same kz, so their x-phased amplitudes step as one, which halves the
+        // work for any spectrum and any x. Groups are sorted by |fx|, so the band limit keeps a prefix.
+        let negative: std::collections::HashMap<u64, usize> =
+            (0..nfx).filter(|&c| self.fx[c] < 0.0).map(|c| (self.fx[c].to_bits(), c)).collect();
+        let mut paired = vec![false; nfx];
+        let mut groups: Vec<(f64, Vec<usize>)> = Vec::with_capacity(nfx);
+        for c in (0..nfx).filter(|&c| self.fx[c] >= 0.0) {
+            let mut members = vec![c];
+            if let Some(&m) = negative.get(&(-self.fx[c]).to_bits()).filter(|_| self.fx[c] > 0.0) {
+                members.push(m);
+                paired[m] = true;
+            }
+            groups.push((self.fx[c], members));
+        }
+        groups.extend((0..nfx).filter(|&c| self.fx[c] < 0.0 && !paired[c]).map(|c| (-self.fx[c], vec![c])));
+        groups.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let phase_x: Vec<Complex64> = (0..nfx).map(|c| Complex64::from_polar(1.0, two_pi * self.fx[c] * x)).collect();
         // R[r][i] = sum_c A[r, c] exp(2 pi i fx_c x) H(fx_c, fy_r, z_i), one spectrum row per task.
         let rsum: Vec<Vec<Complex64>> = par_map(self.parallelism, nfy, |r| {
             let fy = self.fy[r];
-            let cols: Vec<usize> = (0..nfx).filter(|&c| self.spectrum[[r, c]].norm_sqr() > 0.0).collect();
-            let base: Vec<Complex64> =
-                cols.iter().map(|&c| self.spectrum[[r, c]] * Complex64::from_polar(1.0, two_pi * self.fx[c] * x)).collect();
-            let kzs: Vec<Complex64> = cols.iter().map(|&c| kz(self.k, self.fx[c], fy)).collect();
+            let (mut fabs, mut base, mut kzs) = (Vec::with_capacity(groups.len()), Vec::with_capacity(groups.len()), Vec::new());
+            for (f, members) in &groups {
+                let b: Complex64 = members.iter().map(|&c| self.spectrum[[r, c]] * phase_x[c]).sum();
+                if b.norm_sqr() > 0.0 {
+                    fabs.push(*f);
+                    base.push(b);
+                    kzs.push(kz(self.k, self.fx[members[0]], fy));
+                }
+            }
             let step: Vec<Complex64> = kzs.iter().map(|k| (Complex64::i() * k * dz).exp()).collect();
-            let mut p = vec![Complex64::new(0.0, 0.0); cols.len()];
+            let mut p = vec![Complex64::new(0.0, 0.0); base.len()];
             let mut out = vec![Complex64::new(0.0, 0.0); nz];
             for (i, &z) in zs.iter().enumerate() {
-                if i % RESYNC == 0 {
+                if i % YZ_RESYNC == 0 {
                     for ((pv, b), k) in p.iter_mut().zip(&base).zip(&kzs) {
                         *pv = b * (Complex64::i() * k * z).exp();
                     }
@@ -243,11 +262,8 @@ impl AngularSpectrumPlane {
                 if self.band_limited && fy.abs() > ly {
                     continue;
                 }
-                out[i] = if self.band_limited {
-                    cols.iter().zip(&p).filter(|(c, _)| self.fx[**c].abs() <= lx).map(|(_, v)| v).sum()
-                } else {
-                    p.iter().sum()
-                };
+                let kept = if self.band_limited { fabs.partition_point(|&f| f <= lx) } else { p.len() };
+                out[i] = p[..kept].iter().sum();
             }
             out
         });

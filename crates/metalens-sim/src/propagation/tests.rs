@@ -307,20 +307,28 @@ fn square_aperture_matches_the_fresnel_integrals() {
 #[test]
 fn stepped_yz_field_equals_the_direct_line_cuts() {
     // The recurrence H(z + dz) = H(z) exp(i kz dz) against the transfer function evaluated afresh per z, over
-    // more than one resynchronisation period (32 steps), for the exact and the band-limited spectrum.
-    let f = square_aperture(48, LAMBDA / 2.0, 6.0 * LAMBDA);
+    // more than one resynchronisation period (128 steps), for the exact and the band-limited spectrum, on and
+    // off the line x = 0. The aperture is off centre and its field ramped, so the mirror columns that are
+    // stepped as one have unequal amplitudes.
+    let f = Field::from_fn(Grid::square(48, LAMBDA / 2.0).unwrap(), LAMBDA, |x, y| {
+        let inside = (x - 1.1 * LAMBDA).abs() <= 6.0 * LAMBDA && (y + 0.6 * LAMBDA).abs() <= 4.0 * LAMBDA;
+        if inside { Complex64::from_polar(1.0 + 0.1 * x / LAMBDA, 0.3 * y / LAMBDA) } else { Complex64::new(0.0, 0.0) }
+    })
+    .unwrap();
     let ys: Vec<f64> = (0..15).map(|i| (i as f64 - 7.0) * LAMBDA * 0.7).collect();
     for band_limited in [false, true] {
         let plane = AngularSpectrumPlane::new(&f, 2, band_limited, &PLANS).unwrap();
-        let (z0, dz, nz) = (3.0 * LAMBDA, 0.37 * LAMBDA, 70);
-        let m = plane.yz_field(z0, dz, nz, 0.4 * LAMBDA, &ys).unwrap();
-        let peak = m.iter().map(|v| v.norm()).fold(0.0, f64::max);
-        // Rounding: ~32 complex multiplications per step chain plus sums of ~10^4 terms.
-        let tol = 1e-12 * peak;
-        for i in [0, 1, 31, 32, 33, 69] {
-            let want = plane.line_y(z0 + dz * i as f64, 0.4 * LAMBDA, &ys).unwrap();
-            let err = m.row(i).iter().zip(&want).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
-            assert!(err < tol, "band_limited {band_limited}, step {i}: {err:e} > {tol:e}");
+        let (z0, dz, nz) = (3.0 * LAMBDA, 0.37 * LAMBDA, 140);
+        for x in [0.4 * LAMBDA, 0.0] {
+            let m = plane.yz_field(z0, dz, nz, x, &ys).unwrap();
+            let peak = m.iter().map(|v| v.norm()).fold(0.0, f64::max);
+            // Rounding: up to 128 complex multiplications per step chain plus sums of ~10^4 terms.
+            let tol = 1e-12 * peak;
+            for i in [0, 1, 31, 32, 33, 127, 128, 129, 139] {
+                let want = plane.line_y(z0 + dz * i as f64, x, &ys).unwrap();
+                let err = m.row(i).iter().zip(&want).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
+                assert!(err < tol, "band_limited {band_limited}, x {x:e}, step {i}: {err:e} > {tol:e}");
+            }
         }
     }
     let plane = AngularSpectrumPlane::new(&f, 2, false, &PLANS).unwrap();
@@ -389,4 +397,28 @@ fn one_plans_object_plans_each_shape_once_and_the_parallelism_does_not_change_th
     let rs = |p| RayleighSommerfeld.line_x(&f, z, 0.0, &xs, p).unwrap();
     assert_eq!(rs(Parallelism::Sequential), rs(Parallelism::Rayon));
     assert_eq!(seq.shapes().len(), 2, "the planes reused the padded plan");
+}
+
+#[test]
+fn the_folded_on_axis_sum_equals_the_direct_sum_for_an_asymmetric_field() {
+    // A field with no mirror symmetry (a tilted, off-centre, amplitude-ramped beam), on square grids of odd
+    // and even size (folded across the diagonal too) and on a rectangular one (quadrant fold only).
+    let beam = |x: f64, y: f64| {
+        let (u, v) = (x - 1.3 * LAMBDA, y + 0.4 * LAMBDA);
+        Complex64::from_polar(
+            (1.0 + 0.3 * x / LAMBDA) * (-(u * u + 2.0 * v * v) / (16.0 * LAMBDA * LAMBDA)).exp(),
+            0.7 * x / LAMBDA - 0.2 * y / LAMBDA,
+        )
+    };
+    for grid in [Grid::square(64, LAMBDA / 3.0), Grid::square(63, LAMBDA / 3.0), Grid::new(60, 45, LAMBDA / 3.0, LAMBDA / 2.5)] {
+        let f = Field::from_fn(grid.unwrap(), LAMBDA, beam).unwrap();
+        for z in [5.0 * LAMBDA, 40.0 * LAMBDA] {
+            let want = RayleighSommerfeld.at_points(&f, z, &[(0.0, 0.0)], Parallelism::Sequential).unwrap()[0];
+            let got = RayleighSommerfeld.on_axis(&f, z, Parallelism::Sequential).unwrap();
+            assert!((got - want).norm() <= 1e-13 * want.norm(), "{:?} z = {z}: {got} vs {want}", f.grid.shape());
+            assert_eq!(RayleighSommerfeld.on_axis(&f, z, Parallelism::Rayon).unwrap(), got, "the same bits on any thread count");
+        }
+    }
+    let f = gaussian(16, LAMBDA / 2.0, 2.0 * LAMBDA);
+    assert!(RayleighSommerfeld.on_axis(&f, 0.0, Parallelism::Sequential).is_err(), "z = 0 is refused");
 }
