@@ -20,5 +20,7 @@ echo "== pip install ./crates/metaii-py (into $venv)"
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --force-reinstall --no-deps ./crates/metaii-py
 echo "== pytest crates/metaii-py/tests"
 METAII_BIN="$PWD/target/release/metaii" "$venv/bin/python" -m pytest -q crates/metaii-py/tests
+echo "== an independent numpy RCWA against metaii's (scripts/numpy_rcwa.py --check)"
+"$venv/bin/python" scripts/numpy_rcwa.py --check
 echo "== browser test of metaii serve (scripts/browser_test.sh)"
 bash scripts/browser_test.sh
