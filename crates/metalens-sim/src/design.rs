@@ -378,9 +378,13 @@ impl LensDesign {
                 (None, None) => Complex64::from_polar(c, (self.delay(x, y) + error) * scale),
             }
         };
-        // Rows in parallel: a lattice-sampled lens is millions of samples.
-        let data: Vec<Complex64> = ys.par_iter().flat_map_iter(|&y| xs.iter().map(move |&x| sample(x, y))).collect();
-        let data = ndarray::Array2::from_shape_vec((n, n), data).map_err(|e| Error::invalid("grid", e.to_string(), ""))?;
+        // Rows in parallel, written in place: a lattice-sampled lens is millions of samples.
+        let mut data = ndarray::Array2::<Complex64>::zeros((n, n));
+        data.axis_iter_mut(ndarray::Axis(0)).into_par_iter().zip(ys.par_iter()).for_each(|(mut row, &y)| {
+            for (v, &x) in row.iter_mut().zip(&xs) {
+                *v = sample(x, y);
+            }
+        });
         Ok(Field::new(data, grid, wavelength)?)
     }
 
