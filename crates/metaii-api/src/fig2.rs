@@ -16,7 +16,9 @@ use metalens_sim::analysis::lens::{LensReport, Settings, characterise};
 use metalens_sim::design::{ApertureShape, ArrayDesign, PhaseModel, PillarSet, Variation};
 use metalens_sim::propagation::Plans;
 use ndarray::Array3;
+use optics_core::fft::Parallelism;
 use optics_core::plot::{Colormap, Heatmap, HeatmapGrid, LineChart, Origin, Series};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -553,33 +555,49 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let mut stages: BTreeMap<String, f64> = BTreeMap::new();
 
     // The lenses: identical ones are simulated once.
-    let t = Instant::now();
     let distinct = if variation.is_some() { lenses.len() } else { 1 };
-    ctx.progress.begin("fig2 lenses", distinct as u64);
-    let mut reports = Vec::with_capacity(distinct);
-    for l in &lenses[..distinct] {
-        reports.push(characterise(&l.design, lambda, l.phase_error.as_ref(), &settings, &plans).map_err(bad_input)?);
-        ctx.progress.advance(1);
-    }
-    ctx.progress.end();
-    stages.insert("lenses".into(), t.elapsed().as_secs_f64());
-    let report_of = |i: usize| &reports[if distinct == 1 { 0 } else { i }];
+    let lens_stage = || -> Result<(Vec<LensReport>, f64)> {
+        let t = Instant::now();
+        ctx.progress.begin("fig2 lenses", distinct as u64);
+        let mut reports = Vec::with_capacity(distinct);
+        for l in &lenses[..distinct] {
+            reports.push(characterise(&l.design, lambda, l.phase_error.as_ref(), &settings, &plans).map_err(bad_input)?);
+            ctx.progress.advance(1);
+        }
+        ctx.progress.end();
+        Ok((reports, t.elapsed().as_secs_f64()))
+    };
 
     // Dispersion: the nominal lens at each wavelength (the design wavelength's result is the first lens's
     // when the lenses are nominal). Only the on-axis scan (at half the samples), the focal plane and a reference
     // check at the focus are needed.
-    let t = Instant::now();
     let disp_settings =
         Settings { ny: 3, y_half: settings.window_half, nz: settings.nz.div_ceil(2).max(3), reference_points: 1, ..settings };
-    let mut dispersion = Vec::new();
-    for &w in &wavelengths {
+    let one_wavelength = |w: f64| -> Result<Option<LensReport>> {
         if (w / lambda - 1.0).abs() < 1e-9 && !variation.is_some() {
-            dispersion.push(None);
+            Ok(None)
         } else {
-            dispersion.push(Some(characterise(&array.lens, w, None, &disp_settings, &plans).map_err(bad_input)?));
+            Ok(Some(characterise(&array.lens, w, None, &disp_settings, &plans).map_err(bad_input)?))
         }
-    }
-    stages.insert("dispersion".into(), t.elapsed().as_secs_f64());
+    };
+    // The lenses and the wavelengths are independent. With a parallel context they run side by side (each
+    // parallel inside as well), which fills both cores through the stretches one of them runs on one thread;
+    // their stage times then overlap, and `total` is the wall time.
+    let (lens_out, disp_out) = match ctx.parallelism {
+        Parallelism::Sequential => (lens_stage(), {
+            let t = Instant::now();
+            wavelengths.iter().map(|&w| one_wavelength(w)).collect::<Result<Vec<_>>>().map(|d| (d, t.elapsed().as_secs_f64()))
+        }),
+        Parallelism::Rayon => rayon::join(lens_stage, || {
+            let t = Instant::now();
+            wavelengths.par_iter().map(|&w| one_wavelength(w)).collect::<Result<Vec<_>>>().map(|d| (d, t.elapsed().as_secs_f64()))
+        }),
+    };
+    let (reports, lens_s) = lens_out?;
+    let (dispersion, disp_s) = disp_out?;
+    stages.insert("lenses".into(), lens_s);
+    stages.insert("dispersion".into(), disp_s);
+    let report_of = |i: usize| &reports[if distinct == 1 { 0 } else { i }];
     // The paper reports one lens's focal plane, cross-section and MTF as representative: the first lens.
     let one = &reports[0];
     let disp: Vec<&LensReport> = dispersion.iter().map(|d| d.as_ref().unwrap_or(one)).collect();
@@ -901,6 +919,21 @@ mod tests {
         ] {
             let e = run(&req, &ctx).unwrap_err();
             assert!(e.is_input() && e.to_string().contains(want), "`{e}` lacks `{want}`");
+        }
+    }
+
+    /// A parallel context runs the lens and the wavelengths side by side; a sequential one runs them in turn.
+    /// Both give the same report.
+    #[test]
+    fn the_lens_and_the_wavelengths_give_the_same_report_side_by_side_or_in_turn() {
+        let req = Request { wavelengths: vec![460e-9, 547e-9, 630e-9], z_min: None, z_max: None, z_samples: 41, ..small() };
+        let (par, seq) = (run(&req, &Context::new()).unwrap(), run(&req, &Context::sequential()).unwrap());
+        assert_eq!(par.focal_length_m, seq.focal_length_m);
+        assert_eq!(par.fwhm_x_m, seq.fwhm_x_m);
+        assert_eq!(par.arrays.yz_maps, seq.arrays.yz_maps);
+        assert_eq!(par.dispersion.len(), 3);
+        for (a, b) in par.dispersion.iter().zip(&seq.dispersion) {
+            assert_eq!((a.wavelength_m, a.focal_length_m, a.fwhm_x_m), (b.wavelength_m, b.focal_length_m, b.fwhm_x_m));
         }
     }
 

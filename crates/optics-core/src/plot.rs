@@ -404,6 +404,7 @@ impl Heatmap {
         data: &Array2<f64>,
         lo: f64,
         hi: f64,
+        target: Target,
     ) -> std::result::Result<(), String> {
         root.fill(&WHITE).map_err(|x| format!("{x:?}"))?;
         let (w, _) = root.dim_in_pixel();
@@ -419,6 +420,7 @@ impl Heatmap {
             colormap: self.colormap,
             range: (lo, hi),
             font: 1.0,
+            target,
         };
         panel.draw(&main)?;
         draw_colorbar(&bar, self.colormap, (lo, hi), &self.value_label)?;
@@ -439,6 +441,8 @@ struct Panel<'a> {
     range: (f64, f64),
     /// Scale of fonts and label areas (1 for a full-size plot).
     font: f64,
+    /// The PNG gets its cells as one bitmap, the SVG as rectangles.
+    target: Target,
 }
 
 impl Panel<'_> {
@@ -456,6 +460,58 @@ impl Panel<'_> {
             .y_label_area_size(px(80.0))
             .build_cartesian_2d(x0.min(x1)..x0.max(x1), ylo..yhi)
             .map_err(|x| e(&x))?;
+        let data = self.data;
+        let (rows, cols) = data.dim();
+        let (cw, rh) = ((x1 - x0) / cols as f64, (y1 - y0) / rows as f64);
+        let row_of = |r: usize| match self.origin {
+            Origin::Lower => r,
+            Origin::Upper => rows - 1 - r,
+        };
+        if self.target == Target::Png {
+            // Each pixel of the plotting area takes the colour of the cell under its centre, and the area is
+            // one blit: drawing hundreds of thousands of cells as rectangles took most of a grid's time.
+            let area = chart.plotting_area();
+            let (px, py) = area.get_pixel_range();
+            let (w, h) = ((px.end - px.start).max(0) as usize, (py.end - py.start).max(0) as usize);
+            let colors: Vec<RGBColor> = data.iter().map(|&v| self.colormap.color((v - lo) / (hi - lo))).collect();
+            let mut buf = vec![0u8; 3 * w * h];
+            let (xl, xr) = (x0.min(x1), x0.max(x1));
+            for j in 0..h {
+                // Pixel rows run from the top (yhi) down.
+                let y = yhi - (j as f64 + 0.5) / h as f64 * (yhi - ylo);
+                let Some(r) = cell_index((y - y0) / rh, rows).map(row_of) else { continue };
+                for i in 0..w {
+                    let x = xl + (i as f64 + 0.5) / w as f64 * (xr - xl);
+                    if let Some(c) = cell_index((x - x0) / cw, cols) {
+                        let RGBColor(cr, cg, cb) = colors[r * cols + c];
+                        buf[3 * (j * w + i)..3 * (j * w + i) + 3].copy_from_slice(&[cr, cg, cb]);
+                    }
+                }
+            }
+            if let Some(bitmap) = BitMapElement::with_owned_buffer((xl, yhi), (w as u32, h as u32), buf) {
+                area.draw(&bitmap).map_err(|x| e(&x))?;
+            }
+        } else {
+            // One rectangle per run of equal colours along a row: the same picture, a fraction of the
+            // elements where the map is flat (most of a focal map is one dark colour).
+            let mut cells = Vec::new();
+            for (r, line) in data.rows().into_iter().enumerate() {
+                let ya = y0 + row_of(r) as f64 * rh;
+                let mut start = 0;
+                while start < cols {
+                    let color = self.colormap.color((line[start] - lo) / (hi - lo));
+                    let mut end = start + 1;
+                    while end < cols && self.colormap.color((line[end] - lo) / (hi - lo)) == color {
+                        end += 1;
+                    }
+                    let (xa, xb) = (x0 + start as f64 * cw, x0 + end as f64 * cw);
+                    cells.push(Rectangle::new([(xa, ya), (xb, ya + rh)], color.filled()));
+                    start = end;
+                }
+            }
+            chart.draw_series(cells).map_err(|x| e(&x))?;
+        }
+        // The axes over the cells, so that no cell hides an axis line.
         chart
             .configure_mesh()
             .disable_mesh()
@@ -469,21 +525,13 @@ impl Panel<'_> {
             .y_label_formatter(&|v| short(*v))
             .draw()
             .map_err(|x| e(&x))?;
-        let data = self.data;
-        let (rows, cols) = data.dim();
-        let (cw, rh) = ((x1 - x0) / cols as f64, (y1 - y0) / rows as f64);
-        let cells = data.indexed_iter().map(|((r, c), &v)| {
-            let row = match self.origin {
-                Origin::Lower => r,
-                Origin::Upper => rows - 1 - r,
-            };
-            let (xa, ya) = (x0 + c as f64 * cw, y0 + row as f64 * rh);
-            let color = self.colormap.color((v - lo) / (hi - lo));
-            Rectangle::new([(xa, ya), (xa + cw, ya + rh)], color.filled())
-        });
-        chart.draw_series(cells).map_err(|x| e(&x))?;
         Ok(())
     }
+}
+
+/// The cell holding fractional position `t` (in cells) along an axis of `n`, if inside.
+fn cell_index(t: f64, n: usize) -> Option<usize> {
+    (t >= 0.0 && t < n as f64).then(|| (t as usize).min(n - 1))
 }
 
 /// A colour bar for `range` with its label, filling `bar`.
@@ -593,6 +641,7 @@ impl Figure for HeatmapGrid {
                 colormap: self.colormap,
                 range: self.value_range,
                 font: 0.6,
+                target,
             };
             panel.draw(area)?;
         }
@@ -611,7 +660,7 @@ impl Figure for Heatmap {
             Target::Png => self.size.0 as usize,
             Target::Svg => 120,
         };
-        self.draw_on(root, &block_average(&self.data, cells, cells), lo, hi)
+        self.draw_on(root, &block_average(&self.data, cells, cells), lo, hi, target)
     }
 }
 
