@@ -236,7 +236,7 @@ def solve(cell, tr):
 
     if f == 0.0 or ep == eb:
         # No pillar: a uniform layer, analytic modes (W = I, diagonal V), as metaii.
-        w, q, lam_modes = None, None, None
+        w, q, lam_modes, omega2 = None, None, None, None
     else:
         # 1-D pieces: the bands' Toeplitz matrices and the lines' inverse rule (square lattice, square pillar:
         # x and y share them when the truncation's extents agree).
@@ -271,7 +271,8 @@ def solve(cell, tr):
         q[:b, a:] = eyy - np.diag(kx_oo * kx_oo)
         q[b:, :a] = np.diag(ky * ky) - exx
         q[b + tr.oo_in_ee, a + np.arange(b)] = -kxky_oo
-        s2, w = np.linalg.eig(p @ q)
+        omega2 = p @ q
+        s2, w = np.linalg.eig(omega2)
         lam_modes = forward_root(s2)
 
     def kz(eps):
@@ -329,6 +330,7 @@ def solve(cell, tr):
         "r_total": float(power(refl, kz_ref)),
         "phase_wrapped": float(np.angle(t00 / t_empty)),
         "sector_size": r,
+        "omega2": omega2,
     }
 
 
@@ -419,6 +421,16 @@ def unwrapped_anchor(cell, steps=8):
         s = solve(replace(cell, width=cell.width * i / steps), tr)
         phase += wrap(s["phase_wrapped"] - phase)
     return phase
+
+
+def eig_time(matrix, runs):
+    """The median time of np.linalg.eig of one matrix: the part of a solve no bookkeeping can remove."""
+    times = []
+    for _ in range(max(runs, 1)):
+        t0 = time.perf_counter()
+        np.linalg.eig(matrix)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
 
 
 def time_solve(cell, tr, runs):
@@ -518,8 +530,11 @@ def main():
     # numpy: circular 197, then square truncations; more squares if none of 225/289/441 reaches metaii's accuracy.
     rows = []
 
+    omegas = {}
+
     def run(tr):
         sec, out = time_solve(cell, tr, args.runs)
+        omegas[tr.label()] = out["omega2"]
         phase = branch(out["phase_wrapped"], anchor)
         row = {
             "truncation": tr.name,
@@ -547,6 +562,7 @@ def main():
     say("  (timed: coefficients, 1-D inverses, class blocks, sector P/Q, eig, V, the 2r x 2r solve, outputs; cached per truncation:"
         " order list and sector index arrays; empty cell analytic, inside the solve)")
     c197 = run(circular(197))
+    c197_omega2 = omegas[circular(197).label()]
     squares = [run(square(big_m)) for big_m in (7, 8, 10)]
     target = abs(m197_phase_err)
     equal = next((r for r in squares if abs(r["phase_error_rad"]) <= target), None)
@@ -564,7 +580,12 @@ def main():
         f" (error {m197_phase_err:+.1e} rad, T00 {m197['t00_power'] - ref_t00p:+.1e})"
     )
     say(f"|t00 numpy - t00 metaii| at 197 circular orders: {agreement:.2e}; phase difference {c197['phase_rad'] - m197['phase_rad']:+.1e} rad")
-    say(f"metaii bench rcwa --harmonics 197 (square 300 nm, 1 thread): solve_median_s {metaii_s * 1e3:.2f} ms")
+    say(f"metaii bench rcwa --harmonics 197 (square {case['width_m'] * 1e9:.0f} nm, 1 thread): solve_median_s {metaii_s * 1e3:.2f} ms")
+    if abs(case["width_m"] * 1e9 - width_nm) > 1e-6:
+        say(f"  (note: metaii's bench times its 300 nm pillar, not the {width_nm:g} nm asked for here)")
+    eig_s = eig_time(c197_omega2, args.runs)
+    say(f"np.linalg.eig of the 197-order sector matrix ({c197_omega2.shape[0]} x {c197_omega2.shape[1]}) alone: {eig_s * 1e3:.2f} ms"
+        f" (median of {args.runs}), {eig_s / c197['median_s']:.0%} of numpy's solve; {eig_s / metaii_s:.0%} of metaii's")
     ratio_197 = c197["median_s"] / metaii_s
     say(f"ratio numpy / metaii at 197 circular orders: {ratio_197:.1f}x")
     ratio_equal = equal["median_s"] / metaii_s if equal else None
@@ -607,6 +628,7 @@ def main():
                 "bench_threads": bench.get("threads"),
             },
             "ratio_197_circular": ratio_197,
+            "numpy_eig_197_s": eig_s,
             "equal_accuracy": None
             if equal is None
             else {"numpy_orders": equal["orders"], "numpy_truncation": "square", "numpy_median_s": equal["median_s"], "ratio": ratio_equal},

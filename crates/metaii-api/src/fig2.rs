@@ -928,13 +928,17 @@ mod tests {
     fn the_lens_and_the_wavelengths_give_the_same_report_side_by_side_or_in_turn() {
         let req = Request { wavelengths: vec![460e-9, 547e-9, 630e-9], z_min: None, z_max: None, z_samples: 41, ..small() };
         let (par, seq) = (run(&req, &Context::new()).unwrap(), run(&req, &Context::sequential()).unwrap());
-        assert_eq!(par.focal_length_m, seq.focal_length_m);
-        assert_eq!(par.fwhm_x_m, seq.fwhm_x_m);
-        assert_eq!(par.arrays.yz_maps, seq.arrays.yz_maps);
         assert_eq!(par.dispersion.len(), 3);
-        for (a, b) in par.dispersion.iter().zip(&seq.dispersion) {
-            assert_eq!((a.wavelength_m, a.focal_length_m, a.fwhm_x_m), (b.wavelength_m, b.focal_length_m, b.fwhm_x_m));
-        }
+        assert_eq!(par.arrays.yz_maps, seq.arrays.yz_maps);
+        // The whole JSON report (shortest round-trip floats), but for its timings.
+        let json = |r: &Report| {
+            let mut v = serde_json::to_value(r).unwrap();
+            for key in ["seconds", "stages_s", "first_lens_stages_s", "dispersion_stages_s"] {
+                v.as_object_mut().unwrap().remove(key).unwrap_or_else(|| panic!("the report has `{key}`"));
+            }
+            v
+        };
+        assert_eq!(json(&par), json(&seq));
     }
 
     #[test]

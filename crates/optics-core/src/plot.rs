@@ -474,7 +474,7 @@ impl Panel<'_> {
             let (px, py) = area.get_pixel_range();
             let (w, h) = ((px.end - px.start).max(0) as usize, (py.end - py.start).max(0) as usize);
             let colors: Vec<RGBColor> = data.iter().map(|&v| self.colormap.color((v - lo) / (hi - lo))).collect();
-            let mut buf = vec![0u8; 3 * w * h];
+            let mut buf = vec![255u8; 3 * w * h]; // white where no cell lies, as the background
             let (xl, xr) = (x0.min(x1), x0.max(x1));
             for j in 0..h {
                 // Pixel rows run from the top (yhi) down.

@@ -412,9 +412,10 @@ pub fn characterise(
         let rfield = lens.field(wavelength, rn + rn % 2, rdx, phase_error)?;
         let k = s.reference_points;
         let picks: Vec<usize> = if k == 1 { vec![ipk] } else { (0..k).map(|i| i * (s.nz - 1) / (k - 1)).collect() };
-        for i in picks {
-            let v = crate::propagation::RayleighSommerfeld.on_axis(&rfield, zs[i], plans.parallelism())?.norm_sqr();
-            reference.push((zs[i], axis[i], v));
+        let at: Vec<f64> = picks.iter().map(|&i| zs[i]).collect();
+        let sums = crate::propagation::RayleighSommerfeld.on_axis(&rfield, &at, plans.parallelism())?;
+        for (&i, v) in picks.iter().zip(&sums) {
+            reference.push((zs[i], axis[i], v.norm_sqr()));
         }
         lap("reference check", &mut t);
     }

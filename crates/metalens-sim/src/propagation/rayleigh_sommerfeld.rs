@@ -60,23 +60,24 @@ impl RayleighSommerfeld {
             .collect())
     }
 
-    /// The field at distance `z` on the optical axis `x = y = 0`: [`RayleighSommerfeld::at_points`] at
-    /// `(0, 0)`, with the same kernel values, summed in another order.
+    /// The field at each distance of `zs` on the optical axis `x = y = 0`: [`RayleighSommerfeld::at_points`] at
+    /// `(0, 0)`, with the same kernel values, the sum regrouped.
     ///
     /// On the axis the kernel depends on a sample only through `x'^2` and `y'^2`. The grid's columns `c` and
     /// `nx - c` sit at exactly opposite `x` (`Grid::x` is `(c - nx / 2) dx`), and so do its rows. So the field
-    /// is first folded onto one quadrant (the four mirror samples added), and on a square grid also across
-    /// the diagonal, and the kernel is evaluated once per folded sample: about 1/8 as many kernel
+    /// is folded once onto one quadrant (the four mirror samples added), and with `dx = dy` also across the
+    /// diagonal, and the kernel is evaluated once per folded sample and distance: about 1/8 as many kernel
     /// evaluations for any field, symmetric or not. Each kernel value is computed from the same inputs as in
-    /// the direct sum, bit for bit; only the additions are reordered (tested against `at_points` to 1e-13 on
-    /// an asymmetric field).
-    pub fn on_axis(&self, field: &Field, z: f64, parallelism: Parallelism) -> Result<Complex64, Error> {
-        start(field, z)?;
-        if z == 0.0 {
-            return Err(Error::invalid("z", "z > 0 for the Rayleigh-Sommerfeld sum (its kernel is singular at z = 0)", ""));
+    /// the direct sum, bit for bit. The sum becomes `sum (u1 + u2 + ...) h` instead of `sum u h`, which agrees
+    /// to rounding (tested against `at_points` to 1e-13 on an asymmetric field).
+    pub fn on_axis(&self, field: &Field, zs: &[f64], parallelism: Parallelism) -> Result<Vec<Complex64>, Error> {
+        for &z in zs {
+            start(field, z)?;
+            if z == 0.0 {
+                return Err(Error::invalid("z", "z > 0 for the Rayleigh-Sommerfeld sum (its kernel is singular at z = 0)", ""));
+            }
         }
         let g = field.grid;
-        let k = field.k();
         let (hx, hy) = (g.nx / 2, g.ny / 2);
         // folded[b][a]: the samples at |x| = a dx and |y| = b dy, added.
         let mut folded = Array2::<Complex64>::zeros((hy + 1, hx + 1));
@@ -93,8 +94,16 @@ impl RayleighSommerfeld {
                 }
             }
         }
-        let xs: Vec<f64> = (0..=hx).map(|a| g.x(hx + a)).collect();
-        let ys: Vec<f64> = (0..=hy).map(|b| g.y(hy + b)).collect();
+        // |x| of folded column a: exactly `Grid::x` of columns hx + a and, negated, hx - a.
+        let xs: Vec<f64> = (0..=hx).map(|a| a as f64 * g.dx).collect();
+        let ys: Vec<f64> = (0..=hy).map(|b| b as f64 * g.dy).collect();
+        let k = field.k();
+        Ok(zs.iter().map(|&z| self.folded_sum(&folded, &xs, &ys, k, z, parallelism) * (g.dx * g.dy)).collect())
+    }
+
+    /// `sum folded[b][a] h(xs[a], ys[b], z)` over the folded field, rows added in row order whatever the thread
+    /// count (the same bits sequential or parallel).
+    fn folded_sum(&self, folded: &Array2<Complex64>, xs: &[f64], ys: &[f64], k: f64, z: f64, parallelism: Parallelism) -> Complex64 {
         let z2 = z * z;
         // One row of the folded field, the same kernel as `at_points` with x = y = 0.
         let row_sum = |b: usize| {
@@ -110,12 +119,11 @@ impl RayleighSommerfeld {
             }
             acc
         };
-        // Rows summed in row order whatever the thread count: the same bits sequential or parallel.
         let rows: Vec<Complex64> = match parallelism {
-            Parallelism::Sequential => (0..=hy).map(row_sum).collect(),
-            Parallelism::Rayon => (0..=hy).into_par_iter().map(row_sum).collect(),
+            Parallelism::Sequential => (0..ys.len()).map(row_sum).collect(),
+            Parallelism::Rayon => (0..ys.len()).into_par_iter().map(row_sum).collect(),
         };
-        Ok(rows.iter().sum::<Complex64>() * (g.dx * g.dy))
+        rows.iter().sum()
     }
 
     /// The field at distance `z` along the x line at height `y`, at the given x positions.

@@ -11,9 +11,10 @@ use num_complex::Complex64;
 use optics_core::Field;
 use optics_core::fft::Parallelism;
 
-/// Steps of the y-z recurrence between exact recomputations of the transfer factor. Each step's factor is
-/// rounded to about 1e-16, so 128 steps drift by at most about 1.4e-14 in phase, while the recomputation's
-/// complex exponential per plane wave costs some twenty steps: at 32 it took about 40 % of the map.
+/// Steps of the y-z recurrence between exact recomputations of the transfer factor. Every step repeats the
+/// rounding of `exp(i kz dz)`, whose phase is near half an ulp of `kz dz`: in fig2 (`kz dz` about 72 rad) 127
+/// steps drift by about 1e-12 rad, under the rounding of the exact factor itself (`kz z` about 7e4 rad, an ulp
+/// of 1.5e-11). A recomputation costs a complex exponential per plane wave, some twenty steps' work.
 const YZ_RESYNC: usize = 128;
 
 /// The angular spectrum of a (zero-padded) field, kept so that any number of distances and output points

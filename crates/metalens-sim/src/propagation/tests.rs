@@ -402,7 +402,8 @@ fn one_plans_object_plans_each_shape_once_and_the_parallelism_does_not_change_th
 #[test]
 fn the_folded_on_axis_sum_equals_the_direct_sum_for_an_asymmetric_field() {
     // A field with no mirror symmetry (a tilted, off-centre, amplitude-ramped beam), on square grids of odd
-    // and even size (folded across the diagonal too) and on a rectangular one (quadrant fold only).
+    // and even size and on one of 64 x 65 samples of equal pitch (all folded across the diagonal too), and on
+    // grids of unequal pitch or half-sizes (quadrant fold only).
     let beam = |x: f64, y: f64| {
         let (u, v) = (x - 1.3 * LAMBDA, y + 0.4 * LAMBDA);
         Complex64::from_polar(
@@ -410,15 +411,23 @@ fn the_folded_on_axis_sum_equals_the_direct_sum_for_an_asymmetric_field() {
             0.7 * x / LAMBDA - 0.2 * y / LAMBDA,
         )
     };
-    for grid in [Grid::square(64, LAMBDA / 3.0), Grid::square(63, LAMBDA / 3.0), Grid::new(60, 45, LAMBDA / 3.0, LAMBDA / 2.5)] {
+    let grids = [
+        Grid::square(64, LAMBDA / 3.0),
+        Grid::square(63, LAMBDA / 3.0),
+        Grid::new(64, 65, LAMBDA / 3.0, LAMBDA / 3.0),
+        Grid::new(60, 45, LAMBDA / 3.0, LAMBDA / 2.5),
+        Grid::new(60, 60, LAMBDA / 3.0, LAMBDA / 2.5),
+    ];
+    let zs = [5.0 * LAMBDA, 40.0 * LAMBDA];
+    for grid in grids {
         let f = Field::from_fn(grid.unwrap(), LAMBDA, beam).unwrap();
-        for z in [5.0 * LAMBDA, 40.0 * LAMBDA] {
+        let got = RayleighSommerfeld.on_axis(&f, &zs, Parallelism::Sequential).unwrap();
+        for (&z, &got) in zs.iter().zip(&got) {
             let want = RayleighSommerfeld.at_points(&f, z, &[(0.0, 0.0)], Parallelism::Sequential).unwrap()[0];
-            let got = RayleighSommerfeld.on_axis(&f, z, Parallelism::Sequential).unwrap();
             assert!((got - want).norm() <= 1e-13 * want.norm(), "{:?} z = {z}: {got} vs {want}", f.grid.shape());
-            assert_eq!(RayleighSommerfeld.on_axis(&f, z, Parallelism::Rayon).unwrap(), got, "the same bits on any thread count");
         }
+        assert_eq!(RayleighSommerfeld.on_axis(&f, &zs, Parallelism::Rayon).unwrap(), got, "the same bits on any thread count");
     }
     let f = gaussian(16, LAMBDA / 2.0, 2.0 * LAMBDA);
-    assert!(RayleighSommerfeld.on_axis(&f, 0.0, Parallelism::Sequential).is_err(), "z = 0 is refused");
+    assert!(RayleighSommerfeld.on_axis(&f, &[LAMBDA, 0.0], Parallelism::Sequential).is_err(), "z = 0 is refused");
 }
