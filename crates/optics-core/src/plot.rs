@@ -468,27 +468,32 @@ impl Panel<'_> {
             Origin::Upper => rows - 1 - r,
         };
         if self.target == Target::Png {
-            // Each pixel of the plotting area takes the colour of the cell under its centre, and the area is
-            // one blit: drawing hundreds of thousands of cells as rectangles took most of a grid's time.
+            // The cells filled into one bitmap, which is blitted once: drawing hundreds of thousands of cells as
+            // plotters rectangles took most of a grid's time. Each cell covers the pixels its rectangle would:
+            // corners mapped by the chart's own coordinates, from the smaller up to (not including) the larger,
+            // as plotters fills a rectangle, later cells over earlier ones.
             let area = chart.plotting_area();
-            let (px, py) = area.get_pixel_range();
-            let (w, h) = ((px.end - px.start).max(0) as usize, (py.end - py.start).max(0) as usize);
-            let colors: Vec<RGBColor> = data.iter().map(|&v| self.colormap.color((v - lo) / (hi - lo))).collect();
+            let xs: Vec<i32> = (0..=cols).map(|c| area.map_coordinate(&(x0 + c as f64 * cw, ylo)).0).collect();
+            let ys: Vec<i32> = (0..=rows).map(|r| area.map_coordinate(&(x0, y0 + r as f64 * rh)).1).collect();
+            let (ox, oy) = (*xs.iter().min().unwrap_or(&0), *ys.iter().min().unwrap_or(&0));
+            let w = (xs.iter().max().unwrap_or(&0) - ox) as usize;
+            let h = (ys.iter().max().unwrap_or(&0) - oy) as usize;
             let mut buf = vec![255u8; 3 * w * h]; // white where no cell lies, as the background
-            let (xl, xr) = (x0.min(x1), x0.max(x1));
-            for j in 0..h {
-                // Pixel rows run from the top (yhi) down.
-                let y = yhi - (j as f64 + 0.5) / h as f64 * (yhi - ylo);
-                let Some(r) = cell_index((y - y0) / rh, rows).map(row_of) else { continue };
-                for i in 0..w {
-                    let x = xl + (i as f64 + 0.5) / w as f64 * (xr - xl);
-                    if let Some(c) = cell_index((x - x0) / cw, cols) {
-                        let RGBColor(cr, cg, cb) = colors[r * cols + c];
-                        buf[3 * (j * w + i)..3 * (j * w + i) + 3].copy_from_slice(&[cr, cg, cb]);
+            for ((r, c), &v) in data.indexed_iter() {
+                let RGBColor(cr, cg, cb) = self.colormap.color((v - lo) / (hi - lo));
+                let row = row_of(r);
+                let (xa, xb) = (xs[c].min(xs[c + 1]) - ox, xs[c].max(xs[c + 1]) - ox);
+                let (ya, yb) = (ys[row].min(ys[row + 1]) - oy, ys[row].max(ys[row + 1]) - oy);
+                for y in ya..yb {
+                    let line = &mut buf[3 * (y as usize * w + xa as usize)..3 * (y as usize * w + xb as usize)];
+                    for p in line.chunks_exact_mut(3) {
+                        p.copy_from_slice(&[cr, cg, cb]);
                     }
                 }
             }
-            if let Some(bitmap) = BitMapElement::with_owned_buffer((xl, yhi), (w as u32, h as u32), buf) {
+            let (xl, yt) = (x0.min(x1), yhi);
+            debug_assert_eq!(area.map_coordinate(&(xl, yt)), (ox, oy), "the bitmap's corner is the area's top left");
+            if let Some(bitmap) = BitMapElement::with_owned_buffer((xl, yt), (w as u32, h as u32), buf) {
                 area.draw(&bitmap).map_err(|x| e(&x))?;
             }
         } else {
@@ -527,11 +532,6 @@ impl Panel<'_> {
             .map_err(|x| e(&x))?;
         Ok(())
     }
-}
-
-/// The cell holding fractional position `t` (in cells) along an axis of `n`, if inside.
-fn cell_index(t: f64, n: usize) -> Option<usize> {
-    (t >= 0.0 && t < n as f64).then(|| (t as usize).min(n - 1))
 }
 
 /// A colour bar for `range` with its label, filling `bar`.
@@ -800,6 +800,32 @@ mod tests {
         assert!(up > low + 0.1, "Upper: row 0 should be at the top ({up} vs {low})");
         let (up, low) = brightness(Origin::Lower);
         assert!(low > up + 0.1, "Lower: row 0 should be at the bottom ({up} vs {low})");
+    }
+
+    /// The PNG's one-bitmap heat map against the rectangles it replaced (still the SVG's path), drawn into
+    /// the same bitmap: the same pixels, for either origin and reversed extents.
+    #[test]
+    fn the_heatmap_bitmap_matches_its_cells_drawn_as_rectangles() {
+        let data = Array2::from_shape_fn((37, 53), |(r, c)| ((r as f64 * 0.37).sin() * (c as f64 * 0.21).cos() + 1.0) / 2.0);
+        register_font();
+        for (origin, x_extent, y_extent) in
+            [(Origin::Lower, (0.0, 5.0), (-2.0, 2.0)), (Origin::Upper, (5.0, 0.0), (-2.0, 2.0)), (Origin::Lower, (0.0, 5.0), (2.0, -2.0))]
+        {
+            let mut h = Heatmap::new("t", data.clone(), x_extent, y_extent);
+            h.origin = origin;
+            let (w, hgt) = (800u32, 700u32);
+            let draw = |target: Target| {
+                let mut buf = vec![0u8; (w * hgt * 3) as usize];
+                {
+                    let root = BitMapBackend::with_buffer(&mut buf, (w, hgt)).into_drawing_area();
+                    h.draw_on(&root, &data, 0.0, 1.0, target).unwrap();
+                }
+                buf
+            };
+            let (bitmap, rects) = (draw(Target::Png), draw(Target::Svg));
+            let differ = bitmap.chunks(3).zip(rects.chunks(3)).filter(|(a, b)| a != b).count();
+            assert_eq!(differ, 0, "{origin:?} {x_extent:?} {y_extent:?}: {differ} pixels differ");
+        }
     }
 
     #[test]
