@@ -583,15 +583,17 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     // The lenses and the wavelengths are independent. With a parallel context they run side by side (each
     // parallel inside as well), which fills both cores through the stretches one of them runs on one thread;
     // their stage times then overlap, and `total` is the wall time.
+    let disp_stage = || -> Result<(Vec<Option<LensReport>>, f64)> {
+        let t = Instant::now();
+        let d: Result<Vec<_>> = match ctx.parallelism {
+            Parallelism::Sequential => wavelengths.iter().map(|&w| one_wavelength(w)).collect(),
+            Parallelism::Rayon => wavelengths.par_iter().map(|&w| one_wavelength(w)).collect(),
+        };
+        Ok((d?, t.elapsed().as_secs_f64()))
+    };
     let (lens_out, disp_out) = match ctx.parallelism {
-        Parallelism::Sequential => (lens_stage(), {
-            let t = Instant::now();
-            wavelengths.iter().map(|&w| one_wavelength(w)).collect::<Result<Vec<_>>>().map(|d| (d, t.elapsed().as_secs_f64()))
-        }),
-        Parallelism::Rayon => rayon::join(lens_stage, || {
-            let t = Instant::now();
-            wavelengths.par_iter().map(|&w| one_wavelength(w)).collect::<Result<Vec<_>>>().map(|d| (d, t.elapsed().as_secs_f64()))
-        }),
+        Parallelism::Sequential => (lens_stage(), disp_stage()),
+        Parallelism::Rayon => rayon::join(lens_stage, disp_stage),
     };
     let (reports, lens_s) = lens_out?;
     let (dispersion, disp_s) = disp_out?;

@@ -467,6 +467,7 @@ impl Panel<'_> {
             Origin::Lower => r,
             Origin::Upper => rows - 1 - r,
         };
+        let color_of = |v: f64| self.colormap.color((v - lo) / (hi - lo));
         if self.target == Target::Png {
             // The cells filled into one bitmap, which is blitted once: drawing hundreds of thousands of cells as
             // plotters rectangles took most of a grid's time. Each cell covers the pixels its rectangle would:
@@ -480,7 +481,7 @@ impl Panel<'_> {
             let h = (ys.iter().max().unwrap_or(&0) - oy) as usize;
             let mut buf = vec![255u8; 3 * w * h]; // white where no cell lies, as the background
             for ((r, c), &v) in data.indexed_iter() {
-                let RGBColor(cr, cg, cb) = self.colormap.color((v - lo) / (hi - lo));
+                let RGBColor(cr, cg, cb) = color_of(v);
                 let row = row_of(r);
                 let (xa, xb) = (xs[c].min(xs[c + 1]) - ox, xs[c].max(xs[c + 1]) - ox);
                 let (ya, yb) = (ys[row].min(ys[row + 1]) - oy, ys[row].max(ys[row + 1]) - oy);
@@ -502,16 +503,12 @@ impl Panel<'_> {
             let mut cells = Vec::new();
             for (r, line) in data.rows().into_iter().enumerate() {
                 let ya = y0 + row_of(r) as f64 * rh;
+                let colors: Vec<RGBColor> = line.iter().map(|&v| color_of(v)).collect();
                 let mut start = 0;
-                while start < cols {
-                    let color = self.colormap.color((line[start] - lo) / (hi - lo));
-                    let mut end = start + 1;
-                    while end < cols && self.colormap.color((line[end] - lo) / (hi - lo)) == color {
-                        end += 1;
-                    }
-                    let (xa, xb) = (x0 + start as f64 * cw, x0 + end as f64 * cw);
-                    cells.push(Rectangle::new([(xa, ya), (xb, ya + rh)], color.filled()));
-                    start = end;
+                for run in colors.chunk_by(|a, b| a == b) {
+                    let (xa, xb) = (x0 + start as f64 * cw, x0 + (start + run.len()) as f64 * cw);
+                    cells.push(Rectangle::new([(xa, ya), (xb, ya + rh)], run[0].filled()));
+                    start += run.len();
                 }
             }
             chart.draw_series(cells).map_err(|x| e(&x))?;

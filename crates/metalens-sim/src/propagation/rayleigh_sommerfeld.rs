@@ -1,6 +1,6 @@
 //! The reference: the direct Rayleigh-Sommerfeld sum.
 
-use super::{Plans, Propagator, Validity, start};
+use super::{Plans, Propagator, Validity, par_map, start};
 use crate::Error;
 use ndarray::Array2;
 use num_complex::Complex64;
@@ -18,15 +18,30 @@ use rayon::prelude::*;
 #[derive(Clone, Copy, Debug, Default)]
 pub struct RayleighSommerfeld;
 
+/// The distance checks of every sum: `start`'s, and z = 0 refused (the kernel is singular on the source plane).
+fn check_distance(field: &Field, z: f64) -> Result<(), Error> {
+    start(field, z)?;
+    if z == 0.0 {
+        return Err(Error::invalid("z", "z > 0 for the Rayleigh-Sommerfeld sum (its kernel is singular at z = 0)", ""));
+    }
+    Ok(())
+}
+
+/// The impulse response `h` for a source at offset `(dx, dy)` from the point, `z2 = z^2`: one function, so that
+/// every sum evaluates it with the same bits.
+#[inline]
+fn kernel(dx: f64, dy: f64, z: f64, z2: f64, k: f64) -> Complex64 {
+    let r2 = dx.powi(2) + dy.powi(2) + z2;
+    let r = r2.sqrt();
+    Complex64::new(1.0 / r, -k) * Complex64::from_polar(z / (2.0 * std::f64::consts::PI * r2), k * r)
+}
+
 impl RayleighSommerfeld {
     /// The field at distance `z` at arbitrary points `(x, y)` (metres), each point's sum split over
     /// `parallelism` (the same bits either way).
     /// z = 0 is refused: the kernel is singular on the source plane (use the field itself there).
     pub fn at_points(&self, field: &Field, z: f64, points: &[(f64, f64)], parallelism: Parallelism) -> Result<Vec<Complex64>, Error> {
-        start(field, z)?;
-        if z == 0.0 {
-            return Err(Error::invalid("z", "z > 0 for the Rayleigh-Sommerfeld sum (its kernel is singular at z = 0)", ""));
-        }
+        check_distance(field, z)?;
         let g = field.grid;
         let k = field.k();
         let area = g.dx * g.dy;
@@ -38,10 +53,7 @@ impl RayleighSommerfeld {
         let kernel_sum = |x: f64, y: f64, part: &[(f64, f64, Complex64)]| {
             let mut acc = Complex64::new(0.0, 0.0);
             for &(sx, sy, u) in part {
-                let r2 = (x - sx).powi(2) + (y - sy).powi(2) + z2;
-                let r = r2.sqrt();
-                let h = Complex64::new(1.0 / r, -k) * Complex64::from_polar(z / (2.0 * std::f64::consts::PI * r2), k * r);
-                acc += u * h;
+                acc += u * kernel(x - sx, y - sy, z, z2, k);
             }
             acc
         };
@@ -72,10 +84,7 @@ impl RayleighSommerfeld {
     /// to rounding (tested against `at_points` to 1e-13 on an asymmetric field).
     pub fn on_axis(&self, field: &Field, zs: &[f64], parallelism: Parallelism) -> Result<Vec<Complex64>, Error> {
         for &z in zs {
-            start(field, z)?;
-            if z == 0.0 {
-                return Err(Error::invalid("z", "z > 0 for the Rayleigh-Sommerfeld sum (its kernel is singular at z = 0)", ""));
-            }
+            check_distance(field, z)?;
         }
         let g = field.grid;
         let (hx, hy) = (g.nx / 2, g.ny / 2);
@@ -105,25 +114,18 @@ impl RayleighSommerfeld {
     /// count (the same bits sequential or parallel).
     fn folded_sum(&self, folded: &Array2<Complex64>, xs: &[f64], ys: &[f64], k: f64, z: f64, parallelism: Parallelism) -> Complex64 {
         let z2 = z * z;
-        // One row of the folded field, the same kernel as `at_points` with x = y = 0.
+        // One row of the folded field, `at_points`'s kernel with x = y = 0.
         let row_sum = |b: usize| {
             let mut acc = Complex64::new(0.0, 0.0);
             for (a, &u) in folded.row(b).iter().enumerate() {
                 if u.norm_sqr() == 0.0 {
                     continue;
                 }
-                let r2 = (0.0 - xs[a]).powi(2) + (0.0 - ys[b]).powi(2) + z2;
-                let r = r2.sqrt();
-                let h = Complex64::new(1.0 / r, -k) * Complex64::from_polar(z / (2.0 * std::f64::consts::PI * r2), k * r);
-                acc += u * h;
+                acc += u * kernel(0.0 - xs[a], 0.0 - ys[b], z, z2, k);
             }
             acc
         };
-        let rows: Vec<Complex64> = match parallelism {
-            Parallelism::Sequential => (0..ys.len()).map(row_sum).collect(),
-            Parallelism::Rayon => (0..ys.len()).into_par_iter().map(row_sum).collect(),
-        };
-        rows.iter().sum()
+        par_map(parallelism, ys.len(), row_sum).iter().sum()
     }
 
     /// The field at distance `z` along the x line at height `y`, at the given x positions.

@@ -4,8 +4,8 @@
 use super::asm::{band_limit, kz};
 use super::{Plans, check_z, fft_freq, par_map};
 use crate::Error;
-use faer::linalg::matmul::matmul;
-use faer::{Accum, Mat, Par};
+use crate::rcwa::dense::Dense;
+use faer::Mat;
 use ndarray::Array2;
 use num_complex::Complex64;
 use optics_core::Field;
@@ -188,14 +188,8 @@ impl AngularSpectrumPlane {
         let ah = Mat::<Complex64>::from_fn(nfy, nfx, |r, c| rows[r][c]);
         let ex = Mat::<Complex64>::from_fn(nfx, xs.len(), |c, j| Complex64::from_polar(1.0, two_pi * self.fx[c] * xs[j]));
         let ey = Mat::<Complex64>::from_fn(ys.len(), nfy, |i, r| Complex64::from_polar(scale, two_pi * self.fy[r] * ys[i]));
-        let par = match self.parallelism {
-            Parallelism::Sequential => Par::Seq,
-            Parallelism::Rayon => Par::rayon(0),
-        };
-        let mut t = Mat::<Complex64>::zeros(nfy, xs.len());
-        matmul(t.as_mut(), Accum::Replace, ah.as_ref(), ex.as_ref(), Complex64::new(1.0, 0.0), par);
-        let mut out = Mat::<Complex64>::zeros(ys.len(), xs.len());
-        matmul(out.as_mut(), Accum::Replace, ey.as_ref(), t.as_ref(), Complex64::new(1.0, 0.0), par);
+        let la = Dense::new(self.parallelism);
+        let out = la.mul(&ey, &la.mul(&ah, &ex));
         Ok(Array2::from_shape_fn((ys.len(), xs.len()), |(i, j)| out[(i, j)]))
     }
 

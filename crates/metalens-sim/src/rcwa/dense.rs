@@ -81,6 +81,16 @@ impl<T> Lu<T> {
 }
 
 impl Dense {
+    /// Dense algebra under a toolkit parallelism: faer's sequential path, or its threads on the rayon pool.
+    pub fn new(parallelism: optics_core::fft::Parallelism) -> Self {
+        Dense {
+            par: match parallelism {
+                optics_core::fft::Parallelism::Sequential => Par::Seq,
+                optics_core::fft::Parallelism::Rayon => Par::rayon(0),
+            },
+        }
+    }
+
     /// `a b`.
     pub fn mul<T: ComplexField>(&self, a: &Mat<T>, b: &Mat<T>) -> Mat<T> {
         assert_eq!(a.ncols(), b.nrows(), "matrix product of mismatched shapes");

@@ -48,7 +48,7 @@ use faer::{Mat, c64};
 use num_complex::Complex64;
 use optics_core::fft::Parallelism;
 
-mod dense;
+pub(crate) mod dense;
 mod fourier;
 mod symmetry;
 
@@ -674,12 +674,7 @@ impl Solver {
     }
 
     fn dense(&self) -> Dense {
-        Dense {
-            par: match self.dense {
-                Parallelism::Sequential => faer::Par::Seq,
-                Parallelism::Rayon => faer::Par::rayon(0),
-            },
-        }
+        Dense::new(self.dense)
     }
 
     /// Solve the stack for one incident wave.
