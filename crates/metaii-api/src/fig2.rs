@@ -77,6 +77,13 @@ pub struct Request {
     pub z_samples: usize,
     /// Accurate settings (half the planner's pitch, four times its window; ~10x the time): docs/fig2.md.
     pub fine: bool,
+    /// The field point: the angle in air between the lens axis and the incident plane wave (its chief ray),
+    /// radians in `[0, 60 deg]`; 0 is on axis. Off axis every lens and wavelength is lit by that wave, and
+    /// the scan, the y-z maps, the focal plane and the energy measures follow the chief ray
+    /// ([`metalens_sim::analysis::lens::Settings::field`]).
+    pub field_angle: f64,
+    /// The field point's azimuth, radians from the x axis (0: the chief ray tilts along x).
+    pub field_azimuth: f64,
 }
 
 impl Default for Request {
@@ -97,6 +104,8 @@ impl Default for Request {
             z_max: None,
             z_samples: 401,
             fine: false,
+            field_angle: 0.0,
+            field_azimuth: 0.0,
         }
     }
 }
@@ -328,6 +337,16 @@ pub struct Report {
     pub pillars: Option<Pillars>,
     /// Design wavelength.
     pub wavelength_m: f64,
+    /// The field point's angle from the lens axis in air (0: on axis, the paper's Fig. 2). Off axis the focal
+    /// length, depth of focus and scan are along the chief ray, the focal plane and the energy measures centred
+    /// on its point, and a metasurface lens keeps its normal-incidence transmission per cell.
+    pub field_angle_rad: f64,
+    /// The field point's azimuth from the x axis.
+    pub field_azimuth_rad: f64,
+    /// First lens: the chief-ray point in its focal plane, from the lens axis (`[0, 0]` on axis).
+    pub chief_ray_point_m: [f64; 2],
+    /// First lens: where its focal-plane PSF peaks, from the chief-ray point (to the window's sample).
+    pub peak_offset_m: [f64; 2],
     /// The design's focal length.
     pub design_focal_length_m: f64,
     /// Mean simulated focal length over the lenses.
@@ -338,7 +357,9 @@ pub struct Report {
     pub fwhm_x_m: f64,
     /// First lens: FWHM of the Airy fit.
     pub fwhm_airy_m: f64,
-    /// The aperture's diffraction-limited FWHM (0.886 or 1.029 `lambda f / D`).
+    /// The aperture's diffraction-limited FWHM along x (0.886 or 1.029 `lambda f / D`; off axis 0.886 or 1.029
+    /// over the spatial frequencies the aperture spans along x seen from the chief-ray point,
+    /// `metalens_sim::analysis::lens::aperture_span_x`).
     pub fwhm_theory_m: f64,
     /// Mean depth of focus over the lenses.
     pub dof_m: f64,
@@ -498,6 +519,15 @@ fn settings(req: &Request) -> Result<Settings> {
         }
         _ => return Err(bad_input("--z-min/--z-max: give both ends of the axial range, or neither")),
     };
+    let (theta, phi) = (req.field_angle, req.field_azimuth);
+    if !(theta.is_finite() && (0.0..=60f64.to_radians()).contains(&theta)) {
+        return Err(bad_input(format!("--field-angle: expected an angle from 0 to 60 deg, got {:.4} deg", theta.to_degrees())));
+    }
+    if !phi.is_finite() {
+        return Err(bad_input(format!("--field-azimuth: expected a finite angle, got {phi}")));
+    }
+    // Exactly on axis for a zero angle, whatever the azimuth (so that the report is the on-axis one, bit for bit).
+    s.field = if theta == 0.0 { (0.0, 0.0) } else { (theta.sin() * phi.cos(), theta.sin() * phi.sin()) };
     Ok(s)
 }
 
@@ -623,6 +653,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     warnings.sort();
     warnings.dedup();
     let square = array.lens.shape == ApertureShape::Square;
+    let fwhm_factor = if square { 0.886 } else { 1.029 };
     let seconds = t0.elapsed().as_secs_f64();
     stages.insert("total".into(), seconds);
     Ok(Report {
@@ -630,13 +661,21 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         lens_model: array.lens.model.describe(),
         pillars,
         wavelength_m: lambda,
+        field_angle_rad: req.field_angle,
+        field_azimuth_rad: req.field_azimuth,
+        chief_ray_point_m: [one.chief_ray_point.0, one.chief_ray_point.1],
+        peak_offset_m: [one.peak_offset.0, one.peak_offset.1],
         design_focal_length_m: array.lens.focal_length,
         focal_length_m: focal_length,
         focal_shift_m: focal_length - array.lens.focal_length,
         fwhm_x_m: one.fwhm_x,
         fwhm_airy_m: one.airy.fwhm,
         // The diffraction-limited FWHM of a square (sinc^2) or circular (Airy) aperture of width D.
-        fwhm_theory_m: if square { 0.886 } else { 1.029 } * lambda * one.focal_length / array.lens.width,
+        fwhm_theory_m: if one.field == (0.0, 0.0) {
+            fwhm_factor * lambda * one.focal_length / array.lens.width
+        } else {
+            fwhm_factor / metalens_sim::analysis::lens::aperture_span_x(array.lens.width, lambda, one.focal_length, one.field)
+        },
         dof_m: dof,
         airy_fit: AiryFitSummary {
             amplitude: one.airy.amplitude,
@@ -672,7 +711,12 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
             fine: req.fine,
         },
         reference_check: ReferenceCheck {
-            method: "direct Rayleigh-Sommerfeld sum on axis".into(),
+            method: if req.field_angle == 0.0 {
+                "direct Rayleigh-Sommerfeld sum on axis"
+            } else {
+                "direct Rayleigh-Sommerfeld sum along the chief ray"
+            }
+            .into(),
             points: one.reference.iter().map(|&(z_m, fast, reference)| ReferencePoint { z_m, fast, reference }).collect(),
             max_rel_error: one.reference_error,
             max_error_of_peak: one.reference_error_peak,
@@ -700,6 +744,14 @@ impl Report {
         let um = 1e6;
         let mm = 1e3;
         let (zs, ys) = (&one.zs, &one.ys);
+        // Off axis every figure follows the chief ray, and says so.
+        let oblique = self.field_angle_rad != 0.0;
+        let field = if oblique {
+            format!(", field {:.1} deg (az. {:.0} deg)", self.field_angle_rad.to_degrees(), self.field_azimuth_rad.to_degrees())
+        } else {
+            String::new()
+        };
+        let (cx, cy) = (one.chief_ray_point.0, one.chief_ray_point.1);
         let z_ext = (zs[0] * mm, zs[zs.len() - 1] * mm);
         let y_ext = (ys[0] * um, ys[ys.len() - 1] * um);
         let (mx, my) = a.count;
@@ -717,9 +769,17 @@ impl Report {
             }
         }
         let title = if distinct == 1 {
-            format!("Fig. 2e: y-z intensity of all {} lenses (identical design, simulated once), {:.0} nm", self.lens_count, lambda * 1e9)
+            format!(
+                "Fig. 2e: y-z intensity of all {} lenses (identical design, simulated once), {:.0} nm{field}",
+                self.lens_count,
+                lambda * 1e9
+            )
         } else {
-            format!("Fig. 2e: y-z intensity of all {} lenses (seeded fabrication variation), {:.0} nm", self.lens_count, lambda * 1e9)
+            format!(
+                "Fig. 2e: y-z intensity of all {} lenses (seeded fabrication variation), {:.0} nm{field}",
+                self.lens_count,
+                lambda * 1e9
+            )
         };
         let grid = HeatmapGrid {
             title,
@@ -729,7 +789,7 @@ impl Report {
             y_extent: y_ext,
             origin: Origin::Lower,
             x_label: "z (mm)".into(),
-            y_label: "y (um)".into(),
+            y_label: if oblique { "y - y_chief(z) (um)" } else { "y (um)" }.into(),
             value_label: "normalised intensity".into(),
             colormap: Colormap::Inferno,
             value_range: (0.0, 1.0),
@@ -737,20 +797,24 @@ impl Report {
         };
         files.extend(grid.save(&dir.join("fig2e_yz_maps"))?);
         let w = &one.window;
-        let w_ext = (w[0] * um, w[w.len() - 1] * um);
+        let (wx_ext, wy_ext) = (((cx + w[0]) * um, (cx + w[w.len() - 1]) * um), ((cy + w[0]) * um, (cy + w[w.len() - 1]) * um));
         let mut fp = Heatmap::new(
-            format!("Fig. 2f: focal-plane intensity at z = {:.4} mm, {:.0} nm", one.focal_length * mm, lambda * 1e9),
+            format!("Fig. 2f: focal-plane intensity at z = {:.4} mm, {:.0} nm{field}", one.focal_length * mm, lambda * 1e9),
             one.focal_plane.clone(),
-            w_ext,
-            w_ext,
+            wx_ext,
+            wy_ext,
         )
         .labels("x (um)", "y (um)", "normalised intensity");
         fp.value_range = Some((0.0, 1.0));
         files.extend(fp.save(&dir.join("fig2f_focal_plane"))?);
-        let samples: Vec<(f64, f64)> = w.iter().zip(&one.x_cut).step_by(2).map(|(x, v)| (x * um, *v)).collect();
-        let fit: Vec<(f64, f64)> = w.iter().map(|&x| (x * um, one.airy.eval(x))).collect();
+        let samples: Vec<(f64, f64)> = w.iter().zip(&one.x_cut).step_by(2).map(|(x, v)| ((cx + x) * um, *v)).collect();
+        let fit: Vec<(f64, f64)> = w.iter().map(|&x| ((cx + x) * um, one.airy.eval(x))).collect();
         let cut = LineChart::new(
-            format!("Fig. 2g: x cross-section at z = {:.4} mm; FWHM {:.2} um (half maximum)", one.focal_length * mm, one.fwhm_x * um,),
+            format!(
+                "Fig. 2g: x cross-section at z = {:.4} mm; FWHM {:.2} um (half maximum){field}",
+                one.focal_length * mm,
+                one.fwhm_x * um,
+            ),
             "x (um)",
             "normalised intensity",
         )
@@ -761,7 +825,7 @@ impl Report {
         let curve = |ys: &[f64]| -> Vec<(f64, f64)> { one.mtf_freq.iter().zip(ys).map(|(f, v)| (per_mm(*f), *v)).collect() };
         let shape = if a.square { "square aperture (triangle)" } else { "circular aperture" };
         let mtf = LineChart::new(
-            format!("Fig. 2h: MTF along x at the focal plane, {:.0} nm", lambda * 1e9),
+            format!("Fig. 2h: MTF along x at the focal plane, {:.0} nm{field}", lambda * 1e9),
             "spatial frequency (cycles/mm)",
             "MTF",
         )
@@ -770,10 +834,11 @@ impl Report {
         .with(Series::dashed("diffraction limit, circle of the diagonal (paper's convention)", curve(&one.limit_diagonal)))
         .ranges(None, Some((0.0, 1.02)));
         files.extend(mtf.save(&dir.join("fig2h_mtf"))?);
+        let line = if oblique { "chief-ray" } else { "on-axis" };
         let mut chart = LineChart::new(
-            "Dispersion: on-axis intensity of the nominal lens (each normalised to its peak)",
+            format!("Dispersion: {line} intensity of the nominal lens (each normalised to its peak){field}"),
             "z (mm)",
-            "normalised on-axis intensity",
+            format!("normalised {line} intensity"),
         );
         for r in &a.dispersion {
             let pts: Vec<(f64, f64)> = r.zs.iter().zip(&r.on_axis).map(|(z, v)| (z * mm, *v)).collect();
@@ -831,6 +896,17 @@ impl Report {
             self.design_focal_length_m * 1e3,
             self.focal_shift_m * 1e6
         );
+        if self.field_angle_rad != 0.0 {
+            s += &format!(
+                "  field          {:.2} deg at azimuth {:.1} deg: along the chief ray to ({:.4}, {:.4}) mm; PSF peak {:.2}, {:.2} um from it\n",
+                self.field_angle_rad.to_degrees(),
+                self.field_azimuth_rad.to_degrees(),
+                self.chief_ray_point_m[0] * 1e3,
+                self.chief_ray_point_m[1] * 1e3,
+                self.peak_offset_m[0] * 1e6,
+                self.peak_offset_m[1] * 1e6
+            );
+        }
         s += &format!("  depth of focus {:.1} um (axial FWHM; paper 392 um)\n", self.dof_m * 1e6);
         s += &format!(
             "  FWHM x         {:.3} um half-maximum, {:.3} um Airy fit (theory {:.3} um; paper 6.6 um)\n",
@@ -854,8 +930,10 @@ impl Report {
             );
         }
         s += &format!(
-            "  reference check: on-axis intensity within {:.2e} (relative), {:.2e} of the peak, of the Rayleigh-Sommerfeld sum\n",
-            self.reference_check.max_rel_error, self.reference_check.max_error_of_peak
+            "  reference check: {} intensity within {:.2e} (relative), {:.2e} of the peak, of the Rayleigh-Sommerfeld sum\n",
+            if self.field_angle_rad != 0.0 { "chief-ray" } else { "on-axis" },
+            self.reference_check.max_rel_error,
+            self.reference_check.max_error_of_peak
         );
         for w in &self.warnings {
             s += &format!("  warning: {w}\n");
@@ -964,6 +1042,36 @@ mod tests {
         assert!(e.is_input() && e.to_string().starts_with("--wavelengths: expected optical wavelengths"), "{e}");
         let e = run(&Request { focal_sigma: -1.0, ..Request::default() }, &ctx).unwrap_err();
         assert!(e.is_input() && e.to_string().starts_with("--focal-sigma:"), "{e}");
+        for angle in [61f64.to_radians(), -0.1, f64::NAN] {
+            let e = run(&Request { field_angle: angle, ..Request::default() }, &ctx).unwrap_err();
+            assert!(e.is_input() && e.to_string().starts_with("--field-angle: expected an angle from 0 to 60 deg"), "{e}");
+        }
+        let e = run(&Request { field_angle: 0.1, field_azimuth: f64::INFINITY, ..Request::default() }, &ctx).unwrap_err();
+        assert!(e.is_input() && e.to_string().starts_with("--field-azimuth:"), "{e}");
+    }
+
+    /// A field point: the report's chief-ray point lies on the chief ray at the focus, the azimuth turns it
+    /// (x and y swap at 90 deg, with the same measures: the square lens is symmetric under that turn, so the
+    /// FWHM along x becomes the sagittal one), and its figures say where they are.
+    #[test]
+    fn a_field_point_is_reported_along_its_chief_ray() {
+        let ctx = Context::sequential();
+        let theta = 8f64.to_radians();
+        let along = run(&Request { field_angle: theta, z_min: Some(5.3e-3), ..small() }, &ctx).unwrap();
+        let across =
+            run(&Request { field_angle: theta, field_azimuth: std::f64::consts::FRAC_PI_2, z_min: Some(5.3e-3), ..small() }, &ctx).unwrap();
+        let t = theta.tan() * along.focal_length_m;
+        assert!((along.chief_ray_point_m[0] - t).abs() < 1e-12 && along.chief_ray_point_m[1] == 0.0, "{:?}", along.chief_ray_point_m);
+        assert!(
+            (across.chief_ray_point_m[1] - t).abs() < 1e-9 && across.chief_ray_point_m[0].abs() < 1e-15,
+            "{:?}",
+            across.chief_ray_point_m
+        );
+        assert!((along.focal_length_m - across.focal_length_m).abs() < 1e-7 && (along.strehl / across.strehl - 1.0).abs() < 1e-6);
+        // The theory follows the aperture's span along x: tangential (cos^3) wider than sagittal (cos).
+        let ratio = along.fwhm_theory_m / across.fwhm_theory_m;
+        assert!((ratio * theta.cos().powi(2) - 1.0).abs() < 1e-2, "{ratio}");
+        assert!(along.reference_check.method.contains("chief ray") && along.text().contains("field          8.00 deg"));
     }
 
     #[test]

@@ -69,6 +69,14 @@ pub struct Args {
     /// Accurate settings (half the planner's pitch, four times its window; ~10x the time): see docs/fig2.md.
     #[arg(long)]
     pub fine: bool,
+    /// The field point: the angle in air between the lens axis and the incident plane wave, e.g. `10deg` (0 to
+    /// 60 deg; default on axis). Every lens and wavelength is then lit by that wave, and every output follows
+    /// its chief ray; pillars keep their normal-incidence transmission (docs/fig2.md).
+    #[arg(long)]
+    pub field_angle: Option<String>,
+    /// The field point's azimuth from the x axis, e.g. `45deg` for the array's diagonal.
+    #[arg(long, allow_hyphen_values = true)]
+    pub field_azimuth: Option<String>,
     /// Output directory.
     #[arg(long, default_value = "out/fig2")]
     pub out: PathBuf,
@@ -125,6 +133,13 @@ impl Args {
             z_max: len("--z-max", &self.z_max)?,
             z_samples: self.z_samples,
             fine: self.fine,
+            field_angle: self.field_angle.as_deref().map(|t| quantity("--field-angle", t, Dimension::Angle)).transpose()?.unwrap_or(0.0),
+            field_azimuth: self
+                .field_azimuth
+                .as_deref()
+                .map(|t| quantity("--field-azimuth", t, Dimension::Angle))
+                .transpose()?
+                .unwrap_or(0.0),
         })
     }
 }

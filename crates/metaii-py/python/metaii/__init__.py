@@ -156,6 +156,8 @@ def fig2(
     z_max: Any = _UNSET,
     z_samples: int = _UNSET,
     fine: bool = _UNSET,
+    field_angle: Any = _UNSET,
+    field_azimuth: Any = _UNSET,
     parallel: bool = True,
 ) -> Fig2:
     """Simulate the system's metalens array (the paper's Fig. 2), as ``metaii fig2``.
@@ -165,7 +167,9 @@ def fig2(
     library``). ``n_pillar``/``n_substrate`` (a number, a material's name or a YAML file) replace the system's
     ``[metasurface]`` indices of the RCWA library. ``wavelengths`` (m) of the dispersion study; ``focal_sigma`` (relative) and ``phase_sigma``
     (rad) the seeded fabrication variation; ``z_min``/``z_max`` (m) the axial range; ``fine`` the accurate
-    settings (about 10x the time). ``parallel=False`` runs on one thread (same results).
+    settings (about 10x the time). ``field_angle`` (rad, or ``"10deg"``; 0 to 60 deg) and ``field_azimuth``
+    the field point: the lenses lit by that plane wave and measured along its chief ray.
+    ``parallel=False`` runs on one thread (same results).
     """
     req = request(
         system=system_spec(system),
@@ -182,6 +186,8 @@ def fig2(
         z_max=quantity("z_max", z_max),
         z_samples=integer("z_samples", z_samples),
         fine=_flag("fine", fine),
+        field_angle=quantity("field_angle", field_angle, "angle"),
+        field_azimuth=quantity("field_azimuth", field_azimuth, "angle"),
     )
     text, arrays = _native.fig2(req, bool(parallel))
     return Fig2(text, arrays)

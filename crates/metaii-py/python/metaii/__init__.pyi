@@ -73,6 +73,10 @@ class Fig2(Report):
     mtf_limit_diagonal: npt.NDArray[np.float64]
     dispersion: List[Dict[str, Any]]
     wavelength_m: float
+    field_angle_rad: float
+    field_azimuth_rad: float
+    chief_ray_point_m: List[float]
+    peak_offset_m: List[float]
     design_focal_length_m: float
     focal_length_m: float
     focal_shift_m: float
@@ -102,6 +106,8 @@ def fig2(
     z_max: Optional[Q] = ...,
     z_samples: int = ...,
     fine: bool = ...,
+    field_angle: Q = ...,
+    field_azimuth: Q = ...,
     parallel: bool = True,
 ) -> Fig2: ...
 

@@ -14,6 +14,7 @@ use crate::design::{ApertureShape, CellPhaseError, LensDesign, PhaseModel};
 use crate::propagation::planner::{self, Method, Request};
 use crate::propagation::{AngularSpectrumPlane, Plans};
 use ndarray::Array2;
+use num_complex::Complex64;
 use std::time::Instant;
 
 /// What to compute and how finely (the defaults are the paper's Fig. 2 views).
@@ -49,6 +50,12 @@ pub struct Settings {
     /// ([`LensDesign::field_orders`]) instead of sampling its wrapped phase at the lattice (`false`: the
     /// lattice, the reference the expansion is tested against).
     pub orders: bool,
+    /// The field point: direction sines `(sx, sy)` in air of the incident plane wave, which is the chief ray
+    /// through the lens centre (`(0, 0)`: on axis). Off axis the lens is lit by `exp(i k (sx x + sy y))`, and
+    /// every output follows the chief ray `(tx z, ty z)` with `t = s / sqrt(1 - |s|^2)`: the scan and the y-z map
+    /// along it, the focal plane and the energy measures centred on its point. A metasurface lens keeps its
+    /// normal-incidence transmission per cell (the local periodic approximation, named in the report).
+    pub field: (f64, f64),
 }
 
 impl Settings {
@@ -76,6 +83,7 @@ impl Default for Settings {
             oversampling: 1.0,
             reference_points: 3,
             orders: true,
+            field: (0.0, 0.0),
         }
     }
 }
@@ -146,8 +154,18 @@ pub struct LensReport {
     /// Fraction of the incident power through a focal-plane iris of diameter 3 FWHM (radius 1.5 FWHM): the
     /// definition most metalens papers use (Khorasaninejad et al., Science 352, 1190 (2016), and after).
     pub efficiency_iris: Option<f64>,
-    /// Peak intensity over the aberration-free Fraunhofer peak `(area / (lambda z))^2` of the same aperture.
+    /// Peak intensity over the aberration-free Fraunhofer peak of the same aperture, `(area / (lambda z))^2` on
+    /// axis and `(area cos^2(theta) / (lambda z))^2` at field angle theta (the aperture seen from the chief-ray
+    /// point, `z / cos(theta)` away, with the obliquity factor `cos(theta)`).
     pub strehl: f64,
+    /// The field point, direction sines in air ([`Settings::field`]).
+    pub field: (f64, f64),
+    /// The chief-ray point in the focal plane `(tx, ty) focal_length`, metres from the lens axis: the centre of
+    /// `window` and of the energy measures.
+    pub chief_ray_point: (f64, f64),
+    /// Where the focal-plane PSF peaks, relative to `chief_ray_point` (the distortion and coma of the field
+    /// point, to the window's sample).
+    pub peak_offset: (f64, f64),
     /// Radii of the encircled-energy curve.
     pub ee_radius: Vec<f64>,
     /// Fraction of the transmitted power within each radius.
@@ -175,8 +193,38 @@ pub const CROP_MARGIN: f64 = 3.0;
 /// lattice-sampled), in units of the largest direction sine that reaches the output region geometrically.
 pub const ORDER_MARGIN: f64 = 1.5;
 
+/// The largest field direction sine [`characterise`] takes, `sin(60 deg)`.
+pub const MAX_FIELD_SINE: f64 = 0.866_025_403_784_438_6;
+
+/// The spatial frequencies along x that an aperture of `width` spans, seen from the chief-ray point of the
+/// field `s` (direction sines) at distance `z`: the diffraction-limited MTF's cut-off along x, cycles per metre.
+/// On axis the paraxial `width / (lambda z)`; off axis the difference of the direction cosines from the two
+/// edges `x = -+width / 2` (on the line through the aperture's centre) to the point `(tx z, ty z, z)`, over
+/// lambda, about `cos^3(theta)` times the on-axis value for a field along x and `cos(theta)` across it.
+pub fn aperture_span_x(width: f64, wavelength: f64, z: f64, s: (f64, f64)) -> f64 {
+    if s == (0.0, 0.0) {
+        return width / (wavelength * z);
+    }
+    let c = (1.0 - s.0 * s.0 - s.1 * s.1).sqrt();
+    let (xc, yc) = (z * s.0 / c, z * s.1 / c);
+    let u = |xe: f64| (xc - xe) / (wavelength * ((xc - xe).powi(2) + yc * yc + z * z).sqrt());
+    u(-width / 2.0) - u(width / 2.0)
+}
+
 fn bad(field: &str, expected: String) -> Error {
     Error::invalid(field, expected, "")
+}
+
+/// Light `field` by the plane wave of direction sines `s`, `exp(i k (sx x + sy y))` (on axis, nothing).
+fn tilt(field: &mut optics_core::Field, s: (f64, f64)) {
+    if s == (0.0, 0.0) {
+        return;
+    }
+    let k = field.k();
+    let (xs, ys) = (field.grid.xs(), field.grid.ys());
+    for ((r, c), v) in field.data.indexed_iter_mut() {
+        *v *= Complex64::from_polar(1.0, k * (s.0 * xs[c] + s.1 * ys[r]));
+    }
 }
 
 /// Characterise `lens` at `wavelength` (see the module docs). `phase_error` is the lens's per-cell
@@ -220,13 +268,45 @@ pub fn characterise(
     if !(z_min.is_finite() && z_max.is_finite() && z_min > 0.0 && z_max > z_min) {
         return Err(bad("axial range", format!("0 < z_min < z_max, got [{z_min:e}, {z_max:e}] m")));
     }
+    // The field point: the chief ray's slopes, along which every output is taken.
+    let (sx, sy) = s.field;
+    let s_field = (sx * sx + sy * sy).sqrt();
+    if !(sx.is_finite() && sy.is_finite() && s_field <= MAX_FIELD_SINE + 1e-12) {
+        return Err(bad("field", format!("direction sines of at most {MAX_FIELD_SINE} (60 deg), got ({sx}, {sy})")));
+    }
+    let cos_field = (1.0 - s_field * s_field).sqrt();
+    let (tx, ty) = (sx / cos_field, sy / cos_field);
     let ohw = s.y_half.max(s.window_half);
+    // Off axis everything is planned in the chief ray's frame: the tilt is a carrier on the spectrum
+    // (`AngularSpectrumPlane::with_carrier`), the periodic window travels with the chief ray, and a bundle of
+    // directions within sine `w` of the chief ray lands spread as the tangents of its edges, wider than on
+    // axis by about 1 / cos^2(theta). `frame(w)` is that spread as a sine (`w` itself on axis).
+    let s_axis = sx.abs().max(sy.abs());
+    let frame = |w: f64| -> f64 {
+        if s_field == 0.0 {
+            return w;
+        }
+        let tan_of = |sine: f64| {
+            let sine = sine.clamp(-0.9999, 0.9999);
+            sine / (1.0 - sine * sine).sqrt()
+        };
+        let t = (tan_of(s_axis + w) - tan_of(s_axis)).max(tan_of(s_axis) - tan_of(s_axis - w));
+        t / (1.0 + t * t).sqrt()
+    };
 
     // Only directions that can reach the output region from the aperture matter (the planner's s_edge); the
     // rest (wide-angle orders of a quantised or wrapped phase) is dropped and counted. The margin is wide
-    // because a hard edge's spectral tail just outside that band still shapes the field there.
+    // because a hard edge's spectral tail just outside that band still shapes the field there. Off axis: the
+    // sines, relative to the chief ray's, of the rays from the aperture's edge to the region's.
     let reach = a + ohw;
-    let s_geo = reach / (reach * reach + z_min * z_min).sqrt();
+    let s_geo = if s_field == 0.0 {
+        reach / (reach * reach + z_min * z_min).sqrt()
+    } else {
+        let d = reach / z_min;
+        let t0 = s_axis / (1.0 - s_axis * s_axis).sqrt();
+        let sine = |t: f64| t / (1.0 + t * t).sqrt();
+        (sine(t0 + d) - s_axis).max(s_axis - sine(t0 - d))
+    };
     let mut s_reach = (s_geo * CROP_MARGIN).min(1.0);
 
     // Sampling: the planner at both ends of the range (the near end sets the bandwidth, the far end the window).
@@ -249,6 +329,9 @@ pub fn characterise(
         // The expansion's highest order is sampled alias-free too (it reaches M times the first order's NA).
         na = na.max(s_reach.min(0.999)).max(orders.map_or(0.0, |m| (m as f64 * na1).min(0.999)));
     }
+    // The window for the bundle's spread in the chief ray's frame (and a pitch finer than the untilted field
+    // needs, by the same factor).
+    let na = frame(na).min(0.999);
     let forced = s.pitch.or(lattice.then_some(lens.lattice));
     let req = |z: f64| Request { wavelength, aperture: lens.width, na, z, output_half_width: ohw, pitch: forced };
     let near = planner::plan(&req(z_min)).map_err(|r| bad("propagation", r.0))?;
@@ -267,6 +350,12 @@ pub fn characterise(
     }
     let mut explanation =
         vec![format!("axial range [{:.4}, {:.4}] mm around the first-order focus {:.4} mm", z_min * 1e3, z_max * 1e3, f1 * 1e3)];
+    if s_field > 0.0 {
+        explanation.push(format!(
+            "field point at {:.3} deg (direction sines {sx:.5}, {sy:.5}): the lens lit by the tilted plane wave, every output taken along the chief ray (tx z, ty z) = ({tx:.5} z, {ty:.5} z), the tilt a carrier on the spectrum and the window planned in the chief ray's frame; a metasurface's cells keep their normal-incidence transmission (local periodic approximation)",
+            s_field.asin().to_degrees()
+        ));
+    }
     if lattice {
         explanation.push(format!(
             "sampled at the {:.0} nm lattice: the realised phase is constant per cell (quantised, or wrapped away from the design wavelength)",
@@ -292,6 +381,9 @@ pub fn characterise(
     };
     lap("lens field", &mut t);
     let mut plane = AngularSpectrumPlane::new(&field, 1, false, plans)?;
+    if s_field > 0.0 {
+        plane = plane.with_carrier((sx, sy))?;
+    }
     // The orders left out of an expansion were transmitted too.
     let transmitted = plane.power() / orders.map_or(1.0, |m| lens.order_power(wavelength, m));
     let dropped = plane.crop(s_reach / wavelength);
@@ -309,7 +401,8 @@ pub fn characterise(
     // The y-z map and the on-axis scan in one pass (y = 0 is the middle column).
     let dz = (z_max - z_min) / (s.nz - 1) as f64;
     let ys: Vec<f64> = (0..s.ny).map(|j| -s.y_half + 2.0 * s.y_half * j as f64 / (s.ny - 1) as f64).collect();
-    let yzf = plane.yz_field(z_min, dz, s.nz, 0.0, &ys)?;
+    let line = if s_field > 0.0 { "chief-ray" } else { "on-axis" };
+    let yzf = plane.yz_field_along(z_min, dz, s.nz, 0.0, (tx, ty), &ys)?;
     let yz_raw = yzf.mapv(|v| v.norm_sqr());
     let zs: Vec<f64> = (0..s.nz).map(|i| z_min + dz * i as f64).collect();
     let axis: Vec<f64> = yz_raw.column(s.ny / 2).to_vec();
@@ -319,7 +412,7 @@ pub fn characterise(
         return Err(bad(
             "axial range",
             format!(
-                "a range containing the focus: the on-axis intensity peaks at its edge z = {:.4} mm of [{:.4}, {:.4}] mm",
+                "a range containing the focus: the {line} intensity peaks at its edge z = {:.4} mm of [{:.4}, {:.4}] mm",
                 zs[ipk] * 1e3,
                 z_min * 1e3,
                 z_max * 1e3
@@ -329,23 +422,28 @@ pub fn characterise(
     let dof = fwhm(&zs, &axis).ok_or_else(|| {
         bad(
             "axial range",
-            format!("the on-axis intensity to fall to half its peak inside [{:.4}, {:.4}] mm; widen it", z_min * 1e3, z_max * 1e3),
+            format!("the {line} intensity to fall to half its peak inside [{:.4}, {:.4}] mm; widen it", z_min * 1e3, z_max * 1e3),
         )
     })?;
     // Refine the peak on a fine axial grid spanning the coarse neighbours.
     let nfine = ((2.0 * dz / s.refine_step).ceil() as usize).max(2) + 1;
     let zf0 = zs[ipk - 1];
     let fine_step = 2.0 * dz / (nfine - 1) as f64;
-    let fine: Vec<f64> = plane.yz_field(zf0, fine_step, nfine, 0.0, &[0.0])?.iter().map(|v| v.norm_sqr()).collect();
+    let fine: Vec<f64> = plane.yz_field_along(zf0, fine_step, nfine, 0.0, (tx, ty), &[0.0])?.iter().map(|v| v.norm_sqr()).collect();
     let fzs: Vec<f64> = (0..nfine).map(|i| zf0 + fine_step * i as f64).collect();
     let (z_focus, _) = parabolic_peak(&fzs, &fine).unwrap_or((zs[ipk], axis[ipk]));
     lap("focus", &mut t);
 
     // The focal plane on a fine window, by the matrix-Fourier form.
     let window: Vec<f64> = (0..s.window_n).map(|j| -s.window_half + 2.0 * s.window_half * j as f64 / (s.window_n - 1) as f64).collect();
-    let wf = plane.window(z_focus, &window, &window)?;
+    let chief_ray_point = (tx * z_focus, ty * z_focus);
+    let (wx, wy): (Vec<f64>, Vec<f64>) =
+        (window.iter().map(|w| w + chief_ray_point.0).collect(), window.iter().map(|w| w + chief_ray_point.1).collect());
+    let wf = plane.window(z_focus, &wx, &wy)?;
     let psf = wf.mapv(|v| v.norm_sqr());
     let peak = psf.iter().copied().fold(0.0, f64::max);
+    let ((pi, pj), _) = psf.indexed_iter().max_by(|a, b| a.1.total_cmp(b.1)).ok_or_else(|| bad("window", "samples".into()))?;
+    let peak_offset = (window[pj], window[pi]);
     lap("focal plane", &mut t);
     let x_cut: Vec<f64> = psf.row(s.window_n / 2).iter().map(|v| v / peak).collect();
     let fwhm_x = fwhm(&window, &x_cut)
@@ -355,7 +453,8 @@ pub fn characterise(
 
     // MTF along x from the spectrum at the focal plane, up to the diagonal limit's cut-off.
     let spec = plane.spectrum_at(z_focus)?;
-    let cutoff = lens.width / (wavelength * f1);
+    // On axis at the first-order focus (paraxial); off axis at the focus found, which field curvature moves.
+    let cutoff = aperture_span_x(lens.width, wavelength, if s_field == 0.0 { f1 } else { z_focus }, (sx, sy));
     let cutoff_diag = match lens.shape {
         ApertureShape::Square => cutoff * std::f64::consts::SQRT_2,
         ApertureShape::Circle => cutoff,
@@ -399,7 +498,7 @@ pub fn characterise(
         warnings
             .push(format!("focusing efficiency not computed: the window half width {:.2e} m is below 3 FWHM = {r3:.2e} m", s.window_half));
     }
-    let strehl = peak / (lens.area() / (wavelength * z_focus)).powi(2);
+    let strehl = peak / (lens.area() * cos_field * cos_field / (wavelength * z_focus)).powi(2);
     lap("energy", &mut t);
 
     // The reference check: the direct Rayleigh-Sommerfeld sum on axis over the lens sampled at 0.5 um (or the
@@ -409,11 +508,22 @@ pub fn characterise(
         // The wrapped phase itself (not its order expansion): the check covers the expansion too.
         let rdx = if needs_lattice { lens.lattice.min(0.5e-6) } else { 0.5e-6 };
         let rn = (lens.width / rdx).ceil() as usize + 4;
-        let rfield = lens.field(wavelength, rn + rn % 2, rdx, phase_error)?;
+        let mut rfield = lens.field(wavelength, rn + rn % 2, rdx, phase_error)?;
         let k = s.reference_points;
         let picks: Vec<usize> = if k == 1 { vec![ipk] } else { (0..k).map(|i| i * (s.nz - 1) / (k - 1)).collect() };
         let at: Vec<f64> = picks.iter().map(|&i| zs[i]).collect();
-        let sums = crate::propagation::RayleighSommerfeld.on_axis(&rfield, &at, plans.parallelism())?;
+        let rs = crate::propagation::RayleighSommerfeld;
+        let sums = if s_field == 0.0 {
+            rs.on_axis(&rfield, &at, plans.parallelism())?
+        } else {
+            // Off axis the field has no mirror symmetry to fold: one direct sum per point of the chief ray.
+            tilt(&mut rfield, (sx, sy));
+            let mut v = Vec::with_capacity(at.len());
+            for &z in &at {
+                v.push(rs.at_points(&rfield, z, &[(tx * z, ty * z)], plans.parallelism())?[0]);
+            }
+            v
+        };
         for (&i, v) in picks.iter().zip(&sums) {
             reference.push((zs[i], axis[i], v.norm_sqr()));
         }
@@ -424,7 +534,7 @@ pub fn characterise(
     let reference_error_peak = reference.iter().map(|(_, a, b)| (a - b).abs() / axis_max).fold(0.0, f64::max);
     if reference_error_peak > 1e-2 {
         warnings.push(format!(
-            "the on-axis intensity differs from the Rayleigh-Sommerfeld reference by {:.2} % of its peak; use the fine settings",
+            "the {line} intensity differs from the Rayleigh-Sommerfeld reference by {:.2} % of its peak; use the fine settings",
             reference_error_peak * 100.0
         ));
     }
@@ -454,6 +564,9 @@ pub fn characterise(
         ee_radius,
         encircled_energy,
         on_axis_peak: axis_max,
+        field: (sx, sy),
+        chief_ray_point,
+        peak_offset,
         reference,
         reference_error,
         reference_error_peak,
@@ -580,6 +693,89 @@ mod tests {
         }
         // At the design wavelength nothing is expanded.
         assert!(characterise(&lens, lens.design_wavelength, None, &s, &plans).unwrap().sampling.orders.is_none());
+    }
+
+    /// Off axis, against direct Rayleigh-Sommerfeld sums: the oblique Fraunhofer peak `(A cos^2(theta) / (lambda
+    /// z))^2` the Strehl ratio divides by is the aberration-free converging wave's intensity at the chief-ray
+    /// point (to 1 %, on a lens four times faster than the paper's at 28 deg); the hyperbolic lens's peak over it
+    /// is the reported Strehl ratio; the scan follows the chief ray (the run's own check along it); a small angle
+    /// changes the on-axis report by its order only; a field beyond 60 deg is refused; a quantised lens on its
+    /// lattice works off axis too.
+    #[test]
+    fn an_oblique_field_is_measured_along_its_chief_ray() {
+        use optics_core::{Field, Grid};
+        let (plans, par) = (Plans::new(optics_core::fft::Parallelism::Rayon), optics_core::fft::Parallelism::Rayon);
+        let lens = LensDesign { width: 60e-6, focal_length: 300e-6, ..LensDesign::paper() };
+        let (lambda, f) = (lens.design_wavelength, lens.focal_length);
+        let k = 2.0 * std::f64::consts::PI / lambda;
+        // One pitch for every run, so that the small angle below changes nothing but the field.
+        let s = Settings {
+            z_range: Some((0.75 * f, 1.15 * f)),
+            nz: 121,
+            window_half: 12e-6,
+            window_n: 121,
+            y_half: 12e-6,
+            pitch: Some(0.5e-6),
+            window_factor: 4.0,
+            ..Settings::default()
+        };
+        let on_axis = characterise(&lens, lambda, None, &s, &plans).unwrap();
+        let grid = Grid::square(600, 0.1e-6).unwrap();
+        let rs = |u: &Field, p: (f64, f64), z: f64| RayleighSommerfeld.at_points(u, z, &[p], par).unwrap()[0].norm_sqr();
+        // The aberration-free wave converging on (c, 0, z) over the aperture, its intensity there over the
+        // Fraunhofer peak.
+        let ideal_ratio = |c: f64, z: f64, cos2: f64| {
+            let ideal =
+                Field::from_fn(grid, lambda, |x, y| Complex64::from_polar(1.0, -k * ((x - c).powi(2) + y * y + z * z).sqrt())).unwrap();
+            rs(&ideal, (c, 0.0), z) / (lens.area() * cos2 / (lambda * z)).powi(2)
+        };
+        // On axis the Fraunhofer peak is 1.3 % above the converging wave's at this Fresnel number (5.5).
+        let axis_ratio = ideal_ratio(0.0, on_axis.focal_length, 1.0);
+        for deg in [10.0f64, 20.0] {
+            let (sx, tx) = (deg.to_radians().sin(), deg.to_radians().tan());
+            let r = characterise(&lens, lambda, None, &Settings { field: (sx, 0.0), ..s }, &plans).unwrap();
+            let z = r.focal_length;
+            let c = (r.chief_ray_point.0, r.chief_ray_point.1);
+            assert!((c.0 - tx * z).abs() < 1e-12 && c.1 == 0.0, "{c:?}");
+            let mut hyperbolic = lens.field(lambda, 600, 0.1e-6, None).unwrap();
+            tilt(&mut hyperbolic, (sx, 0.0));
+            let fraunhofer = (lens.area() * (1.0 - sx * sx) / (lambda * z)).powi(2);
+            let ratio = ideal_ratio(c.0, z, 1.0 - sx * sx);
+            let peak = rs(&hyperbolic, (c.0 + r.peak_offset.0, c.1 + r.peak_offset.1), z);
+            eprintln!(
+                "{deg} deg: ideal / Fraunhofer {ratio:.5} (on axis {axis_ratio:.5}), Strehl {:.4} against {:.4} (direct), peak offset {:.3} um, scan check {:.1e}, on axis {:.4}",
+                r.strehl,
+                peak / fraunhofer,
+                r.peak_offset.0 * 1e6,
+                r.reference_error_peak,
+                on_axis.strehl
+            );
+            assert!((ratio / axis_ratio - 1.0).abs() < 1e-2, "{deg} deg: {ratio} against {axis_ratio} on axis");
+            // The fast path against the direct sums.
+            assert!((r.strehl / (peak / fraunhofer) - 1.0).abs() < 5e-3, "{deg} deg: {} against {}", r.strehl, peak / fraunhofer);
+            assert!(r.reference.len() == 3 && r.reference_error_peak < 1e-2, "{deg} deg: {}", r.reference_error_peak);
+            assert!(r.strehl < on_axis.strehl, "{deg} deg: the hyperbolic lens is aberrated off axis");
+        }
+        // A small angle: the same lens, to its order.
+        let small = characterise(&lens, lambda, None, &Settings { field: (1e-3, 0.0), ..s }, &plans).unwrap();
+        assert!((small.strehl / on_axis.strehl - 1.0).abs() < 1e-3 && (small.focal_length - on_axis.focal_length).abs() < 0.5e-6);
+        assert!((small.fwhm_x / on_axis.fwhm_x - 1.0).abs() < 1e-3);
+        // Refused beyond 60 deg.
+        let e = characterise(&lens, lambda, None, &Settings { field: (0.9, 0.0), ..s }, &plans).unwrap_err().to_string();
+        assert!(e.contains("field") && e.contains("60 deg"), "{e}");
+        // The paper's lens on its 416 nm lattice, 8 levels, 15 deg off axis along the diagonal, off its design
+        // wavelength: the lattice's band follows the carrier, the grid stays the on-axis one's size, and the scan
+        // matches the direct sum along the chief ray.
+        let quantised = LensDesign { model: PhaseModel::Quantized { levels: 8 }, ..LensDesign::paper() };
+        let d = 15f64.to_radians().sin() / 2f64.sqrt();
+        let axis = characterise(&quantised, 460e-9, None, &Settings::default(), &plans).unwrap();
+        let r = characterise(&quantised, 460e-9, None, &Settings { field: (d, d), ..Settings::default() }, &plans).unwrap();
+        eprintln!(
+            "quantised at 15 deg: n {} (on axis {}), scan check {:.1e}, Strehl {:.3} (on axis {:.3}), dropped {:.3}",
+            r.sampling.n, axis.sampling.n, r.reference_error_peak, r.strehl, axis.strehl, r.sampling.dropped_power
+        );
+        assert!(r.reference_error_peak < 1e-2 && r.sampling.n <= 2 * axis.sampling.n, "{} {}", r.reference_error_peak, r.sampling.n);
+        assert!((r.chief_ray_point.0 - r.chief_ray_point.1).abs() < 1e-15 && r.chief_ray_point.0 > 0.0);
     }
 
     /// Both efficiencies against the encircled energy of the square aperture's far-field pattern

@@ -42,6 +42,10 @@ pub struct AngularSpectrumPlane {
     k: f64,
     wavelength: f64,
     band_limited: bool,
+    /// The carrier's frequency, cycles per metre ([`Self::with_carrier`]; zero without).
+    carrier: (f64, f64),
+    /// Its chief ray's slopes `(tx, ty)`: the frame the periodic window moves with.
+    frame: (f64, f64),
 }
 
 impl AngularSpectrumPlane {
@@ -64,7 +68,32 @@ impl AngularSpectrumPlane {
             k: field.k(),
             wavelength: field.wavelength,
             band_limited,
+            carrier: (0.0, 0.0),
+            frame: (0.0, 0.0),
         })
+    }
+
+    /// The same field lit by the plane wave of direction sines `s`, `exp(i k (sx x + sy y))` times it: its
+    /// spectrum is this one shifted by `s / lambda`, which is exact and needs no finer sampling, since only the
+    /// frequencies' labels move. The periodic copies of the field then travel with the tilt, so an output is
+    /// refused only when it lies more than half the padded window from the chief ray's point `(tx z, ty z)`
+    /// (`t = s / sqrt(1 - |s|^2)`), and [`Self::crop`] keeps a band around `s / lambda`. Not for a
+    /// band-limited plane (its limit is centred on zero frequency), and only once.
+    pub fn with_carrier(mut self, s: (f64, f64)) -> Result<Self, Error> {
+        let s2 = s.0 * s.0 + s.1 * s.1;
+        if !(s.0.is_finite() && s.1.is_finite() && s2 < 1.0) {
+            return Err(Error::invalid("carrier", "direction sines with sx^2 + sy^2 < 1", format!("({}, {})", s.0, s.1)));
+        }
+        if self.band_limited || self.frame != (0.0, 0.0) {
+            return Err(Error::invalid("carrier", "a plane without a band limit or another carrier", ""));
+        }
+        let (cx, cy) = (s.0 / self.wavelength, s.1 / self.wavelength);
+        self.fx.iter_mut().for_each(|f| *f += cx);
+        self.fy.iter_mut().for_each(|f| *f += cy);
+        let c = (1.0 - s2).sqrt();
+        self.carrier = (cx, cy);
+        self.frame = (s.0 / c, s.1 / c);
+        Ok(self)
     }
 
     /// The parallelism of this plane's evaluations.
@@ -108,15 +137,25 @@ impl AngularSpectrumPlane {
         })
     }
 
-    /// Refuse output points outside the padded window: the spectral sums are periodic with the window's
-    /// period, so such a point would silently return the field of another place.
-    fn check_reach(&self, xs: &[f64], ys: &[f64]) -> Result<(), Error> {
+    /// Refuse output points at distance z outside the padded window (around the chief ray's point with a
+    /// carrier): the spectral sums are periodic with the window's period, so such a point would silently return
+    /// the field of another place.
+    fn check_reach(&self, z: f64, xs: &[f64], ys: &[f64]) -> Result<(), Error> {
         let (hx, hy) = (0.5 / self.dfx, 0.5 / self.dfy);
-        if let Some(x) = xs.iter().find(|x| x.is_nan() || x.abs() > hx) {
-            return Err(Error::invalid("output x", format!("|x| <= {hx:.4e} m (half the padded window), got {x:.4e} m; pad more"), ""));
+        let (x0, y0) = (self.frame.0 * z, self.frame.1 * z);
+        if let Some(x) = xs.iter().find(|x| x.is_nan() || (*x - x0).abs() > hx) {
+            return Err(Error::invalid(
+                "output x",
+                format!("|x - {x0:.4e} m| <= {hx:.4e} m (half the padded window from the chief ray), got {x:.4e} m; pad more"),
+                "",
+            ));
         }
-        if let Some(y) = ys.iter().find(|y| y.is_nan() || y.abs() > hy) {
-            return Err(Error::invalid("output y", format!("|y| <= {hy:.4e} m (half the padded window), got {y:.4e} m; pad more"), ""));
+        if let Some(y) = ys.iter().find(|y| y.is_nan() || (*y - y0).abs() > hy) {
+            return Err(Error::invalid(
+                "output y",
+                format!("|y - {y0:.4e} m| <= {hy:.4e} m (half the padded window from the chief ray), got {y:.4e} m; pad more"),
+                "",
+            ));
         }
         Ok(())
     }
@@ -124,7 +163,7 @@ impl AngularSpectrumPlane {
     /// The field at `(x, y, z)` for every x in `xs`: a line cut along x at height y.
     pub fn line_x(&self, z: f64, y: f64, xs: &[f64]) -> Result<Vec<Complex64>, Error> {
         check_z(z)?;
-        self.check_reach(xs, &[y])?;
+        self.check_reach(z, xs, &[y])?;
         let b = self.column_sums(z, y);
         let two_pi = 2.0 * std::f64::consts::PI;
         let scale = self.dfx * self.dfy;
@@ -137,7 +176,7 @@ impl AngularSpectrumPlane {
     /// The field at `(x, y, z)` for every y in `ys`: a line cut along y at abscissa x.
     pub fn line_y(&self, z: f64, x: f64, ys: &[f64]) -> Result<Vec<Complex64>, Error> {
         check_z(z)?;
-        self.check_reach(&[x], ys)?;
+        self.check_reach(z, &[x], ys)?;
         let lim = self.limits(z);
         let two_pi = 2.0 * std::f64::consts::PI;
         let ex: Vec<Complex64> = self.fx.iter().map(|&fx| Complex64::from_polar(1.0, two_pi * fx * x)).collect();
@@ -170,7 +209,7 @@ impl AngularSpectrumPlane {
     /// Fourier transform of Soummer et al. 2007, with the exact transfer function between its two factors).
     pub fn window(&self, z: f64, xs: &[f64], ys: &[f64]) -> Result<Array2<Complex64>, Error> {
         check_z(z)?;
-        self.check_reach(xs, ys)?;
+        self.check_reach(z, xs, ys)?;
         let lim = self.limits(z);
         let two_pi = 2.0 * std::f64::consts::PI;
         let (nfy, nfx) = self.spectrum.dim();
@@ -200,12 +239,29 @@ impl AngularSpectrumPlane {
     /// build up; the y sums are one matrix product. The mirror columns `fx` and `-fx` share `kz`, so their
     /// x-phased amplitudes are added first and stepped once. Same result as [`Self::line_y`] per z (tested).
     pub fn yz_field(&self, z0: f64, dz: f64, nz: usize, x: f64, ys: &[f64]) -> Result<Array2<Complex64>, Error> {
+        self.yz_field_along(z0, dz, nz, x, (0.0, 0.0), ys)
+    }
+
+    /// [`Self::yz_field`] on a line that moves with z, as a chief ray of slopes `(tx, ty)` does: row i is the
+    /// field at `(x + tx z_i, ys[j] + ty z_i, z_i)`. The shift is the factor `exp(2 pi i (fx tx + fy ty) z)`,
+    /// which joins the transfer factor's step, so the recurrence costs the same; only with `tx != 0` are the
+    /// mirror columns stepped apart (their shifts differ). Same result as [`Self::line_y`] at each z's point
+    /// (tested); `(0, 0)` is [`Self::yz_field`], bit for bit.
+    pub fn yz_field_along(&self, z0: f64, dz: f64, nz: usize, x: f64, slope: (f64, f64), ys: &[f64]) -> Result<Array2<Complex64>, Error> {
         check_z(z0)?;
         if !(dz.is_finite() && dz >= 0.0) {
             return Err(Error::invalid("dz", "a finite step >= 0", format!("{dz}")));
         }
-        check_z(z0 + dz * nz.saturating_sub(1) as f64)?;
-        self.check_reach(&[x], ys)?;
+        let (tx, ty) = slope;
+        if !(tx.is_finite() && ty.is_finite()) {
+            return Err(Error::invalid("slope", "finite slopes", format!("({tx}, {ty})")));
+        }
+        let z1 = z0 + dz * nz.saturating_sub(1) as f64;
+        check_z(z1)?;
+        for z in [z0, z1] {
+            let shifted: Vec<f64> = ys.iter().map(|y| y + ty * z).collect();
+            self.check_reach(z, &[x + tx * z], &shifted)?;
+        }
         let two_pi = 2.0 * std::f64::consts::PI;
         let (nfy, nfx) = self.spectrum.dim();
         let zs: Vec<f64> = (0..nz).map(|i| z0 + dz * i as f64).collect();
@@ -219,7 +275,7 @@ impl AngularSpectrumPlane {
         let mut groups: Vec<(f64, Vec<usize>)> = Vec::with_capacity(nfx);
         for c in (0..nfx).filter(|&c| self.fx[c] >= 0.0) {
             let mut members = vec![c];
-            if let Some(&m) = negative.get(&(-self.fx[c]).to_bits()).filter(|_| self.fx[c] > 0.0) {
+            if let Some(&m) = negative.get(&(-self.fx[c]).to_bits()).filter(|_| self.fx[c] > 0.0 && tx == 0.0) {
                 members.push(m);
                 paired[m] = true;
             }
@@ -237,7 +293,8 @@ impl AngularSpectrumPlane {
                 if b.norm_sqr() > 0.0 {
                     fabs.push(*f);
                     base.push(b);
-                    kzs.push(kz(self.k, self.fx[members[0]], fy));
+                    // The shift's phase rate joins kz's (adding 0 on axis leaves its bits).
+                    kzs.push(kz(self.k, self.fx[members[0]], fy) + two_pi * (self.fx[members[0]] * tx + fy * ty));
                 }
             }
             let step: Vec<Complex64> = kzs.iter().map(|k| (Complex64::i() * k * dz).exp()).collect();
@@ -279,15 +336,18 @@ impl AngularSpectrumPlane {
             .map_err(|e| Error::invalid("yz_field", e.to_string(), ""))
     }
 
-    /// Keep only the plane waves with `|fx| <= max_f` and `|fy| <= max_f` (cycles per metre), and return the
+    /// Keep only the plane waves with `|fx - cx| <= max_f` and `|fy - cy| <= max_f` (cycles per metre; `c` the carrier, zero
+    /// without one), and return the
     /// fraction of the power dropped. Used when the output region can only be reached by directions inside
     /// that band (light at direction sine s from the aperture misses a window it cannot geometrically reach),
     /// so a field sampled finely for its own structure (a metasurface lattice) costs no more to evaluate than
     /// the band the answer needs. The dropped fraction says how much light went elsewhere.
     pub fn crop(&mut self, max_f: f64) -> f64 {
         let total = self.power();
-        let rows: Vec<usize> = (0..self.fy.len()).filter(|&r| self.fy[r].abs() <= max_f).collect();
-        let cols: Vec<usize> = (0..self.fx.len()).filter(|&c| self.fx[c].abs() <= max_f).collect();
+        // Around the carrier's frequency (zero without one).
+        let (cx, cy) = self.carrier;
+        let rows: Vec<usize> = (0..self.fy.len()).filter(|&r| (self.fy[r] - cy).abs() <= max_f).collect();
+        let cols: Vec<usize> = (0..self.fx.len()).filter(|&c| (self.fx[c] - cx).abs() <= max_f).collect();
         let mut spec = Array2::zeros((rows.len(), cols.len()));
         for (i, &r) in rows.iter().enumerate() {
             for (j, &c) in cols.iter().enumerate() {

@@ -334,6 +334,73 @@ fn stepped_yz_field_equals_the_direct_line_cuts() {
     let plane = AngularSpectrumPlane::new(&f, 2, false, &PLANS).unwrap();
     assert!(plane.yz_field(LAMBDA, f64::NAN, 3, 0.0, &[0.0]).is_err());
     assert!(plane.yz_field(LAMBDA, 1e-6, 3, 0.0, &[1.0]).is_err(), "y beyond the padded window");
+
+    // Along a moving line (a chief ray): each row against the line cut at that z's shifted point, for a slope
+    // along x (the mirror columns stepped apart), along y only (still paired) and both; a zero slope gives
+    // yz_field's bits.
+    for band_limited in [false, true] {
+        let plane = AngularSpectrumPlane::new(&f, 2, band_limited, &PLANS).unwrap();
+        let (z0, dz, nz) = (3.0 * LAMBDA, 0.05 * LAMBDA, 140);
+        for slope in [(0.3, 0.0), (0.0, -0.2), (0.25, 0.15)] {
+            let x = -0.3 * LAMBDA;
+            let m = plane.yz_field_along(z0, dz, nz, x, slope, &ys).unwrap();
+            let peak = m.iter().map(|v| v.norm()).fold(0.0, f64::max);
+            let tol = 1e-12 * peak;
+            for i in [0, 1, 127, 128, 129, 139] {
+                let z = z0 + dz * i as f64;
+                let shifted: Vec<f64> = ys.iter().map(|y| y + slope.1 * z).collect();
+                let want = plane.line_y(z, x + slope.0 * z, &shifted).unwrap();
+                let err = m.row(i).iter().zip(&want).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
+                assert!(err < tol, "band_limited {band_limited}, slope {slope:?}, step {i}: {err:e} > {tol:e}");
+            }
+        }
+        assert_eq!(
+            plane.yz_field_along(z0, dz, nz, 0.4 * LAMBDA, (0.0, 0.0), &ys).unwrap(),
+            plane.yz_field(z0, dz, nz, 0.4 * LAMBDA, &ys).unwrap()
+        );
+    }
+    assert!(plane.yz_field_along(LAMBDA, 1e-6, 3, 0.0, (f64::NAN, 0.0), &[0.0]).is_err());
+    assert!(plane.yz_field_along(LAMBDA, 1e-3, 3, 0.0, (1.0, 0.0), &[0.0]).is_err(), "the line leaves the padded window");
+}
+
+#[test]
+fn a_carrier_is_the_tilted_field_sampled() {
+    // A smooth beam tilted by a whole number of frequency bins: sampling the tilt shifts its spectrum by those
+    // bins, so the carrier (a relabelling of the untilted spectrum) must give the same field anywhere, to
+    // rounding. Its window follows the chief ray: a point far along it is served with the carrier and refused
+    // without.
+    let g = Grid::square(128, LAMBDA / 4.0).unwrap();
+    let df = 1.0 / (128.0 * g.dx);
+    let (sx, sy) = (8.0 * df * LAMBDA, -4.0 * df * LAMBDA);
+    let beam = |x: f64, y: f64| Complex64::from_polar((-(x * x + y * y) / (3.0 * LAMBDA).powi(2)).exp(), 0.2 * x / LAMBDA);
+    let plain = Field::from_fn(g, LAMBDA, beam).unwrap();
+    let k = 2.0 * std::f64::consts::PI / LAMBDA;
+    let tilted = Field::from_fn(g, LAMBDA, |x, y| beam(x, y) * Complex64::from_polar(1.0, k * (sx * x + sy * y))).unwrap();
+    let carried = AngularSpectrumPlane::new(&plain, 2, false, &PLANS).unwrap().with_carrier((sx, sy)).unwrap();
+    let sampled = AngularSpectrumPlane::new(&tilted, 2, false, &PLANS).unwrap();
+    let z = 20.0 * LAMBDA;
+    let c = (1.0 - sx * sx - sy * sy).sqrt();
+    let (x0, y0) = (z * sx / c, z * sy / c);
+    let xs: Vec<f64> = (0..9).map(|i| x0 + (i as f64 - 4.0) * 0.7 * LAMBDA).collect();
+    let ys: Vec<f64> = (0..7).map(|i| y0 + (i as f64 - 3.0) * 0.9 * LAMBDA).collect();
+    let (a, b) = (carried.window(z, &xs, &ys).unwrap(), sampled.window(z, &xs, &ys).unwrap());
+    let peak = b.iter().map(|v| v.norm()).fold(0.0, f64::max);
+    let err = a.iter().zip(&b).map(|(p, q)| (p - q).norm()).fold(0.0, f64::max);
+    assert!(err < 1e-11 * peak, "window: {err:e} of {peak:e}");
+    let (a, b) = (
+        carried.yz_field_along(z, LAMBDA, 5, 0.0, (sx / c, sy / c), &[0.0, LAMBDA]).unwrap(),
+        sampled.yz_field_along(z, LAMBDA, 5, 0.0, (sx / c, sy / c), &[0.0, LAMBDA]).unwrap(),
+    );
+    let err = a.iter().zip(&b).map(|(p, q)| (p - q).norm()).fold(0.0, f64::max);
+    assert!(err < 1e-11 * peak, "chief-ray scan: {err:e} of {peak:e}");
+    // 200 wavelengths along the chief ray its point is 52 wavelengths off axis, beyond the 32-wavelength window.
+    let far = 200.0 * LAMBDA;
+    assert!(carried.line_x(far, far * sy / c, &[far * sx / c]).is_ok());
+    assert!(sampled.line_x(far, far * sy / c, &[far * sx / c]).is_err());
+    // Refused: a second carrier, a band-limited plane, a sine of 1.
+    assert!(carried.clone().with_carrier((0.1, 0.0)).is_err());
+    assert!(AngularSpectrumPlane::new(&plain, 2, true, &PLANS).unwrap().with_carrier((0.1, 0.0)).is_err());
+    assert!(AngularSpectrumPlane::new(&plain, 2, false, &PLANS).unwrap().with_carrier((1.0, 0.0)).is_err());
 }
 
 #[test]
