@@ -194,6 +194,11 @@ pub struct FieldReport {
     /// `width_m`). The cost of the field correction on axis, in fig2's terms. A lens whose focus on the axis the
     /// scan does not find (one corrected for a wide angle) has no row, and a warning says why.
     pub fig2: Vec<Fig2Row>,
+    /// The same four lenses by fig2's characterisation at the chief ray's field (`metaii fig2 --field-angle`):
+    /// lit by the plane wave from the pupil centre, the focus found along the chief ray (where field curvature
+    /// puts it, not at the display plane `z = f` the objective holds), the spot, Strehl ratio (over the oblique
+    /// Fraunhofer peak) and efficiencies there. The lens's own quality at its field angle, in fig2's terms.
+    pub fig2_chief: Vec<Fig2Row>,
     /// Seconds of the fig2 characterisations.
     pub fig2_s: f64,
     /// Seconds of the ascent (all its evaluations).
@@ -397,9 +402,9 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     // The estimate: each evaluation is a forward and a backward propagation per pupil point, four padded FFTs.
     let fft_s = padded_fft_s(n, ctx);
     let evals = (req.iterations as f64 * 1.3 + 2.0) * pupil.len() as f64 + (2 * req.sweep + 2 * pupil.len() + 4) as f64;
-    // Plus the pillar library's RCWA at the design wavelength and fig2's four characterisations, about two
-    // thread-seconds and one each.
-    crate::work::check("design field", evals * 4.0 * fft_s + 6.0 / crate::work::threads(ctx.parallelism), ctx.max_time)?;
+    // Plus the pillar library's RCWA at the design wavelength and fig2's eight characterisations (four lenses, on
+    // axis and at the chief ray's field), about two thread-seconds and one each.
+    crate::work::check("design field", evals * 4.0 * fft_s + 10.0 / crate::work::threads(ctx.parallelism), ctx.max_time)?;
     let plans = Plans::new(ctx.parallelism);
     let dirs: Vec<Direction> = pupil.iter().map(|&p| direction(&lens, sines(centre, p, d), f, &plans)).collect::<Result<_>>()?;
 
@@ -562,16 +567,20 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     // Each lens field's cells: the continuous phases and the pillar fields the chief-ray Strehl ratios used. A
     // lens corrected for a wide angle may have no focus on its axis that the scan finds: its row is then left
     // out with a warning.
-    let mut fig2 = Vec::new();
+    // Then the same lenses lit from the chief ray's direction, as `metaii fig2 --field-angle` measures a lens: the
+    // focus found along the chief ray (field curvature moves it off the display plane z = f), its spot there.
+    let (mut fig2, mut fig2_chief) = (Vec::new(), Vec::new());
     for (name, y) in [
         ("hyperbolic", &lens.field(&phase0)?),
         ("optimised", &lens.field(&phase)?),
         ("hyperbolic-pillars", &pillars_before),
         ("optimised-pillars", &pillars_after),
     ] {
-        match characterised_cells(name, &design, &lens, Some(lens.cells_of(&y.data)), lambda, &plans) {
-            Ok((row, _)) => fig2.push(row),
-            Err(e) => warnings.push(format!("fig2's characterisation of the {name} lens on axis failed: {e}")),
+        for (rows, field, where_) in [(&mut fig2, (0.0, 0.0), "on axis"), (&mut fig2_chief, chief, "at the chief ray's field")] {
+            match characterised_cells(name, &design, &lens, Some(lens.cells_of(&y.data)), lambda, field, &plans) {
+                Ok((row, _)) => rows.push(row),
+                Err(e) => warnings.push(format!("fig2's characterisation of the {name} lens {where_} failed: {e}")),
+            }
         }
     }
     let fig2_s = t.elapsed().as_secs_f64();
@@ -614,6 +623,7 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
         view,
         view_s,
         fig2,
+        fig2_chief,
         fig2_s,
         ascent_s,
         evaluation_s: ascent_s / evaluations.max(1) as f64,
@@ -701,6 +711,13 @@ impl FieldReport {
         }
         s += "on axis, by fig2's characterisation (focus found, FWHM, Strehl ratio, efficiency through the iris of diameter 3 FWHM):\n";
         for r in &self.fig2 {
+            s += &format!("  {:18} {}\n", r.lens, r.measures());
+        }
+        s += &format!(
+            "at the chief ray's field, {:.2} deg, by fig2's characterisation (focus along the chief ray):\n",
+            self.chief_angle_rad.to_degrees()
+        );
+        for r in &self.fig2_chief {
             s += &format!("  {:18} {}\n", r.lens, r.measures());
         }
         s += &format!("goal {}", self.goal);
@@ -973,17 +990,20 @@ fn characterised(
         }
         None => None,
     };
-    characterised_cells(name, design, lens, cells, w, plans)
+    characterised_cells(name, design, lens, cells, w, (0.0, 0.0), plans)
 }
 
 /// A transmission per cell of `lens` (its `cells x cells` aperture square, zero outside the aperture) at `w`
-/// through fig2's characterisation, or the ideal lens for `None`.
+/// through fig2's characterisation, or the ideal lens for `None`, lit from the field point of direction sines
+/// `field` (`(0, 0)`: on axis; off axis measured along the chief ray, as `metaii fig2 --field-angle`).
+#[allow(clippy::too_many_arguments)]
 fn characterised_cells(
     name: &str,
     design: &LensDesign,
     lens: &Lens,
     cells: Option<Array2<Complex64>>,
     w: f64,
+    field: (f64, f64),
     plans: &Plans,
 ) -> Result<(Fig2Row, LensReport)> {
     use metalens_sim::analysis::lens::{Settings, characterise};
@@ -999,7 +1019,7 @@ fn characterised_cells(
     // narrower scan keeps the window the wrapped phase's wide orders need small for short-focus test lenses.
     let (f1, a) = (design.focal_length_at(w), design.width / 2.0);
     let dof = 1.77 * w * (f1 / a).powi(2);
-    let settings = Settings { z_range: Some(((f1 - dof).max(0.1 * f1), f1 + dof)), nz: 201, ..Settings::default() };
+    let settings = Settings { z_range: Some(((f1 - dof).max(0.1 * f1), f1 + dof)), nz: 201, field, ..Settings::default() };
     let r = characterise(&model, w, None, &settings, plans).map_err(failed)?;
     let row = Fig2Row {
         lens: name.into(),
@@ -1357,7 +1377,7 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
     crate::work::check("design pillars", (req.iterations as f64 * 1.5 + 4.0) * 3.0 * 4.0 * fft_s + checks, ctx.max_time)?;
     let tl = Instant::now();
     let f2 = crate::fig2::Request { system: req.system.clone(), library: req.library.clone(), levels: req.levels, ..Default::default() };
-    let (curves, from) = crate::fig2::library_curves(&f2, &sys, &wavelengths, ctx)?;
+    let (curves, from, _) = crate::fig2::library_curves(&f2, &sys, &wavelengths, ctx)?;
     let (set, info) = crate::fig2::set_of(&curves, from.clone(), &sys, req.levels, &wavelengths)?;
     // The paper's design, the goal's baseline: its 8 levels by the nearest-phase rule, from the same library.
     let (paper_set, _) = crate::fig2::set_of(&curves, from, &sys, PAPER_LEVELS, &wavelengths)?;

@@ -16,6 +16,7 @@ use metalens_sim::analysis::lens::{LensReport, Settings, characterise};
 use metalens_sim::design::{ApertureShape, ArrayDesign, PhaseModel, PillarSet, Variation};
 use metalens_sim::propagation::Plans;
 use ndarray::Array3;
+use num_complex::Complex64;
 use optics_core::fft::Parallelism;
 use optics_core::plot::{Colormap, Heatmap, HeatmapGrid, LineChart, Origin, Series};
 use rayon::prelude::*;
@@ -148,6 +149,83 @@ pub struct Pillars {
     pub phase_error_rad: Vec<f64>,
     /// Each level's zero-order power at the design wavelength.
     pub t00_power: Vec<f64>,
+    /// Off axis (`field_angle` > 0): the pillars' transmissions at the field angle against the normal-incidence
+    /// ones the lens uses.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub oblique: Option<ObliqueCheck>,
+}
+
+/// The local periodic approximation at normal incidence, checked at the field point: each level's pillar solved
+/// by RCWA lit from the field's direction (`metalens_sim::library::oblique_transmissions`: from the substrate,
+/// p-polarised, the zero order leaving into air along the chief ray), against the normal-incidence transmission
+/// the lens is simulated with. A phase change common to every level is a piston and changes nothing, so the
+/// phase changes are taken about their mean.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ObliqueCheck {
+    /// What was solved, or why nothing was (a library read from a file has no cell to solve).
+    pub method: String,
+    /// Per wavelength of the run.
+    pub wavelengths: Vec<ObliqueAt>,
+    /// The largest phase change of a level about the levels' mean, over the wavelengths, rad.
+    pub max_phase_change_rad: Option<f64>,
+    /// The largest change of a level's amplitude, relative, over the wavelengths.
+    pub max_amplitude_change: Option<f64>,
+}
+
+/// [`ObliqueCheck`] at one wavelength.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ObliqueAt {
+    /// Wavelength.
+    pub wavelength_m: f64,
+    /// Each level's `|t(theta)| / |t(0)|`.
+    pub amplitude_ratio: Vec<f64>,
+    /// Each level's `arg(t(theta) / t(0))` about the levels' mean, rad.
+    pub phase_change_rad: Vec<f64>,
+}
+
+/// Phase changes above this (rad, about the levels' mean) make the normal-incidence pillars doubtful: a change
+/// of this size spread over the levels costs up to about `1 - exp(-0.2^2)`, 4 %, of the Strehl ratio.
+pub const OBLIQUE_PHASE_WARNING: f64 = 0.2;
+
+/// Amplitude changes above this (relative) make the normal-incidence pillars doubtful too.
+pub const OBLIQUE_AMPLITUDE_WARNING: f64 = 0.2;
+
+/// Solve `set`'s pillars at `req`'s field point (see [`ObliqueCheck`]).
+fn oblique_check(set: &PillarSet, spec: Option<&metalens_sim::library::LibrarySpec>, req: &Request, ctx: &Context) -> Result<ObliqueCheck> {
+    let Some(spec) = spec else {
+        return Ok(ObliqueCheck {
+            method: "not checked: the library came from a file or memory, with no cell to solve at the field angle; the lens uses its normal-incidence transmissions".into(),
+            wavelengths: Vec::new(),
+            max_phase_change_rad: None,
+            max_amplitude_change: None,
+        });
+    };
+    let s = (req.field_angle.sin() * req.field_azimuth.cos(), req.field_angle.sin() * req.field_azimuth.sin());
+    let solver = metalens_sim::rcwa::Solver::new();
+    let mut out = Vec::new();
+    let (mut max_phase, mut max_amp) = (0.0f64, 0.0f64);
+    for (w, normal) in &set.transmissions {
+        let oblique =
+            metalens_sim::library::oblique_transmissions(spec, &set.widths, *w, s, &solver, ctx.parallelism).map_err(bad_input)?;
+        let ratio: Vec<Complex64> = oblique.iter().zip(normal).map(|(o, n)| o / n).collect();
+        let mean = ratio.iter().sum::<Complex64>().arg();
+        let phase: Vec<f64> = ratio.iter().map(|r| metalens_sim::library::wrap(r.arg() - mean)).collect();
+        let amplitude: Vec<f64> = ratio.iter().map(|r| r.norm()).collect();
+        max_phase = phase.iter().fold(max_phase, |m, p| m.max(p.abs()));
+        max_amp = amplitude.iter().fold(max_amp, |m, a| m.max((a - 1.0).abs()));
+        out.push(ObliqueAt { wavelength_m: *w, amplitude_ratio: amplitude, phase_change_rad: phase });
+    }
+    Ok(ObliqueCheck {
+        method: format!(
+            "each level's pillar by RCWA ({} orders, whole space) lit from the substrate, p-polarised, its zero order leaving into air at {:.2} deg (azimuth {:.1} deg), against normal incidence",
+            spec.harmonics,
+            req.field_angle.to_degrees(),
+            req.field_azimuth.to_degrees()
+        ),
+        wavelengths: out,
+        max_phase_change_rad: Some(max_phase),
+        max_amplitude_change: Some(max_amp),
+    })
 }
 
 /// One lens at one wavelength.
@@ -417,31 +495,37 @@ pub struct Report {
 /// minus 30 nm, 64 widths, 197 orders, Li's rule) solved at every wavelength of the run, each index taken at
 /// that wavelength.
 pub(crate) fn pillar_set(req: &Request, sys: &System, wavelengths: &[f64], ctx: &Context) -> Result<(PillarSet, Pillars)> {
-    let (curves, from) = library_curves(req, sys, wavelengths, ctx)?;
-    set_of(&curves, from, sys, req.levels, wavelengths)
+    let (curves, from, spec) = library_curves(req, sys, wavelengths, ctx)?;
+    let (set, mut info) = set_of(&curves, from, sys, req.levels, wavelengths)?;
+    if req.field_angle != 0.0 {
+        info.oblique = Some(oblique_check(&set, spec.as_ref(), req, ctx)?);
+    }
+    Ok((set, info))
 }
 
 /// The library behind [`pillar_set`]: its curves (width against transmission, per wavelength) and where they
 /// came from.
+/// The curves of `req`'s pillar library, where they came from, and the RCWA spec that solved them (`None` for a
+/// library from a file or from memory).
 pub(crate) fn library_curves(
     req: &Request,
     sys: &System,
     wavelengths: &[f64],
     ctx: &Context,
-) -> Result<(Vec<metalens_sim::library::Curve>, String)> {
+) -> Result<(Vec<metalens_sim::library::Curve>, String, Option<metalens_sim::library::LibrarySpec>)> {
     use metalens_sim::library::{LibrarySpec, import_csv, sweep_with};
     let overrides = req.n_pillar.is_some() || req.n_substrate.is_some();
-    let (curves, from) = match (&req.library_curves, &req.library) {
+    let (curves, from, spec) = match (&req.library_curves, &req.library) {
         (Some(_), _) | (None, Some(_)) if overrides => {
             return Err(bad_input(
                 "--n-pillar/--n-substrate: expected no --library (the indices are those of the RCWA library, not of a library file)",
             ));
         }
-        (Some(c), _) => (c.0.clone(), c.1.clone()),
+        (Some(c), _) => (c.0.clone(), c.1.clone(), None),
         (None, Some(path)) => {
             let text = optics_core::io::read_text_bounded(path, optics_core::io::MAX_TEXT_FILE)
                 .map_err(|e| bad_input(format!("--library {}: {e}", path.display())))?;
-            (import_csv(&text, &format!("--library {}", path.display())).map_err(bad_input)?, path.display().to_string())
+            (import_csv(&text, &format!("--library {}", path.display())).map_err(bad_input)?, path.display().to_string(), None)
         }
         (None, None) => {
             let index = |given: &Option<crate::material::IndexSpec>, flag: &str, own: &metalens_sim::library::Index, key: &str| match given
@@ -474,10 +558,10 @@ pub(crate) fn library_curves(
                 wavelengths: wavelengths.to_vec(),
                 ..LibrarySpec::paper()
             };
-            (sweep_with(&spec, &metalens_sim::rcwa::Solver::new(), ctx.parallelism).map_err(bad_input)?, from)
+            (sweep_with(&spec, &metalens_sim::rcwa::Solver::new(), ctx.parallelism).map_err(bad_input)?, from, Some(spec))
         }
     };
-    Ok((curves, from))
+    Ok((curves, from, spec))
 }
 
 /// The `levels` pillar set of a library's curves (from `from`), checked to hold every wavelength.
@@ -499,6 +583,7 @@ pub(crate) fn set_of(
         width_m: set.widths.clone(),
         phase_error_rad: choices.iter().map(|c| c.error).collect(),
         t00_power: choices.iter().map(|c| c.t00_power).collect(),
+        oblique: None,
     };
     Ok((set, info))
 }
@@ -650,6 +735,16 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         .map(|(l, r)| PerLens { lens: LensSummary::of(r), index: [l.index.0, l.index.1], centre_m: [l.centre.0, l.centre.1] })
         .collect();
     let mut warnings: Vec<String> = reports.iter().chain(dispersion.iter().flatten()).flat_map(|r| r.sampling.warnings.clone()).collect();
+    if let Some(o) = pillars.as_ref().and_then(|p| p.oblique.as_ref()) {
+        let (p, a) = (o.max_phase_change_rad.unwrap_or(0.0), o.max_amplitude_change.unwrap_or(0.0));
+        if p > OBLIQUE_PHASE_WARNING || a > OBLIQUE_AMPLITUDE_WARNING {
+            warnings.push(format!(
+                "at {:.2} deg the pillars' transmissions change by up to {p:.3} rad in phase (about their mean) and {:.0} % in amplitude from the normal-incidence ones this lens is simulated with: the local periodic approximation is doubtful here",
+                req.field_angle.to_degrees(),
+                a * 100.0
+            ));
+        }
+    }
     warnings.sort();
     warnings.dedup();
     let square = array.lens.shape == ApertureShape::Square;
@@ -1048,6 +1143,43 @@ mod tests {
         }
         let e = run(&Request { field_angle: 0.1, field_azimuth: f64::INFINITY, ..Request::default() }, &ctx).unwrap_err();
         assert!(e.is_input() && e.to_string().starts_with("--field-azimuth:"), "{e}");
+    }
+
+    /// Pillars off axis: each level is solved at the field angle and compared; a small angle changes them
+    /// little and raises no warning, 20 deg changes an amplitude by more than the warning's 20 % and says so;
+    /// a library with no cell to solve says it was not checked.
+    #[test]
+    fn pillars_off_axis_are_checked_against_their_normal_incidence() {
+        let ctx = Context::default();
+        let lib = |deg: f64| Request {
+            lens: LensKind::Library,
+            field_angle: deg.to_radians(),
+            z_min: None,
+            z_max: None,
+            z_samples: 101,
+            ..small()
+        };
+        let warned = |r: &Report| r.warnings.iter().any(|w| w.contains("local periodic approximation is doubtful"));
+        let small_angle = run(&lib(3.0), &ctx).unwrap();
+        let o = small_angle.pillars.as_ref().unwrap().oblique.as_ref().unwrap();
+        assert_eq!(o.wavelengths.len(), 1);
+        assert_eq!(o.wavelengths[0].phase_change_rad.len(), 8);
+        assert!(o.max_phase_change_rad.unwrap() < 0.05 && o.max_amplitude_change.unwrap() < 0.05, "{o:?}");
+        assert!(!warned(&small_angle), "{:?}", small_angle.warnings);
+        let wide = run(&lib(20.0), &ctx).unwrap();
+        let o = wide.pillars.as_ref().unwrap().oblique.as_ref().unwrap();
+        assert!(o.max_amplitude_change.unwrap() > OBLIQUE_AMPLITUDE_WARNING && warned(&wide), "{o:?}");
+        // On axis nothing is solved; from memory nothing can be.
+        assert!(run(&Request { lens: LensKind::Library, ..small() }, &ctx).unwrap().pillars.unwrap().oblique.is_none());
+        let curves = std::sync::Arc::new((small_angle_curves(&ctx), "memory".to_string()));
+        let from_memory = run(&Request { library_curves: Some(curves), ..lib(3.0) }, &ctx).unwrap();
+        let o = from_memory.pillars.unwrap().oblique.unwrap();
+        assert!(o.method.starts_with("not checked") && o.max_phase_change_rad.is_none());
+    }
+
+    fn small_angle_curves(ctx: &Context) -> Vec<metalens_sim::library::Curve> {
+        let (sys, _) = load_system(None, "paper-real").unwrap();
+        library_curves(&Request { lens: LensKind::Library, ..small() }, &sys, &[547e-9], ctx).unwrap().0
     }
 
     /// A field point: the report's chief-ray point lies on the chief ray at the focus, the azimuth turns it

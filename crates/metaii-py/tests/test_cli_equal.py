@@ -29,6 +29,14 @@ def test_fig2_json_and_npy_equal_the_cli(cli, tmp_path):
     assert np.allclose(on_axis[:, 0], got.z_m, rtol=1e-9, atol=0) and np.allclose(on_axis[:, 1], got.on_axis, rtol=1e-9, atol=1e-12)
 
 
+def test_fig2_off_axis_equals_the_cli(cli, tmp_path):
+    want = cli("fig2", "--z-samples", "41", "--wavelengths", "547nm", "--field-angle", "5deg", "--field-azimuth", "30deg", "--out", tmp_path / "f", "--json")
+    got = metaii.fig2("paper-real", z_samples=41, wavelengths=["547nm"], field_angle="5deg", field_azimuth=np.radians(30))
+    assert untimed(got.to_dict()) == untimed(want)
+    x, y = got.chief_ray_point_m
+    assert x > 0 and y > 0 and abs(y / x - np.tan(np.radians(30))) < 1e-12
+
+
 def test_render_json_and_png_equal_the_cli(cli, tmp_path):
     for system in ("paper-real", "paper-ar"):
         png = tmp_path / f"{system}.png"

@@ -46,6 +46,7 @@ def test_a_nan_sample_is_refused_with_its_position():
         (lambda: metaii.fig2(lens="perfect"), "^lens: expected one of ideal, quantized, library"),
         (lambda: metaii.fig2(z_samples=2), "z-samples"),
         (lambda: metaii.fig2(levels=2.5), "^levels: expected an integer, got 2.5$"),
+        (lambda: metaii.fig2(field_angle="70deg"), "^--field-angle: expected an angle from 0 to 60 deg, got 70.0000 deg$"),
         (lambda: metaii.rcwa.solve(width="500nm"), "^--width: expected a width between 0 and the period"),
         (lambda: metaii.rcwa.sweep([200e-9, 100e-9], [547e-9]), "^widths: expected strictly increasing widths$"),
         (lambda: metaii.rcwa.sweep([], [547e-9]), "^widths/wavelengths: expected at least one of each$"),

@@ -185,6 +185,45 @@ pub fn sweep_with(spec: &LibrarySpec, solver: &Solver, par: Parallelism) -> Resu
         .collect()
 }
 
+/// Each of `widths` solved lit obliquely, relative to the empty cell at the same incidence: the plane wave
+/// from the substrate whose transmitted zero order leaves into air with direction sines `exit` (its polar
+/// angle in the substrate `asin(|exit| / n_substrate)`, the tangential wavevector conserved), p-polarised
+/// (TM: in the plane of incidence, x at normal incidence for a field along x), the transmission taken along
+/// that azimuth. What the local periodic approximation at normal incidence leaves out for a lens lit off axis
+/// (`crate::analysis::lens::Settings::field`): compare with the normal-incidence curve. The solves cover the
+/// whole space (the parity sectors need normal incidence), about 25x the cost of a normal-incidence width.
+pub fn oblique_transmissions(
+    spec: &LibrarySpec,
+    widths: &[f64],
+    wavelength: f64,
+    exit: (f64, f64),
+    solver: &Solver,
+    par: Parallelism,
+) -> Result<Vec<Complex64>, Error> {
+    let s = (exit.0 * exit.0 + exit.1 * exit.1).sqrt();
+    let (n_sub, _) = spec.n_substrate.nk(wavelength)?;
+    if !(s.is_finite() && s < n_sub.min(1.0)) {
+        return Err(Error::invalid(
+            "exit direction",
+            format!("direction sines below 1 (and below the substrate's {n_sub})"),
+            format!("{s}"),
+        ));
+    }
+    let phi = if s > 0.0 { exit.1.atan2(exit.0) } else { 0.0 };
+    let inc = Incidence { wavelength, theta: (s / n_sub).asin(), phi, te: Complex64::new(0.0, 0.0), tm: Complex64::new(1.0, 0.0) };
+    let settings = Settings::new(spec.harmonics).with(spec.factorization);
+    let along = |t: &[Complex64; 3]| t[0] * phi.cos() + t[1] * phi.sin();
+    let empty = along(&solver.solve(&spec.cell(None, wavelength)?, &inc, &settings)?.t00);
+    let one = |&w: &f64| -> Result<Complex64, Error> {
+        let cell = if w > 0.0 { spec.cell(Some(w), wavelength)? } else { spec.cell(None, wavelength)? };
+        Ok(along(&solver.solve(&cell, &inc, &settings)?.t00) / empty)
+    };
+    match par {
+        Parallelism::Sequential => widths.iter().map(one).collect(),
+        Parallelism::Rayon => widths.par_iter().map(one).collect(),
+    }
+}
+
 /// The discrete set for `levels` target delays from one curve (see the module docs).
 pub fn choose(curve: &Curve, levels: usize, min_power: f64) -> Vec<Choice> {
     let p0 = curve.points.first().map_or(0.0, |p| p.phase);
@@ -405,6 +444,31 @@ mod tests {
         let two = pool.install(|| sweep_with(&spec, &Solver::new(), Parallelism::Rayon).unwrap());
         assert_eq!(one, two);
         assert_eq!(one, sweep(&spec).unwrap());
+    }
+
+    /// Oblique transmissions: at normal exit the sweep's own (the same solve through the incidence's plumbing);
+    /// the field along y gives a field along x's values by the square's symmetry; small angles move them
+    /// smoothly (1 deg: under 2e-2), larger ones more (a real change, reported by fig2); an exit the substrate
+    /// cannot send is refused.
+    #[test]
+    fn oblique_transmissions_start_from_the_normal_incidence_library() {
+        let spec = LibrarySpec { widths: vec![0.0, 150e-9, 300e-9], wavelengths: vec![547e-9], harmonics: 49, ..LibrarySpec::paper() };
+        let curve = &sweep(&spec).unwrap()[0];
+        let solver = Solver::new();
+        let at = |s: (f64, f64)| oblique_transmissions(&spec, &spec.widths, 547e-9, s, &solver, Parallelism::Rayon).unwrap();
+        let normal = at((0.0, 0.0));
+        for (p, t) in curve.points.iter().zip(&normal) {
+            assert!((p.t_rel - t).norm() < 1e-10, "{} against {t}", p.t_rel);
+        }
+        let (x1, y1) = (at((1f64.to_radians().sin(), 0.0)), at((0.0, 1f64.to_radians().sin())));
+        let x15 = at((15f64.to_radians().sin(), 0.0));
+        for i in 0..3 {
+            assert!((x1[i] - y1[i]).norm() < 1e-9, "{} against {}", x1[i], y1[i]);
+            assert!((x1[i] - normal[i]).norm() < 2e-2, "1 deg, width {}: {}", spec.widths[i], (x1[i] - normal[i]).norm());
+            eprintln!("width {:.0} nm: normal {:.4}, 1 deg {:.4}, 15 deg {:.4}", spec.widths[i] * 1e9, normal[i], x1[i], x15[i]);
+        }
+        assert!((x15[0] - Complex64::new(1.0, 0.0)).norm() < 1e-12, "the empty cell against itself");
+        assert!(oblique_transmissions(&spec, &spec.widths, 547e-9, (1.0, 0.0), &solver, Parallelism::Rayon).is_err());
     }
 
     /// A library written as CSV (this toolkit's columns, in nm and degrees, rows shuffled) reads back as the
