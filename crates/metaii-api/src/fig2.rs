@@ -611,6 +611,9 @@ fn settings(req: &Request) -> Result<Settings> {
     if !phi.is_finite() {
         return Err(bad_input(format!("--field-azimuth: expected a finite angle, got {phi}")));
     }
+    if theta == 0.0 && phi != 0.0 {
+        return Err(bad_input("--field-azimuth: expected a --field-angle too (on axis an azimuth means nothing)"));
+    }
     // Exactly on axis for a zero angle, whatever the azimuth (so that the report is the on-axis one, bit for bit).
     s.field = if theta == 0.0 { (0.0, 0.0) } else { (theta.sin() * phi.cos(), theta.sin() * phi.sin()) };
     Ok(s)
@@ -1143,6 +1146,8 @@ mod tests {
         }
         let e = run(&Request { field_angle: 0.1, field_azimuth: f64::INFINITY, ..Request::default() }, &ctx).unwrap_err();
         assert!(e.is_input() && e.to_string().starts_with("--field-azimuth:"), "{e}");
+        let e = run(&Request { field_azimuth: 0.5, ..Request::default() }, &ctx).unwrap_err();
+        assert!(e.is_input() && e.to_string().starts_with("--field-azimuth: expected a --field-angle too"), "{e}");
     }
 
     /// Pillars off axis: each level is solved at the field angle and compared; a small angle changes them

@@ -72,7 +72,7 @@ pub struct Args {
     /// The field point: the angle in air between the lens axis and the incident plane wave, e.g. `10deg` (0 to
     /// 60 deg; default on axis). Every lens and wavelength is then lit by that wave, and every output follows
     /// its chief ray; pillars keep their normal-incidence transmission (docs/fig2.md).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub field_angle: Option<String>,
     /// The field point's azimuth from the x axis, e.g. `45deg` for the array's diagonal.
     #[arg(long, allow_hyphen_values = true)]

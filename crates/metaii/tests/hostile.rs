@@ -149,6 +149,7 @@ fn malformed_pairs_empty_lists_and_huge_arrays_are_refused_and_leave_no_folder()
     refused(&["fig2", "--wavelengths", "", "--out", "f2"], d, "--wavelengths: expected comma-separated wavelengths");
     refused(&["fig2", "--field-angle", "70deg", "--out", "f2"], d, "--field-angle: expected an angle from 0 to 60 deg, got 70.0000 deg");
     refused(&["fig2", "--field-angle", "ten", "--out", "f2"], d, "--field-angle:");
+    refused(&["fig2", "--field-angle", "-5deg", "--out", "f2"], d, "--field-angle: expected an angle from 0 to 60 deg, got -5.0000 deg");
     // 10000 x 10000 lenses over a 400 x 400 panel: all but a few have no pixel behind them.
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/systems/paper-real.toml")).unwrap();
     let line = text.lines().find(|l| l.trim_start().starts_with("count")).unwrap().to_string();

@@ -185,6 +185,23 @@ pub fn sweep_with(spec: &LibrarySpec, solver: &Solver, par: Parallelism) -> Resu
         .collect()
 }
 
+/// The p-polarised plane wave from `spec`'s substrate whose zero order leaves into air with direction sines
+/// `exit`: polar angle `asin(|exit| / n_substrate)` in the substrate (the tangential wavevector conserved),
+/// azimuth `atan2(exit_y, exit_x)`, TM amplitude 1 (x at normal incidence).
+pub fn oblique_incidence(spec: &LibrarySpec, wavelength: f64, exit: (f64, f64)) -> Result<Incidence, Error> {
+    let s = (exit.0 * exit.0 + exit.1 * exit.1).sqrt();
+    let (n_sub, _) = spec.n_substrate.nk(wavelength)?;
+    if !(s.is_finite() && s < n_sub.min(1.0)) {
+        return Err(Error::invalid(
+            "exit direction",
+            format!("direction sines below 1 (and below the substrate's {n_sub})"),
+            format!("{s}"),
+        ));
+    }
+    let phi = if s > 0.0 { exit.1.atan2(exit.0) } else { 0.0 };
+    Ok(Incidence { wavelength, theta: (s / n_sub).asin(), phi, te: Complex64::new(0.0, 0.0), tm: Complex64::new(1.0, 0.0) })
+}
+
 /// Each of `widths` solved lit obliquely, relative to the empty cell at the same incidence: the plane wave
 /// from the substrate whose transmitted zero order leaves into air with direction sines `exit` (its polar
 /// angle in the substrate `asin(|exit| / n_substrate)`, the tangential wavevector conserved), p-polarised
@@ -200,17 +217,8 @@ pub fn oblique_transmissions(
     solver: &Solver,
     par: Parallelism,
 ) -> Result<Vec<Complex64>, Error> {
-    let s = (exit.0 * exit.0 + exit.1 * exit.1).sqrt();
-    let (n_sub, _) = spec.n_substrate.nk(wavelength)?;
-    if !(s.is_finite() && s < n_sub.min(1.0)) {
-        return Err(Error::invalid(
-            "exit direction",
-            format!("direction sines below 1 (and below the substrate's {n_sub})"),
-            format!("{s}"),
-        ));
-    }
-    let phi = if s > 0.0 { exit.1.atan2(exit.0) } else { 0.0 };
-    let inc = Incidence { wavelength, theta: (s / n_sub).asin(), phi, te: Complex64::new(0.0, 0.0), tm: Complex64::new(1.0, 0.0) };
+    let inc = oblique_incidence(spec, wavelength, exit)?;
+    let phi = inc.phi;
     let settings = Settings::new(spec.harmonics).with(spec.factorization);
     let along = |t: &[Complex64; 3]| t[0] * phi.cos() + t[1] * phi.sin();
     let empty = along(&solver.solve(&spec.cell(None, wavelength)?, &inc, &settings)?.t00);
@@ -448,8 +456,8 @@ mod tests {
 
     /// Oblique transmissions: at normal exit the sweep's own (the same solve through the incidence's plumbing);
     /// the field along y gives a field along x's values by the square's symmetry; small angles move them
-    /// smoothly (1 deg: under 2e-2), larger ones more (a real change, reported by fig2); an exit the substrate
-    /// cannot send is refused.
+    /// smoothly (1 deg: under 2e-2), larger ones more (a real change, reported by fig2); the transmitted wave
+    /// leaves along the exit direction asked; an exit the substrate cannot send is refused.
     #[test]
     fn oblique_transmissions_start_from_the_normal_incidence_library() {
         let spec = LibrarySpec { widths: vec![0.0, 150e-9, 300e-9], wavelengths: vec![547e-9], harmonics: 49, ..LibrarySpec::paper() };
@@ -467,7 +475,13 @@ mod tests {
             assert!((x1[i] - normal[i]).norm() < 2e-2, "1 deg, width {}: {}", spec.widths[i], (x1[i] - normal[i]).norm());
             eprintln!("width {:.0} nm: normal {:.4}, 1 deg {:.4}, 15 deg {:.4}", spec.widths[i] * 1e9, normal[i], x1[i], x15[i]);
         }
-        assert!((x15[0] - Complex64::new(1.0, 0.0)).norm() < 1e-12, "the empty cell against itself");
+        // The wave leaves the empty cell along `exit`: a p-polarised plane wave in air of direction (sx, 0, cz)
+        // has E_z / E_x = -sx / cz (a substrate angle of asin(sx) instead would leave at n_sub sx).
+        let sx = 15f64.to_radians().sin();
+        let inc = oblique_incidence(&spec, 547e-9, (sx, 0.0)).unwrap();
+        let t = solver.solve(&spec.cell(None, 547e-9).unwrap(), &inc, &Settings::new(49)).unwrap().t00;
+        let want = -sx / (1.0 - sx * sx).sqrt();
+        assert!((t[2] / t[0] - want).norm() < 1e-9 && t[1].norm() < 1e-12, "{} against {want}", t[2] / t[0]);
         assert!(oblique_transmissions(&spec, &spec.widths, 547e-9, (1.0, 0.0), &solver, Parallelism::Rayon).is_err());
     }
 

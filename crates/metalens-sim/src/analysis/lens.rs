@@ -133,7 +133,7 @@ pub struct LensReport {
     pub window: Vec<f64>,
     /// Focal-plane intensity, row i at y = `window[i]`, column j at x = `window[j]`, normalised to its peak.
     pub focal_plane: Array2<f64>,
-    /// The x cross-section through the peak (row y = 0 of `focal_plane`).
+    /// The x cross-section through the peak (row y = 0 of `focal_plane` on axis, the peak's row off axis).
     pub x_cut: Vec<f64>,
     /// Half-maximum width of the x cross-section.
     pub fwhm_x: f64,
@@ -278,19 +278,26 @@ pub fn characterise(
     let (tx, ty) = (sx / cos_field, sy / cos_field);
     let ohw = s.y_half.max(s.window_half);
     // Off axis everything is planned in the chief ray's frame: the tilt is a carrier on the spectrum
-    // (`AngularSpectrumPlane::with_carrier`), the periodic window travels with the chief ray, and a bundle of
-    // directions within sine `w` of the chief ray lands spread as the tangents of its edges, wider than on
-    // axis by about 1 / cos^2(theta). `frame(w)` is that spread as a sine (`w` itself on axis).
-    let s_axis = sx.abs().max(sy.abs());
+    // (`AngularSpectrumPlane::with_carrier`) and the periodic window travels with the chief ray. A bundle of
+    // directions whose sines lie within `w` of the chief ray's (a square in sine space) lands spread as the
+    // slopes `t = s / sqrt(1 - |s|^2)` of its corners, wider than on axis by about 1 / cos^3(theta) along the
+    // field and more for a diagonal field (the cross terms of the mapping). `frame(w)` is the largest slope
+    // change over the square's corners and edge midpoints, on either axis, as a sine (`w` itself on axis).
+    let slope_of = |s: (f64, f64)| {
+        let n = (s.0 * s.0 + s.1 * s.1).sqrt();
+        let k = if n > 0.9999 { 0.9999 / n } else { 1.0 };
+        let (a, b) = (s.0 * k, s.1 * k);
+        let c = (1.0 - a * a - b * b).sqrt();
+        (a / c, b / c)
+    };
     let frame = |w: f64| -> f64 {
-        if s_field == 0.0 {
-            return w;
+        let mut t = 0.0f64;
+        for dx in [-w, 0.0, w] {
+            for dy in [-w, 0.0, w] {
+                let (u, v) = slope_of((sx + dx, sy + dy));
+                t = t.max((u - tx).abs()).max((v - ty).abs());
+            }
         }
-        let tan_of = |sine: f64| {
-            let sine = sine.clamp(-0.9999, 0.9999);
-            sine / (1.0 - sine * sine).sqrt()
-        };
-        let t = (tan_of(s_axis + w) - tan_of(s_axis)).max(tan_of(s_axis) - tan_of(s_axis - w));
         t / (1.0 + t * t).sqrt()
     };
 
@@ -302,10 +309,19 @@ pub fn characterise(
     let s_geo = if s_field == 0.0 {
         reach / (reach * reach + z_min * z_min).sqrt()
     } else {
+        // The rays' slopes fill the square `t +- d` about the chief ray's; their sines `t / sqrt(1 + |t|^2)`
+        // reach furthest from the chief ray's at the square's corners, or where the other slope is 0 (the crop
+        // is a square too, so the larger of the two axes' bands).
         let d = reach / z_min;
-        let t0 = s_axis / (1.0 - s_axis * s_axis).sqrt();
-        let sine = |t: f64| t / (1.0 + t * t).sqrt();
-        (sine(t0 + d) - s_axis).max(s_axis - sine(t0 - d))
+        let candidates = |c: f64| [c - d, c + d, 0f64.clamp(c - d, c + d), c];
+        let mut band = 0.0f64;
+        for u in candidates(tx) {
+            for v in candidates(ty) {
+                let n = (1.0 + u * u + v * v).sqrt();
+                band = band.max((u / n - sx).abs()).max((v / n - sy).abs());
+            }
+        }
+        band
     };
     let mut s_reach = (s_geo * CROP_MARGIN).min(1.0);
 
@@ -331,7 +347,7 @@ pub fn characterise(
     }
     // The window for the bundle's spread in the chief ray's frame (and a pitch finer than the untilted field
     // needs, by the same factor).
-    let na = frame(na).min(0.999);
+    let na = if s_field == 0.0 { na } else { frame(na).min(0.999) };
     let forced = s.pitch.or(lattice.then_some(lens.lattice));
     let req = |z: f64| Request { wavelength, aperture: lens.width, na, z, output_half_width: ohw, pitch: forced };
     let near = planner::plan(&req(z_min)).map_err(|r| bad("propagation", r.0))?;
@@ -387,10 +403,17 @@ pub fn characterise(
     // The orders left out of an expansion were transmitted too.
     let transmitted = plane.power() / orders.map_or(1.0, |m| lens.order_power(wavelength, m));
     let dropped = plane.crop(s_reach / wavelength);
-    explanation.push(format!(
-        "spectrum cropped to direction sines <= {s_reach:.4} (what reaches |y| <= {ohw:.2e} m from the aperture at z >= z_min): {:.3e} of the power dropped",
-        dropped
-    ));
+    explanation.push(if s_field == 0.0 {
+        format!(
+            "spectrum cropped to direction sines <= {s_reach:.4} (what reaches |y| <= {ohw:.2e} m from the aperture at z >= z_min): {:.3e} of the power dropped",
+            dropped
+        )
+    } else {
+        format!(
+            "spectrum cropped to direction sines within {s_reach:.4} of the chief ray's, per axis (what reaches {ohw:.2e} m about the chief ray from the aperture at z >= z_min): {:.3e} of the power dropped",
+            dropped
+        )
+    });
     // A quantised or pillar lens sends 5-10 % into its other diffraction orders, which miss the region by
     // design: that is its efficiency, not a doubtful result. A quarter means the output region is too small.
     if dropped > 0.25 {
@@ -445,9 +468,17 @@ pub fn characterise(
     let ((pi, pj), _) = psf.indexed_iter().max_by(|a, b| a.1.total_cmp(b.1)).ok_or_else(|| bad("window", "samples".into()))?;
     let peak_offset = (window[pj], window[pi]);
     lap("focal plane", &mut t);
-    let x_cut: Vec<f64> = psf.row(s.window_n / 2).iter().map(|v| v / peak).collect();
+    // The cut through the peak: the middle row on axis (the peak's, by symmetry), the peak's row off axis.
+    let x_cut: Vec<f64> = psf.row(if s_field == 0.0 { s.window_n / 2 } else { pi }).iter().map(|v| v / peak).collect();
     let fwhm_x = fwhm(&window, &x_cut)
         .ok_or_else(|| bad("window half", format!("a focal-plane window wider than the spot, got +-{:.3e} m", s.window_half)))?;
+    if peak_offset.0.hypot(peak_offset.1) > fwhm_x {
+        warnings.push(format!(
+            "the PSF peaks {:.2} um from the chief-ray point, more than its FWHM ({:.2} um): the energy measures, centred on the chief-ray point, miss part of the spot",
+            peak_offset.0.hypot(peak_offset.1) * 1e6,
+            fwhm_x * 1e6
+        ));
+    }
     let airy = fit_airy(&window, &x_cut, 2.0 * fwhm_x)?;
     lap("airy fit", &mut t);
 
@@ -455,8 +486,11 @@ pub fn characterise(
     let spec = plane.spectrum_at(z_focus)?;
     // On axis at the first-order focus (paraxial); off axis at the focus found, which field curvature moves.
     let cutoff = aperture_span_x(lens.width, wavelength, if s_field == 0.0 { f1 } else { z_focus }, (sx, sy));
+    // The square's diagonal: sqrt(2) of the side on axis; off axis the hypotenuse of the spans along x and y
+    // (the aperture seen from the chief-ray point is a rectangle of about cos^3 by cos).
     let cutoff_diag = match lens.shape {
-        ApertureShape::Square => cutoff * std::f64::consts::SQRT_2,
+        ApertureShape::Square if s_field == 0.0 => cutoff * std::f64::consts::SQRT_2,
+        ApertureShape::Square => cutoff.hypot(aperture_span_x(lens.width, wavelength, z_focus, (sy, sx))),
         ApertureShape::Circle => cutoff,
     };
     let count = (cutoff_diag / spec.dfx).ceil() as usize + 2;
@@ -697,8 +731,9 @@ mod tests {
 
     /// Off axis, against direct Rayleigh-Sommerfeld sums: the oblique Fraunhofer peak `(A cos^2(theta) / (lambda
     /// z))^2` the Strehl ratio divides by is the aberration-free converging wave's intensity at the chief-ray
-    /// point (to 1 %, on a lens four times faster than the paper's at 28 deg); the hyperbolic lens's peak over it
-    /// is the reported Strehl ratio; the scan follows the chief ray (the run's own check along it); a small angle
+    /// point (to 1 %, on a lens four times faster than the paper's, at 10 and 20 deg along x and 30 deg along the
+    /// diagonal); the hyperbolic lens's peak over it is the reported Strehl ratio; the scan follows the chief ray
+    /// (the run's own check along it); a small angle
     /// changes the on-axis report by its order only; a field beyond 60 deg is refused; a quantised lens on its
     /// lattice works off axis too.
     #[test]
@@ -710,8 +745,8 @@ mod tests {
         let k = 2.0 * std::f64::consts::PI / lambda;
         // One pitch for every run, so that the small angle below changes nothing but the field.
         let s = Settings {
-            z_range: Some((0.75 * f, 1.15 * f)),
-            nz: 121,
+            z_range: Some((0.55 * f, 1.15 * f)),
+            nz: 181,
             window_half: 12e-6,
             window_n: 121,
             y_half: 12e-6,
@@ -722,25 +757,31 @@ mod tests {
         let on_axis = characterise(&lens, lambda, None, &s, &plans).unwrap();
         let grid = Grid::square(600, 0.1e-6).unwrap();
         let rs = |u: &Field, p: (f64, f64), z: f64| RayleighSommerfeld.at_points(u, z, &[p], par).unwrap()[0].norm_sqr();
-        // The aberration-free wave converging on (c, 0, z) over the aperture, its intensity there over the
+        // The aberration-free wave converging on (c, z) over the aperture, its intensity there over the
         // Fraunhofer peak.
-        let ideal_ratio = |c: f64, z: f64, cos2: f64| {
-            let ideal =
-                Field::from_fn(grid, lambda, |x, y| Complex64::from_polar(1.0, -k * ((x - c).powi(2) + y * y + z * z).sqrt())).unwrap();
-            rs(&ideal, (c, 0.0), z) / (lens.area() * cos2 / (lambda * z)).powi(2)
+        let ideal_ratio = |c: (f64, f64), z: f64, cos2: f64| {
+            let ideal = Field::from_fn(grid, lambda, |x, y| {
+                Complex64::from_polar(1.0, -k * ((x - c.0).powi(2) + (y - c.1).powi(2) + z * z).sqrt())
+            })
+            .unwrap();
+            rs(&ideal, c, z) / (lens.area() * cos2 / (lambda * z)).powi(2)
         };
         // On axis the Fraunhofer peak is 1.3 % above the converging wave's at this Fresnel number (5.5).
-        let axis_ratio = ideal_ratio(0.0, on_axis.focal_length, 1.0);
-        for deg in [10.0f64, 20.0] {
-            let (sx, tx) = (deg.to_radians().sin(), deg.to_radians().tan());
-            let r = characterise(&lens, lambda, None, &Settings { field: (sx, 0.0), ..s }, &plans).unwrap();
+        let axis_ratio = ideal_ratio((0.0, 0.0), on_axis.focal_length, 1.0);
+        // Along x, and 30 deg along the diagonal (where the slopes' cross terms widen the window to plan).
+        let diagonal = 30f64.to_radians().sin() / 2f64.sqrt();
+        for (deg, (sx, sy)) in
+            [(10.0f64, (10f64.to_radians().sin(), 0.0)), (20.0, (20f64.to_radians().sin(), 0.0)), (30.0, (diagonal, diagonal))]
+        {
+            let r = characterise(&lens, lambda, None, &Settings { field: (sx, sy), ..s }, &plans).unwrap();
             let z = r.focal_length;
             let c = (r.chief_ray_point.0, r.chief_ray_point.1);
-            assert!((c.0 - tx * z).abs() < 1e-12 && c.1 == 0.0, "{c:?}");
+            let cz = (1.0 - sx * sx - sy * sy).sqrt();
+            assert!((c.0 - sx / cz * z).abs() < 1e-12 && (c.1 - sy / cz * z).abs() < 1e-12, "{c:?}");
             let mut hyperbolic = lens.field(lambda, 600, 0.1e-6, None).unwrap();
-            tilt(&mut hyperbolic, (sx, 0.0));
-            let fraunhofer = (lens.area() * (1.0 - sx * sx) / (lambda * z)).powi(2);
-            let ratio = ideal_ratio(c.0, z, 1.0 - sx * sx);
+            tilt(&mut hyperbolic, (sx, sy));
+            let fraunhofer = (lens.area() * cz * cz / (lambda * z)).powi(2);
+            let ratio = ideal_ratio(c, z, cz * cz);
             let peak = rs(&hyperbolic, (c.0 + r.peak_offset.0, c.1 + r.peak_offset.1), z);
             eprintln!(
                 "{deg} deg: ideal / Fraunhofer {ratio:.5} (on axis {axis_ratio:.5}), Strehl {:.4} against {:.4} (direct), peak offset {:.3} um, scan check {:.1e}, on axis {:.4}",
