@@ -844,10 +844,11 @@ impl Report {
         let (zs, ys) = (&one.zs, &one.ys);
         // Off axis every figure follows the chief ray, and says so.
         let oblique = self.field_angle_rad != 0.0;
-        let field = if oblique {
-            format!(", field {:.1} deg (az. {:.0} deg)", self.field_angle_rad.to_degrees(), self.field_azimuth_rad.to_degrees())
-        } else {
-            String::new()
+        // (Short: the titles are one line of a fixed size.)
+        let field = match (oblique, self.field_azimuth_rad) {
+            (false, _) => String::new(),
+            (true, 0.0) => format!(", field {:.1} deg", self.field_angle_rad.to_degrees()),
+            (true, az) => format!(", field {:.1} deg az. {:.0} deg", self.field_angle_rad.to_degrees(), az.to_degrees()),
         };
         let (cx, cy) = (one.chief_ray_point.0, one.chief_ray_point.1);
         let z_ext = (zs[0] * mm, zs[zs.len() - 1] * mm);
@@ -897,7 +898,11 @@ impl Report {
         let w = &one.window;
         let (wx_ext, wy_ext) = (((cx + w[0]) * um, (cx + w[w.len() - 1]) * um), ((cy + w[0]) * um, (cy + w[w.len() - 1]) * um));
         let mut fp = Heatmap::new(
-            format!("Fig. 2f: focal-plane intensity at z = {:.4} mm, {:.0} nm{field}", one.focal_length * mm, lambda * 1e9),
+            if oblique {
+                format!("Fig. 2f: z = {:.4} mm, {:.0} nm{field}", one.focal_length * mm, lambda * 1e9)
+            } else {
+                format!("Fig. 2f: focal-plane intensity at z = {:.4} mm, {:.0} nm", one.focal_length * mm, lambda * 1e9)
+            },
             one.focal_plane.clone(),
             wx_ext,
             wy_ext,
@@ -908,11 +913,11 @@ impl Report {
         let samples: Vec<(f64, f64)> = w.iter().zip(&one.x_cut).step_by(2).map(|(x, v)| ((cx + x) * um, *v)).collect();
         let fit: Vec<(f64, f64)> = w.iter().map(|&x| ((cx + x) * um, one.airy.eval(x))).collect();
         let cut = LineChart::new(
-            format!(
-                "Fig. 2g: x cross-section at z = {:.4} mm; FWHM {:.2} um (half maximum){field}",
-                one.focal_length * mm,
-                one.fwhm_x * um,
-            ),
+            if oblique {
+                format!("Fig. 2g: x cut at z = {:.4} mm, FWHM {:.2} um{field}", one.focal_length * mm, one.fwhm_x * um)
+            } else {
+                format!("Fig. 2g: x cross-section at z = {:.4} mm; FWHM {:.2} um (half maximum)", one.focal_length * mm, one.fwhm_x * um,)
+            },
             "x (um)",
             "normalised intensity",
         )
@@ -934,7 +939,11 @@ impl Report {
         files.extend(mtf.save(&dir.join("fig2h_mtf"))?);
         let line = if oblique { "chief-ray" } else { "on-axis" };
         let mut chart = LineChart::new(
-            format!("Dispersion: {line} intensity of the nominal lens (each normalised to its peak){field}"),
+            if oblique {
+                format!("Dispersion: chief-ray intensity, each normalised{field}")
+            } else {
+                "Dispersion: on-axis intensity of the nominal lens (each normalised to its peak)".to_string()
+            },
             "z (mm)",
             format!("normalised {line} intensity"),
         );
