@@ -190,6 +190,13 @@ pub const OBLIQUE_PHASE_WARNING: f64 = 0.2;
 /// Amplitude changes above this (relative) make the normal-incidence pillars doubtful too.
 pub const OBLIQUE_AMPLITUDE_WARNING: f64 = 0.2;
 
+/// The direction sines of `req`'s field point; exactly `(0, 0)` for a zero angle, whatever the azimuth (so that
+/// the report is the on-axis one, bit for bit).
+fn field_sines(req: &Request) -> (f64, f64) {
+    let (theta, phi) = (req.field_angle, req.field_azimuth);
+    if theta == 0.0 { (0.0, 0.0) } else { (theta.sin() * phi.cos(), theta.sin() * phi.sin()) }
+}
+
 /// Solve `set`'s pillars at `req`'s field point (see [`ObliqueCheck`]).
 fn oblique_check(set: &PillarSet, spec: Option<&metalens_sim::library::LibrarySpec>, req: &Request, ctx: &Context) -> Result<ObliqueCheck> {
     let Some(spec) = spec else {
@@ -200,7 +207,7 @@ fn oblique_check(set: &PillarSet, spec: Option<&metalens_sim::library::LibrarySp
             max_amplitude_change: None,
         });
     };
-    let s = (req.field_angle.sin() * req.field_azimuth.cos(), req.field_angle.sin() * req.field_azimuth.sin());
+    let s = field_sines(req);
     let solver = metalens_sim::rcwa::Solver::new();
     let mut out = Vec::new();
     let (mut max_phase, mut max_amp) = (0.0f64, 0.0f64);
@@ -614,8 +621,7 @@ fn settings(req: &Request) -> Result<Settings> {
     if theta == 0.0 && phi != 0.0 {
         return Err(bad_input("--field-azimuth: expected a --field-angle too (on axis an azimuth means nothing)"));
     }
-    // Exactly on axis for a zero angle, whatever the azimuth (so that the report is the on-axis one, bit for bit).
-    s.field = if theta == 0.0 { (0.0, 0.0) } else { (theta.sin() * phi.cos(), theta.sin() * phi.sin()) };
+    s.field = field_sines(req);
     Ok(s)
 }
 

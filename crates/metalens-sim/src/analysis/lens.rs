@@ -12,7 +12,7 @@ use super::{AiryFit, fit_airy, fwhm, mtf_circle, mtf_square, mtf_x_from_spectrum
 use crate::Error;
 use crate::design::{ApertureShape, CellPhaseError, LensDesign, PhaseModel};
 use crate::propagation::planner::{self, Method, Request};
-use crate::propagation::{AngularSpectrumPlane, Plans};
+use crate::propagation::{AngularSpectrumPlane, Plans, chief_slopes};
 use ndarray::Array2;
 use num_complex::Complex64;
 use std::time::Instant;
@@ -205,8 +205,8 @@ pub fn aperture_span_x(width: f64, wavelength: f64, z: f64, s: (f64, f64)) -> f6
     if s == (0.0, 0.0) {
         return width / (wavelength * z);
     }
-    let c = (1.0 - s.0 * s.0 - s.1 * s.1).sqrt();
-    let (xc, yc) = (z * s.0 / c, z * s.1 / c);
+    let (tx, ty) = chief_slopes(s);
+    let (xc, yc) = (z * tx, z * ty);
     let u = |xe: f64| (xc - xe) / (wavelength * ((xc - xe).powi(2) + yc * yc + z * z).sqrt());
     u(-width / 2.0) - u(width / 2.0)
 }
@@ -275,7 +275,7 @@ pub fn characterise(
         return Err(bad("field", format!("direction sines of at most {MAX_FIELD_SINE} (60 deg), got ({sx}, {sy})")));
     }
     let cos_field = (1.0 - s_field * s_field).sqrt();
-    let (tx, ty) = (sx / cos_field, sy / cos_field);
+    let (tx, ty) = chief_slopes((sx, sy));
     let ohw = s.y_half.max(s.window_half);
     // Off axis everything is planned in the chief ray's frame: the tilt is a carrier on the spectrum
     // (`AngularSpectrumPlane::with_carrier`) and the periodic window travels with the chief ray. A bundle of
@@ -286,9 +286,7 @@ pub fn characterise(
     let slope_of = |s: (f64, f64)| {
         let n = (s.0 * s.0 + s.1 * s.1).sqrt();
         let k = if n > 0.9999 { 0.9999 / n } else { 1.0 };
-        let (a, b) = (s.0 * k, s.1 * k);
-        let c = (1.0 - a * a - b * b).sqrt();
-        (a / c, b / c)
+        chief_slopes((s.0 * k, s.1 * k))
     };
     let frame = |w: f64| -> f64 {
         let mut t = 0.0f64;
@@ -464,8 +462,7 @@ pub fn characterise(
         (window.iter().map(|w| w + chief_ray_point.0).collect(), window.iter().map(|w| w + chief_ray_point.1).collect());
     let wf = plane.window(z_focus, &wx, &wy)?;
     let psf = wf.mapv(|v| v.norm_sqr());
-    let peak = psf.iter().copied().fold(0.0, f64::max);
-    let ((pi, pj), _) = psf.indexed_iter().max_by(|a, b| a.1.total_cmp(b.1)).ok_or_else(|| bad("window", "samples".into()))?;
+    let ((pi, pj), &peak) = psf.indexed_iter().max_by(|a, b| a.1.total_cmp(b.1)).ok_or_else(|| bad("window", "samples".into()))?;
     let peak_offset = (window[pj], window[pi]);
     lap("focal plane", &mut t);
     // The cut through the peak: the middle row on axis (the peak's, by symmetry), the peak's row off axis.

@@ -39,7 +39,7 @@ pub use asm::{AngularSpectrum, BandLimitedAngularSpectrum, band_limit, bandwidth
 pub use fresnel::{FresnelImpulse, FresnelSingleFft, FresnelTransfer, MAX_FRESNEL_ERROR, fresnel_error};
 pub use rayleigh_sommerfeld::RayleighSommerfeld;
 pub use shifted::ShiftedAngularSpectrum;
-pub use spectrum::{AngularSpectrumPlane, SpectrumAt};
+pub use spectrum::{AngularSpectrumPlane, SpectrumAt, chief_slopes};
 
 use crate::Error;
 use ndarray::{Array2, s};

@@ -42,10 +42,16 @@ pub struct AngularSpectrumPlane {
     k: f64,
     wavelength: f64,
     band_limited: bool,
-    /// The carrier's frequency, cycles per metre ([`Self::with_carrier`]; zero without).
+    /// The carrier's direction sines ([`Self::with_carrier`]; zero without): its frequency `s / lambda` is the
+    /// crop's centre, its chief ray's slopes ([`chief_slopes`]) the frame the periodic window moves with.
     carrier: (f64, f64),
-    /// Its chief ray's slopes `(tx, ty)`: the frame the periodic window moves with.
-    frame: (f64, f64),
+}
+
+/// The slopes `(tx, ty) = s / sqrt(1 - |s|^2)` of the ray of direction sines `s`: it crosses the plane at
+/// distance z at `(tx z, ty z)`. `|s| < 1`.
+pub fn chief_slopes(s: (f64, f64)) -> (f64, f64) {
+    let c = (1.0 - (s.0 * s.0 + s.1 * s.1)).sqrt();
+    (s.0 / c, s.1 / c)
 }
 
 impl AngularSpectrumPlane {
@@ -69,7 +75,6 @@ impl AngularSpectrumPlane {
             wavelength: field.wavelength,
             band_limited,
             carrier: (0.0, 0.0),
-            frame: (0.0, 0.0),
         })
     }
 
@@ -84,15 +89,13 @@ impl AngularSpectrumPlane {
         if !(s.0.is_finite() && s.1.is_finite() && s2 < 1.0) {
             return Err(Error::invalid("carrier", "direction sines with sx^2 + sy^2 < 1", format!("({}, {})", s.0, s.1)));
         }
-        if self.band_limited || self.frame != (0.0, 0.0) {
+        if self.band_limited || self.carrier != (0.0, 0.0) {
             return Err(Error::invalid("carrier", "a plane without a band limit or another carrier", ""));
         }
         let (cx, cy) = (s.0 / self.wavelength, s.1 / self.wavelength);
         self.fx.iter_mut().for_each(|f| *f += cx);
         self.fy.iter_mut().for_each(|f| *f += cy);
-        let c = (1.0 - s2).sqrt();
-        self.carrier = (cx, cy);
-        self.frame = (s.0 / c, s.1 / c);
+        self.carrier = s;
         Ok(self)
     }
 
@@ -142,7 +145,8 @@ impl AngularSpectrumPlane {
     /// the field of another place.
     fn check_reach(&self, z: f64, xs: &[f64], ys: &[f64]) -> Result<(), Error> {
         let (hx, hy) = (0.5 / self.dfx, 0.5 / self.dfy);
-        let (x0, y0) = (self.frame.0 * z, self.frame.1 * z);
+        let frame = chief_slopes(self.carrier);
+        let (x0, y0) = (frame.0 * z, frame.1 * z);
         if let Some(x) = xs.iter().find(|x| x.is_nan() || (*x - x0).abs() > hx) {
             return Err(Error::invalid(
                 "output x",
@@ -345,7 +349,7 @@ impl AngularSpectrumPlane {
     pub fn crop(&mut self, max_f: f64) -> f64 {
         let total = self.power();
         // Around the carrier's frequency (zero without one).
-        let (cx, cy) = self.carrier;
+        let (cx, cy) = (self.carrier.0 / self.wavelength, self.carrier.1 / self.wavelength);
         let rows: Vec<usize> = (0..self.fy.len()).filter(|&r| (self.fy[r] - cy).abs() <= max_f).collect();
         let cols: Vec<usize> = (0..self.fx.len()).filter(|&c| (self.fx[c] - cx).abs() <= max_f).collect();
         let mut spec = Array2::zeros((rows.len(), cols.len()));
