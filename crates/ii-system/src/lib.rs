@@ -148,6 +148,32 @@ pub struct MetasurfaceFile {
     /// Substrate index (light comes from it); default 1.46 at every wavelength.
     #[serde(default)]
     pub substrate_index: Option<IndexText>,
+    /// How each phase level gets its pillar; default `nearest-phase` (the paper's).
+    #[serde(default)]
+    pub pillar_rule: Option<PillarRule>,
+}
+
+/// How each phase level of the lenses' discrete pillar set gets its pillar from the RCWA library
+/// (`[metasurface] pillar_rule`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum PillarRule {
+    /// The width whose delay is nearest the level's (the paper's rule).
+    #[default]
+    NearestPhase,
+    /// The width whose transmission has the largest component along the level's phasor, `Re(t exp(-i phi))`:
+    /// the largest contribution to the focal field.
+    InPhase,
+}
+
+impl PillarRule {
+    /// `nearest-phase` or `in-phase`, as in files and JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            PillarRule::NearestPhase => "nearest-phase",
+            PillarRule::InPhase => "in-phase",
+        }
+    }
 }
 
 /// A system file as written (see `data/systems/*.toml`); [`System::from_file`] validates it.
@@ -206,6 +232,8 @@ pub struct System {
     pub pillar_index: optics_materials::Index,
     /// Substrate index, constant or dispersive (`[metasurface]`).
     pub substrate_index: optics_materials::Index,
+    /// How the pillar set's levels get their pillars (`[metasurface]`).
+    pub pillar_rule: PillarRule,
 }
 
 /// Where the central depth plane (the image of the panel through the lenses) lies.
@@ -388,6 +416,7 @@ impl System {
             },
             pillar_index: index("metasurface.pillar_index", &f.metasurface.pillar_index, paper::PILLAR_INDEX, design)?,
             substrate_index: index("metasurface.substrate_index", &f.metasurface.substrate_index, paper::SUBSTRATE_INDEX, design)?,
+            pillar_rule: f.metasurface.pillar_rule.unwrap_or_default(),
         };
         if sys.lens_pitch < sys.pixel_pitch {
             return Err(invalid("lens_array.pitch", "at least one pixel pitch", Length(sys.lens_pitch)));
@@ -671,6 +700,25 @@ pupil_diameter = "4mm"
         sys(PAPER_REAL).unwrap()
     }
 
+    /// The shipped TiO2 variant is the paper's real-mode system with only the metasurface changed.
+    #[test]
+    fn the_tio2_system_is_the_papers_with_another_cell() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/systems");
+        let (t, p) =
+            (System::from_file(&dir.join("paper-real-tio2.toml")).unwrap(), System::from_file(&dir.join("paper-real.toml")).unwrap());
+        assert_eq!((t.pillar_height, t.pillar_rule), (600e-9, PillarRule::InPhase));
+        assert!((t.pillar_index.nk(547e-9).unwrap().0 - 2.166).abs() < 1e-3, "{:?}", t.pillar_index.nk(547e-9));
+        let cell = System {
+            name: p.name.clone(),
+            pillar_height: p.pillar_height,
+            pillar_index: p.pillar_index.clone(),
+            substrate_index: p.substrate_index.clone(),
+            pillar_rule: p.pillar_rule,
+            ..t
+        };
+        assert_eq!(cell, p);
+    }
+
     #[test]
     fn lattice_and_dispersion_default_to_the_paper_metalens() {
         let p = paper();
@@ -698,6 +746,8 @@ pupil_diameter = "4mm"
         assert_eq!(s.pillar_height, 600e-9);
         assert_eq!(s.substrate_index, Index::Constant(1.5));
         assert!((s.pillar_index.nk(547e-9).unwrap().0 - 1.9).abs() < 1e-4);
+        assert_eq!((p.pillar_rule, s.pillar_rule), (PillarRule::NearestPhase, PillarRule::NearestPhase));
+        assert_eq!(with("pillar_rule = \"in-phase\"").unwrap().pillar_rule, PillarRule::InPhase);
         let dir = std::env::temp_dir().join(format!("ii-system-material-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         std::fs::write(dir.join("glass.yml"), "DATA:\n  - type: tabulated n\n    data: |\n        0.4 1.5\n        0.7 1.6\n").unwrap();
@@ -711,6 +761,7 @@ pupil_diameter = "4mm"
             ("substrate_index = \"sin\"", ""),
             ("pillar_height = \"0nm\"", "metasurface.pillar_height: expected a finite length > 0"),
             ("pillar_colour = 1", "unknown field `pillar_colour`"),
+            ("pillar_rule = \"nearest\"", "unknown variant `nearest`, expected `nearest-phase` or `in-phase`"),
         ] {
             match with(table) {
                 Ok(_) => assert!(want.is_empty(), "{table} accepted"),

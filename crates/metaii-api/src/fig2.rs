@@ -141,6 +141,8 @@ pub struct Pillars {
     pub source: String,
     /// Phase levels.
     pub levels: usize,
+    /// How each level got its pillar (`[metasurface] pillar_rule`: `nearest-phase` or `in-phase`).
+    pub rule: String,
     /// Smallest zero-order power a chosen pillar keeps.
     pub min_t00_power: f64,
     /// Width of each level's pillar.
@@ -579,13 +581,16 @@ pub(crate) fn set_of(
     levels: usize,
     wavelengths: &[f64],
 ) -> Result<(PillarSet, Pillars)> {
-    let (set, choices) = metalens_sim::library::pillar_set(curves, sys.design_wavelength, levels, MIN_PILLAR_POWER).map_err(bad_input)?;
+    let (set, choices) =
+        metalens_sim::library::pillar_set(curves, sys.design_wavelength, levels, MIN_PILLAR_POWER, crate::library::rule(sys.pillar_rule))
+            .map_err(bad_input)?;
     for &w in wavelengths {
         set.at(w).map_err(bad_input)?;
     }
     let info = Pillars {
         source: from,
         levels,
+        rule: sys.pillar_rule.name().to_string(),
         min_t00_power: MIN_PILLAR_POWER,
         width_m: set.widths.clone(),
         phase_error_rad: choices.iter().map(|c| c.error).collect(),
@@ -1078,6 +1083,25 @@ mod tests {
         assert!(r.strehl > 0.95 && r.strehl <= 1.01, "{}", r.strehl);
         assert_eq!(r.arrays.yz_maps.dim().0, r.lens_count);
         assert!(r.files.is_empty(), "run writes nothing");
+    }
+
+    /// `[metasurface] pillar_rule` chooses the set's rule: each rule's set is `metalens_sim`'s choice from the
+    /// same curves, the report names the rule, and on this library the two rules differ.
+    #[test]
+    fn the_system_chooses_the_pillar_rule() {
+        use metalens_sim::library::{Rule, choose};
+        let lib = crate::library::Request { widths: 33, harmonics: 25, wavelengths: vec![547e-9], ..Default::default() };
+        let curves = crate::library::run(&lib, &Context::new()).unwrap().library;
+        let (paper, _) = load_system(None, "paper-real").unwrap();
+        let in_phase = System { pillar_rule: ii_render::system::PillarRule::InPhase, ..paper.clone() };
+        let mut sets = Vec::new();
+        for (sys, rule, name) in [(&paper, Rule::NearestPhase, "nearest-phase"), (&in_phase, Rule::InPhase, "in-phase")] {
+            let (set, info) = set_of(&curves, "test".into(), sys, 8, &[547e-9]).unwrap();
+            let want: Vec<f64> = choose(&curves[0], 8, MIN_PILLAR_POWER, rule).iter().map(|c| c.width).collect();
+            assert_eq!((&set.widths, info.rule.as_str()), (&want, name));
+            sets.push(set.widths);
+        }
+        assert_ne!(sets[0], sets[1]);
     }
 
     /// The library's materials come from the system's `[metasurface]`, or from `--n-pillar`/`--n-substrate`

@@ -1,7 +1,8 @@
 //! `metaii library`: the nanopillar phase/amplitude library (the paper's Fig. S1): a width sweep of one pillar
 //! cell by RCWA at each wavelength, the phase against the empty cell unwrapped along the width, and the
-//! discrete `levels`-pillar set chosen at the design wavelength (the one nearest 547 nm) among pillars that
-//! transmit at least 30 % in the zero order (`metalens_sim::library`).
+//! discrete `levels`-pillar set chosen at the design wavelength (the one nearest 547 nm) by a rule (the
+//! paper's nearest phase, or the largest in-phase transmission) among pillars that transmit at least 30 % in
+//! the zero order (`metalens_sim::library`).
 //!
 //! `report.write(dir)` writes `library.csv` (one row per width and wavelength: `metaii fig2 --lens library
 //! --library FILE` reads it), the phase and transmission charts, and `library.json`.
@@ -12,7 +13,8 @@ use crate::input::quantity;
 use crate::material::IndexSpec;
 use crate::output::{out_dir, write_json};
 use crate::rcwa::{Factorization, PillarShape, indices};
-use metalens_sim::library::{Choice, Curve, LibrarySpec, choose, sweep_with};
+pub use ii_render::system::PillarRule;
+use metalens_sim::library::{Choice, Curve, LibrarySpec, Rule, choose, sweep_with};
 use metalens_sim::rcwa::Solver;
 use optics_core::units::Dimension;
 use serde::{Deserialize, Serialize};
@@ -22,9 +24,17 @@ use std::time::Instant;
 /// Zero-order power a pillar of the discrete set must transmit at the design wavelength.
 pub const MIN_T00_POWER: f64 = 0.3;
 
+/// The library's selection rule for a system's (or a request's) rule.
+pub fn rule(r: PillarRule) -> Rule {
+    match r {
+        PillarRule::NearestPhase => Rule::NearestPhase,
+        PillarRule::InPhase => Rule::InPhase,
+    }
+}
+
 /// The library to compute, SI units; `Default` is the command's defaults (the paper's cell: 416 nm lattice,
 /// 500 nm of n = 1.9 on glass, square pillars, 64 widths up to the period minus a 30 nm gap, 460/547/630 nm,
-/// 197 orders, Li's rule, 8 levels).
+/// 197 orders, Li's rule, 8 levels by the nearest phase).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct Request {
@@ -48,6 +58,8 @@ pub struct Request {
     pub harmonics: usize,
     /// Phase levels of the discrete pillar set (at least 2).
     pub levels: usize,
+    /// How each level gets its pillar.
+    pub rule: PillarRule,
     /// Fourier factorisation rule.
     pub factorization: Factorization,
 }
@@ -65,13 +77,14 @@ impl Default for Request {
             wavelengths: ii_render::system::paper::WAVELENGTHS.to_vec(),
             harmonics: 197,
             levels: 8,
+            rule: PillarRule::NearestPhase,
             factorization: Factorization::Li,
         }
     }
 }
 
 /// A library configuration file (TOML): any of the request's keys, lengths as quantity text (`"416nm"`),
-/// `shape` as `square`/`circle`, `factorization` as `li`/`laurent`, indices as numbers or material names or
+/// `shape` as `square`/`circle`, `factorization` as `li`/`laurent`, `rule` as `nearest-phase`/`in-phase`, indices as numbers or material names or
 /// YAML files (relative to the configuration file). Unknown keys are refused.
 #[derive(Clone, Debug, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -96,6 +109,8 @@ pub struct Config {
     pub harmonics: Option<usize>,
     /// Phase levels.
     pub levels: Option<usize>,
+    /// `nearest-phase` or `in-phase`.
+    pub rule: Option<String>,
     /// `li` or `laurent`.
     pub factorization: Option<String>,
 }
@@ -137,6 +152,11 @@ impl Config {
             Some("laurent") => Factorization::Laurent,
             Some(other) => return Err(bad_input(format!("factorization: expected li or laurent, got `{other}`"))),
         };
+        let rule = match self.rule.as_deref() {
+            None | Some("nearest-phase") => PillarRule::NearestPhase,
+            Some("in-phase") => PillarRule::InPhase,
+            Some(other) => return Err(bad_input(format!("rule: expected nearest-phase or in-phase, got `{other}`"))),
+        };
         let wavelengths = match &self.wavelengths {
             Some(v) => v.iter().map(|t| quantity("wavelengths", t, Dimension::Length)).collect::<Result<_>>()?,
             None => d.wavelengths,
@@ -152,6 +172,7 @@ impl Config {
             wavelengths,
             harmonics: self.harmonics.unwrap_or(d.harmonics),
             levels: self.levels.unwrap_or(d.levels),
+            rule,
             factorization,
         })
     }
@@ -196,10 +217,15 @@ pub struct PillarSetReport {
     pub wavelength_m: f64,
     /// Phase levels.
     pub levels: usize,
+    /// How each level got its pillar: `nearest-phase` or `in-phase`.
+    pub rule: PillarRule,
     /// The minimum zero-order power of a chosen pillar.
     pub min_t00_power: f64,
     /// RMS phase error over the levels (rad).
     pub rms_phase_error_rad: f64,
+    /// The mean over the levels of `Re(t exp(-i target))`, the chosen transmission along its target phasor
+    /// (1 for lossless exact levels): the set's focal field on axis relative to ideal levels'.
+    pub mean_in_phase: f64,
     /// The pillars, by target.
     pub pillars: Vec<Pillar>,
 }
@@ -296,9 +322,11 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     // The discrete set at the design wavelength (the one nearest 547 nm).
     let wavelength = design_wavelength(&req.wavelengths).expect("one curve at least");
     let design = curves.iter().find(|c| c.wavelength == wavelength).expect("a curve per wavelength");
-    let set = choose(design, req.levels, MIN_T00_POWER);
+    let set = choose(design, req.levels, MIN_T00_POWER, rule(req.rule));
     let design_wavelength = design.wavelength;
     let rms = (set.iter().map(|s| s.error * s.error).sum::<f64>() / set.len().max(1) as f64).sqrt();
+    let amplitude = |s: &Choice| design.points.iter().find(|p| p.width == s.width).map_or(0.0, |p| p.t_rel.norm());
+    let mean_in_phase = set.iter().map(|s| amplitude(s) * s.error.cos()).sum::<f64>() / set.len().max(1) as f64;
     let col = |c: &Curve, f: fn(&metalens_sim::library::Point) -> f64| c.points.iter().map(f).collect::<Vec<_>>();
     let columns = curves
         .iter()
@@ -328,8 +356,10 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
         set: PillarSetReport {
             wavelength_m: design_wavelength,
             levels: req.levels,
+            rule: req.rule,
             min_t00_power: MIN_T00_POWER,
             rms_phase_error_rad: rms,
+            mean_in_phase,
             pillars: set
                 .iter()
                 .map(|s| Pillar { target_rad: s.target, width_m: s.width, phase_error_rad: s.error, t00_power: s.t00_power })
@@ -419,10 +449,12 @@ impl Report {
             .collect();
         let mut s = format!("phase coverage {}\n", cov.join(", "));
         s += &format!(
-            "{}-level set at {:.0} nm (rms phase error {:.3} rad):\n",
+            "{}-level set at {:.0} nm by the {} rule (rms phase error {:.3} rad, mean in-phase transmission {:.3}):\n",
             self.set.levels,
             self.set.wavelength_m * 1e9,
-            self.set.rms_phase_error_rad
+            self.set.rule.name(),
+            self.set.rms_phase_error_rad,
+            self.set.mean_in_phase
         );
         for c in &self.set.pillars {
             s += &format!(
@@ -452,7 +484,11 @@ mod tests {
     /// has one row per width and wavelength.
     #[test]
     fn the_library_covers_the_phase_and_writes_its_files() {
+        // The in-phase rule's set carries at least as much of each level's phasor as the nearest phase's.
+        let ip = run(&Request { rule: PillarRule::InPhase, ..small() }, &Context::sequential()).unwrap();
         let mut r = run(&small(), &Context::sequential()).unwrap();
+        assert!(ip.set.mean_in_phase >= r.set.mean_in_phase && ip.set.mean_in_phase <= 1.0 + 1e-9, "{}", ip.set.mean_in_phase);
+        assert!(ip.text().contains("by the in-phase rule") && r.text().contains("by the nearest-phase rule"), "{}", ip.text());
         assert_eq!(r.phase_coverage_rad.len(), 2);
         assert!(r.phase_coverage_rad.iter().all(|&c| c > 1.0), "{:?}", r.phase_coverage_rad);
         for c in &r.curves {
@@ -486,6 +522,10 @@ mod tests {
         assert!(e.is_input() && e.to_string().starts_with("--n-substrate"), "{e}");
         let e = Config { shape: Some("hexagon".into()), ..Config::default() }.request().unwrap_err();
         assert_eq!(e.to_string(), "shape: expected square or circle, got `hexagon`");
+        let e = Config { rule: Some("nearest".into()), ..Config::default() }.request().unwrap_err();
+        assert_eq!(e.to_string(), "rule: expected nearest-phase or in-phase, got `nearest`");
+        let r = Config { rule: Some("in-phase".into()), ..Config::default() }.request().unwrap();
+        assert_eq!(r.rule, PillarRule::InPhase);
         let e = Config { period: Some("4 furlongs".into()), ..Config::default() }.request().unwrap_err();
         assert!(e.is_input() && e.to_string().starts_with("--period:"), "{e}");
         let dir = tempfile::tempdir().unwrap();

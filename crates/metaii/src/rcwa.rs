@@ -27,6 +27,24 @@ impl PillarShape {
     }
 }
 
+/// How each level of the discrete pillar set gets its pillar.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PillarRule {
+    /// The width whose delay is nearest the level's (the paper's rule).
+    NearestPhase,
+    /// The width with the largest transmission along the level's phasor, Re(t exp(-i phi)).
+    InPhase,
+}
+
+impl PillarRule {
+    fn api(self) -> library::PillarRule {
+        match self {
+            PillarRule::NearestPhase => library::PillarRule::NearestPhase,
+            PillarRule::InPhase => library::PillarRule::InPhase,
+        }
+    }
+}
+
 /// Fourier factorisation rule.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Factorization {
@@ -112,7 +130,7 @@ pub struct LibraryArgs {
     #[arg(long, default_value = "out/library")]
     pub out: PathBuf,
     /// A TOML file with any of the keys below (period, height, n_pillar, n_substrate, shape, gap, widths,
-    /// wavelengths, harmonics, levels); flags given on the command line win.
+    /// wavelengths, harmonics, levels, rule); flags given on the command line win.
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Lattice period.
@@ -145,6 +163,9 @@ pub struct LibraryArgs {
     /// Phase levels of the discrete pillar set.
     #[arg(long)]
     pub levels: Option<usize>,
+    /// How each level gets its pillar (default nearest-phase, the paper's).
+    #[arg(long, value_enum)]
+    pub rule: Option<PillarRule>,
     /// Fourier factorisation rule (default li).
     #[arg(long, value_enum)]
     pub factorization: Option<Factorization>,
@@ -176,6 +197,7 @@ impl LibraryArgs {
             wavelengths: if self.wavelengths.is_some() { None } else { file.wavelengths },
             harmonics: self.harmonics.or(file.harmonics),
             levels: self.levels.or(file.levels),
+            rule: self.rule.map(|r| r.api().name().to_string()).or(file.rule),
             factorization: self.factorization.map(|f| f.api().name().to_string()).or(file.factorization),
         };
         let mut req = merged.request()?;
@@ -240,7 +262,11 @@ mod tests {
     fn library_flags_win_over_the_config_file() {
         let dir = tempfile::tempdir().unwrap();
         let cfg = dir.path().join("lib.toml");
-        std::fs::write(&cfg, "widths = 5\nwavelengths = [\"547nm\"]\nshape = \"circle\"\nfactorization = \"laurent\"\n").unwrap();
+        std::fs::write(
+            &cfg,
+            "widths = 5\nwavelengths = [\"547nm\"]\nshape = \"circle\"\nfactorization = \"laurent\"\nrule = \"in-phase\"\n",
+        )
+        .unwrap();
         let c = cfg.to_str().unwrap();
         let req = LibraryCli::parse_from(["library", "--config", c, "--widths", "7", "--wavelengths", "460nm, 630nm", "--shape", "square"])
             .args
@@ -250,6 +276,9 @@ mod tests {
         assert_eq!(req.wavelengths, vec![460e-9, 630e-9]);
         assert_eq!(req.shape, rcwa::PillarShape::Square);
         assert_eq!(req.factorization, rcwa::Factorization::Laurent);
+        assert_eq!(req.rule, library::PillarRule::InPhase);
+        let flag = LibraryCli::parse_from(["library", "--config", c, "--rule", "nearest-phase"]).args.request().unwrap();
+        assert_eq!(flag.rule, library::PillarRule::NearestPhase);
         let e = LibraryCli::parse_from(["library", "--wavelengths", "5 parsecs"]).args.request().unwrap_err();
         assert!(e.to_string().starts_with("--wavelengths:"), "{e}");
     }

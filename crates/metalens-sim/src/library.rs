@@ -2,10 +2,10 @@
 //! wavelength, the phase each width gives against the empty cell (unwrapped along the width), and the
 //! discrete pillar set a metasurface is built from.
 //!
-//! **The discrete set.** For `levels` target delays `2 pi k / levels`, the width whose phase at the design
-//! wavelength is nearest the target (modulo 2 pi) among widths that transmit at least `min_power` in the
-//! zero order; a target no width reaches within the library's coverage is reported with its error, not
-//! hidden.
+//! **The discrete set.** For `levels` target delays `2 pi k / levels`, one width per target among the widths
+//! that transmit at least `min_power` in the zero order, by a [`Rule`]: the paper's nearest phase (modulo
+//! 2 pi), or the largest in-phase transmission. A target no width reaches within the library's coverage is
+//! reported with its error, not hidden.
 
 use crate::Error;
 use crate::design::PillarSet;
@@ -87,6 +87,27 @@ pub struct Choice {
     /// Its zero-order power.
     pub t00_power: f64,
 }
+
+/// How each target delay of the discrete set gets its pillar, among the widths passing the power floor.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Rule {
+    /// The width whose phase is nearest the target, modulo 2 pi (the paper's rule): amplitude is ignored.
+    #[default]
+    NearestPhase,
+    /// The width whose transmission `t` (relative to the empty cell) has the largest component along the
+    /// target phasor, `Re(t exp(-i target))`. A lens's focal field on axis is the sum of its cells' `t` times
+    /// the conjugate of the design phasor (each cell's path to the focus carries that conjugate), so this
+    /// choice maximises every level's contribution to it: it trades phase error against amplitude, where
+    /// nearest phase can take a dim pillar for a small phase gain. Widths within [`IN_PHASE_TIE`] of the
+    /// largest component are tied, and the nearest phase among them decides: so the empty cell keeps level 0
+    /// against a thin pillar that transmits 1e-5 more. With lossless pillars (`|t| = 1`) it is the nearest
+    /// phase.
+    InPhase,
+}
+
+/// In-phase components closer than this are tied under [`Rule::InPhase`]: the default RCWA truncation gives
+/// T00 to about 1e-3 (docs/rcwa.md, convergence).
+pub const IN_PHASE_TIE: f64 = 1e-3;
 
 /// A phase wrapped to `(-pi, pi]`.
 pub fn wrap(x: f64) -> f64 {
@@ -232,33 +253,46 @@ pub fn oblique_transmissions(
     }
 }
 
-/// The discrete set for `levels` target delays from one curve (see the module docs).
-pub fn choose(curve: &Curve, levels: usize, min_power: f64) -> Vec<Choice> {
+/// The discrete set for `levels` target delays from one curve by `rule` (see the module docs). Delays count
+/// from the curve's first (narrowest) width.
+pub fn choose(curve: &Curve, levels: usize, min_power: f64, rule: Rule) -> Vec<Choice> {
     let p0 = curve.points.first().map_or(0.0, |p| p.phase);
     (0..levels)
         .filter_map(|k| {
             let target = std::f64::consts::TAU * k as f64 / levels as f64;
-            curve
-                .points
-                .iter()
-                .filter(|p| p.t00_power >= min_power)
-                .map(|p| (p, wrap(p.phase - p0 - target)))
-                .min_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
-                .map(|(p, e)| Choice { target, width: p.width, error: e, t00_power: p.t00_power })
+            let eligible = || curve.points.iter().filter(|p| p.t00_power >= min_power).map(|p| (p, wrap(p.phase - p0 - target)));
+            // |t| cos(phase error) is Re(t exp(-i target)), the first point's phase taken as zero.
+            let along = |(p, e): &(&Point, f64)| p.t_rel.norm() * e.cos();
+            let floor = match rule {
+                Rule::NearestPhase => f64::NEG_INFINITY,
+                Rule::InPhase => eligible().map(|c| along(&c)).fold(f64::NEG_INFINITY, f64::max) - IN_PHASE_TIE,
+            };
+            eligible().filter(|c| along(c) >= floor).min_by(|a, b| a.1.abs().total_cmp(&b.1.abs())).map(|(p, e)| Choice {
+                target,
+                width: p.width,
+                error: e,
+                t00_power: p.t00_power,
+            })
         })
         .collect()
 }
 
-/// The pillar set a metalens is built from: the discrete set chosen at `design_wavelength` (see
+/// The pillar set a metalens is built from: the discrete set chosen at `design_wavelength` by `rule` (see
 /// [`choose`]), with each chosen pillar's transmission relative to the empty cell at every wavelength of
 /// `curves` (which must share the design curve's widths). Also returns the choices (targets and errors).
-pub fn pillar_set(curves: &[Curve], design_wavelength: f64, levels: usize, min_power: f64) -> Result<(PillarSet, Vec<Choice>), Error> {
+pub fn pillar_set(
+    curves: &[Curve],
+    design_wavelength: f64,
+    levels: usize,
+    min_power: f64,
+    rule: Rule,
+) -> Result<(PillarSet, Vec<Choice>), Error> {
     let bad = |field: &str, expected: String| Error::invalid(field, expected, "");
     let design = curves
         .iter()
         .find(|c| (c.wavelength / design_wavelength - 1.0).abs() < 1e-9)
         .ok_or_else(|| bad("pillar library", format!("a curve at the design wavelength {:.1} nm", design_wavelength * 1e9)))?;
-    let set = choose(design, levels, min_power);
+    let set = choose(design, levels, min_power, rule);
     if set.len() != levels {
         return Err(bad("pillar library", format!("at least one width transmitting T00 >= {min_power} at the design wavelength")));
     }
@@ -384,7 +418,7 @@ mod tests {
         }
         let cov = c.phase_coverage();
         assert!(cov > 3.0 && cov < std::f64::consts::TAU, "coverage {cov}");
-        let set = choose(c, 8, 0.3);
+        let set = choose(c, 8, 0.3, Rule::NearestPhase);
         assert_eq!(set.len(), 8);
         assert!(set[0].width == 0.0 && set[0].error.abs() < 1e-12);
     }
@@ -520,8 +554,8 @@ mod tests {
                 assert!((p.phase - q.phase).abs() < 1e-9, "unwrapped phase {} vs {}", p.phase, q.phase);
             }
         }
-        let (a, _) = pillar_set(&curves, 547e-9, 4, 0.3).unwrap();
-        let (b, _) = pillar_set(&back, 547e-9, 4, 0.3).unwrap();
+        let (a, _) = pillar_set(&curves, 547e-9, 4, 0.3, Rule::NearestPhase).unwrap();
+        let (b, _) = pillar_set(&back, 547e-9, 4, 0.3, Rule::NearestPhase).unwrap();
         assert_eq!(a.widths.len(), 4);
         for (wa, wb) in a.widths.iter().zip(&b.widths) {
             assert!((wa - wb).abs() < 1e-12);
@@ -537,6 +571,61 @@ mod tests {
             let e = import_csv(bad, "lib.csv").unwrap_err().to_string();
             assert!(e.starts_with("lib.csv: expected") && e.contains(want), "{e}");
         }
-        assert!(pillar_set(&back, 630e-9, 4, 0.3).unwrap_err().to_string().contains("design wavelength"));
+        assert!(pillar_set(&back, 630e-9, 4, 0.3, Rule::NearestPhase).unwrap_err().to_string().contains("design wavelength"));
+    }
+
+    /// A made-up curve: `(amplitude, phase)` per width, the first width's phase `p0` (delays count from it).
+    fn curve_of(points: &[(f64, f64)]) -> Curve {
+        let points = points
+            .iter()
+            .enumerate()
+            .map(|(i, &(a, phase))| Point {
+                width: i as f64 * 10e-9,
+                t00: Complex64::from_polar(a, phase),
+                t_rel: Complex64::from_polar(a, phase),
+                phase,
+                t00_power: a * a,
+                t_total: a * a,
+                r_total: 1.0 - a * a,
+            })
+            .collect();
+        Curve { wavelength: 547e-9, points }
+    }
+
+    /// The in-phase rule against a brute-force search of `Re(t exp(-i (target + p0)))` over the eligible widths,
+    /// in complex arithmetic (to the tie); it is the nearest phase for lossless pillars, it passes over a dim
+    /// pillar for a bright one a little farther in phase, where the nearest phase does not, and a tie goes to
+    /// the nearer phase.
+    #[test]
+    fn the_in_phase_rule_maximises_the_in_phase_transmission() {
+        let tau = std::f64::consts::TAU;
+        // 40 widths with phases 0.3 + 0.17 i (beyond 2 pi) and amplitudes 0.35-1.
+        let pts: Vec<(f64, f64)> = (0..40).map(|i| (0.675 + 0.325 * (0.9 * i as f64).cos(), 0.3 + 0.17 * i as f64)).collect();
+        let c = curve_of(&pts);
+        for levels in [2, 5, 8, 16] {
+            let set = choose(&c, levels, 0.2, Rule::InPhase);
+            assert_eq!(set.len(), levels);
+            for ch in &set {
+                let along = |p: &Point| (p.t_rel * Complex64::from_polar(1.0, -(ch.target + c.points[0].phase))).re;
+                let best = c.points.iter().filter(|p| p.t00_power >= 0.2).map(along).fold(f64::NEG_INFINITY, f64::max);
+                let chosen = c.points.iter().find(|p| p.width == ch.width).unwrap();
+                assert!(
+                    along(chosen) >= best - IN_PHASE_TIE && chosen.t00_power >= 0.2,
+                    "target {}: {} < {best}",
+                    ch.target,
+                    along(chosen)
+                );
+            }
+        }
+        // Lossless: the same widths as the nearest phase.
+        let lossless = curve_of(&pts.iter().map(|&(_, p)| (1.0, p)).collect::<Vec<_>>());
+        assert_eq!(choose(&lossless, 8, 0.3, Rule::InPhase), choose(&lossless, 8, 0.3, Rule::NearestPhase));
+        // Target pi: a pillar 0.05 rad off at amplitude 0.6 against one 0.3 rad off at 0.95.
+        let c = curve_of(&[(1.0, 0.0), (0.6, 0.5 * tau - 0.05), (0.95, 0.5 * tau + 0.3)]);
+        let width = |rule| choose(&c, 2, 0.3, rule)[1].width;
+        assert_eq!((width(Rule::NearestPhase), width(Rule::InPhase)), (10e-9, 20e-9));
+        // The empty cell against a thin pillar 5e-4 brighter and 0.01 rad off.
+        let c = curve_of(&[(1.0, 0.0), (1.0005 / 0.01f64.cos(), 0.01), (0.5, 3.0)]);
+        assert_eq!(choose(&c, 2, 0.2, Rule::InPhase)[0].width, 0.0);
     }
 }
