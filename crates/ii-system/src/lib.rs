@@ -151,6 +151,9 @@ pub struct MetasurfaceFile {
     /// How each phase level gets its pillar; default `nearest-phase` (the paper's).
     #[serde(default)]
     pub pillar_rule: Option<PillarRule>,
+    /// The narrowest pillar the designs may use (a fabrication floor); default none.
+    #[serde(default)]
+    pub min_feature: Option<Length>,
 }
 
 /// How each phase level of the lenses' discrete pillar set gets its pillar from the RCWA library
@@ -234,6 +237,8 @@ pub struct System {
     pub substrate_index: optics_materials::Index,
     /// How the pillar set's levels get their pillars (`[metasurface]`).
     pub pillar_rule: PillarRule,
+    /// The narrowest pillar side the pillar sets and designs may use, metres; 0 for no floor (`[metasurface]`).
+    pub min_feature: f64,
 }
 
 /// Where the central depth plane (the image of the panel through the lenses) lies.
@@ -417,7 +422,14 @@ impl System {
             pillar_index: index("metasurface.pillar_index", &f.metasurface.pillar_index, paper::PILLAR_INDEX, design)?,
             substrate_index: index("metasurface.substrate_index", &f.metasurface.substrate_index, paper::SUBSTRATE_INDEX, design)?,
             pillar_rule: f.metasurface.pillar_rule.unwrap_or_default(),
+            min_feature: match f.metasurface.min_feature {
+                Some(w) => positive("metasurface.min_feature", w)?,
+                None => 0.0,
+            },
         };
+        if sys.min_feature >= sys.lattice {
+            return Err(invalid("metasurface.min_feature", "less than the lattice constant", Length(sys.min_feature)));
+        }
         if sys.lens_pitch < sys.pixel_pitch {
             return Err(invalid("lens_array.pitch", "at least one pixel pitch", Length(sys.lens_pitch)));
         }
@@ -714,6 +726,7 @@ pupil_diameter = "4mm"
             pillar_index: p.pillar_index.clone(),
             substrate_index: p.substrate_index.clone(),
             pillar_rule: p.pillar_rule,
+            min_feature: p.min_feature,
             ..t
         };
         assert_eq!(cell, p);
@@ -748,6 +761,7 @@ pupil_diameter = "4mm"
         assert!((s.pillar_index.nk(547e-9).unwrap().0 - 1.9).abs() < 1e-4);
         assert_eq!((p.pillar_rule, s.pillar_rule), (PillarRule::NearestPhase, PillarRule::NearestPhase));
         assert_eq!(with("pillar_rule = \"in-phase\"").unwrap().pillar_rule, PillarRule::InPhase);
+        assert_eq!((p.min_feature, with("min_feature = \"80nm\"").unwrap().min_feature), (0.0, 80e-9));
         let dir = std::env::temp_dir().join(format!("ii-system-material-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         std::fs::write(dir.join("glass.yml"), "DATA:\n  - type: tabulated n\n    data: |\n        0.4 1.5\n        0.7 1.6\n").unwrap();
@@ -762,6 +776,8 @@ pupil_diameter = "4mm"
             ("pillar_height = \"0nm\"", "metasurface.pillar_height: expected a finite length > 0"),
             ("pillar_colour = 1", "unknown field `pillar_colour`"),
             ("pillar_rule = \"nearest\"", "unknown variant `nearest`, expected `nearest-phase` or `in-phase`"),
+            ("min_feature = \"0nm\"", "metasurface.min_feature: expected a finite length > 0"),
+            ("min_feature = \"416nm\"", "metasurface.min_feature: expected less than the lattice constant"),
         ] {
             match with(table) {
                 Ok(_) => assert!(want.is_empty(), "{table} accepted"),

@@ -772,16 +772,21 @@ fn rectangles(sys: &System, req: &BifocalRequest, ctx: &Context) -> Result<Libra
     };
     crate::work::check_rcwa("design bifocal: rectangular library", req.widths * req.widths, spec.harmonics, ctx)?;
     let lib = metalens_sim::birefringent::sweep(&spec, lambda, &metalens_sim::rcwa::Solver::new(), ctx.parallelism).map_err(bad_input)?;
-    nonempty(&lib)?;
+    nonempty(&lib, eligible(sys))?;
     Ok(lib)
 }
 
+/// The rectangles a lens may use: the power floor in both polarisations, and the system's smallest feature.
+fn eligible(sys: &System) -> metalens_sim::library::Eligible {
+    metalens_sim::library::Eligible { min_power: crate::library::MIN_T00_POWER, min_width: sys.min_feature }
+}
+
 /// Refuse a library in which no rectangle passes the power floor in both polarisations.
-fn nonempty(lib: &Library) -> Result<()> {
-    let floor = crate::library::MIN_T00_POWER;
-    if !lib.cells.iter().any(|c| c.tx_power >= floor && c.ty_power >= floor) {
+fn nonempty(lib: &Library, e: metalens_sim::library::Eligible) -> Result<()> {
+    if !lib.cells.iter().any(|c| e.admits(c.wx.min(c.wy), c.tx_power) && e.admits(c.wx.min(c.wy), c.ty_power)) {
         return Err(bad_input(format!(
-            "--widths: the rectangular library is empty: no rectangle transmits at least {floor} in both polarisations"
+            "--widths: the rectangular library is empty: no rectangle transmits at least {} in both polarisations",
+            e.min_power
         )));
     }
     Ok(())
@@ -976,7 +981,7 @@ fn choose_cells(sys: &System, lib: &Library, f: (f64, f64)) -> Result<Choices> {
     let range = lx.cell_range();
     let n = range.clone().count();
     let a = sys.lattice;
-    let floor = crate::library::MIN_T00_POWER;
+    let floor = eligible(sys);
     let rows: Vec<Vec<Option<metalens_sim::birefringent::Choice>>> = range
         .clone()
         .collect::<Vec<_>>()
@@ -1243,8 +1248,32 @@ mod tests {
     #[test]
     fn an_empty_library_is_refused() {
         let lib = Library { wavelength: 547e-9, widths: vec![0.0, 1e-7], cells: Vec::new() };
-        let e = nonempty(&lib).err().unwrap();
+        let e = nonempty(&lib, metalens_sim::library::Eligible::power(0.3)).err().unwrap();
         assert!(e.is_input() && e.to_string().starts_with("--widths: the rectangular library is empty"), "{e}");
+    }
+
+    /// `[metasurface] min_feature` keeps every chosen rectangle's narrower side at none or at least the floor,
+    /// where without it some are narrower.
+    #[test]
+    fn the_smallest_feature_bounds_the_rectangles() {
+        let ctx = Context::new();
+        let (sys, _) = load_system(None, "paper-real").unwrap();
+        let req = BifocalRequest { widths: 6, ..Default::default() };
+        let lib = rectangles(&sys, &req, &ctx).unwrap();
+        let f = (sys.focal_length, 1.1 * sys.focal_length);
+        let narrowest = |s: &System| {
+            let (_, widths, _) = choose_cells(s, &lib, f).unwrap();
+            widths[0]
+                .iter()
+                .zip(&widths[1])
+                .filter(|(x, _)| x.is_finite())
+                .map(|(x, y)| x.min(*y))
+                .filter(|&w| w > 0.0)
+                .fold(f64::INFINITY, f64::min)
+        };
+        let floor = 1.5 * lib.widths[1];
+        assert!(narrowest(&sys) < floor);
+        assert!(narrowest(&System { min_feature: floor, ..sys.clone() }) >= floor);
     }
 
     /// A small run end to end: the reported depth of field of the chosen pair is what imaging the two

@@ -81,7 +81,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     let spec = spec(req)?;
     let wavelength = design_wavelength(&req.wavelengths).ok_or_else(|| bad_input("--wavelengths: expected at least one wavelength"))?;
     let lib = sweep(&spec, wavelength, &Solver::new(), ctx.parallelism).map_err(bad_input)?;
-    let cov = coverage(&lib, TARGETS, MIN_T00_POWER);
+    let cov = coverage(&lib, TARGETS, metalens_sim::library::Eligible::power(MIN_T00_POWER));
     let chosen: Vec<_> = cov.choices.iter().flatten().collect();
     let errors: Vec<f64> = chosen.iter().flat_map(|c| [c.error.0, c.error.1]).collect();
     let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len().max(1) as f64).sqrt();

@@ -145,6 +145,8 @@ pub struct Pillars {
     pub rule: String,
     /// Smallest zero-order power a chosen pillar keeps.
     pub min_t00_power: f64,
+    /// Narrowest pillar a level may take, none besides (`[metasurface] min_feature`; 0 for no floor).
+    pub min_width_m: f64,
     /// Width of each level's pillar.
     pub width_m: Vec<f64>,
     /// Each level's phase error at the design wavelength.
@@ -581,9 +583,10 @@ pub(crate) fn set_of(
     levels: usize,
     wavelengths: &[f64],
 ) -> Result<(PillarSet, Pillars)> {
+    let eligible = metalens_sim::library::Eligible { min_power: MIN_PILLAR_POWER, min_width: sys.min_feature };
     let (set, choices) =
-        metalens_sim::library::pillar_set(curves, sys.design_wavelength, levels, MIN_PILLAR_POWER, crate::library::rule(sys.pillar_rule))
-            .map_err(bad_input)?;
+        metalens_sim::library::pillar_set(curves, sys.design_wavelength, levels, eligible, crate::library::rule(sys.pillar_rule))
+            .map_err(|e| if sys.min_feature > 0.0 { bad_input(format!("metasurface.min_feature: {e}")) } else { bad_input(e) })?;
     for &w in wavelengths {
         set.at(w).map_err(bad_input)?;
     }
@@ -592,6 +595,7 @@ pub(crate) fn set_of(
         levels,
         rule: sys.pillar_rule.name().to_string(),
         min_t00_power: MIN_PILLAR_POWER,
+        min_width_m: sys.min_feature,
         width_m: set.widths.clone(),
         phase_error_rad: choices.iter().map(|c| c.error).collect(),
         t00_power: choices.iter().map(|c| c.t00_power).collect(),
@@ -1085,23 +1089,33 @@ mod tests {
         assert!(r.files.is_empty(), "run writes nothing");
     }
 
-    /// `[metasurface] pillar_rule` chooses the set's rule: each rule's set is `metalens_sim`'s choice from the
-    /// same curves, the report names the rule, and on this library the two rules differ.
+    /// `[metasurface] pillar_rule` chooses the set's rule and `min_feature` its floor: each set is
+    /// `metalens_sim`'s choice from the same curves, the report names the rule and the floor, on this library the
+    /// two rules differ, and the floor moves the narrow levels to wider pillars.
     #[test]
     fn the_system_chooses_the_pillar_rule() {
-        use metalens_sim::library::{Rule, choose};
+        use metalens_sim::library::{Eligible, Rule, choose};
         let lib = crate::library::Request { widths: 33, harmonics: 25, wavelengths: vec![547e-9], ..Default::default() };
         let curves = crate::library::run(&lib, &Context::new()).unwrap().library;
         let (paper, _) = load_system(None, "paper-real").unwrap();
         let in_phase = System { pillar_rule: ii_render::system::PillarRule::InPhase, ..paper.clone() };
+        let floored = System { min_feature: 200e-9, ..paper.clone() };
         let mut sets = Vec::new();
-        for (sys, rule, name) in [(&paper, Rule::NearestPhase, "nearest-phase"), (&in_phase, Rule::InPhase, "in-phase")] {
+        for (sys, rule, name) in [
+            (&paper, Rule::NearestPhase, "nearest-phase"),
+            (&in_phase, Rule::InPhase, "in-phase"),
+            (&floored, Rule::NearestPhase, "nearest-phase"),
+        ] {
             let (set, info) = set_of(&curves, "test".into(), sys, 8, &[547e-9]).unwrap();
-            let want: Vec<f64> = choose(&curves[0], 8, MIN_PILLAR_POWER, rule).iter().map(|c| c.width).collect();
-            assert_eq!((&set.widths, info.rule.as_str()), (&want, name));
+            let eligible = Eligible { min_power: MIN_PILLAR_POWER, min_width: sys.min_feature };
+            let want: Vec<f64> = choose(&curves[0], 8, eligible, rule).iter().map(|c| c.width).collect();
+            assert_eq!((&set.widths, info.rule.as_str(), info.min_width_m), (&want, name, sys.min_feature));
             sets.push(set.widths);
         }
         assert_ne!(sets[0], sets[1]);
+        assert!(sets[0].iter().any(|&w| w > 0.0 && w < 200e-9) && sets[2].iter().all(|&w| w == 0.0 || w >= 200e-9), "{sets:?}");
+        let e = set_of(&curves, "test".into(), &System { min_feature: 400e-9, ..paper }, 8, &[547e-9]).unwrap_err();
+        assert!(e.is_input() && e.to_string().starts_with("metasurface.min_feature: pillar library: expected two or more widths"), "{e}");
     }
 
     /// The library's materials come from the system's `[metasurface]`, or from `--n-pillar`/`--n-substrate`

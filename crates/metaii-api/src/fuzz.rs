@@ -66,7 +66,13 @@ pub fn ply(data: &[u8]) {
 pub fn library_csv(data: &[u8]) {
     let Ok(text) = std::str::from_utf8(data) else { return };
     if let Ok(curves) = metalens_sim::library::import_csv(text, "fuzz.csv")
-        && let Ok((set, choices)) = metalens_sim::library::pillar_set(&curves, 547e-9, 8, 0.0, metalens_sim::library::Rule::NearestPhase)
+        && let Ok((set, choices)) = metalens_sim::library::pillar_set(
+            &curves,
+            547e-9,
+            8,
+            metalens_sim::library::Eligible::power(0.0),
+            metalens_sim::library::Rule::NearestPhase,
+        )
     {
         assert_eq!(choices.len(), 8);
         let _ = set;

@@ -14,7 +14,7 @@ use crate::material::IndexSpec;
 use crate::output::{out_dir, write_json};
 use crate::rcwa::{Factorization, PillarShape, indices};
 pub use ii_render::system::PillarRule;
-use metalens_sim::library::{Choice, Curve, LibrarySpec, Rule, choose, sweep_with};
+use metalens_sim::library::{Choice, Curve, Eligible, LibrarySpec, Rule, choose, sweep_with};
 use metalens_sim::rcwa::Solver;
 use optics_core::units::Dimension;
 use serde::{Deserialize, Serialize};
@@ -322,7 +322,7 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     // The discrete set at the design wavelength (the one nearest 547 nm).
     let wavelength = design_wavelength(&req.wavelengths).expect("one curve at least");
     let design = curves.iter().find(|c| c.wavelength == wavelength).expect("a curve per wavelength");
-    let set = choose(design, req.levels, MIN_T00_POWER, rule(req.rule));
+    let set = choose(design, req.levels, Eligible::power(MIN_T00_POWER), rule(req.rule));
     let design_wavelength = design.wavelength;
     let rms = (set.iter().map(|s| s.error * s.error).sum::<f64>() / set.len().max(1) as f64).sqrt();
     let amplitude = |s: &Choice| design.points.iter().find(|p| p.width == s.width).map_or(0.0, |p| p.t_rel.norm());

@@ -4,7 +4,7 @@
 use crate::error::{Error, Result, io};
 use crate::spec::Value;
 use crate::table::{Row, Table, collect};
-use metalens_sim::library::{Curve, Point, Rule, choose};
+use metalens_sim::library::{Curve, Eligible, Point, Rule, choose};
 use ndarray::Array2;
 use num_complex::Complex64;
 use optics_core::plot::{Colormap, HeatmapGrid, LineChart, Origin, Series};
@@ -100,7 +100,7 @@ pub fn phase_coverage(sweep: &Path, fig_dir: &Path) -> Result<CoverageReport> {
             })
             .collect();
         let curve = Curve { wavelength: l, points };
-        let set = choose(&curve, LEVELS, MIN_T00_POWER, Rule::NearestPhase);
+        let set = choose(&curve, LEVELS, Eligible::power(MIN_T00_POWER), Rule::NearestPhase);
         let full = set.len() == LEVELS;
         cells.push(Coverage {
             height_m: h,

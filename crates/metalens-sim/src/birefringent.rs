@@ -11,24 +11,25 @@
 //! ([`crate::rcwa`]; a zero width is the empty layer, solved analytically).
 //!
 //! **The selection rule.** For a target `(phi_x, phi_y)` the pillar minimising
-//! `|tx - exp(i phi_x)|^2 + |ty - exp(i phi_y)|^2` among those transmitting at least `min_power` in both
-//! polarisations (Arbabi et al.'s rule): the complex distance to a lossless element of the target phases, so
+//! `|tx - exp(i phi_x)|^2 + |ty - exp(i phi_y)|^2` among the [`Eligible`] ones, in both polarisations
+//! (Arbabi et al.'s rule): the complex distance to a lossless element of the target phases, so
 //! a pillar of smaller phase error and of higher transmission are both preferred, and neither is traded away
 //! without the other. Transmissions are relative to the empty cell, so phases are delays against it.
 //!
 //! ```
 //! use metalens_sim::birefringent::{sweep, choose};
-//! use metalens_sim::library::LibrarySpec;
+//! use metalens_sim::library::{Eligible, LibrarySpec};
 //! use metalens_sim::rcwa::Solver;
 //! use optics_core::fft::Parallelism;
 //! let spec = LibrarySpec { widths: vec![0.0, 150e-9, 300e-9], harmonics: 21, ..LibrarySpec::paper() };
 //! let lib = sweep(&spec, 547e-9, &Solver::new(), Parallelism::Sequential).unwrap();
 //! assert_eq!(lib.cells.len(), 9);
-//! let c = choose(&lib, (0.0, 0.0), 0.3).unwrap();
+//! let c = choose(&lib, (0.0, 0.0), Eligible::power(0.3)).unwrap();
 //! assert!(c.distance >= 0.0);
 //! ```
 
 use crate::Error;
+pub use crate::library::Eligible;
 use crate::library::{LibrarySpec, wrap};
 use crate::rcwa::{Incidence, Settings, Shape, Solver};
 use num_complex::Complex64;
@@ -123,13 +124,13 @@ pub struct Choice {
     pub distance: f64,
 }
 
-/// The pillar for `target` by the module's rule, among cells transmitting at least `min_power` in both
-/// polarisations; `None` when no cell does.
-pub fn choose(lib: &Library, target: (f64, f64), min_power: f64) -> Option<Choice> {
+/// The pillar for `target` by the module's rule, among the `eligible` cells: transmitting at least its power
+/// in both polarisations, their narrower side none or at least its width; `None` when no cell is.
+pub fn choose(lib: &Library, target: (f64, f64), eligible: Eligible) -> Option<Choice> {
     let (ex, ey) = (Complex64::from_polar(1.0, target.0), Complex64::from_polar(1.0, target.1));
     lib.cells
         .iter()
-        .filter(|c| c.tx_power >= min_power && c.ty_power >= min_power)
+        .filter(|c| eligible.admits(c.wx.min(c.wy), c.tx_power) && eligible.admits(c.wx.min(c.wy), c.ty_power))
         .map(|c| (c, (c.tx - ex).norm_sqr() + (c.ty - ey).norm_sqr()))
         .min_by(|a, b| a.1.total_cmp(&b.1))
         .map(|(c, distance)| {
@@ -157,9 +158,9 @@ impl Coverage {
 }
 
 /// The coverage of `k x k` targets (see [`Coverage`]).
-pub fn coverage(lib: &Library, k: usize, min_power: f64) -> Coverage {
+pub fn coverage(lib: &Library, k: usize, eligible: Eligible) -> Coverage {
     let centre = |i: usize| TAU * (i as f64 + 0.5) / k as f64;
-    Coverage { k, choices: (0..k * k).map(|t| choose(lib, (centre(t % k), centre(t / k)), min_power)).collect() }
+    Coverage { k, choices: (0..k * k).map(|t| choose(lib, (centre(t % k), centre(t / k)), eligible)).collect() }
 }
 
 #[cfg(test)]
@@ -200,7 +201,7 @@ mod tests {
     fn the_rule_minimises_the_distance() {
         let lib = sweep(&spec((0..8).map(|i| 40e-9 * i as f64).collect()), 547e-9, &Solver::new(), Parallelism::Rayon).unwrap();
         let target = (1.0, 2.5);
-        let c = choose(&lib, target, 0.3).unwrap();
+        let c = choose(&lib, target, Eligible::power(0.3)).unwrap();
         let d = |x: &Cell| (x.tx - Complex64::from_polar(1.0, 1.0)).norm_sqr() + (x.ty - Complex64::from_polar(1.0, 2.5)).norm_sqr();
         for x in lib.cells.iter().filter(|x| x.tx_power >= 0.3 && x.ty_power >= 0.3) {
             assert!(c.distance <= d(x));
@@ -208,19 +209,32 @@ mod tests {
         let (px, py) = c.cell.phases();
         assert_eq!(c.error, (wrap(px - target.0), wrap(py - target.1)));
         // A stricter power floor is honoured.
-        let strict = choose(&lib, target, 0.8).unwrap();
+        let strict = choose(&lib, target, Eligible::power(0.8)).unwrap();
         assert!(strict.cell.tx_power >= 0.8 && strict.cell.ty_power >= 0.8);
-        assert!(choose(&lib, target, 1.1).is_none(), "no cell transmits more than all the light");
+        assert!(choose(&lib, target, Eligible::power(1.1)).is_none(), "no cell transmits more than all the light");
+        // A smallest feature: every choice's narrower side is none or at least 100 nm, and without the floor
+        // some are narrower.
+        let narrow = |e: Eligible| {
+            coverage(&lib, 6, e)
+                .choices
+                .iter()
+                .flatten()
+                .map(|c| c.cell.wx.min(c.cell.wy))
+                .filter(|&w| w > 0.0)
+                .fold(f64::INFINITY, f64::min)
+        };
+        assert!(narrow(Eligible::power(0.3)) < 100e-9);
+        assert!(narrow(Eligible { min_power: 0.3, min_width: 100e-9 }) >= 100e-9);
         // The coverage grid is the rule at the cells' centres of [0, 2 pi)^2, row-major in phi_y.
-        let cov = coverage(&lib, 4, 0.3);
+        let cov = coverage(&lib, 4, Eligible::power(0.3));
         assert_eq!(cov.choices.len(), 16);
         let centre = |i: usize| TAU * (i as f64 + 0.5) / 4.0;
-        assert_eq!(cov.choices[6], choose(&lib, (centre(2), centre(1)), 0.3));
+        assert_eq!(cov.choices[6], choose(&lib, (centre(2), centre(1)), Eligible::power(0.3)));
         // The target at the origin's cell is realised (a near-empty cell has both delays near zero), and
         // one of opposite delays is not: these pillars cannot make phi_x - phi_y = pi.
         let origin = cov.choices[0].unwrap();
         assert!(origin.error.0.abs() < 0.8 && origin.error.1.abs() < 0.8, "{origin:?}");
-        let opposite = choose(&lib, (0.0, std::f64::consts::PI), 0.3).unwrap();
+        let opposite = choose(&lib, (0.0, std::f64::consts::PI), Eligible::power(0.3)).unwrap();
         assert!(opposite.error.0.abs().max(opposite.error.1.abs()) > 0.5, "{opposite:?}");
     }
 

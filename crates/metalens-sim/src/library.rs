@@ -2,8 +2,8 @@
 //! wavelength, the phase each width gives against the empty cell (unwrapped along the width), and the
 //! discrete pillar set a metasurface is built from.
 //!
-//! **The discrete set.** For `levels` target delays `2 pi k / levels`, one width per target among the widths
-//! that transmit at least `min_power` in the zero order, by a [`Rule`]: the paper's nearest phase (modulo
+//! **The discrete set.** For `levels` target delays `2 pi k / levels`, one width per target among the
+//! [`Eligible`] widths (a zero-order power floor, and optionally a smallest feature), by a [`Rule`]: the paper's nearest phase (modulo
 //! 2 pi), or the largest in-phase transmission. A target no width reaches within the library's coverage is
 //! reported with its error, not hidden.
 
@@ -103,6 +103,28 @@ pub enum Rule {
     /// against a thin pillar that transmits 1e-5 more. With lossless pillars (`|t| = 1`) it is the nearest
     /// phase.
     InPhase,
+}
+
+/// Which widths a pillar set may use: those transmitting at least `min_power` in the zero order that are, but
+/// for the empty cell (width 0), at least `min_width` wide: a fabrication floor on the smallest feature.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Eligible {
+    /// Smallest zero-order power.
+    pub min_power: f64,
+    /// Smallest pillar width other than none, metres.
+    pub min_width: f64,
+}
+
+impl Eligible {
+    /// A power floor alone.
+    pub fn power(min_power: f64) -> Self {
+        Eligible { min_power, min_width: 0.0 }
+    }
+
+    /// Whether a pillar `width` wide (its narrowest side) transmitting `power` may be used.
+    pub fn admits(&self, width: f64, power: f64) -> bool {
+        power >= self.min_power && (width == 0.0 || width >= self.min_width)
+    }
 }
 
 /// In-phase components closer than this are tied under [`Rule::InPhase`]: the default RCWA truncation gives
@@ -253,14 +275,15 @@ pub fn oblique_transmissions(
     }
 }
 
-/// The discrete set for `levels` target delays from one curve by `rule` (see the module docs). Delays count
-/// from the curve's first (narrowest) width.
-pub fn choose(curve: &Curve, levels: usize, min_power: f64, rule: Rule) -> Vec<Choice> {
+/// The discrete set for `levels` target delays from one curve by `rule`, among its `eligible` widths (see the
+/// module docs). Delays count from the curve's first (narrowest) width, eligible or not.
+pub fn choose(curve: &Curve, levels: usize, eligible: Eligible, rule: Rule) -> Vec<Choice> {
     let p0 = curve.points.first().map_or(0.0, |p| p.phase);
     (0..levels)
         .filter_map(|k| {
             let target = std::f64::consts::TAU * k as f64 / levels as f64;
-            let eligible = || curve.points.iter().filter(|p| p.t00_power >= min_power).map(|p| (p, wrap(p.phase - p0 - target)));
+            let eligible =
+                || curve.points.iter().filter(|p| eligible.admits(p.width, p.t00_power)).map(|p| (p, wrap(p.phase - p0 - target)));
             // |t| cos(phase error) is Re(t exp(-i target)), the first point's phase taken as zero.
             let along = |(p, e): &(&Point, f64)| p.t_rel.norm() * e.cos();
             let floor = match rule {
@@ -277,14 +300,14 @@ pub fn choose(curve: &Curve, levels: usize, min_power: f64, rule: Rule) -> Vec<C
         .collect()
 }
 
-/// The pillar set a metalens is built from: the discrete set chosen at `design_wavelength` by `rule` (see
+/// The pillar set a metalens is built from: the discrete set of `eligible` widths chosen at `design_wavelength` by `rule` (see
 /// [`choose`]), with each chosen pillar's transmission relative to the empty cell at every wavelength of
 /// `curves` (which must share the design curve's widths). Also returns the choices (targets and errors).
 pub fn pillar_set(
     curves: &[Curve],
     design_wavelength: f64,
     levels: usize,
-    min_power: f64,
+    eligible: Eligible,
     rule: Rule,
 ) -> Result<(PillarSet, Vec<Choice>), Error> {
     let bad = |field: &str, expected: String| Error::invalid(field, expected, "");
@@ -292,9 +315,15 @@ pub fn pillar_set(
         .iter()
         .find(|c| (c.wavelength / design_wavelength - 1.0).abs() < 1e-9)
         .ok_or_else(|| bad("pillar library", format!("a curve at the design wavelength {:.1} nm", design_wavelength * 1e9)))?;
-    let set = choose(design, levels, min_power, rule);
-    if set.len() != levels {
-        return Err(bad("pillar library", format!("at least one width transmitting T00 >= {min_power} at the design wavelength")));
+    let set = choose(design, levels, eligible, rule);
+    // One width for every level is a flat plate, not a set (a single level is refused by the set's own check).
+    if set.len() != levels || (levels > 1 && set.iter().all(|c| c.width == set[0].width)) {
+        let wide =
+            if eligible.min_width > 0.0 { format!(" and none or at least {:.1} nm wide", eligible.min_width * 1e9) } else { String::new() };
+        return Err(bad(
+            "pillar library",
+            format!("two or more widths transmitting T00 >= {}{wide} at the design wavelength", eligible.min_power),
+        ));
     }
     let mut transmissions = Vec::with_capacity(curves.len());
     for c in curves {
@@ -418,7 +447,7 @@ mod tests {
         }
         let cov = c.phase_coverage();
         assert!(cov > 3.0 && cov < std::f64::consts::TAU, "coverage {cov}");
-        let set = choose(c, 8, 0.3, Rule::NearestPhase);
+        let set = choose(c, 8, Eligible::power(0.3), Rule::NearestPhase);
         assert_eq!(set.len(), 8);
         assert!(set[0].width == 0.0 && set[0].error.abs() < 1e-12);
     }
@@ -554,8 +583,8 @@ mod tests {
                 assert!((p.phase - q.phase).abs() < 1e-9, "unwrapped phase {} vs {}", p.phase, q.phase);
             }
         }
-        let (a, _) = pillar_set(&curves, 547e-9, 4, 0.3, Rule::NearestPhase).unwrap();
-        let (b, _) = pillar_set(&back, 547e-9, 4, 0.3, Rule::NearestPhase).unwrap();
+        let (a, _) = pillar_set(&curves, 547e-9, 4, Eligible::power(0.3), Rule::NearestPhase).unwrap();
+        let (b, _) = pillar_set(&back, 547e-9, 4, Eligible::power(0.3), Rule::NearestPhase).unwrap();
         assert_eq!(a.widths.len(), 4);
         for (wa, wb) in a.widths.iter().zip(&b.widths) {
             assert!((wa - wb).abs() < 1e-12);
@@ -571,7 +600,9 @@ mod tests {
             let e = import_csv(bad, "lib.csv").unwrap_err().to_string();
             assert!(e.starts_with("lib.csv: expected") && e.contains(want), "{e}");
         }
-        assert!(pillar_set(&back, 630e-9, 4, 0.3, Rule::NearestPhase).unwrap_err().to_string().contains("design wavelength"));
+        assert!(
+            pillar_set(&back, 630e-9, 4, Eligible::power(0.3), Rule::NearestPhase).unwrap_err().to_string().contains("design wavelength")
+        );
     }
 
     /// A made-up curve: `(amplitude, phase)` per width, the first width's phase `p0` (delays count from it).
@@ -603,7 +634,7 @@ mod tests {
         let pts: Vec<(f64, f64)> = (0..40).map(|i| (0.675 + 0.325 * (0.9 * i as f64).cos(), 0.3 + 0.17 * i as f64)).collect();
         let c = curve_of(&pts);
         for levels in [2, 5, 8, 16] {
-            let set = choose(&c, levels, 0.2, Rule::InPhase);
+            let set = choose(&c, levels, Eligible::power(0.2), Rule::InPhase);
             assert_eq!(set.len(), levels);
             for ch in &set {
                 let along = |p: &Point| (p.t_rel * Complex64::from_polar(1.0, -(ch.target + c.points[0].phase))).re;
@@ -619,13 +650,35 @@ mod tests {
         }
         // Lossless: the same widths as the nearest phase.
         let lossless = curve_of(&pts.iter().map(|&(_, p)| (1.0, p)).collect::<Vec<_>>());
-        assert_eq!(choose(&lossless, 8, 0.3, Rule::InPhase), choose(&lossless, 8, 0.3, Rule::NearestPhase));
+        assert_eq!(
+            choose(&lossless, 8, Eligible::power(0.3), Rule::InPhase),
+            choose(&lossless, 8, Eligible::power(0.3), Rule::NearestPhase)
+        );
         // Target pi: a pillar 0.05 rad off at amplitude 0.6 against one 0.3 rad off at 0.95.
         let c = curve_of(&[(1.0, 0.0), (0.6, 0.5 * tau - 0.05), (0.95, 0.5 * tau + 0.3)]);
-        let width = |rule| choose(&c, 2, 0.3, rule)[1].width;
+        let width = |rule| choose(&c, 2, Eligible::power(0.3), rule)[1].width;
         assert_eq!((width(Rule::NearestPhase), width(Rule::InPhase)), (10e-9, 20e-9));
         // The empty cell against a thin pillar 5e-4 brighter and 0.01 rad off.
         let c = curve_of(&[(1.0, 0.0), (1.0005 / 0.01f64.cos(), 0.01), (0.5, 3.0)]);
-        assert_eq!(choose(&c, 2, 0.2, Rule::InPhase)[0].width, 0.0);
+        assert_eq!(choose(&c, 2, Eligible::power(0.2), Rule::InPhase)[0].width, 0.0);
+    }
+
+    /// A smallest feature keeps every chosen width at zero or at least that wide, under both rules; a level
+    /// that only narrower widths reach moves to a wider one; a floor nothing passes is refused by name.
+    #[test]
+    fn a_smallest_feature_excludes_the_narrow_pillars() {
+        // Delay 0.4 rad per 10 nm: 8 levels of pi/4 pick 20 nm for pi/4 without a floor.
+        let c = curve_of(&(0..20).map(|i| (1.0, 0.4 * i as f64)).collect::<Vec<_>>());
+        for rule in [Rule::NearestPhase, Rule::InPhase] {
+            let free = choose(&c, 8, Eligible::power(0.3), rule);
+            assert!(free.iter().any(|ch| ch.width > 0.0 && ch.width < 45e-9), "{free:?}");
+            let floor = Eligible { min_power: 0.3, min_width: 45e-9 };
+            let set = choose(&c, 8, floor, rule);
+            assert_eq!(set.len(), 8);
+            assert!(set.iter().all(|ch| ch.width == 0.0 || ch.width >= 45e-9), "{set:?}");
+            assert_eq!(set[0].width, 0.0);
+        }
+        let e = pillar_set(&[c], 547e-9, 8, Eligible { min_power: 0.3, min_width: 1e-6 }, Rule::NearestPhase).unwrap_err().to_string();
+        assert!(e.contains("none or at least 1000.0 nm wide"), "{e}");
     }
 }
