@@ -781,12 +781,22 @@ fn eligible(sys: &System) -> metalens_sim::library::Eligible {
     metalens_sim::library::Eligible { min_power: crate::library::MIN_T00_POWER, min_width: sys.min_feature }
 }
 
-/// Refuse a library in which no rectangle passes the power floor in both polarisations.
+/// Refuse a library in which no rectangle passes the power floor in both polarisations, or in which the smallest
+/// feature leaves no pillar at all.
 fn nonempty(lib: &Library, e: metalens_sim::library::Eligible) -> Result<()> {
-    if !lib.cells.iter().any(|c| e.admits(c.wx.min(c.wy), c.tx_power) && e.admits(c.wx.min(c.wy), c.ty_power)) {
+    let passing = |c: &&metalens_sim::birefringent::Cell| c.tx_power >= e.min_power && c.ty_power >= e.min_power;
+    if !lib.cells.iter().any(|c| passing(&c)) {
         return Err(bad_input(format!(
             "--widths: the rectangular library is empty: no rectangle transmits at least {} in both polarisations",
             e.min_power
+        )));
+    }
+    if !lib.cells.iter().filter(passing).any(|c| c.wx.min(c.wy) > 0.0 && c.wx.min(c.wy) >= e.min_width) {
+        return Err(bad_input(format!(
+            "metasurface.min_feature: expected rectangles at least {:.1} nm across that transmit at least {} in both polarisations, got none up to {:.1} nm",
+            e.min_width * 1e9,
+            e.min_power,
+            lib.widths.last().copied().unwrap_or(0.0) * 1e9
         )));
     }
     Ok(())
@@ -1250,6 +1260,19 @@ mod tests {
         let lib = Library { wavelength: 547e-9, widths: vec![0.0, 1e-7], cells: Vec::new() };
         let e = nonempty(&lib, metalens_sim::library::Eligible::power(0.3)).err().unwrap();
         assert!(e.is_input() && e.to_string().starts_with("--widths: the rectangular library is empty"), "{e}");
+        // A floor above every pillar leaves only the empty cell: refused naming the key.
+        let cell = |w: f64| metalens_sim::birefringent::Cell {
+            wx: w,
+            wy: w,
+            tx: Complex64::new(1.0, 0.0),
+            ty: Complex64::new(1.0, 0.0),
+            tx_power: 0.9,
+            ty_power: 0.9,
+        };
+        let lib = Library { wavelength: 547e-9, widths: vec![0.0, 1e-7], cells: vec![cell(0.0), cell(1e-7)] };
+        assert!(nonempty(&lib, metalens_sim::library::Eligible { min_power: 0.3, min_width: 1e-7 }).is_ok());
+        let e = nonempty(&lib, metalens_sim::library::Eligible { min_power: 0.3, min_width: 2e-7 }).err().unwrap();
+        assert!(e.is_input() && e.to_string().starts_with("metasurface.min_feature: expected rectangles at least 200.0 nm"), "{e}");
     }
 
     /// `[metasurface] min_feature` keeps every chosen rectangle's narrower side at none or at least the floor,

@@ -863,6 +863,8 @@ pub struct PillarsReport {
     pub system: String,
     /// Where the pillar set came from.
     pub library: String,
+    /// How each level got its pillar from the library (`[metasurface] pillar_rule`).
+    pub rule: String,
     /// Pillar width per level, m.
     pub width_m: Vec<f64>,
     /// Lattice cells per side of the lens.
@@ -1379,7 +1381,8 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
     let f2 = crate::fig2::Request { system: req.system.clone(), library: req.library.clone(), levels: req.levels, ..Default::default() };
     let (curves, from, _) = crate::fig2::library_curves(&f2, &sys, &wavelengths, ctx)?;
     let (set, info) = crate::fig2::set_of(&curves, from.clone(), &sys, req.levels, &wavelengths)?;
-    // The paper's design, the goal's baseline: its 8 levels by the nearest-phase rule, from the same library.
+    // The paper's design, the goal's baseline: its 8 levels by the system's rule (the paper's: nearest phase),
+    // from the same library.
     let (paper_set, _) = crate::fig2::set_of(&curves, from, &sys, PAPER_LEVELS, &wavelengths)?;
     let paper_level =
         if req.levels == PAPER_LEVELS { level0.clone() } else { lattice_lens(&design, PAPER_LEVELS, "design pillars", ctx)?.2 };
@@ -1504,17 +1507,19 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
     let bound = PhaseBins::new(&lens, &phase0, PROXY_BINS).bound(&ts, &lens, &phase0, (&level0, &current));
     let goal = if gain_over_paper >= 0.1 {
         format!(
-            "met: the mean RGB efficiency is {:.1} % above the paper's design (>= 10 %), {:+.1} % over the nearest-phase rule with the same {} pillars",
+            "met: the mean RGB efficiency is {:.1} % above the paper's design (>= 10 %), {:+.1} % over the {} rule with the same {} pillars",
             gain_over_paper * 100.0,
             relative_gain * 100.0,
+            info.rule,
             req.levels
         )
     } else {
         format!(
-            "not met: the mean RGB efficiency is {:.1} % above the paper's design (< 10 %) with {} pillars to choose from ({}); the phase-bin optimum of that set is {:+.1} % over its nearest-phase rule",
+            "not met: the mean RGB efficiency is {:.1} % above the paper's design (< 10 %) with {} pillars to choose from ({}); the phase-bin optimum of that set is {:+.1} % over its {} rule",
             gain_over_paper * 100.0,
             req.levels,
             stopped,
+            info.rule,
             bound.gain_bound * 100.0
         )
     };
@@ -1566,6 +1571,7 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
     Ok(PillarsReport {
         system: source,
         library: info.source,
+        rule: info.rule,
         width_m: set.widths.clone(),
         cells: lens.cells,
         lattice_m: sys.lattice,
@@ -1612,14 +1618,20 @@ pub fn pillars(req: &PillarsRequest, ctx: &Context) -> Result<PillarsReport> {
 }
 
 impl PillarsReport {
+    /// The assignment's start, by the set's rule: "nearest phase" (the paper's) or "in-phase rule".
+    fn start(&self) -> &'static str {
+        if self.rule == "in-phase" { "in-phase rule" } else { "nearest phase" }
+    }
+
     /// What `metaii design pillars` prints.
     pub fn text(&self) -> String {
         let mut s = format!("RGB-aware pillars, {} x {} cells, {} levels ({})\n", self.cells, self.cells, self.width_m.len(), self.library);
         for c in &self.colours {
             s += &format!(
-                "  {:.0} nm: efficiency (iris of diameter 3 FWHM) paper's {:.4}, nearest phase {:.4} -> {:.4}\n",
+                "  {:.0} nm: efficiency (iris of diameter 3 FWHM) paper's {:.4}, {} {:.4} -> {:.4}\n",
                 c.wavelength_m * 1e9,
                 c.efficiency_paper,
+                self.start(),
                 c.efficiency_before,
                 c.efficiency_after
             );
@@ -1638,7 +1650,8 @@ impl PillarsReport {
             self.stopped
         );
         s += &format!(
-            "on-axis proxy: nearest phase {:.4}, optimised {:.4}, phase-bin optimum {:.4} ({:+.1} %)\n",
+            "on-axis proxy: {} {:.4}, optimised {:.4}, phase-bin optimum {:.4} ({:+.1} %)\n",
+            self.start(),
             self.bound.start,
             self.bound.after,
             self.bound.optimum,
@@ -1699,10 +1712,10 @@ impl PillarsReport {
             "efficiency (power through the iris / incident)",
         );
         if self.width_m.len() != self.paper_levels {
-            chart = chart.with(Series::line_points("paper's design (8 pillars, nearest phase)", pts(|c| c.efficiency_paper)));
+            chart = chart.with(Series::line_points(format!("paper's design (8 pillars, {})", self.start()), pts(|c| c.efficiency_paper)));
         }
         let chart = chart
-            .with(Series::line_points(format!("nearest-phase rule, {} pillars", self.width_m.len()), pts(|c| c.efficiency_before)))
+            .with(Series::line_points(format!("{} rule, {} pillars", self.rule, self.width_m.len()), pts(|c| c.efficiency_before)))
             .with(Series::line_points(format!("RGB-aware assignment, {} pillars", self.width_m.len()), pts(|c| c.efficiency_after)))
             .ranges(Some((440.0, 650.0)), Some((0.0, 1.0)));
         files.extend(chart.save(&dir.join("efficiency"))?);

@@ -583,10 +583,17 @@ pub(crate) fn set_of(
     levels: usize,
     wavelengths: &[f64],
 ) -> Result<(PillarSet, Pillars)> {
-    let eligible = metalens_sim::library::Eligible { min_power: MIN_PILLAR_POWER, min_width: sys.min_feature };
-    let (set, choices) =
-        metalens_sim::library::pillar_set(curves, sys.design_wavelength, levels, eligible, crate::library::rule(sys.pillar_rule))
-            .map_err(|e| if sys.min_feature > 0.0 { bad_input(format!("metasurface.min_feature: {e}")) } else { bad_input(e) })?;
+    use metalens_sim::library::Eligible;
+    let rule = crate::library::rule(sys.pillar_rule);
+    let of = |eligible| metalens_sim::library::pillar_set(curves, sys.design_wavelength, levels, eligible, rule);
+    let (set, choices) = of(Eligible { min_power: MIN_PILLAR_POWER, min_width: sys.min_feature }).map_err(|e| {
+        // Blame the floor only where the library passes without it.
+        if sys.min_feature > 0.0 && of(Eligible::power(MIN_PILLAR_POWER)).is_ok() {
+            bad_input(format!("metasurface.min_feature: {e}"))
+        } else {
+            bad_input(e)
+        }
+    })?;
     for &w in wavelengths {
         set.at(w).map_err(bad_input)?;
     }

@@ -197,8 +197,10 @@ pub fn run(req: &Request, ctx: &Context) -> Result<Report> {
     // pillar_map.npy holds a byte per cell of every lens (not only the distinct ones).
     let n = layout.cells.iter().map(|c| c.n as u64).max().unwrap_or(0);
     crate::memory::check("gds: pillar_map.npy", (layout.lens_cell.len() as u64).saturating_mul(n * n), ctx.max_memory)?;
-    // A level other than 0 whose chosen pillar is the empty cell: its target phase is out of the library's reach.
-    let unreachable: Vec<usize> = (1..widths.len()).filter(|&k| widths[k] == 0.0).collect();
+    // A level other than 0 whose chosen pillar is the empty cell more than half a level's step off: its target
+    // phase is out of the library's reach (the in-phase rule or a floor may give a reachable level the empty cell).
+    let half_step = std::f64::consts::PI / widths.len() as f64;
+    let unreachable: Vec<usize> = (1..widths.len()).filter(|&k| widths[k] == 0.0 && info.phase_error_rad[k].abs() > half_step).collect();
     let unreachable_cells = unreachable.iter().map(|&k| stats.per_level[k]).sum();
     let feature_bad = stats.min_feature < req.min_feature;
     let gap_bad = stats.gap_violations.0 + stats.gap_violations.1 > 0;

@@ -663,6 +663,27 @@ mod tests {
         assert_eq!(choose(&c, 2, Eligible::power(0.2), Rule::InPhase)[0].width, 0.0);
     }
 
+    /// Through the lens model, not the rule's own formula: a lens built by `LensDesign::field` from the in-phase
+    /// set of a lossy library focuses more light on axis (a Rayleigh-Sommerfeld sum at the focus) than one from
+    /// the nearest-phase set of the same library.
+    #[test]
+    fn the_in_phase_set_focuses_more_light_on_axis() {
+        use crate::design::{LensDesign, PhaseModel};
+        use crate::propagation::RayleighSommerfeld;
+        // Delay 0.15 rad per width, the amplitude dipping to 0.6 every five widths or so, as the RCWA's
+        // resonances do.
+        let c = curve_of(&(0..48).map(|i| (0.8 + 0.2 * (1.3 * i as f64).cos(), 0.15 * i as f64)).collect::<Vec<_>>());
+        let d = LensDesign { width: 40e-6, focal_length: 60e-6, ..LensDesign::paper() };
+        let peak = |rule| {
+            let (set, _) = pillar_set(std::slice::from_ref(&c), 547e-9, 8, Eligible::power(0.3), rule).unwrap();
+            let lens = LensDesign { model: PhaseModel::Pillars(std::sync::Arc::new(set)), ..d.clone() };
+            let f = lens.field(547e-9, 128, 0.35e-6, None).unwrap();
+            RayleighSommerfeld.on_axis(&f, &[d.focal_length], Parallelism::Sequential).unwrap()[0].norm_sqr()
+        };
+        let (nearest, in_phase) = (peak(Rule::NearestPhase), peak(Rule::InPhase));
+        assert!(in_phase > 1.02 * nearest, "in-phase {in_phase} against nearest phase {nearest}");
+    }
+
     /// A smallest feature keeps every chosen width at zero or at least that wide, under both rules; a level
     /// that only narrower widths reach moves to a wider one; a floor nothing passes is refused by name.
     #[test]

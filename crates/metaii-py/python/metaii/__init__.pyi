@@ -292,6 +292,7 @@ def design_field(
 ) -> FieldDesign: ...
 
 class PillarsDesign(Report):
+    rule: str
     pillar_levels: npt.NDArray[np.uint8]
     pillar_levels_before: npt.NDArray[np.uint8]
     colours: List[Dict[str, Any]]
