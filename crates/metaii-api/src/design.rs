@@ -148,7 +148,7 @@ pub struct FieldReport {
     pub chief_strehl_quantised: [f64; 2],
     /// The chief-ray Strehl ratio realised with pillars, `[hyperbolic, optimised]`: each cell's level (as
     /// `chief_strehl_quantised` takes it) given that level's pillar, with its transmission at the design
-    /// wavelength (fig2's nearest-phase set of the paper's cell, RCWA), amplitude included.
+    /// wavelength (fig2's set of the system's cell by its `pillar_rule`, RCWA), amplitude included.
     pub chief_strehl_pillars: [f64; 2],
     /// The pillar widths of the levels, m.
     pub width_m: Vec<f64>,
@@ -477,8 +477,8 @@ pub fn field(req: &FieldRequest, ctx: &Context) -> Result<FieldReport> {
     // The focal field of a phase lit from direction sines `s`, and its peak Strehl ratio.
     let focal = |phase: &Array2<f64>, s: (f64, f64)| peak_strehl(&lens, phase, &shifted(&lens, s, f), f, &plans);
     let chief_strehl_quantised = [focal(&quantise(&phase0), chief)?.1, focal(&quantise(&phase), chief)?.1];
-    // The realisation: every cell's level (as `quantise` takes it) given that level's pillar (fig2's
-    // nearest-phase set of the paper's cell at the design wavelength), the chief-ray Strehl ratio with the
+    // The realisation: every cell's level (as `quantise` takes it) given that level's pillar (fig2's set of
+    // the system's cell by its rule, at the design wavelength), the chief-ray Strehl ratio with the
     // pillars' transmissions, and the lens's layout.
     let f2 = crate::fig2::Request { system: req.system.clone(), levels: req.levels, ..Default::default() };
     let (set, _) = crate::fig2::pillar_set(&f2, &sys, &[lambda], ctx)?;
