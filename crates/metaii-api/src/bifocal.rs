@@ -784,14 +784,13 @@ fn eligible(sys: &System) -> metalens_sim::library::Eligible {
 /// Refuse a library in which no rectangle passes the power floor in both polarisations, or in which the smallest
 /// feature leaves no pillar at all.
 fn nonempty(lib: &Library, e: metalens_sim::library::Eligible) -> Result<()> {
-    let passing = |c: &&metalens_sim::birefringent::Cell| c.tx_power >= e.min_power && c.ty_power >= e.min_power;
-    if !lib.cells.iter().any(|c| passing(&c)) {
+    if !lib.cells.iter().any(|c| c.is_eligible(metalens_sim::library::Eligible::power(e.min_power))) {
         return Err(bad_input(format!(
             "--widths: the rectangular library is empty: no rectangle transmits at least {} in both polarisations",
             e.min_power
         )));
     }
-    if !lib.cells.iter().filter(passing).any(|c| c.wx.min(c.wy) > 0.0 && c.wx.min(c.wy) >= e.min_width) {
+    if !lib.cells.iter().any(|c| c.narrower_side() > 0.0 && c.is_eligible(e)) {
         return Err(bad_input(format!(
             "metasurface.min_feature: expected rectangles at least {:.1} nm across that transmit at least {} in both polarisations, got none up to {:.1} nm",
             e.min_width * 1e9,

@@ -84,8 +84,9 @@ impl Default for Request {
 }
 
 /// A library configuration file (TOML): any of the request's keys, lengths as quantity text (`"416nm"`),
-/// `shape` as `square`/`circle`, `factorization` as `li`/`laurent`, `rule` as `nearest-phase`/`in-phase`, indices as numbers or material names or
-/// YAML files (relative to the configuration file). Unknown keys are refused.
+/// `shape` as `square`/`circle`, `factorization` as `li`/`laurent`, `rule` as `nearest-phase`/`in-phase`,
+/// indices as numbers or material names or YAML files (relative to the configuration file). Unknown keys are
+/// refused.
 #[derive(Clone, Debug, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Config {

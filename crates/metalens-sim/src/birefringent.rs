@@ -55,6 +55,17 @@ pub struct Cell {
 }
 
 impl Cell {
+    /// The narrower side, metres (0: no pillar).
+    pub fn narrower_side(&self) -> f64 {
+        self.wx.min(self.wy)
+    }
+
+    /// Whether `e` admits this rectangle: its narrower side, and its power in both polarisations.
+    pub fn is_eligible(&self, e: Eligible) -> bool {
+        let w = self.narrower_side();
+        e.admits(w, self.tx_power) && e.admits(w, self.ty_power)
+    }
+
     /// Delays against the empty cell, `(phi_x, phi_y)` in `[0, 2 pi)`.
     pub fn phases(&self) -> (f64, f64) {
         (self.tx.arg().rem_euclid(TAU), self.ty.arg().rem_euclid(TAU))
@@ -130,7 +141,7 @@ pub fn choose(lib: &Library, target: (f64, f64), eligible: Eligible) -> Option<C
     let (ex, ey) = (Complex64::from_polar(1.0, target.0), Complex64::from_polar(1.0, target.1));
     lib.cells
         .iter()
-        .filter(|c| eligible.admits(c.wx.min(c.wy), c.tx_power) && eligible.admits(c.wx.min(c.wy), c.ty_power))
+        .filter(|c| c.is_eligible(eligible))
         .map(|c| (c, (c.tx - ex).norm_sqr() + (c.ty - ey).norm_sqr()))
         .min_by(|a, b| a.1.total_cmp(&b.1))
         .map(|(c, distance)| {

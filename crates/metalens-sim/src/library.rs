@@ -3,8 +3,8 @@
 //! discrete pillar set a metasurface is built from.
 //!
 //! **The discrete set.** For `levels` target delays `2 pi k / levels`, one width per target among the
-//! [`Eligible`] widths (a zero-order power floor, and optionally a smallest feature), by a [`Rule`]: the paper's nearest phase (modulo
-//! 2 pi), or the largest in-phase transmission. A target no width reaches within the library's coverage is
+//! [`Eligible`] widths (a zero-order power floor, and optionally a smallest feature), by a [`Rule`]: the
+//! paper's nearest phase (modulo 2 pi), or the largest in-phase transmission. A target no width reaches within the library's coverage is
 //! reported with its error, not hidden.
 
 use crate::Error;
@@ -88,7 +88,7 @@ pub struct Choice {
     pub t00_power: f64,
 }
 
-/// How each target delay of the discrete set gets its pillar, among the widths passing the power floor.
+/// How each target delay of the discrete set gets its pillar, among the [`Eligible`] widths.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Rule {
     /// The width whose phase is nearest the target, modulo 2 pi (the paper's rule): amplitude is ignored.
@@ -282,15 +282,15 @@ pub fn choose(curve: &Curve, levels: usize, eligible: Eligible, rule: Rule) -> V
     (0..levels)
         .filter_map(|k| {
             let target = std::f64::consts::TAU * k as f64 / levels as f64;
-            let eligible =
+            let candidates =
                 || curve.points.iter().filter(|p| eligible.admits(p.width, p.t00_power)).map(|p| (p, wrap(p.phase - p0 - target)));
             // |t| cos(phase error) is Re(t exp(-i target)), the first point's phase taken as zero.
             let along = |(p, e): &(&Point, f64)| p.t_rel.norm() * e.cos();
             let floor = match rule {
                 Rule::NearestPhase => f64::NEG_INFINITY,
-                Rule::InPhase => eligible().map(|c| along(&c)).fold(f64::NEG_INFINITY, f64::max) - IN_PHASE_TIE,
+                Rule::InPhase => candidates().map(|c| along(&c)).fold(f64::NEG_INFINITY, f64::max) - IN_PHASE_TIE,
             };
-            eligible().filter(|c| along(c) >= floor).min_by(|a, b| a.1.abs().total_cmp(&b.1.abs())).map(|(p, e)| Choice {
+            candidates().filter(|c| along(c) >= floor).min_by(|a, b| a.1.abs().total_cmp(&b.1.abs())).map(|(p, e)| Choice {
                 target,
                 width: p.width,
                 error: e,
@@ -300,9 +300,10 @@ pub fn choose(curve: &Curve, levels: usize, eligible: Eligible, rule: Rule) -> V
         .collect()
 }
 
-/// The pillar set a metalens is built from: the discrete set of `eligible` widths chosen at `design_wavelength` by `rule` (see
-/// [`choose`]), with each chosen pillar's transmission relative to the empty cell at every wavelength of
-/// `curves` (which must share the design curve's widths). Also returns the choices (targets and errors).
+/// The pillar set a metalens is built from: the discrete set of `eligible` widths chosen at `design_wavelength`
+/// by `rule` (see [`choose`]), with each chosen pillar's transmission relative to the empty cell at every
+/// wavelength of `curves` (which must share the design curve's widths). Also returns the choices (targets and
+/// errors).
 pub fn pillar_set(
     curves: &[Curve],
     design_wavelength: f64,
